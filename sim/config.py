@@ -1,0 +1,507 @@
+"""The cell description: TOML loaded into frozen dataclasses, strictly validated.
+
+A cell (paper §III-B) is a table, a robot reach, three sensor heads (each one
+Kinect-like RGBD camera plus one stereo pair), a ColorChecker lying on the
+table and a set of lighting presets. Every problem in a file raises one
+:class:`~texrel.errors.ConfigError` naming the file, the key path and the bad
+value. :class:`Section` is the strict reader the other scene formats share.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+import tomllib
+from dataclasses import dataclass
+
+import numpy as np
+
+from texrel.camera import Camera, look_at
+from texrel.capture import CheckerGeometry
+from texrel.errors import ConfigError
+
+__all__ = [
+    "CellSpec",
+    "CheckerSpec",
+    "HeadSpec",
+    "Intrinsics",
+    "KinectSpec",
+    "LightSpec",
+    "LightingSpec",
+    "Section",
+    "StereoSpec",
+    "load_cell",
+    "read_toml",
+]
+
+_REQUIRED = object()
+_HEX = re.compile(r"^#[0-9a-fA-F]{6}$")
+_NAME = re.compile(r"^[A-Za-z][A-Za-z0-9_-]*$")
+
+
+def read_toml(path) -> dict:
+    """Parse a TOML file; a missing or malformed file raises ConfigError."""
+    try:
+        with open(path, "rb") as fh:
+            return tomllib.load(fh)
+    except FileNotFoundError:
+        raise ConfigError(path, "", "file not found") from None
+    except IsADirectoryError:
+        raise ConfigError(path, "", "is a directory, not a TOML file") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(path, "", f"not valid TOML ({exc})") from None
+
+
+class Section:
+    """Strict reader of one TOML table.
+
+    Every getter records the key it reads; :meth:`done` rejects the keys that
+    were never read, so a typo in a file is an error, not a silent default.
+
+    Parameters
+    ----------
+    data : dict
+        The parsed table.
+    file : str
+        File name for error messages.
+    path : str
+        Key path of this table inside the file (``""`` at the top).
+    """
+
+    def __init__(self, data: dict, file, path: str = ""):
+        self.data, self.file, self.path = data, str(file), path
+        self._read: set[str] = set()
+
+    def key(self, key: str) -> str:
+        """Full key path of ``key``."""
+        return f"{self.path}.{key}" if self.path else key
+
+    def error(self, key: str, message: str) -> ConfigError:
+        """A ConfigError at ``key`` of this table."""
+        return ConfigError(self.file, self.key(key) if key else self.path, message)
+
+    def has(self, key: str) -> bool:
+        """Whether ``key`` is present."""
+        return key in self.data
+
+    def get(self, key: str, default=_REQUIRED):
+        """The raw value at ``key`` (or ``default`` when absent)."""
+        self._read.add(key)
+        if key not in self.data:
+            if default is _REQUIRED:
+                raise self.error(key, "missing key")
+            return default
+        return self.data[key]
+
+    def number(self, key, lo=None, hi=None, default=_REQUIRED, *, lo_open=False, integer=False):
+        """A number within ``[lo, hi]`` (``(lo, hi]`` when ``lo_open``)."""
+        value = self.get(key, default)
+        kinds = (int,) if integer else (int, float)
+        if isinstance(value, bool) or not isinstance(value, kinds):
+            want = "an integer" if integer else "a number"
+            raise self.error(key, f"must be {want}, got {value!r}")
+        if not math.isfinite(value):
+            raise self.error(key, f"must be finite, got {value!r}")
+        if lo is not None and (value <= lo if lo_open else value < lo):
+            raise self.error(key, f"must be {'>' if lo_open else '>='} {lo}, got {value!r}")
+        if hi is not None and value > hi:
+            raise self.error(key, f"must be <= {hi}, got {value!r}")
+        return value if integer else float(value)
+
+    def integer(self, key, lo=None, hi=None, default=_REQUIRED) -> int:
+        """An integer within ``[lo, hi]``."""
+        return self.number(key, lo, hi, default, integer=True)
+
+    def boolean(self, key, default=_REQUIRED) -> bool:
+        """A boolean."""
+        value = self.get(key, default)
+        if not isinstance(value, bool):
+            raise self.error(key, f"must be true or false, got {value!r}")
+        return value
+
+    def string(self, key, choices=None, default=_REQUIRED, pattern=None) -> str:
+        """A string, optionally one of ``choices`` or matching ``pattern``."""
+        value = self.get(key, default)
+        if not isinstance(value, str):
+            raise self.error(key, f"must be a string, got {value!r}")
+        if choices is not None and value not in choices:
+            raise self.error(key, f"must be one of {list(choices)}, got {value!r}")
+        if pattern is not None and not pattern.match(value):
+            raise self.error(key, f"bad value {value!r}")
+        return value
+
+    def name(self, key) -> str:
+        """An identifier: a letter, then letters, digits, ``_`` or ``-``."""
+        value = self.string(key)
+        if not _NAME.match(value):
+            raise self.error(key, f"must be a letter then letters, digits, _ or -, got {value!r}")
+        return value
+
+    def colour(self, key, default=_REQUIRED) -> str:
+        """An sRGB hex colour ``#rrggbb``."""
+        value = self.string(key, default=default)
+        if not _HEX.match(value):
+            raise self.error(key, f"must be an sRGB hex colour like '#a0b1c2', got {value!r}")
+        return value.lower()
+
+    def vector(self, key, n: int, lo=None, hi=None, default=_REQUIRED) -> tuple[float, ...]:
+        """A list of ``n`` numbers, each within ``[lo, hi]``."""
+        value = self.get(key, default)
+        if not isinstance(value, list) or len(value) != n:
+            raise self.error(key, f"must be a list of {n} numbers, got {value!r}")
+        out = []
+        for i, v in enumerate(value):
+            if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
+                raise self.error(f"{key}[{i}]", f"must be a finite number, got {v!r}")
+            if (lo is not None and v < lo) or (hi is not None and v > hi):
+                raise self.error(f"{key}[{i}]", f"must lie in [{lo}, {hi}], got {v!r}")
+            out.append(float(v))
+        return tuple(out)
+
+    def section(self, key, default=_REQUIRED) -> Section:
+        """The sub-table at ``key``."""
+        value = self.get(key, default)
+        if not isinstance(value, dict):
+            raise self.error(key, f"must be a table, got {value!r}")
+        return Section(value, self.file, self.key(key))
+
+    def sections(self, key, default=_REQUIRED, min_len=1) -> list[Section]:
+        """The array of tables at ``key``, at least ``min_len`` long."""
+        value = self.get(key, default)
+        if not isinstance(value, list) or not all(isinstance(v, dict) for v in value):
+            raise self.error(key, f"must be an array of tables, got {value!r}")
+        if len(value) < min_len:
+            raise self.error(key, f"needs at least {min_len} entries, got {len(value)}")
+        return [Section(v, self.file, f"{self.key(key)}[{i}]") for i, v in enumerate(value)]
+
+    def done(self) -> None:
+        """Reject keys that were never read."""
+        unknown = sorted(set(self.data) - self._read)
+        if unknown:
+            raise self.error(unknown[0], f"unknown key (value {self.data[unknown[0]]!r})")
+
+
+@dataclass(frozen=True)
+class Intrinsics:
+    """Pinhole intrinsics in pixels."""
+
+    fx: float
+    fy: float
+    cx: float
+    cy: float
+    width: int
+    height: int
+
+    @property
+    def K(self) -> np.ndarray:
+        """(3, 3) float64 camera matrix."""
+        return np.array([[self.fx, 0.0, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]])
+
+    @staticmethod
+    def read(sec: Section) -> Intrinsics:
+        width = sec.integer("width", 16, 8192)
+        height = sec.integer("height", 16, 8192)
+        return Intrinsics(
+            fx=sec.number("fx", 0, lo_open=True),
+            fy=sec.number("fy", 0, lo_open=True),
+            cx=sec.number("cx", 0, width),
+            cy=sec.number("cy", 0, height),
+            width=width,
+            height=height,
+        )
+
+
+@dataclass(frozen=True)
+class KinectSpec:
+    """A Kinect-like RGBD sensor; depth is registered to its colour camera.
+
+    ``z_range`` is the (near, far) planar depth range in metres;
+    ``projector_baseline`` the IR projector's offset along the camera x axis.
+    """
+
+    name: str
+    intrinsics: Intrinsics
+    z_range: tuple[float, float]
+    projector_baseline: float
+    vibration: bool
+
+
+@dataclass(frozen=True)
+class StereoSpec:
+    """A rectified stereo pair: the right camera sits ``baseline`` metres along
+    the left camera's x axis; ``offset`` places the left camera in the head
+    (Kinect) camera frame."""
+
+    name: str
+    intrinsics: Intrinsics
+    baseline: float
+    offset: tuple[float, float, float]
+
+
+@dataclass(frozen=True)
+class HeadSpec:
+    """A sensor head: a Kinect and a stereo pair on one mount looking at ``target``."""
+
+    name: str
+    position: tuple[float, float, float]
+    target: tuple[float, float, float]
+    kinect: KinectSpec
+    stereo: StereoSpec
+
+    @property
+    def world_from_head(self) -> np.ndarray:
+        """(4, 4) float64 pose of the head (= the Kinect colour camera)."""
+        return look_at(self.position, self.target)
+
+    def cameras(self) -> tuple[Camera, Camera, Camera]:
+        """The head's cameras: Kinect, stereo left, stereo right."""
+        head = self.world_from_head
+        k, s = self.kinect, self.stereo
+        left = head.copy()
+        left[:3, 3] = head[:3, :3] @ np.asarray(s.offset) + head[:3, 3]
+        right = left.copy()
+        right[:3, 3] += s.baseline * left[:3, 0]
+        ki, si = k.intrinsics, s.intrinsics
+        return (
+            Camera(k.name, ki.K, ki.width, ki.height, head),
+            Camera(f"{s.name}_left", si.K, si.width, si.height, left),
+            Camera(f"{s.name}_right", si.K, si.width, si.height, right),
+        )
+
+
+@dataclass(frozen=True)
+class LightSpec:
+    """One light: ``kind`` point or area, world ``position`` (m), radiant
+    ``intensity`` (W/sr for a point, W/(m²·sr) for an area light), colour
+    ``temperature`` (K) and ``size`` (side in m, area lights only)."""
+
+    kind: str
+    position: tuple[float, float, float]
+    intensity: float
+    temperature: float
+    size: float
+
+
+@dataclass(frozen=True)
+class LightingSpec:
+    """A lighting preset: uniform ambient light plus a list of lights."""
+
+    name: str
+    ambient_intensity: float
+    ambient_temperature: float
+    lights: tuple[LightSpec, ...]
+
+
+@dataclass(frozen=True)
+class CheckerSpec:
+    """The ColorChecker lying on the table: centre (x, y), yaw about z (deg),
+    scale of the standard chart and board thickness (m)."""
+
+    position: tuple[float, float]
+    yaw_deg: float
+    scale: float
+    thickness: float
+
+    def geometry(self) -> CheckerGeometry:
+        """Where the patch face lies in the world."""
+        yaw = math.radians(self.yaw_deg)
+        T = np.eye(4)
+        c, s = math.cos(yaw), math.sin(yaw)
+        T[:2, :2] = [[c, -s], [s, c]]
+        T[:3, 3] = [self.position[0], self.position[1], self.thickness]
+        return CheckerGeometry(T, self.scale)
+
+
+@dataclass(frozen=True)
+class CellSpec:
+    """The work cell.
+
+    Attributes
+    ----------
+    name : str
+    file : str
+        Where it was loaded from.
+    table_size : (sx, sy) metres, table top z = 0 centred at the origin.
+    table_colour : sRGB hex.
+    reach_centre : (x, y) of the robot base; reach_radius in metres.
+    min_workspace_radius : float
+        The cell is usable only if a disc of this radius (m) centred at the
+        origin lies in the workspace.
+    heads : tuple of HeadSpec
+    checker : CheckerSpec or None
+    lighting : dict name -> LightingSpec
+    """
+
+    name: str
+    file: str
+    table_size: tuple[float, float]
+    table_colour: str
+    reach_centre: tuple[float, float]
+    reach_radius: float
+    min_workspace_radius: float
+    heads: tuple[HeadSpec, ...]
+    checker: CheckerSpec | None
+    lighting: dict[str, LightingSpec]
+
+    def cameras(self) -> tuple[Camera, ...]:
+        """Every camera of the cell, head by head: Kinect, stereo left, stereo right."""
+        return tuple(cam for head in self.heads for cam in head.cameras())
+
+    def rgbd_cameras(self) -> tuple[Camera, ...]:
+        """The Kinect colour cameras (depth registered to them)."""
+        return tuple(head.cameras()[0] for head in self.heads)
+
+
+def _read_kinect(sec: Section) -> KinectSpec:
+    z_range = sec.vector("z_range", 2, 0.05, 20.0)
+    if z_range[0] >= z_range[1]:
+        raise sec.error("z_range", f"near must be below far, got {list(z_range)}")
+    spec = KinectSpec(
+        name=sec.name("name"),
+        intrinsics=Intrinsics.read(sec),
+        z_range=z_range,
+        projector_baseline=sec.number("projector_baseline", 0, 0.5, lo_open=True),
+        vibration=sec.boolean("vibration"),
+    )
+    sec.done()
+    return spec
+
+
+def _read_stereo(sec: Section) -> StereoSpec:
+    spec = StereoSpec(
+        name=sec.name("name"),
+        intrinsics=Intrinsics.read(sec),
+        baseline=sec.number("baseline", 0, 1.0, lo_open=True),
+        offset=sec.vector("offset", 3, -0.5, 0.5),
+    )
+    sec.done()
+    return spec
+
+
+def _read_head(sec: Section, table_size) -> HeadSpec:
+    head = HeadSpec(
+        name=sec.name("name"),
+        position=sec.vector("position", 3, -10.0, 10.0),
+        target=sec.vector("look_at", 3, -10.0, 10.0),
+        kinect=_read_kinect(sec.section("kinect")),
+        stereo=_read_stereo(sec.section("stereo")),
+    )
+    sec.done()
+    if head.position[2] <= 0:
+        raise sec.error("position", f"must be above the table (z > 0), got {list(head.position)}")
+    if np.allclose(head.position, head.target):
+        raise sec.error("look_at", f"coincides with the position {list(head.position)}")
+    for cam in head.cameras():
+        c, d = cam.centre, cam.axis
+        hit = c - d * (c[2] / d[2]) if d[2] < 0 else None
+        if hit is None or abs(hit[0]) > table_size[0] / 2 or abs(hit[1]) > table_size[1] / 2:
+            raise sec.error(
+                "look_at",
+                f"camera {cam.name!r} does not look at the table (axis {np.round(d, 3).tolist()}"
+                f" from {np.round(c, 3).tolist()}), got {list(head.target)}",
+            )
+    return head
+
+
+def _read_light(sec: Section) -> LightSpec:
+    kind = sec.string("kind", ("point", "area"))
+    light = LightSpec(
+        kind=kind,
+        position=sec.vector("position", 3, -20.0, 20.0),
+        intensity=sec.number("intensity", 0.0),
+        temperature=sec.number("temperature", 1000.0, 40000.0),
+        size=sec.number("size", 0, 10.0, lo_open=True) if kind == "area" else 0.0,
+    )
+    sec.done()
+    if light.position[2] <= 0:
+        raise sec.error("position", f"must be above the table (z > 0), got {list(light.position)}")
+    return light
+
+
+def _read_lighting(sec: Section, name: str) -> LightingSpec:
+    ambient = sec.section("ambient")
+    spec = LightingSpec(
+        name=name,
+        ambient_intensity=ambient.number("intensity", 0.0),
+        ambient_temperature=ambient.number("temperature", 1000.0, 40000.0),
+        lights=tuple(_read_light(s) for s in sec.sections("lights")),
+    )
+    ambient.done()
+    sec.done()
+    return spec
+
+
+def _read_checker(sec: Section) -> CheckerSpec:
+    spec = CheckerSpec(
+        position=sec.vector("position", 2, -10.0, 10.0),
+        yaw_deg=sec.number("yaw_deg", -360.0, 360.0),
+        scale=sec.number("scale", 0, 10.0, lo_open=True),
+        thickness=sec.number("thickness", 0, 0.05, lo_open=True),
+    )
+    sec.done()
+    return spec
+
+
+def _check_unique_names(path, heads: tuple[HeadSpec, ...]) -> None:
+    """Head names are unique among heads; camera names among all cameras."""
+    seen: dict[tuple[str, str], str] = {}
+    for i, head in enumerate(heads):
+        entries = [("head", "name", head.name), ("camera", "kinect.name", head.kinect.name)]
+        entries += [("camera", "stereo.name", cam.name) for cam in head.cameras()[1:]]
+        for space, key, name in entries:
+            if (space, name) in seen:
+                raise ConfigError(
+                    path,
+                    f"heads[{i}].{key}",
+                    f"duplicate {space} name {name!r} (as {seen[space, name]})",
+                )
+            seen[space, name] = f"heads[{i}].{key}"
+
+
+def load_cell(path) -> CellSpec:
+    """Load and validate a cell TOML file.
+
+    Parameters
+    ----------
+    path : str or Path
+
+    Returns
+    -------
+    CellSpec
+
+    Raises
+    ------
+    ConfigError
+        On the first problem, naming the file, key path and bad value.
+    """
+    root = Section(read_toml(path), path)
+    cell = root.section("cell")
+    table = root.section("table")
+    robot = root.section("robot")
+    workspace = root.section("workspace")
+    table_size = table.vector("size", 2, 0.1, 20.0)
+    heads = tuple(_read_head(s, table_size) for s in root.sections("heads"))
+    _check_unique_names(path, heads)
+    lighting_sec = root.section("lighting")
+    if not lighting_sec.data:
+        raise lighting_sec.error("", "needs at least one lighting preset")
+    lighting = {}
+    for name in list(lighting_sec.data):
+        if not _NAME.match(name):
+            raise lighting_sec.error(name, "preset names must be identifiers")
+        lighting[name] = _read_lighting(lighting_sec.section(name), name)
+    spec = CellSpec(
+        name=cell.name("name"),
+        file=str(path),
+        table_size=table_size,
+        table_colour=table.colour("colour"),
+        reach_centre=robot.vector("base", 2, -10.0, 10.0),
+        reach_radius=robot.number("reach", 0, 10.0, lo_open=True),
+        min_workspace_radius=workspace.number("min_radius", 0, 5.0, lo_open=True),
+        heads=heads,
+        checker=_read_checker(root.section("checker")) if root.has("checker") else None,
+        lighting=lighting,
+    )
+    for sec in (cell, table, robot, workspace, lighting_sec, root):
+        sec.done()
+    return spec

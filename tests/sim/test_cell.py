@@ -1,0 +1,42 @@
+from pathlib import Path
+
+import numpy as np
+
+from sim.cell import check_cell
+from sim.config import load_cell
+
+SCENE = Path(__file__).parents[2] / "scenes" / "workcell.toml"
+
+
+def test_the_default_cell_is_usable():
+    report = check_cell(load_cell(SCENE))
+    assert report.usable, report.problems
+    assert report.disc_radius >= report.spec.min_workspace_radius
+    assert all(s.sees_checker for s in report.sensors) and len(report.sensors) == 9
+    assert report.checker_off_workspace
+    # the workspace is centred on the origin (the world convention), within a few cm
+    assert np.linalg.norm(report.workspace.centroid) < 0.05
+    # every patch centre of the checker projects into every camera
+    centres = report.spec.checker.geometry().centres
+    for cam in report.spec.cameras():
+        uv, _ = cam.project(centres)
+        assert cam.in_image(uv).all()
+
+
+def test_a_checker_on_the_workspace_or_out_of_view_makes_the_cell_unusable(tmp_path):
+    text = SCENE.read_text()
+    path = tmp_path / "cell.toml"
+    path.write_text(text.replace("position = [0.0, -0.44]", "position = [0.0, 0.0]"))
+    report = check_cell(load_cell(path))
+    assert not report.usable and "overlaps the workspace" in " ".join(report.problems)
+    path.write_text(text.replace("position = [0.0, -0.44]", "position = [0.0, -0.60]"))
+    report = check_cell(load_cell(path))
+    assert not report.usable and "not fully visible" in " ".join(report.problems)
+
+
+def test_a_short_reach_makes_the_cell_unusable(tmp_path):
+    path = tmp_path / "cell.toml"
+    path.write_text(SCENE.read_text().replace("reach = 0.8", "reach = 0.55"))
+    report = check_cell(load_cell(path))
+    assert report.disc_radius < 0.1
+    assert not report.usable and "min_radius" in report.problems[0]

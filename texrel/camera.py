@@ -1,0 +1,250 @@
+"""Pinhole cameras and rigid poses (paper §III-B: the calibrated sensor heads).
+
+Frames follow OpenCV: x right, y down, z forward. A pose is a 4×4 float64
+matrix named ``a_from_b`` that maps coordinates in frame ``b`` to frame ``a``.
+Pixel centres lie at integer coordinates, so an image of width ``W`` spans
+``u`` in ``[-0.5, W - 0.5]``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from texrel.errors import TexrelError
+
+__all__ = ["Camera", "as_pose", "invert_pose", "look_at", "transform_points"]
+
+ROTATION_TOL = 1e-6
+
+
+def _readonly(a: np.ndarray) -> np.ndarray:
+    view = a.view()
+    view.setflags(write=False)
+    return view
+
+
+def as_pose(T, name: str = "pose") -> np.ndarray:
+    """Validate a rigid transform and return it as a read-only array.
+
+    Parameters
+    ----------
+    T : array_like, (4, 4)
+        Homogeneous transform with a rotation block that is orthonormal with
+        determinant +1 and a bottom row ``[0, 0, 0, 1]``.
+    name : str
+        Name used in the error message.
+
+    Returns
+    -------
+    (4, 4) float64 ndarray, read-only.
+    """
+    T = np.asarray(T, dtype=np.float64)
+    if T.shape != (4, 4):
+        raise TexrelError(f"{name}: expected a 4x4 matrix, got shape {T.shape}")
+    if not np.all(np.isfinite(T)):
+        raise TexrelError(f"{name}: contains non-finite values")
+    if not np.allclose(T[3], [0.0, 0.0, 0.0, 1.0], atol=ROTATION_TOL):
+        raise TexrelError(f"{name}: bottom row must be [0, 0, 0, 1], got {T[3].tolist()}")
+    R = T[:3, :3]
+    if not np.allclose(R.T @ R, np.eye(3), atol=ROTATION_TOL):
+        raise TexrelError(f"{name}: rotation is not orthonormal")
+    if np.linalg.det(R) < 0:
+        raise TexrelError(f"{name}: rotation has determinant -1 (a reflection)")
+    return _readonly(T)
+
+
+def invert_pose(T: np.ndarray) -> np.ndarray:
+    """Inverse of a rigid transform, (4, 4) float64 -> (4, 4) float64."""
+    R, t = T[:3, :3], T[:3, 3]
+    inv = np.eye(4)
+    inv[:3, :3] = R.T
+    inv[:3, 3] = -R.T @ t
+    return inv
+
+
+def transform_points(T: np.ndarray, pts: np.ndarray) -> np.ndarray:
+    """Apply a rigid transform to points.
+
+    Parameters
+    ----------
+    T : (4, 4) float64
+    pts : (..., 3) float
+
+    Returns
+    -------
+    (..., 3) float64
+    """
+    pts = np.asarray(pts, dtype=np.float64)
+    return pts @ T[:3, :3].T + T[:3, 3]
+
+
+def look_at(eye, target, up=(0.0, 0.0, 1.0)) -> np.ndarray:
+    """``world_from_camera`` of an OpenCV camera at ``eye`` looking at ``target``.
+
+    The camera's y axis (image down) points as far away from ``up`` as the
+    viewing direction allows, so the image is upright.
+
+    Parameters
+    ----------
+    eye, target, up : (3,) float, world frame (metres).
+
+    Returns
+    -------
+    (4, 4) float64
+    """
+    eye, target, up = (np.asarray(v, dtype=np.float64) for v in (eye, target, up))
+    z = target - eye
+    norm = np.linalg.norm(z)
+    if norm == 0:
+        raise TexrelError("look_at: eye and target coincide")
+    z /= norm
+    x = np.cross(z, up)
+    if np.linalg.norm(x) < 1e-9:
+        # Looking straight along `up`: any image x axis perpendicular to z works.
+        x = np.cross(z, [0.0, 1.0, 0.0] if abs(z[1]) < 0.9 else [1.0, 0.0, 0.0])
+    x /= np.linalg.norm(x)
+    y = np.cross(z, x)
+    T = np.eye(4)
+    T[:3, 0], T[:3, 1], T[:3, 2], T[:3, 3] = x, y, z, eye
+    return T
+
+
+@dataclass(frozen=True, eq=False)
+class Camera:
+    """A calibrated pinhole camera.
+
+    Attributes
+    ----------
+    name : str
+        Sensor name, unique in a cell (e.g. ``kinect1``, ``stereo1_left``).
+    K : (3, 3) float64
+        Intrinsics ``[[fx, 0, cx], [0, fy, cy], [0, 0, 1]]`` in pixels.
+    width, height : int
+        Image size in pixels.
+    world_from_camera : (4, 4) float64
+        Pose of the OpenCV camera frame in the world.
+    """
+
+    name: str
+    K: np.ndarray
+    width: int
+    height: int
+    world_from_camera: np.ndarray
+
+    def __post_init__(self):
+        K = np.asarray(self.K, dtype=np.float64)
+        where = f"camera {self.name!r}"
+        if K.shape != (3, 3):
+            raise TexrelError(f"{where}: K must be 3x3, got shape {K.shape}")
+        if not np.all(np.isfinite(K)):
+            raise TexrelError(f"{where}: K contains non-finite values")
+        if K[0, 0] <= 0 or K[1, 1] <= 0:
+            raise TexrelError(f"{where}: focal lengths must be > 0, got {K[0, 0]}, {K[1, 1]}")
+        if not np.allclose(K[2], [0.0, 0.0, 1.0]) or K[1, 0] != 0:
+            raise TexrelError(f"{where}: K must be upper triangular with K[2] = [0, 0, 1]")
+        for label, n in (("width", self.width), ("height", self.height)):
+            if isinstance(n, bool) or not isinstance(n, int | np.integer) or n <= 0:
+                raise TexrelError(f"{where}: {label} must be a positive integer, got {n!r}")
+        object.__setattr__(self, "K", _readonly(K))
+        object.__setattr__(self, "width", int(self.width))
+        object.__setattr__(self, "height", int(self.height))
+        object.__setattr__(
+            self,
+            "world_from_camera",
+            as_pose(self.world_from_camera, f"{where}: world_from_camera"),
+        )
+
+    @property
+    def camera_from_world(self) -> np.ndarray:
+        """(4, 4) float64, the inverse of ``world_from_camera``."""
+        return invert_pose(self.world_from_camera)
+
+    @property
+    def centre(self) -> np.ndarray:
+        """(3,) float64, optical centre in the world frame."""
+        return self.world_from_camera[:3, 3].copy()
+
+    @property
+    def axis(self) -> np.ndarray:
+        """(3,) float64, unit optical axis (camera +z) in the world frame."""
+        return self.world_from_camera[:3, 2].copy()
+
+    def project(self, points_world) -> tuple[np.ndarray, np.ndarray]:
+        """Project world points into the image.
+
+        Parameters
+        ----------
+        points_world : (n, 3) float
+            Points in the world frame (metres).
+
+        Returns
+        -------
+        uv : (n, 2) float64
+            Pixel coordinates (NaN for points with z <= 0).
+        z : (n,) float64
+            Planar depth along the optical axis (metres).
+        """
+        pts = transform_points(self.camera_from_world, np.asarray(points_world).reshape(-1, 3))
+        z = pts[:, 2]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            uvw = pts @ self.K.T
+            uv = uvw[:, :2] / uvw[:, 2:3]
+        uv[z <= 0] = np.nan
+        return uv, z
+
+    def in_image(self, uv: np.ndarray) -> np.ndarray:
+        """(n,) bool: pixel coordinates ``uv`` (n, 2) that fall inside the image."""
+        u, v = uv[:, 0], uv[:, 1]
+        with np.errstate(invalid="ignore"):
+            return (u >= -0.5) & (u <= self.width - 0.5) & (v >= -0.5) & (v <= self.height - 0.5)
+
+    def lift(self, uv, z) -> np.ndarray:
+        """Inverse of :meth:`project`: pixels with planar depth to world points.
+
+        Parameters
+        ----------
+        uv : (n, 2) float
+            Pixel coordinates.
+        z : (n,) float
+            Planar depth (metres).
+
+        Returns
+        -------
+        (n, 3) float64 world points.
+        """
+        uv = np.asarray(uv, dtype=np.float64).reshape(-1, 2)
+        z = np.asarray(z, dtype=np.float64).reshape(-1)
+        fx, fy, cx, cy, s = self.K[0, 0], self.K[1, 1], self.K[0, 2], self.K[1, 2], self.K[0, 1]
+        y = (uv[:, 1] - cy) / fy
+        x = (uv[:, 0] - cx - s * y) / fx
+        pts_cam = np.column_stack([x * z, y * z, z])
+        return transform_points(self.world_from_camera, pts_cam)
+
+    def pixel_grid(self) -> np.ndarray:
+        """(H, W, 2) float64 coordinates (u, v) of every pixel centre."""
+        u, v = np.meshgrid(np.arange(self.width, dtype=np.float64), np.arange(self.height))
+        return np.stack([u, v], axis=-1)
+
+    def backproject(self, depth) -> np.ndarray:
+        """Lift a planar depth image to world points.
+
+        Parameters
+        ----------
+        depth : (H, W) float
+            Planar depth z in metres, NaN where invalid.
+
+        Returns
+        -------
+        (H, W, 3) float64
+            World coordinates of every pixel centre, NaN where depth is NaN.
+        """
+        depth = np.asarray(depth, dtype=np.float64)
+        if depth.shape != (self.height, self.width):
+            raise TexrelError(
+                f"camera {self.name!r}: depth shape {depth.shape} does not match "
+                f"{(self.height, self.width)}"
+            )
+        pts = self.lift(self.pixel_grid().reshape(-1, 2), depth.reshape(-1))
+        return pts.reshape(self.height, self.width, 3)
