@@ -12,7 +12,7 @@ import numpy as np
 
 from sim.cell import workspace
 from sim.config import load_cell
-from texrel.workspace import GRID_STEP
+from texrel.defaults import GRID_STEP
 
 SCENE = Path(__file__).parents[1] / "scenes" / "workcell.toml"
 

@@ -4,18 +4,17 @@ A cell (paper §III-B) is a table, a robot reach, three sensor heads (each one
 Kinect-like RGBD camera plus one stereo pair), a ColorChecker lying on the
 table and a set of lighting presets. Every problem in a file raises one
 :class:`~texrel.errors.ConfigError` naming the file, the key path and the bad
-value. :class:`Section` is the strict reader the other scene formats share.
+value.
 """
 
 from __future__ import annotations
 
 import math
-import re
-import tomllib
 from dataclasses import dataclass
 
 import numpy as np
 
+from sim.schema import NAME, Section, read_toml
 from texrel.camera import Camera, look_at
 from texrel.capture import CheckerGeometry
 from texrel.errors import ConfigError
@@ -28,157 +27,9 @@ __all__ = [
     "KinectSpec",
     "LightSpec",
     "LightingSpec",
-    "Section",
     "StereoSpec",
     "load_cell",
-    "read_toml",
 ]
-
-_REQUIRED = object()
-_HEX = re.compile(r"^#[0-9a-fA-F]{6}$")
-_NAME = re.compile(r"^[A-Za-z][A-Za-z0-9_-]*$")
-
-
-def read_toml(path) -> dict:
-    """Parse a TOML file; a missing or malformed file raises ConfigError."""
-    try:
-        with open(path, "rb") as fh:
-            return tomllib.load(fh)
-    except FileNotFoundError:
-        raise ConfigError(path, "", "file not found") from None
-    except IsADirectoryError:
-        raise ConfigError(path, "", "is a directory, not a TOML file") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(path, "", f"not valid TOML ({exc})") from None
-
-
-class Section:
-    """Strict reader of one TOML table.
-
-    Every getter records the key it reads; :meth:`done` rejects the keys that
-    were never read, so a typo in a file is an error, not a silent default.
-
-    Parameters
-    ----------
-    data : dict
-        The parsed table.
-    file : str
-        File name for error messages.
-    path : str
-        Key path of this table inside the file (``""`` at the top).
-    """
-
-    def __init__(self, data: dict, file, path: str = ""):
-        self.data, self.file, self.path = data, str(file), path
-        self._read: set[str] = set()
-
-    def key(self, key: str) -> str:
-        """Full key path of ``key``."""
-        return f"{self.path}.{key}" if self.path else key
-
-    def error(self, key: str, message: str) -> ConfigError:
-        """A ConfigError at ``key`` of this table."""
-        return ConfigError(self.file, self.key(key) if key else self.path, message)
-
-    def has(self, key: str) -> bool:
-        """Whether ``key`` is present."""
-        return key in self.data
-
-    def get(self, key: str, default=_REQUIRED):
-        """The raw value at ``key`` (or ``default`` when absent)."""
-        self._read.add(key)
-        if key not in self.data:
-            if default is _REQUIRED:
-                raise self.error(key, "missing key")
-            return default
-        return self.data[key]
-
-    def number(self, key, lo=None, hi=None, default=_REQUIRED, *, lo_open=False, integer=False):
-        """A number within ``[lo, hi]`` (``(lo, hi]`` when ``lo_open``)."""
-        value = self.get(key, default)
-        kinds = (int,) if integer else (int, float)
-        if isinstance(value, bool) or not isinstance(value, kinds):
-            want = "an integer" if integer else "a number"
-            raise self.error(key, f"must be {want}, got {value!r}")
-        if not math.isfinite(value):
-            raise self.error(key, f"must be finite, got {value!r}")
-        if lo is not None and (value <= lo if lo_open else value < lo):
-            raise self.error(key, f"must be {'>' if lo_open else '>='} {lo}, got {value!r}")
-        if hi is not None and value > hi:
-            raise self.error(key, f"must be <= {hi}, got {value!r}")
-        return value if integer else float(value)
-
-    def integer(self, key, lo=None, hi=None, default=_REQUIRED) -> int:
-        """An integer within ``[lo, hi]``."""
-        return self.number(key, lo, hi, default, integer=True)
-
-    def boolean(self, key, default=_REQUIRED) -> bool:
-        """A boolean."""
-        value = self.get(key, default)
-        if not isinstance(value, bool):
-            raise self.error(key, f"must be true or false, got {value!r}")
-        return value
-
-    def string(self, key, choices=None, default=_REQUIRED, pattern=None) -> str:
-        """A string, optionally one of ``choices`` or matching ``pattern``."""
-        value = self.get(key, default)
-        if not isinstance(value, str):
-            raise self.error(key, f"must be a string, got {value!r}")
-        if choices is not None and value not in choices:
-            raise self.error(key, f"must be one of {list(choices)}, got {value!r}")
-        if pattern is not None and not pattern.match(value):
-            raise self.error(key, f"bad value {value!r}")
-        return value
-
-    def name(self, key) -> str:
-        """An identifier: a letter, then letters, digits, ``_`` or ``-``."""
-        value = self.string(key)
-        if not _NAME.match(value):
-            raise self.error(key, f"must be a letter then letters, digits, _ or -, got {value!r}")
-        return value
-
-    def colour(self, key, default=_REQUIRED) -> str:
-        """An sRGB hex colour ``#rrggbb``."""
-        value = self.string(key, default=default)
-        if not _HEX.match(value):
-            raise self.error(key, f"must be an sRGB hex colour like '#a0b1c2', got {value!r}")
-        return value.lower()
-
-    def vector(self, key, n: int, lo=None, hi=None, default=_REQUIRED) -> tuple[float, ...]:
-        """A list of ``n`` numbers, each within ``[lo, hi]``."""
-        value = self.get(key, default)
-        if not isinstance(value, list) or len(value) != n:
-            raise self.error(key, f"must be a list of {n} numbers, got {value!r}")
-        out = []
-        for i, v in enumerate(value):
-            if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
-                raise self.error(f"{key}[{i}]", f"must be a finite number, got {v!r}")
-            if (lo is not None and v < lo) or (hi is not None and v > hi):
-                raise self.error(f"{key}[{i}]", f"must lie in [{lo}, {hi}], got {v!r}")
-            out.append(float(v))
-        return tuple(out)
-
-    def section(self, key, default=_REQUIRED) -> Section:
-        """The sub-table at ``key``."""
-        value = self.get(key, default)
-        if not isinstance(value, dict):
-            raise self.error(key, f"must be a table, got {value!r}")
-        return Section(value, self.file, self.key(key))
-
-    def sections(self, key, default=_REQUIRED, min_len=1) -> list[Section]:
-        """The array of tables at ``key``, at least ``min_len`` long."""
-        value = self.get(key, default)
-        if not isinstance(value, list) or not all(isinstance(v, dict) for v in value):
-            raise self.error(key, f"must be an array of tables, got {value!r}")
-        if len(value) < min_len:
-            raise self.error(key, f"needs at least {min_len} entries, got {len(value)}")
-        return [Section(v, self.file, f"{self.key(key)}[{i}]") for i, v in enumerate(value)]
-
-    def done(self) -> None:
-        """Reject keys that were never read."""
-        unknown = sorted(set(self.data) - self._read)
-        if unknown:
-            raise self.error(unknown[0], f"unknown key (value {self.data[unknown[0]]!r})")
 
 
 @dataclass(frozen=True)
@@ -487,7 +338,7 @@ def load_cell(path) -> CellSpec:
         raise lighting_sec.error("", "needs at least one lighting preset")
     lighting = {}
     for name in list(lighting_sec.data):
-        if not _NAME.match(name):
+        if not NAME.match(name):
             raise lighting_sec.error(name, "preset names must be identifiers")
         lighting[name] = _read_lighting(lighting_sec.section(name), name)
     spec = CellSpec(

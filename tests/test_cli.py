@@ -1,12 +1,15 @@
+import json
 import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from texrel.cli import main
 
 SCENE = Path(__file__).parents[1] / "scenes" / "workcell.toml"
+OBJECTS = Path(__file__).parents[1] / "scenes" / "objects100.toml"
 
 
 def run(*args):
@@ -43,3 +46,59 @@ def test_a_bad_file_gives_one_line_and_exit_2(tmp_path):
 def test_help(args):
     result = run(*args)
     assert result.returncode == 0 and "usage: texrel" in result.stdout
+
+
+def test_objects_list_shows_the_hundred_objects(capsys):
+    assert main(["objects", "list", "--objects", str(OBJECTS)]) == 0
+    out = capsys.readouterr().out.splitlines()
+    assert out[-1] == "100 objects" and len(out) == 102
+    assert main(["objects", "list", "--objects", str(OBJECTS), "--json"]) == 0
+    rows = json.loads(capsys.readouterr().out)
+    assert len(rows) == 100 and set(rows[0]) == {
+        "id",
+        "name",
+        "source",
+        "size_mm",
+        "diameter_mm",
+        "colour",
+        "textured",
+        "symmetry",
+    }
+
+
+def test_objects_list_bad_file_exits_2(tmp_path):
+    path = tmp_path / "set.toml"
+    path.write_text(
+        '[set]\nname = "x"\n[[objects]]\nid = 1\nname = "a"\nmesh = "none.obj"\n'
+        'scale = 1.0\ncolour = "#ffffff"\n'
+    )
+    result = run("objects", "list", "--objects", str(path))
+    assert result.returncode == 2 and "Traceback" not in result.stderr
+    assert result.stderr.strip().splitlines() == [
+        f"texrel objects: error: {path}: objects[0].mesh: file not found: 'none.obj' "
+        f"(looked at '{tmp_path / 'none.obj'}')"
+    ]
+
+
+def test_objects_export_writes_bop_models(tmp_path):
+    from sim.objects import build_mesh, load_objects
+    from texrel.bop import read_model_ply
+
+    assert main(["objects", "export", "--objects", str(OBJECTS), "--out", str(tmp_path)]) == 0
+    models = tmp_path / "models"
+    info = json.loads((models / "models_info.json").read_text())
+    assert sorted(map(int, info)) == list(range(1, 101))
+    assert len(list(models.glob("obj_*.ply"))) == 100
+    duck = load_objects(OBJECTS).get(70)
+    ply = read_model_ply(models / "obj_000070.ply")
+    assert np.allclose(ply["pts"], build_mesh(duck).vertices, atol=1e-4)
+    assert np.all(ply["colors"] == [240, 196, 25])  # the duck's plain yellow
+    assert "symmetries_continuous" in info["4"] and "symmetries_discrete" in info["1"]
+
+
+def test_objects_export_to_an_unwritable_folder_exits_2(tmp_path):
+    blocker = tmp_path / "file"
+    blocker.write_text("")
+    result = run("objects", "export", "--objects", str(OBJECTS), "--out", str(blocker))
+    assert result.returncode == 2 and "Traceback" not in result.stderr
+    assert len(result.stderr.strip().splitlines()) == 1

@@ -12,11 +12,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from texrel.defaults import ROTATION_TOL
 from texrel.errors import TexrelError
 
 __all__ = ["Camera", "as_pose", "invert_pose", "look_at", "transform_points"]
-
-ROTATION_TOL = 1e-6
 
 
 def _readonly(a: np.ndarray) -> np.ndarray:

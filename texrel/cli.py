@@ -10,12 +10,14 @@ from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
 
 from texrel.errors import TexrelError
 
 __all__ = ["main"]
 
 DEFAULT_SCENE = "scenes/workcell.toml"
+DEFAULT_OBJECTS = "scenes/objects100.toml"
 
 
 def _check_cell(args) -> int:
@@ -51,6 +53,38 @@ def _check_cell(args) -> int:
     return 1
 
 
+def _objects_list(args) -> int:
+    import json
+
+    from sim.objects import load_objects, object_info
+
+    rows = [object_info(obj) for obj in load_objects(args.objects).objects]
+    if args.json:
+        print(json.dumps(rows, indent=1))
+        return 0
+    print(
+        f"{'id':>4}  {'name':<28}{'family / mesh':<42}{'size (mm)':<22}{'diam':>7}  "
+        f"{'colour':<9}{'tex':<5}symmetry"
+    )
+    for r in rows:
+        size = " x ".join(f"{v:.0f}" for v in r["size_mm"])
+        print(
+            f"{r['id']:>4}  {r['name']:<28}{r['source']:<42}{size:<22}{r['diameter_mm']:>7.1f}  "
+            f"{r['colour']:<9}{'yes' if r['textured'] else 'no':<5}{r['symmetry']}"
+        )
+    print(f"{len(rows)} objects")
+    return 0
+
+
+def _objects_export(args) -> int:
+    from sim.objects import export_models, load_objects
+
+    objects = load_objects(args.objects)
+    export_models(objects, args.out / "models")
+    print(f"wrote {len(objects.objects)} models and models_info.json to {args.out / 'models'}")
+    return 0
+
+
 def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="texrel",
@@ -69,6 +103,31 @@ def _parser() -> argparse.ArgumentParser:
         "--scene", default=DEFAULT_SCENE, help=f"cell TOML (default {DEFAULT_SCENE})"
     )
     check.set_defaults(run=_check_cell)
+
+    objects = verbs.add_parser("objects", help="inspect an object set")
+    object_verbs = objects.add_subparsers(dest="object_verb", metavar="ACTION", required=True)
+    listing = object_verbs.add_parser(
+        "list",
+        help="one row per object",
+        description="One row per object: id, name, family or mesh, size and diameter (mm), "
+        "colour, whether it is textured, symmetry. Exit 2 on a bad file.",
+    )
+    listing.add_argument(
+        "--objects", default=DEFAULT_OBJECTS, help=f"object-set TOML (default {DEFAULT_OBJECTS})"
+    )
+    listing.add_argument("--json", action="store_true", help="print a JSON list instead")
+    listing.set_defaults(run=_objects_list)
+    export = object_verbs.add_parser(
+        "export",
+        help="write the set as BOP models",
+        description="Write OUT/models/obj_<id:06d>.ply (mm, vertex normals and colours) and "
+        "OUT/models/models_info.json (diameter, bounding box, symmetries).",
+    )
+    export.add_argument(
+        "--objects", default=DEFAULT_OBJECTS, help=f"object-set TOML (default {DEFAULT_OBJECTS})"
+    )
+    export.add_argument("--out", type=Path, required=True, help="dataset folder")
+    export.set_defaults(run=_objects_export)
     return parser
 
 
@@ -79,6 +138,10 @@ def main(argv: list[str] | None = None) -> int:
         return args.run(args)
     except TexrelError as exc:
         print(f"texrel {args.verb}: error: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:  # unwritable or missing output paths
+        where = f"{exc.filename}: " if exc.filename else ""
+        print(f"texrel {args.verb}: error: {where}{exc.strerror or exc}", file=sys.stderr)
         return 2
 
 

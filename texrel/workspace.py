@@ -15,12 +15,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from texrel.camera import Camera
+from texrel.defaults import DISC_ANGLES, DISC_TOL, GRID_STEP
 
 __all__ = ["Workspace", "compute_workspace", "sees"]
-
-GRID_STEP = 0.002  # metres between grid samples of the table
-DISC_ANGLES = 1440  # samples per circle when searching the largest disc
-DISC_TOL = 1e-5  # metres, bisection tolerance of the disc radius
 
 
 def sees(camera: Camera, points_world: np.ndarray, z_range: tuple[float, float]) -> np.ndarray:

@@ -1,0 +1,417 @@
+"""The object library (paper §IV-A, Fig. 8): object-set TOML files, meshes and colours.
+
+Each object is a procedural solid of :mod:`sim.shapes` or a mesh file, with a
+colour (sRGB hex) and optional per-part colours, an optional printed texture
+and an optional symmetry (used by ADD-S). Meshes are in millimetres in the
+object frame, centred on their bounding-box centre. The loader is as strict
+as the cell's: one :class:`~texrel.errors.ConfigError` per problem naming
+the file, the key path and the bad value.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+from pathlib import Path
+
+import numpy as np
+import trimesh
+from scipy.spatial import ConvexHull
+from scipy.spatial.distance import pdist
+
+from sim.defaults import MAX_DIMENSION_MM, MIN_DIMENSION_MM, SYMMETRY_TOL_MM
+from sim.schema import Section, read_toml
+from sim.shapes import FAMILIES, ShapeError, build_shape
+from sim.textures import PATTERNS, TextureSpec, hex_to_rgb, texture_rgb, triplanar_uv
+from texrel.bop import model_info, write_json, write_model_ply
+from texrel.camera import as_pose
+from texrel.errors import ConfigError, TexrelError
+
+__all__ = [
+    "PARTS",
+    "ObjectSet",
+    "ObjectSpec",
+    "Symmetry",
+    "build_mesh",
+    "diameter",
+    "export_models",
+    "load_objects",
+    "object_info",
+    "part_labels",
+    "surface_colour",
+]
+
+PARTS = ("top", "bottom", "side", "inner")
+PYBULLET_PREFIX = "pybullet_data:"
+
+
+@dataclass(frozen=True)
+class Symmetry:
+    """Symmetries of an object, as BOP records them.
+
+    ``discrete``: 4×4 transforms (row-major tuples, t in mm) mapping the
+    object onto itself; ``axis``: the axis (object frame, through the origin)
+    of a continuous rotational symmetry, or None.
+    """
+
+    discrete: tuple[tuple[float, ...], ...] = ()
+    axis: tuple[float, float, float] | None = None
+
+    @property
+    def kind(self) -> str:
+        """``none``, ``discrete`` or ``continuous``."""
+        return "continuous" if self.axis else ("discrete" if self.discrete else "none")
+
+    def bop(self) -> dict:
+        """The ``symmetries_*`` entries of BOP's models_info.json."""
+        out = {}
+        if self.discrete:
+            out["symmetries_discrete"] = [list(t) for t in self.discrete]
+        if self.axis:
+            out["symmetries_continuous"] = [{"axis": list(self.axis), "offset": [0.0, 0.0, 0.0]}]
+        return out
+
+
+@dataclass(frozen=True)
+class ObjectSpec:
+    """One object of a set.
+
+    Attributes
+    ----------
+    id : int
+        BOP ``obj_id`` (1-based).
+    name : str
+    family : str
+        A procedural family of :mod:`sim.shapes`, or ``mesh``.
+    dims : tuple of (name, value)
+        Family parameters (mm, counts); empty for meshes.
+    mesh_path : Path or None
+        Resolved mesh file; ``mesh_ref`` is the path as written.
+    scale : float
+        Mesh file units to millimetres.
+    watertight : bool
+        Whether the mesh must be a closed surface (always so for families).
+    colour : str
+        sRGB hex of the surface; ``part_colours`` overrides it per part.
+    texture : TextureSpec or None
+    symmetry : Symmetry
+    """
+
+    id: int
+    name: str
+    family: str
+    dims: tuple[tuple[str, float], ...] = ()
+    mesh_path: Path | None = None
+    mesh_ref: str | None = None
+    scale: float = 1.0
+    watertight: bool = True
+    colour: str = "#808080"
+    part_colours: tuple[tuple[str, str], ...] = ()
+    texture: TextureSpec | None = None
+    symmetry: Symmetry = Symmetry()
+
+    @property
+    def source(self) -> str:
+        """The family name or the mesh path as written."""
+        return self.mesh_ref if self.family == "mesh" else self.family
+
+
+@dataclass(frozen=True)
+class ObjectSet:
+    """The objects of one set file, in file order."""
+
+    name: str
+    file: str
+    objects: tuple[ObjectSpec, ...]
+
+    def get(self, obj_id: int) -> ObjectSpec:
+        """The object with BOP id ``obj_id``."""
+        for obj in self.objects:
+            if obj.id == obj_id:
+                return obj
+        raise TexrelError(f"{self.file}: no object with id {obj_id}")
+
+
+@lru_cache(maxsize=512)
+def build_mesh(spec: ObjectSpec) -> trimesh.Trimesh:
+    """The object's mesh in mm, centred on its bounding box (cached: do not modify).
+
+    Raises
+    ------
+    ShapeError
+        When the family's dimensions make no solid, or a mesh file is
+        degenerate or not watertight though it must be.
+    """
+    if spec.family != "mesh":
+        return build_shape(spec.family, dict(spec.dims))
+    loaded = trimesh.load(spec.mesh_path, force="mesh")
+    mesh = trimesh.Trimesh(np.asarray(loaded.vertices) * spec.scale, loaded.faces, process=True)
+    mesh.merge_vertices(merge_tex=True, merge_norm=True)
+    mesh.update_faces(mesh.nondegenerate_faces())
+    mesh.remove_unreferenced_vertices()
+    if len(mesh.faces) < 4 or not np.all(np.isfinite(mesh.vertices)):
+        raise ShapeError(f"mesh {spec.mesh_ref!r} is degenerate ({len(mesh.faces)} faces)")
+    if spec.watertight and not mesh.is_watertight:
+        raise ShapeError(f"mesh {spec.mesh_ref!r} is not watertight")
+    mesh.apply_translation(-mesh.bounds.mean(axis=0))
+    return mesh
+
+
+def diameter(mesh: trimesh.Trimesh) -> float:
+    """Largest vertex-to-vertex distance (mm), over the convex hull's vertices."""
+    v = mesh.vertices
+    return float(pdist(v[ConvexHull(v).vertices]).max())
+
+
+def part_labels(pts: np.ndarray, normals: np.ndarray) -> np.ndarray:
+    """Which part of an object each surface point belongs to.
+
+    ``top`` / ``bottom`` where the normal points within 45° of ±z, else
+    ``inner`` where it faces the object's vertical axis (cavities, bores),
+    else ``side``.
+
+    Parameters
+    ----------
+    pts, normals : (n, 3) float, object frame.
+
+    Returns
+    -------
+    (n,) int, indices into :data:`PARTS`.
+    """
+    nz = normals[:, 2]
+    inward = np.einsum("ij,ij->i", normals[:, :2], pts[:, :2]) < 0
+    return np.select([nz > 0.7071, nz < -0.7071, inward], [0, 1, 3], default=2)
+
+
+def surface_colour(spec: ObjectSpec, pts: np.ndarray, normals: np.ndarray) -> np.ndarray:
+    """Surface colour (sRGB in [0, 1]) at points of the object.
+
+    Parameters
+    ----------
+    spec : ObjectSpec
+    pts : (n, 3) float, object frame (mm).
+    normals : (n, 3) float, object frame.
+
+    Returns
+    -------
+    (n, 3) float64
+    """
+    palette = dict(spec.part_colours)
+    table = np.array([hex_to_rgb(palette.get(part, spec.colour)) for part in PARTS])
+    rgb = table[part_labels(pts, normals)]
+    if spec.texture is not None:
+        rgb = texture_rgb(spec.texture, rgb, triplanar_uv(pts, normals))
+    return rgb
+
+
+def object_info(spec: ObjectSpec) -> dict:
+    """The listing of ``texrel objects list``: one JSON-ready dict per object."""
+    mesh = build_mesh(spec)
+    return {
+        "id": spec.id,
+        "name": spec.name,
+        "source": spec.source,
+        "size_mm": [round(float(v), 2) for v in mesh.extents],
+        "diameter_mm": round(diameter(mesh), 2),
+        "colour": spec.colour,
+        "textured": spec.texture is not None,
+        "symmetry": spec.symmetry.kind,
+    }
+
+
+def export_models(objects: ObjectSet, folder) -> None:
+    """Write the set as BOP models: ``obj_<id:06d>.ply`` and ``models_info.json``.
+
+    Vertex colours sample :func:`surface_colour` at the vertices (textures
+    show only as finely as the mesh is tessellated).
+    """
+    folder = Path(folder)
+    infos = {}
+    for spec in objects.objects:
+        mesh = build_mesh(spec)
+        normals = mesh.vertex_normals
+        rgb = np.round(surface_colour(spec, mesh.vertices, normals) * 255).astype(np.uint8)
+        write_model_ply(folder / f"obj_{spec.id:06d}.ply", mesh.vertices, mesh.faces, normals, rgb)
+        infos[str(spec.id)] = model_info(mesh.vertices, diameter(mesh), spec.symmetry.bop())
+    write_json(folder / "models_info.json", infos)
+
+
+# ---------------------------------------------------------------- loading
+
+
+def _resolve(sec: Section, key: str, root: Path) -> tuple[Path, str]:
+    ref = sec.string(key)
+    if ref.startswith(PYBULLET_PREFIX):
+        import pybullet_data
+
+        base, rel = Path(pybullet_data.getDataPath()).resolve(), ref[len(PYBULLET_PREFIX) :]
+    else:
+        base, rel = root.resolve(), ref
+    path = (base / rel).resolve()
+    if Path(rel).is_absolute() or not path.is_relative_to(base):
+        raise sec.error(key, f"path escapes its folder {str(base)!r}: {ref!r}")
+    if not path.is_file():
+        raise sec.error(key, f"file not found: {ref!r} (looked at {str(path)!r})")
+    return path, ref
+
+
+def _read_texture(sec: Section, root: Path) -> TextureSpec:
+    pattern = sec.string("pattern", PATTERNS)
+    if pattern == "image":
+        path, _ = _resolve(sec, "image", root)
+        spec = TextureSpec("image", None, sec.number("size", 0, lo_open=True), image=path)
+    else:
+        spec = TextureSpec(
+            pattern,
+            sec.colour("colour"),
+            sec.number("period", 0, lo_open=True),
+            sec.integer("seed", 0),
+        )
+    sec.done()
+    return spec
+
+
+def _read_transforms(sec: Section, key: str) -> tuple[tuple[float, ...], ...]:
+    out = []
+    for i, values in enumerate(sec.vector_list(key, 16)):
+        T = np.array(values).reshape(4, 4)
+        try:
+            as_pose(T)
+        except TexrelError as exc:
+            raise sec.error(f"{key}[{i}]", f"not a rigid transform ({exc})") from None
+        out.append(values)
+    return tuple(out)
+
+
+def _read_symmetry(obj: Section) -> Symmetry:
+    if not obj.has("symmetry") or obj.get("symmetry") == "none":
+        return Symmetry()
+    sec = obj.section("symmetry")
+    kind = sec.string("kind", ("none", "discrete", "continuous"))
+    if kind == "none":
+        sec.done()
+        return Symmetry()
+    transforms = _read_transforms(sec, "transforms") if sec.has("transforms") else ()
+    axis = None
+    if kind == "continuous":
+        a = np.array(sec.vector("axis", 3))
+        if np.linalg.norm(a) == 0:
+            raise sec.error("axis", "must not be the zero vector")
+        axis = tuple(float(v) for v in a / np.linalg.norm(a))
+    elif kind == "discrete" and not transforms:
+        raise sec.error("transforms", "a discrete symmetry needs at least one transform")
+    sec.done()
+    return Symmetry(transforms, axis)
+
+
+def _check_symmetry(sec: Section, mesh: trimesh.Trimesh, sym: Symmetry) -> None:
+    """A declared symmetry must map the surface onto itself."""
+    import open3d as o3d
+
+    scene = o3d.t.geometry.RaycastingScene()
+    scene.add_triangles(
+        o3d.core.Tensor(mesh.vertices.astype(np.float32)),
+        o3d.core.Tensor(mesh.faces.astype(np.uint32)),
+    )
+    step = max(1, len(mesh.vertices) // 500)
+    pts = mesh.vertices[::step]
+    checks = [("transforms", np.array(t).reshape(4, 4)) for t in sym.discrete]
+    if sym.axis:
+        checks += [
+            ("axis", trimesh.transformations.rotation_matrix(a, sym.axis))
+            for a in (0.9, 2.1, np.pi)
+        ]
+    for key, T in checks:
+        moved = (pts @ T[:3, :3].T + T[:3, 3]).astype(np.float32)
+        err = float(scene.compute_distance(o3d.core.Tensor(moved)).numpy().max())
+        if err > SYMMETRY_TOL_MM:
+            raise sec.error(
+                f"symmetry.{key}", f"does not map the object onto itself ({err:.2f} mm off)"
+            )
+
+
+def _read_object(sec: Section, root: Path) -> ObjectSpec:
+    has_shape, has_mesh = sec.has("shape"), sec.has("mesh")
+    if has_shape == has_mesh:
+        raise sec.error("shape", "give exactly one of 'shape' or 'mesh'")
+    fields: dict = {"id": sec.integer("id", 1), "name": sec.string("name")}
+    if has_shape:
+        shape = sec.section("shape")
+        family = shape.string("family", tuple(FAMILIES))
+        dims = []
+        for key, kind in FAMILIES[family][1].items():
+            if kind == "count":
+                dims.append((key, shape.integer(key, 1, 1000)))
+            else:
+                dims.append((key, shape.number(key, 0, MAX_DIMENSION_MM, lo_open=True)))
+        shape.done()
+        fields.update(family=family, dims=tuple(dims))
+    else:
+        path, ref = _resolve(sec, "mesh", root)
+        fields.update(
+            family="mesh",
+            mesh_path=path,
+            mesh_ref=ref,
+            scale=sec.number("scale", 0, lo_open=True),
+            watertight=sec.boolean("watertight", default=False),
+        )
+    fields["colour"] = sec.colour("colour")
+    if sec.has("colours"):
+        parts = sec.section("colours")
+        fields["part_colours"] = tuple((p, parts.colour(p)) for p in PARTS if parts.has(p))
+        parts.done()
+    if sec.has("texture"):
+        fields["texture"] = _read_texture(sec.section("texture"), root)
+    fields["symmetry"] = _read_symmetry(sec)
+    sec.done()
+    spec = ObjectSpec(**fields)
+    key = "shape" if has_shape else "mesh"
+    try:
+        mesh = build_mesh(spec)
+    except ShapeError as exc:
+        raise sec.error(key, str(exc)) from None
+    except (ValueError, OSError) as exc:
+        raise sec.error(key, f"cannot read the mesh: {exc}") from None
+    lo, hi = float(mesh.extents.min()), float(mesh.extents.max())
+    if lo < MIN_DIMENSION_MM or hi > MAX_DIMENSION_MM:
+        raise sec.error(
+            key,
+            f"object size {np.round(mesh.extents, 1).tolist()} mm must lie within "
+            f"{MIN_DIMENSION_MM}-{MAX_DIMENSION_MM} mm",
+        )
+    _check_symmetry(sec, mesh, spec.symmetry)
+    return spec
+
+
+def load_objects(path) -> ObjectSet:
+    """Load and validate an object-set TOML file.
+
+    Parameters
+    ----------
+    path : str or Path
+
+    Returns
+    -------
+    ObjectSet
+
+    Raises
+    ------
+    ConfigError
+        On the first problem, naming the file, key path and bad value.
+    """
+    root = Section(read_toml(path), path)
+    head = root.section("set")
+    name = head.name("name")
+    head.done()
+    folder = Path(path).parent
+    objects, seen = [], {}
+    for sec in root.sections("objects"):
+        obj = _read_object(sec, folder)
+        if obj.id in seen:
+            raise ConfigError(
+                path, sec.key("id"), f"duplicate id {obj.id} (first at {seen[obj.id]})"
+            )
+        seen[obj.id] = sec.path
+        objects.append(obj)
+    root.done()
+    return ObjectSet(name, str(path), tuple(objects))

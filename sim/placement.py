@@ -1,0 +1,379 @@
+"""Physics placement of objects on the table (paper §IV-A random poses, §V tables).
+
+An object is released from a random orientation just above the table and
+simulated with pybullet until it rests; the resting pose is then turned about
+z and moved on the table to a random spot where its footprint lies inside the
+workspace. On a flat table this is the same as dropping it there: the rest
+state does not depend on where, or at which yaw, the object lands. Tables of
+several objects are composed from single rests whose footprints (convex
+polygons) keep a least gap, so that no two objects touch (§V assumes
+separable clusters).
+
+Collision shapes: Bullet primitives for boxes, spheres, cylinders and
+capsules, the convex hull otherwise. An object resting on a plane touches
+it only on its convex hull, so the rest pose is exact for any shape.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+import trimesh
+
+from sim import defaults as D
+from sim.objects import ObjectSpec, build_mesh
+from texrel.camera import transform_points
+from texrel.errors import TexrelError
+from texrel.workspace import Workspace
+
+__all__ = [
+    "Placer",
+    "Rest",
+    "footprint",
+    "place_object",
+    "place_table",
+    "polygon_distance",
+    "random_rotation",
+]
+
+MM = 1e-3
+GRAVITY = 9.81
+
+
+def random_rotation(rng: np.random.Generator) -> np.ndarray:
+    """(3, 3) float64 rotation drawn uniformly from SO(3)."""
+    w, x, y, z = (q := rng.normal(size=4)) / np.linalg.norm(q)
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+        ]
+    )
+
+
+@dataclass(frozen=True)
+class _Body:
+    """Physics description of one object, SI units, in its centre-of-mass frame."""
+
+    kind: str  # box | sphere | cylinder | capsule | hull
+    size: tuple[float, ...]
+    hull: np.ndarray  # (k, 3) convex hull vertices, object frame (m)
+    com_from_object: np.ndarray  # (4, 4)
+    mass: float
+    inertia: tuple[float, float, float]
+
+
+def _body(spec: ObjectSpec) -> _Body:
+    mesh = build_mesh(spec)
+    hull = mesh.convex_hull
+    solid = mesh if mesh.is_watertight else hull
+    d = dict(spec.dims)
+    primitives = {
+        "box": lambda: (d["x"] / 2, d["y"] / 2, d["z"] / 2),
+        "sphere": lambda: (d["radius"],),
+        "cylinder": lambda: (d["radius"], d["height"]),
+        "capsule": lambda: (d["radius"], d["length"]),
+    }
+    mass = D.DENSITY * solid.volume * MM**3
+    if spec.family in primitives:
+        # Centred and aligned with their principal axes by construction.
+        kind, size, com_from_object = spec.family, primitives[spec.family](), np.eye(4)
+        inertia = np.diag(solid.moment_inertia)
+    else:
+        kind, size = "hull", ()
+        com_from_object = solid.principal_inertia_transform.copy()
+        com_from_object[:3, 3] *= MM
+        inertia = solid.principal_inertia_components
+    inertia = tuple(float(v) * D.DENSITY * MM**5 for v in inertia)
+    return _Body(
+        kind, tuple(v * MM for v in size), hull.vertices * MM, com_from_object, float(mass), inertia
+    )
+
+
+@dataclass(frozen=True)
+class Rest:
+    """An object at rest on the table, its footprint centred near the origin.
+
+    Attributes
+    ----------
+    world_from_object : (4, 4) float64
+    settled : bool
+        False when the time limit came before rest.
+    sim_time : float
+        Simulated seconds.
+    contact_gap : float
+        Height (m) of the lowest hull point: > 0 hovers, < 0 penetrates.
+    trajectory : (k, 2) float64
+        (time, centre-of-mass height) per step when recorded, else empty.
+    """
+
+    world_from_object: np.ndarray
+    settled: bool
+    sim_time: float
+    contact_gap: float
+    trajectory: np.ndarray = field(default_factory=lambda: np.empty((0, 2)))
+
+
+class Placer:
+    """A pybullet physics client (DIRECT, no window) that settles objects.
+
+    Each call starts from a reset world, so a result depends only on its
+    arguments. Use as a context manager, or call :meth:`close`.
+    """
+
+    def __init__(self):
+        import pybullet
+
+        self._pb = pybullet
+        self._client = pybullet.connect(pybullet.DIRECT)
+        self._bodies: dict[ObjectSpec, _Body] = {}
+
+    def close(self) -> None:
+        """Disconnect the physics client."""
+        if self._client is not None:
+            self._pb.disconnect(self._client)
+            self._client = None
+
+    def __enter__(self) -> Placer:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def _shape(self, body: _Body) -> int:
+        pb, cid = self._pb, self._client
+        if body.kind == "box":
+            return pb.createCollisionShape(pb.GEOM_BOX, halfExtents=body.size, physicsClientId=cid)
+        if body.kind == "sphere":
+            return pb.createCollisionShape(pb.GEOM_SPHERE, radius=body.size[0], physicsClientId=cid)
+        if body.kind in ("cylinder", "capsule"):
+            geom = pb.GEOM_CYLINDER if body.kind == "cylinder" else pb.GEOM_CAPSULE
+            return pb.createCollisionShape(
+                geom, radius=body.size[0], height=body.size[1], physicsClientId=cid
+            )
+        pts = transform_points(body.com_from_object, body.hull)
+        return pb.createCollisionShape(pb.GEOM_MESH, vertices=pts.tolist(), physicsClientId=cid)
+
+    def settle(
+        self,
+        spec: ObjectSpec,
+        rotation: np.ndarray,
+        drop_height: float = D.DROP_HEIGHT,
+        record: bool = False,
+    ) -> Rest:
+        """Release an object above the origin and simulate until it rests.
+
+        Parameters
+        ----------
+        spec : ObjectSpec
+        rotation : (3, 3) float
+            Orientation at release.
+        drop_height : float
+            Gap (m) between its lowest point and the table at release.
+        record : bool
+            Keep the centre-of-mass height of every step.
+
+        Returns
+        -------
+        Rest
+        """
+        pb, cid = self._pb, self._client
+        body = self._bodies.get(spec) or self._bodies.setdefault(spec, _body(spec))
+        pb.resetSimulation(physicsClientId=cid)
+        pb.setGravity(0, 0, -GRAVITY, physicsClientId=cid)
+        pb.setTimeStep(D.TIME_STEP, physicsClientId=cid)
+        plane = pb.createCollisionShape(pb.GEOM_PLANE, physicsClientId=cid)
+        table = pb.createMultiBody(0, plane, physicsClientId=cid)
+
+        start = np.eye(4)
+        start[:3, :3] = rotation
+        start[2, 3] = drop_height - (body.hull @ np.asarray(rotation).T)[:, 2].min()
+        world_from_com = start @ np.linalg.inv(body.com_from_object)
+        quat = trimesh.transformations.quaternion_from_matrix(world_from_com)  # w, x, y, z
+        obj = pb.createMultiBody(
+            body.mass,
+            self._shape(body),
+            basePosition=world_from_com[:3, 3].tolist(),
+            baseOrientation=[quat[1], quat[2], quat[3], quat[0]],
+            physicsClientId=cid,
+        )
+        pb.changeDynamics(obj, -1, localInertiaDiagonal=body.inertia, physicsClientId=cid)
+        for b in (table, obj):
+            pb.changeDynamics(
+                b,
+                -1,
+                lateralFriction=D.FRICTION,
+                rollingFriction=D.ROLLING_FRICTION,
+                spinningFriction=D.ROLLING_FRICTION,
+                restitution=0.0,
+                linearDamping=0.0,
+                angularDamping=D.ANGULAR_DAMPING,
+                collisionMargin=D.COLLISION_MARGIN,
+                physicsClientId=cid,
+            )
+        still, steps, settled, track = 0, 0, False, []
+        max_steps = round(D.MAX_SETTLE_TIME / D.TIME_STEP)
+        min_steps = round(D.MIN_SETTLE_TIME / D.TIME_STEP)
+        while steps < max_steps:
+            pb.stepSimulation(physicsClientId=cid)
+            steps += 1
+            lin, ang = pb.getBaseVelocity(obj, physicsClientId=cid)
+            if record:
+                pos, _ = pb.getBasePositionAndOrientation(obj, physicsClientId=cid)
+                track.append((steps * D.TIME_STEP, pos[2]))
+            calm = np.linalg.norm(lin) < D.LINEAR_REST and np.linalg.norm(ang) < D.ANGULAR_REST
+            still = still + 1 if calm else 0
+            if still >= D.REST_STEPS and steps >= min_steps:
+                settled = True
+                break
+        pos, q = pb.getBasePositionAndOrientation(obj, physicsClientId=cid)
+        world_from_com = trimesh.transformations.quaternion_matrix([q[3], q[0], q[1], q[2]])
+        world_from_com[:3, 3] = pos
+        pose = world_from_com @ body.com_from_object
+        # Put the footprint's centre at the origin: where it lands does not matter.
+        hull_w = transform_points(pose, body.hull)
+        pose[:2, 3] -= hull_w[:, :2].mean(axis=0)
+        return Rest(
+            world_from_object=pose,
+            settled=settled,
+            sim_time=steps * D.TIME_STEP,
+            contact_gap=float(hull_w[:, 2].min()),
+            trajectory=np.array(track) if record else np.empty((0, 2)),
+        )
+
+    def hull(self, spec: ObjectSpec) -> np.ndarray:
+        """(k, 3) float64 convex hull vertices of the object in its frame (m)."""
+        body = self._bodies.get(spec) or self._bodies.setdefault(spec, _body(spec))
+        return body.hull
+
+
+def footprint(hull_world: np.ndarray) -> np.ndarray:
+    """(k, 2) float64 counter-clockwise convex polygon of points' (x, y)."""
+    from scipy.spatial import ConvexHull
+
+    xy = hull_world[:, :2]
+    return xy[ConvexHull(xy).vertices]
+
+
+def _separated(P: np.ndarray, Q: np.ndarray) -> bool:
+    for poly in (P, Q):
+        edges = np.roll(poly, -1, axis=0) - poly
+        normals = np.column_stack([edges[:, 1], -edges[:, 0]])
+        p, q = P @ normals.T, Q @ normals.T
+        if np.any((p.max(axis=0) < q.min(axis=0)) | (q.max(axis=0) < p.min(axis=0))):
+            return True
+    return False
+
+
+def _points_to_edges(P: np.ndarray, Q: np.ndarray) -> float:
+    a, b = Q, np.roll(Q, -1, axis=0)
+    ab = b - a
+    t = np.einsum("pqk,qk->pq", P[:, None, :] - a[None], ab) / np.einsum("qk,qk->q", ab, ab)
+    closest = a[None] + np.clip(t, 0, 1)[..., None] * ab[None]
+    return float(np.linalg.norm(P[:, None, :] - closest, axis=2).min())
+
+
+def polygon_distance(P: np.ndarray, Q: np.ndarray) -> float:
+    """Least distance between two convex polygons, 0 when they overlap.
+
+    Parameters
+    ----------
+    P, Q : (n, 2), (m, 2) float, convex polygons' vertices in order.
+    """
+    if not _separated(P, Q):
+        return 0.0
+    return min(_points_to_edges(P, Q), _points_to_edges(Q, P))
+
+
+def _moved(pose: np.ndarray, yaw: float, xy) -> np.ndarray:
+    c, s = np.cos(yaw), np.sin(yaw)
+    turn = np.array([[c, -s, 0, xy[0]], [s, c, 0, xy[1]], [0, 0, 1, 0], [0, 0, 0, 1.0]])
+    return turn @ pose
+
+
+def _spots(ws: Workspace, rng: np.random.Generator, n: int) -> np.ndarray:
+    """(n, 2) points drawn uniformly over the workspace."""
+    i, j = np.nonzero(ws.mask)
+    if len(i) == 0:
+        raise TexrelError("the workspace is empty: nothing can be placed")
+    k = rng.integers(len(i), size=n)
+    return np.column_stack([ws.xs[j[k]], ws.ys[i[k]]]) + rng.uniform(-0.5, 0.5, (n, 2)) * ws.step
+
+
+def _arrange(rests, hulls, ws, rng, gap) -> list[np.ndarray] | None:
+    """One attempt at spots for resting objects, largest first; None if stuck."""
+    order = sorted(range(len(rests)), key=lambda k: -np.ptp(hulls[k][:, :2], axis=0).max())
+    placed: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+    for k in order:
+        yaws = rng.uniform(0, 2 * np.pi, D.PLACEMENT_ATTEMPTS)
+        spots = _spots(ws, rng, D.PLACEMENT_ATTEMPTS)
+        for yaw, xy in zip(yaws, spots, strict=True):
+            pose = _moved(rests[k].world_from_object, yaw, xy)
+            poly = footprint(transform_points(pose, hulls[k]))
+            if not ws.contains(poly).all():
+                continue
+            if all(polygon_distance(poly, other) >= gap for _, other in placed.values()):
+                placed[k] = (pose, poly)
+                break
+        else:
+            return None
+    return [placed[k][0] for k in range(len(rests))]
+
+
+def place_object(
+    placer: Placer, spec: ObjectSpec, ws: Workspace, rng: np.random.Generator
+) -> tuple[np.ndarray, Rest]:
+    """A random resting pose of one object inside the workspace.
+
+    Returns
+    -------
+    world_from_object : (4, 4) float64
+    rest : Rest
+        The physics result it came from.
+    """
+    (pose,), (rest,) = place_table(placer, [spec], ws, rng)
+    return pose, rest
+
+
+def place_table(
+    placer: Placer,
+    specs: Sequence[ObjectSpec],
+    ws: Workspace,
+    rng: np.random.Generator,
+    gap: float = D.TABLE_GAP,
+) -> tuple[list[np.ndarray], list[Rest]]:
+    """Random resting poses of several objects, pairwise at least ``gap`` apart.
+
+    Parameters
+    ----------
+    placer : Placer
+    specs : sequence of ObjectSpec
+    ws : Workspace
+    rng : numpy.random.Generator
+    gap : float
+        Least distance (m) between any two footprints.
+
+    Returns
+    -------
+    poses : list of (4, 4) float64 ``world_from_object``, in ``specs`` order.
+    rests : list of Rest
+
+    Raises
+    ------
+    TexrelError
+        When the objects do not fit.
+    """
+    rests = [placer.settle(spec, random_rotation(rng)) for spec in specs]
+    hulls = [placer.hull(spec) for spec in specs]
+    for _ in range(D.TABLE_ATTEMPTS):
+        poses = _arrange(rests, hulls, ws, rng, gap)
+        if poses is not None:
+            return poses, rests
+    names = ", ".join(f"{s.id} ({s.name})" for s in specs)
+    raise TexrelError(
+        f"cannot place objects {names} in the workspace ({ws.area:.3f} m²) with a gap of "
+        f"{gap * 1000:.0f} mm after {D.TABLE_ATTEMPTS} attempts"
+    )
