@@ -3,24 +3,39 @@
 __all__ = [
     "ANGULAR_DAMPING",
     "ANGULAR_REST",
+    "BOARD_ALBEDO",
     "COLLISION_MARGIN",
     "DENSITY",
     "DROP_HEIGHT",
+    "EXPOSURE",
     "FRICTION",
     "LINEAR_REST",
+    "LLVM_LIBRARY",
     "MAX_DIMENSION_MM",
     "MAX_HULL_VERTICES",
     "MAX_SETTLE_TIME",
     "MIN_DIMENSION_MM",
     "MIN_SETTLE_TIME",
+    "MITSUBA_MAX_DEPTH",
+    "MITSUBA_SPP",
+    "OBJECT_SHININESS",
+    "OBJECT_SPECULAR",
+    "PATCH_LIFT",
     "PLACEMENT_ATTEMPTS",
+    "PREVIEW_WIDTH",
+    "PYBULLET_FAR",
+    "PYBULLET_NEAR",
     "REST_STEPS",
     "ROLLING_FRICTION",
     "ROUND_SECTIONS",
+    "SHADOW_OFFSET",
     "SPHERE_SUBDIVISIONS",
     "SYMMETRY_TOL_MM",
     "TABLE_ATTEMPTS",
     "TABLE_GAP",
+    "TABLE_SHININESS",
+    "TABLE_SPECULAR",
+    "TABLE_THICKNESS",
     "TIME_STEP",
 ]
 
@@ -48,3 +63,17 @@ MAX_HULL_VERTICES = 256  # collision hull vertices kept per object
 PLACEMENT_ATTEMPTS = 200  # spots tried per object of a table before starting over
 TABLE_ATTEMPTS = 20  # fresh arrangements tried before a table is declared impossible
 TABLE_GAP = 0.02  # m, least gap between the footprints of two objects on a table
+
+# Rendering
+TABLE_THICKNESS = 0.03  # m, the table top is the plane z = 0
+BOARD_ALBEDO = 0.02  # linear reflectance of the checker's black board
+PATCH_LIFT = 3e-4  # m, patches sit this far above the board's face
+OBJECT_SPECULAR, OBJECT_SHININESS = 0.04, 40.0  # Blinn-Phong: painted plastic and wood
+TABLE_SPECULAR, TABLE_SHININESS = 0.0, 1.0  # matte laminate
+SHADOW_OFFSET = 1e-4  # m along the normal where shadow rays start
+EXPOSURE = 1.0  # linear radiance mapped to full scale by the plain sRGB conversion
+PYBULLET_NEAR, PYBULLET_FAR = 0.05, 10.0  # m, TinyRenderer clip planes
+LLVM_LIBRARY = "/usr/lib/x86_64-linux-gnu/libLLVM.so.19.1"  # Mitsuba's llvm variants need LLVM 19
+MITSUBA_SPP = 16  # samples per pixel of Mitsuba's colour pass
+MITSUBA_MAX_DEPTH = 4  # path length of Mitsuba's path tracer
+PREVIEW_WIDTH = 320  # px per tile of the contact sheet

@@ -102,3 +102,72 @@ def test_objects_export_to_an_unwritable_folder_exits_2(tmp_path):
     result = run("objects", "export", "--objects", str(OBJECTS), "--out", str(blocker))
     assert result.returncode == 2 and "Traceback" not in result.stderr
     assert len(result.stderr.strip().splitlines()) == 1
+
+
+def test_render_writes_bop_files_and_a_preview(tmp_path, capsys):
+    import cv2
+
+    from sim.config import load_cell
+    from texrel.bop import read_depth
+
+    out = tmp_path / "r"
+    args = [
+        "render",
+        "--scene",
+        str(SCENE),
+        "--objects",
+        str(OBJECTS),
+        "--object",
+        "1",
+        "--object",
+        "4",
+        "--seed",
+        "3",
+        "--out",
+        str(out),
+    ]
+    assert main(args) == 0
+    folder = out / "test" / "000000"
+    cell = load_cell(SCENE)
+    for cam in cell.cameras():
+        s = cam.name
+        rgb = cv2.imread(str(folder / f"rgb_{s}" / "000000.png"))
+        assert rgb.shape == (cam.height, cam.width, 3)
+        depth = read_depth(folder / f"depth_{s}" / "000000.png")
+        gt = json.loads((folder / f"scene_gt_{s}.json").read_text())["0"]
+        info = json.loads((folder / f"scene_gt_info_{s}.json").read_text())["0"]
+        assert [g["obj_id"] for g in gt] == [1, 4] and len(info) == 2
+        for k, g in enumerate(gt):
+            mask = cv2.imread(str(folder / f"mask_visib_{s}" / f"000000_{k:06d}.png"), 0) > 0
+            assert mask.sum() == info[k]["px_count_visib"] > 0
+            # the object's centre, put in the camera by scene_gt, lies on its mask
+            t = np.array(g["cam_t_m2c"]) / 1000
+            uv = cam.K @ t / t[2]
+            u, v = np.rint(uv[:2]).astype(int)
+            assert mask[v - 3 : v + 4, u - 3 : u + 4].any()
+            assert np.nanmin(depth[mask]) < t[2] < np.nanmax(depth[mask]) + 0.06
+    assert (out / "models" / "obj_000001.ply").exists() and (out / "preview.png").exists()
+    assert not list(out.glob(".staging-*"))
+
+
+@pytest.mark.parametrize(
+    "extra, words",
+    [
+        (["--object", "999"], "no object with id 999"),
+        (["--object", "1", "--backend", "povray"], "unknown render backend 'povray'"),
+        (["--object", "1", "--lighting", "disco"], "unknown lighting 'disco'"),
+    ],
+)
+def test_render_bad_arguments_exit_2(tmp_path, extra, words):
+    result = run("render", "--out", str(tmp_path / "r"), *extra)
+    assert result.returncode == 2 and "Traceback" not in result.stderr
+    assert len(result.stderr.strip().splitlines()) == 1 and words in result.stderr
+    assert not (tmp_path / "r").exists()
+
+
+def test_render_to_an_unwritable_folder_exits_2(tmp_path):
+    blocker = tmp_path / "file"
+    blocker.write_text("")
+    result = run("render", "--object", "1", "--out", str(blocker / "sub"))
+    assert result.returncode == 2 and "Traceback" not in result.stderr
+    assert len(result.stderr.strip().splitlines()) == 1

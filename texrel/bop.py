@@ -1,10 +1,13 @@
-"""BOP files: object models and their info (the BOP toolkit's formats).
+"""BOP files (the BOP toolkit's formats): models, images and their ground truth.
 
 Models are PLY meshes in millimetres with per-vertex normals and colours,
 named ``models/obj_<id:06d>.ply``, and ``models/models_info.json`` gives
-each model's diameter, bounding box and symmetries. Every file is written
-to a temporary name and renamed when complete, so an interrupted write
-leaves no half-written file behind.
+each model's diameter, bounding box and symmetries. Images follow BOP's
+multi-sensor layout: ``<scene>/{rgb,depth,mask_visib}_<sensor>/`` with
+``scene_camera_<sensor>.json``, ``scene_gt_<sensor>.json`` and
+``scene_gt_info_<sensor>.json``; depth is uint16 PNG, value × depth_scale =
+millimetres, 0 = invalid. Every file is written to a temporary name and
+renamed when complete, so an interrupted write leaves no half-written file.
 """
 
 from __future__ import annotations
@@ -16,9 +19,24 @@ from pathlib import Path
 
 import numpy as np
 
+from texrel.camera import Camera, invert_pose
 from texrel.errors import TexrelError
 
-__all__ = ["model_info", "read_model_ply", "write_json", "write_model_ply"]
+__all__ = [
+    "DEPTH_SCALE",
+    "camera_entry",
+    "gt_entries",
+    "gt_info_entries",
+    "model_info",
+    "read_depth",
+    "read_model_ply",
+    "write_depth",
+    "write_json",
+    "write_model_ply",
+    "write_png",
+]
+
+DEPTH_SCALE = 0.1  # mm per depth PNG unit: 0.1 mm steps up to 6.5 m
 
 _VERTEX = np.dtype(
     [
@@ -137,3 +155,108 @@ def model_info(vertices, diameter: float, symmetries: dict | None = None) -> dic
         info[f"min_{k}"], info[f"size_{k}"] = float(lo[i]), float(size[i])
     info.update(symmetries or {})
     return info
+
+
+def write_png(path, image: np.ndarray) -> None:
+    """Write an RGB uint8 (H, W, 3), grey uint8 or uint16 (H, W) image as PNG, atomically."""
+    import cv2
+
+    image = np.asarray(image)
+    if image.ndim == 3:
+        image = image[..., ::-1]  # OpenCV writes BGR
+    ok, data = cv2.imencode(".png", image)
+    if not ok:
+        raise TexrelError(f"{path}: cannot encode a {image.dtype} {image.shape} image as PNG")
+    _atomic_write(Path(path), data.tobytes())
+
+
+def write_depth(path, depth: np.ndarray, depth_scale: float = DEPTH_SCALE) -> None:
+    """Write planar depth (H, W) float metres, NaN invalid, as BOP's uint16 PNG."""
+    mm = np.asarray(depth, dtype=np.float64) * 1000.0 / depth_scale
+    if np.nanmax(mm, initial=0.0) >= 65535:
+        raise TexrelError(f"{path}: depth beyond {65535 * depth_scale / 1000:.2f} m does not fit")
+    write_png(path, np.where(np.isfinite(mm), np.rint(mm), 0).astype(np.uint16))
+
+
+def read_depth(path, depth_scale: float = DEPTH_SCALE) -> np.ndarray:
+    """Read a BOP depth PNG into (H, W) float32 metres, NaN where 0."""
+    import cv2
+
+    raw = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    if raw is None or raw.dtype != np.uint16 or raw.ndim != 2:
+        raise TexrelError(f"{path}: not a 16-bit depth PNG")
+    depth = raw.astype(np.float32) * np.float32(depth_scale / 1000.0)
+    depth[raw == 0] = np.nan
+    return depth
+
+
+def camera_entry(camera: Camera, depth_scale: float = DEPTH_SCALE) -> dict:
+    """One image's entry of ``scene_camera_<sensor>.json`` (t in mm)."""
+    T = camera.camera_from_world
+    return {
+        "cam_K": camera.K.ravel().tolist(),
+        "depth_scale": depth_scale,
+        "cam_R_w2c": T[:3, :3].ravel().tolist(),
+        "cam_t_w2c": (T[:3, 3] * 1000.0).tolist(),
+        "width": camera.width,
+        "height": camera.height,
+    }
+
+
+def gt_entries(camera: Camera, objects) -> list[dict]:
+    """One image's entry of ``scene_gt_<sensor>.json``.
+
+    Parameters
+    ----------
+    camera : Camera
+    objects : sequence of (obj_id, world_from_object (4, 4) in metres)
+    """
+    out = []
+    for obj_id, world_from_object in objects:
+        T = invert_pose(camera.world_from_camera) @ world_from_object
+        out.append(
+            {
+                "obj_id": int(obj_id),
+                "cam_R_m2c": T[:3, :3].ravel().tolist(),
+                "cam_t_m2c": (T[:3, 3] * 1000.0).tolist(),
+            }
+        )
+    return out
+
+
+def _bbox(mask: np.ndarray) -> list[int]:
+    ys, xs = np.nonzero(mask)
+    if len(xs) == 0:
+        return [-1, -1, -1, -1]
+    return [
+        int(xs.min()),
+        int(ys.min()),
+        int(xs.max() - xs.min() + 1),
+        int(ys.max() - ys.min() + 1),
+    ]
+
+
+def gt_info_entries(full: np.ndarray, instances: np.ndarray, depth: np.ndarray) -> list[dict]:
+    """One image's entry of ``scene_gt_info_<sensor>.json``.
+
+    Parameters
+    ----------
+    full : (n, H, W) bool, each object's silhouette as if alone in the scene.
+    instances : (H, W) int, visible instance map (k = object k, 1-based).
+    depth : (H, W) float, the sensor's depth (NaN invalid) for ``px_count_valid``.
+    """
+    out = []
+    for k, alone in enumerate(full, start=1):
+        visib = instances == k
+        n_all = int(alone.sum())
+        out.append(
+            {
+                "bbox_obj": _bbox(alone),
+                "bbox_visib": _bbox(visib),
+                "px_count_all": n_all,
+                "px_count_valid": int((alone & np.isfinite(depth)).sum()),
+                "px_count_visib": int(visib.sum()),
+                "visib_fract": float(visib.sum() / n_all) if n_all else 0.0,
+            }
+        )
+    return out

@@ -85,6 +85,37 @@ def _objects_export(args) -> int:
     return 0
 
 
+def _render(args) -> int:
+    import numpy as np
+
+    from sim.cell import workspace
+    from sim.config import load_cell
+    from sim.generate import write_scene
+    from sim.objects import load_objects
+    from sim.placement import Placer, place_table
+    from sim.render import RenderScene, SceneObject, create_renderer
+
+    cell = load_cell(args.scene)
+    objects = load_objects(args.objects)
+    specs = [objects.get(i) for i in args.object]
+    if args.lighting not in cell.lighting:
+        raise TexrelError(f"unknown lighting {args.lighting!r}; the cell has {list(cell.lighting)}")
+    renderer = create_renderer(args.backend)
+    args.out.mkdir(parents=True, exist_ok=True)  # fail early on an unwritable folder
+    with Placer() as placer:
+        poses, _ = place_table(placer, specs, workspace(cell), np.random.default_rng(args.seed))
+    placed = tuple(SceneObject(s, p) for s, p in zip(specs, poses, strict=True))
+    scene = RenderScene(cell, cell.lighting[args.lighting], placed)
+    cameras = cell.cameras()
+    outputs = {cam.name: renderer.render(scene, cam) for cam in cameras}
+    folder = write_scene(args.out, objects, scene, cameras, outputs)
+    print(
+        f"rendered {len(cameras)} cameras of {len(specs)} objects with {args.backend} "
+        f"under {args.lighting!r}: {folder} and {args.out / 'preview.png'}"
+    )
+    return 0
+
+
 def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="texrel",
@@ -128,6 +159,34 @@ def _parser() -> argparse.ArgumentParser:
     )
     export.add_argument("--out", type=Path, required=True, help="dataset folder")
     export.set_defaults(run=_objects_export)
+
+    render = verbs.add_parser(
+        "render",
+        help="place objects and render every camera of the cell",
+        description="Drop the objects on the table (physics), render every camera and write "
+        "colour, clean depth and visible masks in BOP's multi-sensor layout "
+        "(OUT/test/000000/), the objects' models (OUT/models/) and a contact sheet "
+        "(OUT/preview.png). A previous render in OUT is replaced.",
+    )
+    render.add_argument(
+        "--scene", default=DEFAULT_SCENE, help=f"cell TOML (default {DEFAULT_SCENE})"
+    )
+    render.add_argument(
+        "--objects", default=DEFAULT_OBJECTS, help=f"object-set TOML (default {DEFAULT_OBJECTS})"
+    )
+    render.add_argument(
+        "--object",
+        type=int,
+        action="append",
+        required=True,
+        metavar="ID",
+        help="object id to place (repeat for several)",
+    )
+    render.add_argument("--lighting", default="standard", help="lighting preset (default standard)")
+    render.add_argument("--backend", default="raycast", help="raycast | pybullet | mitsuba")
+    render.add_argument("--seed", type=int, default=0, help="placement seed (default 0)")
+    render.add_argument("--out", type=Path, required=True, help="output folder")
+    render.set_defaults(run=_render)
     return parser
 
 

@@ -65,7 +65,11 @@ def test_the_default_cell_matches_the_paper_set_up():
 def test_lighting_presets_differ_in_intensity_temperature_and_direction():
     presets = load_cell(SCENE).lighting
     temps = {n: p.lights[0].temperature for n, p in presets.items()}
-    power = {n: sum(light.intensity for light in p.lights) for n, p in presets.items()}
+    # radiant intensity (W/sr): an area light's radiance times its area
+    power = {
+        n: sum(lt.intensity * (lt.size**2 if lt.kind == "area" else 1.0) for lt in p.lights)
+        for n, p in presets.items()
+    }
     dirs = {
         n: np.asarray(p.lights[0].position) / np.linalg.norm(p.lights[0].position)
         for n, p in presets.items()

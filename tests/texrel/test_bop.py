@@ -70,3 +70,52 @@ def test_model_info_follows_bop(tmp_path):
     assert info["symmetries_discrete"] == sym["symmetries_discrete"]
     write_json(tmp_path / "models_info.json", {"1": info})
     assert json.loads((tmp_path / "models_info.json").read_text())["1"] == info
+
+
+def test_depth_png_round_trip(tmp_path):
+    import cv2
+
+    from texrel.bop import DEPTH_SCALE, read_depth, write_depth
+
+    rng = np.random.default_rng(1)
+    depth = rng.uniform(0.4, 4.0, (48, 64)).astype(np.float32)
+    depth[5:9, 5:9] = np.nan
+    write_depth(tmp_path / "d.png", depth)
+    raw = cv2.imread(str(tmp_path / "d.png"), cv2.IMREAD_UNCHANGED)
+    assert raw.dtype == np.uint16 and (raw[5:9, 5:9] == 0).all()
+    back = read_depth(tmp_path / "d.png")
+    ok = np.isfinite(depth)
+    assert np.array_equal(np.isfinite(back), ok)
+    assert np.abs(back[ok] - depth[ok]).max() <= DEPTH_SCALE / 2000 + 1e-7
+    with pytest.raises(TexrelError, match="does not fit"):
+        write_depth(tmp_path / "far.png", np.full((2, 2), 7.0))
+
+
+def test_png_round_trip_keeps_rgb_order(tmp_path):
+    import cv2
+
+    from texrel.bop import write_png
+
+    img = np.zeros((4, 6, 3), np.uint8)
+    img[..., 0] = 200  # red
+    write_png(tmp_path / "c.png", img)
+    assert np.array_equal(cv2.imread(str(tmp_path / "c.png"))[..., ::-1], img)
+
+
+def test_camera_and_gt_entries_round_trip_poses():
+    from texrel.bop import camera_entry, gt_entries
+    from texrel.camera import Camera, look_at
+
+    K = np.array([[580.0, 0, 319.5], [0, 580.0, 239.5], [0, 0, 1]])
+    cam = Camera("k", K, 640, 480, look_at([0.5, 0.6, 0.8], [0, 0, 0]))
+    obj = np.eye(4)
+    obj[:3, 3] = [0.1, -0.05, 0.02]
+    entry = camera_entry(cam)
+    R_w2c = np.array(entry["cam_R_w2c"]).reshape(3, 3)
+    t_w2c = np.array(entry["cam_t_w2c"]) / 1000
+    assert np.allclose(R_w2c @ cam.centre + t_w2c, 0, atol=1e-12)
+    (gt,) = gt_entries(cam, [(7, obj)])
+    R = np.array(gt["cam_R_m2c"]).reshape(3, 3)
+    t = np.array(gt["cam_t_m2c"]) / 1000
+    assert gt["obj_id"] == 7
+    assert np.allclose(R @ [0, 0, 0] + t, R_w2c @ obj[:3, 3] + t_w2c)

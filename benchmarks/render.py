@@ -1,0 +1,85 @@
+"""Render speed of one 640x480 view of a 5-object scene, per backend; prints JSON.
+
+Targets (issue: rendering): raycast at least 4x faster than pybullet's
+TinyRenderer per view with shading and shadows; the three RGBD views of a
+capture in <= 150 ms with raycast. pybullet, rendered in the same process
+on the same scene, is the baseline of the ratio.
+"""
+
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+
+from sim.cell import workspace
+from sim.config import load_cell
+from sim.lighting import light_samples
+from sim.objects import load_objects
+from sim.placement import Placer, place_table
+from sim.render import RenderScene, SceneObject, create_renderer
+
+ROOT = Path(__file__).parents[1]
+IDS = (1, 52, 60, 70, 75)
+
+
+def median_time(fn, repeats):
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return float(np.median(times))
+
+
+def main():
+    cell = load_cell(ROOT / "scenes" / "workcell.toml")
+    objects = load_objects(ROOT / "scenes" / "objects100.toml")
+    specs = [objects.get(i) for i in IDS]
+    with Placer() as placer:
+        poses, _ = place_table(placer, specs, workspace(cell), np.random.default_rng(0))
+    placed = tuple(SceneObject(s, p) for s, p in zip(specs, poses, strict=True))
+    scene = RenderScene(cell, cell.lighting["standard"], placed)
+    cam = cell.rgbd_cameras()[0]
+    rgbd = cell.rgbd_cameras()
+    figures = {"scene_objects": len(IDS), "lighting": "standard", "width": 640, "height": 480}
+    per_view = {}
+    for name, options, repeats in (
+        ("raycast", {}, 20),
+        ("pybullet", {}, 10),
+        ("mitsuba", {"spp": 16}, 3),
+    ):
+        renderer = create_renderer(name, **options)
+        renderer.render(scene, cam)  # build the scene, compile kernels
+        per_view[name] = median_time(lambda r=renderer: r.render(scene, cam), repeats)
+        figures[f"{name}_s_per_view"] = round(per_view[name], 4)
+    raycast = create_renderer("raycast")
+    raycast.render(scene, cam)
+    figures["raycast_3_rgbd_views_s"] = round(
+        median_time(lambda: [raycast.render(scene, c) for c in rgbd], 10), 4
+    )
+
+    def fresh_capture():  # a new scene each time: scene build included
+        new = RenderScene(cell, cell.lighting["standard"], placed)
+        return [raycast.render(new, c) for c in rgbd]
+
+    figures["raycast_3_rgbd_views_new_scene_s"] = round(median_time(fresh_capture, 10), 4)
+    out = raycast.render(scene, cam)
+    hits = int(np.isfinite(out.depth).sum())
+    lights = len(light_samples(scene.lighting).positions)
+    # every pixel casts a primary ray; every hit answers one visibility query per
+    # light sample (most by the bounding-sphere test, the rest by a shadow ray)
+    figures["raycast_primary_rays_per_view"] = cam.width * cam.height
+    figures["raycast_shadow_queries_per_view"] = hits * lights
+    figures["raycast_rays_per_s"] = round(
+        (cam.width * cam.height + hits * lights) / per_view["raycast"]
+    )
+    figures["raycast_speedup_over_pybullet"] = round(per_view["pybullet"] / per_view["raycast"], 2)
+    figures["mitsuba_variant"] = create_renderer("mitsuba").variant
+    figures["target_speedup"] = 4.0
+    figures["target_3_views_s"] = 0.15
+    print(json.dumps(figures))
+
+
+if __name__ == "__main__":
+    main()

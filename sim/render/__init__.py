@@ -1,0 +1,128 @@
+"""Rendering: what each camera of the cell sees, with ground truth (paper §III-B).
+
+One protocol, :class:`Renderer`, and three backends behind
+:func:`create_renderer`: ``raycast`` (Open3D/Embree rays, numpy shading; the
+default), ``pybullet`` (TinyRenderer) and ``mitsuba`` (Mitsuba 3 path
+tracing). A backend is imported only when asked for, so a missing one fails
+with a one-line error when used and never at ``import sim``.
+
+Every backend returns, per camera, linear RGB radiance, planar depth z (m,
+NaN where nothing is hit), surface normals and an instance map, all in the
+OpenCV frame of the :class:`~texrel.camera.Camera`.
+"""
+
+from __future__ import annotations
+
+import importlib
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+
+from sim.config import CellSpec, LightingSpec
+from sim.objects import ObjectSpec
+from texrel.camera import Camera, as_pose
+from texrel.errors import TexrelError
+
+__all__ = [
+    "BACKENDS",
+    "RenderOutput",
+    "RenderScene",
+    "Renderer",
+    "SceneObject",
+    "create_renderer",
+]
+
+BACKENDS = {
+    "raycast": ("sim.render.raycast", "RaycastRenderer"),
+    "pybullet": ("sim.render.pybullet", "PybulletRenderer"),
+    "mitsuba": ("sim.render.mitsuba", "MitsubaRenderer"),
+}
+
+
+@dataclass(frozen=True, eq=False)
+class SceneObject:
+    """An object instance placed in the world (instance index = position + 1)."""
+
+    spec: ObjectSpec
+    world_from_object: np.ndarray
+
+    def __post_init__(self):
+        object.__setattr__(
+            self, "world_from_object", as_pose(self.world_from_object, f"object {self.spec.id}")
+        )
+
+
+@dataclass(frozen=True, eq=False)
+class RenderScene:
+    """Everything a renderer needs: the cell (table, checker), a lighting preset
+    and the placed objects. Renderers may cache work per scene object."""
+
+    cell: CellSpec
+    lighting: LightingSpec
+    objects: tuple[SceneObject, ...] = ()
+
+
+@dataclass(frozen=True, eq=False)
+class RenderOutput:
+    """One camera's rendering.
+
+    Attributes
+    ----------
+    rgb : (H, W, 3) float32
+        Linear RGB radiance (0 where nothing is hit).
+    depth : (H, W) float32
+        Planar depth z in metres, NaN where nothing is hit.
+    normals : (H, W, 3) float32
+        Unit surface normals in the camera frame, facing the camera; 0 where
+        nothing is hit.
+    instances : (H, W) int32
+        0 for background, table and checker; k for object instance k.
+    """
+
+    rgb: np.ndarray
+    depth: np.ndarray
+    normals: np.ndarray
+    instances: np.ndarray
+
+    def __post_init__(self):
+        h, w = self.depth.shape
+        checks = (
+            (self.rgb, np.float32, (h, w, 3)),
+            (self.depth, np.float32, (h, w)),
+            (self.normals, np.float32, (h, w, 3)),
+            (self.instances, np.int32, (h, w)),
+        )
+        for arr, dtype, shape in checks:
+            if arr.dtype != dtype or arr.shape != shape:
+                raise TexrelError(
+                    f"render output: expected {dtype} {shape}, got {arr.dtype} {arr.shape}"
+                )
+
+
+class Renderer(Protocol):
+    """A render backend."""
+
+    name: str
+
+    def render(self, scene: RenderScene, camera: Camera) -> RenderOutput:
+        """Render ``scene`` as ``camera`` sees it."""
+        ...
+
+
+def create_renderer(name: str, **options) -> Renderer:
+    """Instantiate the backend ``name`` (``raycast``, ``pybullet`` or ``mitsuba``).
+
+    Raises
+    ------
+    TexrelError
+        For an unknown backend, or one whose library cannot be imported.
+    """
+    if name not in BACKENDS:
+        raise TexrelError(f"unknown render backend {name!r}; choose one of {list(BACKENDS)}")
+    module, cls = BACKENDS[name]
+    try:
+        backend = importlib.import_module(module)
+    except ImportError as exc:
+        raise TexrelError(f"render backend {name!r} is not installed ({exc})") from None
+    return getattr(backend, cls)(**options)

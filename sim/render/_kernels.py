@@ -1,0 +1,190 @@
+"""Fused per-pixel kernels of the raycast backend, compiled with numba.
+
+Shading a 640×480 view in plain numpy takes dozens of full-image temporaries;
+these loops do the same arithmetic in one pass per pixel on all cores.
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+from numba import njit, prange
+
+# Prefer OpenMP: probing TBB first warns when an old libtbb is installed.
+numba.config.THREADING_LAYER_PRIORITY = ["omp", "workqueue", "tbb"]
+
+__all__ = ["may_be_shadowed", "scatter", "shade", "shadow_rays", "surface"]
+
+
+@njit(parallel=True, cache=True, fastmath=True)
+def surface(centre, dirs, t, normals, gid, hit):
+    """Gather the hits of a ray cast: points, camera-facing normals, view vectors.
+
+    Parameters
+    ----------
+    centre : (3,) float32 camera centre.
+    dirs : (N, 3) float32 ray directions; t : (N,) float32 hit parameters.
+    normals : (N, 3) float32 geometric normals; gid : (N,) uint32 part ids.
+    hit : (k,) int64 indices of the rays that hit.
+
+    Returns
+    -------
+    pts, n, view : (k, 3) float32 (view: from the surface to the camera)
+    part : (k,) int64
+    """
+    k = len(hit)
+    pts = np.empty((k, 3), np.float32)
+    n = np.empty((k, 3), np.float32)
+    view = np.empty((k, 3), np.float32)
+    part = np.empty(k, np.int64)
+    for i in prange(k):
+        r = hit[i]
+        part[i] = gid[r]
+        dot = 0.0
+        for c in range(3):
+            view[i, c] = -dirs[r, c] * t[r]
+            pts[i, c] = centre[c] - view[i, c]
+            dot += normals[r, c] * view[i, c]
+        s = 1.0 if dot >= 0 else -1.0
+        for c in range(3):
+            n[i, c] = s * normals[r, c]
+    return pts, n, view, part
+
+
+@njit(parallel=True, cache=True, fastmath=True)
+def scatter(size, hit, rgb, t, n, part, camera_from_world, instance_of):
+    """Full images from per-hit values.
+
+    Parameters
+    ----------
+    size : int, pixels in the image.
+    hit : (k,) int64 pixel of each hit; rgb, n : (k, 3) float32; t : (k,) float32.
+    part : (k,) int64; camera_from_world : (3, 3) float32 rotation.
+    instance_of : (parts,) int32 instance index of each part.
+
+    Returns
+    -------
+    image (size, 3) float32, depth (size,) float32, normals (size, 3) float32,
+    instances (size,) int32.
+    """
+    image = np.zeros((size, 3), np.float32)
+    depth = np.full(size, np.nan, np.float32)
+    normals = np.zeros((size, 3), np.float32)
+    instances = np.zeros(size, np.int32)
+    R = camera_from_world
+    for i in prange(len(hit)):
+        p = hit[i]
+        depth[p] = t[p]
+        instances[p] = instance_of[part[i]]
+        for c in range(3):
+            image[p, c] = rgb[i, c]
+            normals[p, c] = R[c, 0] * n[i, 0] + R[c, 1] * n[i, 1] + R[c, 2] * n[i, 2]
+    return image, depth, normals, instances
+
+
+@njit(parallel=True, cache=True, fastmath=True)
+def shadow_rays(pts, n, which, light, offset):
+    """(len(which), 6) float32 rays from just above points ``pts[which]`` to a
+    light, reaching it at t = 1."""
+    rays = np.empty((len(which), 6), np.float32)
+    for i in prange(len(which)):
+        w = which[i]
+        for c in range(3):
+            start = pts[w, c] + offset * n[w, c]
+            rays[i, c] = start
+            rays[i, 3 + c] = light[c] - start
+    return rays
+
+
+@njit(parallel=True, cache=True, fastmath=True)
+def shade(pts, n, view, albedo, spec, shine, lpos, linten, lnorm, visible, ambient):
+    """Ambient + Lambertian + normalised Blinn-Phong radiance.
+
+    Parameters
+    ----------
+    pts, n, view, albedo : (k, 3) float32
+    spec, shine : (k,) float32 specular weight and exponent.
+    lpos, linten, lnorm : (m, 3) float32 light positions, RGB intensities (W/sr)
+        and emitter normals (zero for point lights).
+    visible : (m, k) bool, each light's visibility from each point.
+    ambient : (3,) float32 ambient radiance.
+
+    Returns
+    -------
+    (k, 3) float32 linear radiance.
+    """
+    k, m = len(pts), len(lpos)
+    out = np.empty((k, 3), np.float32)
+    inv_pi = np.float32(1.0 / np.pi)
+    for i in prange(k):
+        vx, vy, vz = view[i, 0], view[i, 1], view[i, 2]
+        vn = 1.0 / np.sqrt(vx * vx + vy * vy + vz * vz)
+        vx, vy, vz = vx * vn, vy * vn, vz * vn
+        r = albedo[i, 0] * ambient[0]
+        g = albedo[i, 1] * ambient[1]
+        b = albedo[i, 2] * ambient[2]
+        for j in range(m):
+            if not visible[j, i]:
+                continue
+            lx, ly, lz = lpos[j, 0] - pts[i, 0], lpos[j, 1] - pts[i, 1], lpos[j, 2] - pts[i, 2]
+            d2 = lx * lx + ly * ly + lz * lz
+            inv = 1.0 / np.sqrt(d2)
+            lx, ly, lz = lx * inv, ly * inv, lz * inv
+            cos = n[i, 0] * lx + n[i, 1] * ly + n[i, 2] * lz
+            if cos <= 0:
+                continue
+            emit = lnorm[j, 0] * lx + lnorm[j, 1] * ly + lnorm[j, 2] * lz
+            if emit != 0:
+                if emit >= 0:
+                    continue  # behind an area light
+                cos *= -emit
+            e = cos / d2
+            f = inv_pi
+            diff = (albedo[i, 0] * f, albedo[i, 1] * f, albedo[i, 2] * f)
+            blinn = 0.0
+            if spec[i] > 0:
+                hx, hy, hz = lx + vx, ly + vy, lz + vz
+                hn = 1.0 / np.sqrt(hx * hx + hy * hy + hz * hz)
+                nh = (n[i, 0] * hx + n[i, 1] * hy + n[i, 2] * hz) * hn
+                if nh > 0:
+                    blinn = spec[i] * (shine[i] + 8) / (8 * np.pi) * nh ** shine[i]
+            r += (diff[0] + blinn) * e * linten[j, 0]
+            g += (diff[1] + blinn) * e * linten[j, 1]
+            b += (diff[2] + blinn) * e * linten[j, 2]
+        out[i, 0], out[i, 1], out[i, 2] = r, g, b
+    return out
+
+
+@njit(parallel=True, cache=True, fastmath=True)
+def may_be_shadowed(pts, lights, centres, radii):
+    """(m, k) bool: whether the segment from each point to each light meets an
+    occluder's bounding sphere, or starts below the table top (z < 0).
+
+    Only these segments can be blocked, so only they need a shadow ray.
+    """
+    k, m, s = len(pts), len(lights), len(radii)
+    out = np.zeros((m, k), np.bool_)
+    for i in prange(k):
+        below = pts[i, 2] < 0
+        for j in range(m):
+            if below:
+                out[j, i] = True
+                continue
+            dx, dy, dz = (
+                lights[j, 0] - pts[i, 0],
+                lights[j, 1] - pts[i, 1],
+                lights[j, 2] - pts[i, 2],
+            )
+            dd = dx * dx + dy * dy + dz * dz
+            for q in range(s):
+                cx, cy, cz = (
+                    centres[q, 0] - pts[i, 0],
+                    centres[q, 1] - pts[i, 1],
+                    centres[q, 2] - pts[i, 2],
+                )
+                t = min(max((cx * dx + cy * dy + cz * dz) / dd, 0.0), 1.0)
+                ex, ey, ez = cx - t * dx, cy - t * dy, cz - t * dz
+                if ex * ex + ey * ey + ez * ez <= radii[q] * radii[q]:
+                    out[j, i] = True
+                    break
+    return out

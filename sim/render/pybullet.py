@@ -1,0 +1,155 @@
+"""The pybullet backend: TinyRenderer through ``getCameraImage``.
+
+The OpenCV intrinsics become an OpenGL projection (pixel centres and the
+flipped y axis accounted for), the depth buffer is linearised to planar z,
+and the segmentation buffer becomes the instance map. TinyRenderer has one
+directional light: the preset's strongest light gives its direction and
+colour, the ambient term the ambient coefficient. Surfaces are drawn in
+their part's mean colour (TinyRenderer has no per-pixel materials here), and
+normals come from the depth buffer by finite differences, as TinyRenderer
+returns none.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pybullet
+
+from sim.defaults import PYBULLET_FAR, PYBULLET_NEAR
+from sim.lighting import kelvin_to_rgb
+from sim.render import RenderOutput, RenderScene
+from sim.render.scene import scene_parts
+from texrel.camera import Camera
+from texrel.colour import srgb_to_linear
+
+__all__ = ["PybulletRenderer", "opengl_projection"]
+
+GL_FROM_CV = np.diag([1.0, -1.0, -1.0, 1.0])
+
+
+def opengl_projection(camera: Camera, near: float, far: float) -> np.ndarray:
+    """(4, 4) OpenGL projection equivalent to the camera's K (row-major).
+
+    TinyRenderer samples its pixel grid one row off the OpenGL convention;
+    the ``cy + 1`` below was fixed by matching the raycast backend's depth
+    and instance maps pixel for pixel (tests/sim/test_render.py).
+    """
+    K, w, h = camera.K, camera.width, camera.height
+    fx, fy, cx, cy, skew = K[0, 0], K[1, 1], K[0, 2], K[1, 2], K[0, 1]
+    return np.array(
+        [
+            [2 * fx / w, -2 * skew / w, 1 - 2 * cx / w, 0.0],
+            [0.0, 2 * fy / h, 2 * (cy + 1) / h - 1, 0.0],
+            [0.0, 0.0, -(far + near) / (far - near), -2 * far * near / (far - near)],
+            [0.0, 0.0, -1.0, 0.0],
+        ]
+    )
+
+
+def normals_from_depth(camera: Camera, depth: np.ndarray) -> np.ndarray:
+    """(H, W, 3) float32 camera-frame normals from central differences of a
+    depth image, facing the camera; 0 where a neighbour is missing."""
+    pts = camera.lift(camera.pixel_grid().reshape(-1, 2), depth.reshape(-1))
+    pts = (pts - camera.centre) @ camera.world_from_camera[:3, :3]
+    pts = pts.reshape(camera.height, camera.width, 3)
+    du = np.zeros_like(pts)
+    dv = np.zeros_like(pts)
+    du[:, 1:-1] = pts[:, 2:] - pts[:, :-2]
+    dv[1:-1] = pts[2:] - pts[:-2]
+    n = np.cross(dv, du)
+    norm = np.linalg.norm(n, axis=2, keepdims=True)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        n = np.where(norm > 0, n / norm, 0.0)
+    n *= -np.sign(np.einsum("hwc,hwc->hw", n, pts))[..., None]
+    return np.nan_to_num(n).astype(np.float32)
+
+
+class PybulletRenderer:
+    """TinyRenderer backend.
+
+    Parameters
+    ----------
+    shadows : bool
+        TinyRenderer's shadow map for its directional light.
+    """
+
+    name = "pybullet"
+
+    def __init__(self, shadows: bool = True):
+        self.shadows = shadows
+        self._client = pybullet.connect(pybullet.DIRECT)
+        self._scene: RenderScene | None = None
+        self._body_instance: dict[int, int] = {}
+
+    def close(self) -> None:
+        """Disconnect the physics client."""
+        if self._client is not None:
+            pybullet.disconnect(self._client)
+            self._client = None
+
+    def prepare(self, scene: RenderScene) -> None:
+        """Load the scene's surfaces as visual shapes (done once per scene)."""
+        if scene is self._scene:
+            return
+        cid = self._client
+        pybullet.resetSimulation(physicsClientId=cid)
+        self._body_instance = {}
+        for part in scene_parts(scene):
+            rgb = np.clip(part.mean_albedo, 0.0, 1.0)
+            shape = pybullet.createVisualShape(
+                pybullet.GEOM_MESH,
+                vertices=part.vertices.tolist(),
+                indices=part.faces.ravel().tolist(),
+                rgbaColor=[*rgb.tolist(), 1.0],
+                specularColor=[part.specular] * 3,
+                physicsClientId=cid,
+            )
+            body = pybullet.createMultiBody(baseVisualShapeIndex=shape, physicsClientId=cid)
+            self._body_instance[body] = part.instance
+        self._scene = scene
+
+    def _light(self, scene: RenderScene) -> dict:
+        lights = scene.lighting.lights
+        key = max(lights, key=lambda lt: lt.intensity * (lt.size**2 if lt.kind == "area" else 1))
+        rgb = kelvin_to_rgb(key.temperature)
+        return {
+            "lightDirection": list(key.position),  # towards the light from the origin
+            "lightColor": (rgb / rgb.max()).tolist(),
+            "lightDistance": float(np.linalg.norm(key.position)),
+            "lightAmbientCoeff": float(np.clip(scene.lighting.ambient_intensity, 0.0, 1.0)),
+            "lightDiffuseCoeff": 0.8,
+            "lightSpecularCoeff": 0.1,
+            "shadow": int(self.shadows),
+        }
+
+    def render(self, scene: RenderScene, camera: Camera) -> RenderOutput:
+        """Render ``scene`` as ``camera`` sees it."""
+        self.prepare(scene)
+        w, h = camera.width, camera.height
+        view = GL_FROM_CV @ camera.camera_from_world
+        proj = opengl_projection(camera, PYBULLET_NEAR, PYBULLET_FAR)
+        _, _, rgba, zbuf, seg = pybullet.getCameraImage(
+            w,
+            h,
+            viewMatrix=view.T.ravel().tolist(),
+            projectionMatrix=proj.T.ravel().tolist(),
+            renderer=pybullet.ER_TINY_RENDERER,
+            physicsClientId=self._client,
+            **self._light(scene),
+        )
+        rgba = np.asarray(rgba, np.uint8).reshape(h, w, 4)
+        zbuf = np.asarray(zbuf, np.float64).reshape(h, w)
+        seg = np.asarray(seg, np.int64).reshape(h, w)
+        near, far = PYBULLET_NEAR, PYBULLET_FAR
+        depth = far * near / (far - (far - near) * zbuf)
+        depth[seg < 0] = np.nan
+        lut = np.zeros(max(self._body_instance, default=0) + 2, np.int32)
+        for body, inst in self._body_instance.items():
+            lut[body] = inst
+        instances = np.where(seg >= 0, lut[np.clip(seg, 0, len(lut) - 1)], 0).astype(np.int32)
+        rgb = srgb_to_linear(rgba[..., :3] / 255.0)
+        rgb[seg < 0] = 0.0
+        depth = depth.astype(np.float32)
+        return RenderOutput(
+            rgb.astype(np.float32), depth, normals_from_depth(camera, depth), instances
+        )

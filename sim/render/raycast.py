@@ -1,0 +1,182 @@
+"""The default backend: Open3D's RaycastingScene (Embree) with numpy shading.
+
+Primary rays give depth, normals and instances; colour is ambient plus, per
+light sample, Lambertian diffuse and a normalised Blinn-Phong specular term,
+masked by shadow rays (hard shadows by default, soft with ``soft_shadows``
+samples per side of an area light). Albedo comes from each surface's
+material, including printed textures. The same scene answers visibility
+queries between arbitrary points (:meth:`RaycastRenderer.occluded`), which
+the sensor models use for projector shadows and interference.
+"""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+import open3d as o3d
+
+from sim.defaults import SHADOW_OFFSET
+from sim.lighting import light_samples
+from sim.render import RenderOutput, RenderScene
+from sim.render import _kernels as K
+from sim.render.scene import Part, albedo_at, scene_parts
+from texrel.camera import Camera
+
+__all__ = ["RaycastRenderer"]
+
+# Embree's default thread count follows the host, not this process's CPU
+# affinity, and oversubscribes a small container (4x slower here).
+THREADS = len(os.sched_getaffinity(0))
+CAMERA_CACHE = 16  # cameras whose pixel rays are kept (a cell has 9)
+
+
+class RaycastRenderer:
+    """Raycasting renderer.
+
+    Parameters
+    ----------
+    shadows : bool
+        Cast shadow rays (off: every light reaches every surface).
+    soft_shadows : int
+        Samples per side of each area light; 1 gives hard shadows.
+    """
+
+    name = "raycast"
+
+    def __init__(self, shadows: bool = True, soft_shadows: int = 1):
+        self.shadows, self.soft_shadows = shadows, int(soft_shadows)
+        self._scene: RenderScene | None = None
+        self._parts: list[Part] = []
+        self._rays: o3d.t.geometry.RaycastingScene | None = None
+        self._cameras: dict = {}
+
+    def prepare(self, scene: RenderScene) -> None:
+        """Build the ray-tracing structure of ``scene`` (done once per scene)."""
+        if scene is self._scene:
+            return
+        self._parts = scene_parts(scene)
+        self._rays = o3d.t.geometry.RaycastingScene()
+        for part in self._parts:
+            self._rays.add_triangles(
+                o3d.core.Tensor(part.vertices.astype(np.float32)),
+                o3d.core.Tensor(part.faces.astype(np.uint32)),
+            )
+        self._instances = np.array([p.instance for p in self._parts], np.int32)
+        self._albedo = np.array([p.mean_albedo for p in self._parts], np.float32)
+        self._specular = np.array([p.specular for p in self._parts], np.float32)
+        self._shininess = np.array([p.shininess for p in self._parts], np.float32)
+        # Bounding spheres of everything that can cast a shadow on the table top.
+        # (The patches lie on the board, inside its sphere.)
+        casters = [p for p in self._parts if p.instance > 0 or p.name == "checker_board"]
+        spheres = [_sphere(p.vertices) for p in casters]
+        self._occ_centres = np.array([c for c, _ in spheres], np.float32).reshape(-1, 3)
+        self._occ_radii = np.array([r for _, r in spheres], np.float32)
+        self._scene = scene
+
+    def cast(self, origins: np.ndarray, directions: np.ndarray) -> dict[str, np.ndarray]:
+        """Cast rays through the prepared scene.
+
+        Parameters
+        ----------
+        origins, directions : (n, 3) float, world frame.
+
+        Returns
+        -------
+        dict with ``t`` (n,) float32 hit parameter in units of ``directions``
+        (inf on a miss), ``part`` (n,) int64 part index (-1 on a miss) and
+        ``normal`` (n, 3) float32 geometric normals in the world frame.
+        """
+        hit = self._rays.cast_rays(_rays(origins, directions), nthreads=THREADS)
+        gid = hit["geometry_ids"].numpy().astype(np.int64)
+        gid[gid == o3d.t.geometry.RaycastingScene.INVALID_ID] = -1
+        return {"t": hit["t_hit"].numpy(), "part": gid, "normal": hit["primitive_normals"].numpy()}
+
+    def occluded(self, origins: np.ndarray, targets: np.ndarray) -> np.ndarray:
+        """(n,) bool: whether a surface lies strictly between each origin and target.
+
+        Parameters
+        ----------
+        origins, targets : (n, 3) float, world frame.
+        """
+        rays = _rays(origins, targets - origins)
+        return self._rays.test_occlusions(rays, 0.0, 1.0, THREADS).numpy().astype(bool)
+
+    def _primary(self, camera: Camera) -> tuple[np.ndarray, o3d.core.Tensor]:
+        """A camera's pixel rays, cached: (H*W, 3) float32 world directions with
+        camera-frame z = 1 (so the hit parameter is planar depth) and the ray tensor."""
+        key = (camera.K.tobytes(), camera.world_from_camera.tobytes(), camera.width, camera.height)
+        if key not in self._cameras:
+            grid = camera.pixel_grid().reshape(-1, 2)
+            dirs = (camera.lift(grid, np.ones(len(grid))) - camera.centre).astype(np.float32)
+            recent = dict(list(self._cameras.items())[-(CAMERA_CACHE - 1) :])
+            self._cameras = {**recent, key: (dirs, _rays(camera.centre, dirs))}
+        return self._cameras[key]
+
+    def render(self, scene: RenderScene, camera: Camera) -> RenderOutput:
+        """Render ``scene`` as ``camera`` sees it."""
+        self.prepare(scene)
+        h, w = camera.height, camera.width
+        centre = camera.centre.astype(np.float32)
+        dirs, rays = self._primary(camera)
+        hits = self._rays.cast_rays(rays, nthreads=THREADS)
+        t = hits["t_hit"].numpy()
+        gid = hits["geometry_ids"].numpy()
+        hit = np.flatnonzero(gid != o3d.t.geometry.RaycastingScene.INVALID_ID)
+        pts, n, view, part = K.surface(centre, dirs, t, hits["primitive_normals"].numpy(), gid, hit)
+        rgb = self._shade(pts, n, view, part)
+        R = camera.camera_from_world[:3, :3].astype(np.float32)
+        image, depth, normals, instances = K.scatter(
+            h * w, hit, rgb, t, n, part, R, self._instances
+        )
+        return RenderOutput(
+            image.reshape(h, w, 3),
+            depth.reshape(h, w),
+            normals.reshape(h, w, 3),
+            instances.reshape(h, w),
+        )
+
+    def _shade(self, pts, n, view, part) -> np.ndarray:
+        """(k, 3) float32 linear radiance at hit points ``pts`` with normals ``n``."""
+        albedo = self._albedo[part]
+        on_objects = np.flatnonzero(self._instances[part] > 0)
+        order = on_objects[np.argsort(part[on_objects], kind="stable")]
+        cuts = np.flatnonzero(np.diff(part[order])) + 1
+        for sel in np.split(order, cuts) if len(order) else ():
+            p = self._parts[part[sel[0]]]
+            albedo[sel] = albedo_at(p, pts[sel], n[sel])
+        lights = light_samples(self._scene.lighting, self.soft_shadows)
+        visible = np.ones((len(lights.positions), len(pts)), bool)
+        if self.shadows:
+            positions = lights.positions.astype(np.float32)
+            candidates = K.may_be_shadowed(pts, positions, self._occ_centres, self._occ_radii)
+            for j, lp in enumerate(positions):
+                test = np.flatnonzero(candidates[j])
+                rays = K.shadow_rays(pts, n, test, lp, np.float32(SHADOW_OFFSET))
+                hits = self._rays.test_occlusions(o3d.core.Tensor(rays), 0.0, 1.0, THREADS)
+                visible[j, test] = ~hits.numpy().astype(bool)
+        return K.shade(
+            pts,
+            n,
+            view,
+            albedo,
+            self._specular[part],
+            self._shininess[part],
+            lights.positions.astype(np.float32),
+            lights.intensities.astype(np.float32),
+            lights.normals.astype(np.float32),
+            visible,
+            lights.ambient.astype(np.float32),
+        )
+
+
+def _sphere(vertices: np.ndarray) -> tuple[np.ndarray, float]:
+    """A bounding sphere (centre, radius) of points: the box centre and its farthest point."""
+    c = (vertices.min(axis=0) + vertices.max(axis=0)) / 2
+    return c, float(np.linalg.norm(vertices - c, axis=1).max()) + 1e-4
+
+
+def _rays(origins: np.ndarray, directions: np.ndarray) -> o3d.core.Tensor:
+    rays = np.empty((len(directions), 6), np.float32)
+    rays[:, :3], rays[:, 3:] = origins, directions
+    return o3d.core.Tensor(rays)

@@ -1,0 +1,196 @@
+"""The surfaces of a render scene, in world metres, shared by every backend.
+
+The table top (z = 0), the ColorChecker (a black board with 24 patches whose
+reflectances are the chart's published values, §III-C) and the placed
+objects, each as a triangle mesh with its material: a constant linear albedo
+or, for objects, colours looked up on the surface (parts, printed textures).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+import trimesh
+
+from sim.defaults import (
+    BOARD_ALBEDO,
+    OBJECT_SHININESS,
+    OBJECT_SPECULAR,
+    PATCH_LIFT,
+    TABLE_SHININESS,
+    TABLE_SPECULAR,
+    TABLE_THICKNESS,
+)
+from sim.objects import ObjectSpec, build_mesh, surface_colour
+from sim.render import RenderScene
+from sim.textures import hex_to_rgb
+from texrel.camera import invert_pose, transform_points
+from texrel.colour import checker_reference, srgb_to_linear
+
+__all__ = ["Part", "albedo_at", "scene_parts", "silhouettes"]
+
+
+@dataclass(frozen=True, eq=False)
+class Part:
+    """One surface of the scene.
+
+    Attributes
+    ----------
+    name : str
+    vertices : (n, 3) float64, world (m).
+    faces : (m, 3) int64, counter-clockwise seen from outside.
+    instance : int
+        Object instance index, 0 for the table and the checker.
+    albedo : (3,) float64 linear RGB, or None when ``spec`` colours the surface.
+    spec : ObjectSpec or None
+    world_from_object : (4, 4) float64 or None
+    specular, shininess : float
+        Blinn-Phong specular weight and exponent.
+    """
+
+    name: str
+    vertices: np.ndarray
+    faces: np.ndarray
+    instance: int = 0
+    albedo: np.ndarray | None = None
+    spec: ObjectSpec | None = None
+    world_from_object: np.ndarray | None = None
+    specular: float = 0.0
+    shininess: float = 1.0
+
+    @property
+    def mean_albedo(self) -> np.ndarray:
+        """(3,) linear RGB: the constant albedo, or the object's own colour."""
+        if self.albedo is not None:
+            return self.albedo
+        return srgb_to_linear(hex_to_rgb(self.spec.colour))
+
+
+def albedo_at(part: Part, pts: np.ndarray, normals: np.ndarray) -> np.ndarray:
+    """Linear RGB albedo of a part at world points.
+
+    Parameters
+    ----------
+    part : Part
+    pts, normals : (n, 3) float, world frame.
+
+    Returns
+    -------
+    (n, 3) float64
+    """
+    if part.albedo is not None:
+        return np.broadcast_to(part.albedo, (len(pts), 3))
+    object_from_world = invert_pose(part.world_from_object)
+    local = transform_points(object_from_world, pts) * 1000.0
+    local_n = normals @ object_from_world[:3, :3].T
+    return srgb_to_linear(surface_colour(part.spec, local, local_n))
+
+
+def _box(size, centre_z=0.0) -> trimesh.Trimesh:
+    mesh = trimesh.creation.box(size)
+    mesh.apply_translation([0.0, 0.0, centre_z])
+    return mesh
+
+
+@lru_cache(maxsize=8)
+def _checker_parts(world_from_checker: tuple, scale: float, thickness: float) -> tuple[Part, ...]:
+    from texrel.capture import CheckerGeometry
+
+    T = np.array(world_from_checker).reshape(4, 4)
+    geom = CheckerGeometry(T, scale)
+    sx, sy = geom.board_size
+    board = _box([sx, sy, thickness], -thickness / 2)
+    parts = [
+        Part(
+            "checker_board",
+            transform_points(T, board.vertices),
+            board.faces,
+            albedo=np.full(3, BOARD_ALBEDO),
+        )
+    ]
+    names, rgb = checker_reference()
+    h = geom.patch_size / 2
+    quad = np.array(
+        [[-h, -h, PATCH_LIFT], [h, -h, PATCH_LIFT], [h, h, PATCH_LIFT], [-h, h, PATCH_LIFT]]
+    )
+    faces = np.array([[0, 1, 2], [0, 2, 3]])
+    for k, (centre, albedo) in enumerate(zip(geom.patch_centres_local(), rgb, strict=True)):
+        verts = transform_points(T, quad + centre)
+        parts.append(Part(f"patch_{k:02d} {names[k]}", verts, faces, albedo=albedo.copy()))
+    return tuple(parts)
+
+
+def scene_parts(scene: RenderScene) -> list[Part]:
+    """The table, the checker's board and patches, and the objects of a scene."""
+    cell = scene.cell
+    table = _box([cell.table_size[0], cell.table_size[1], TABLE_THICKNESS], -TABLE_THICKNESS / 2)
+    parts = [
+        Part(
+            "table",
+            table.vertices,
+            table.faces,
+            albedo=srgb_to_linear(hex_to_rgb(cell.table_colour)),
+            specular=TABLE_SPECULAR,
+            shininess=TABLE_SHININESS,
+        )
+    ]
+    if cell.checker is not None:
+        geom = cell.checker.geometry()
+        parts += _checker_parts(
+            tuple(geom.world_from_checker.ravel()), geom.scale, cell.checker.thickness
+        )
+    for k, obj in enumerate(scene.objects, start=1):
+        mesh = build_mesh(obj.spec)
+        verts = transform_points(obj.world_from_object, mesh.vertices * 1e-3)
+        parts.append(
+            Part(
+                f"object_{k} {obj.spec.name}",
+                verts,
+                np.asarray(mesh.faces),
+                instance=k,
+                spec=obj.spec,
+                world_from_object=obj.world_from_object,
+                specular=OBJECT_SPECULAR,
+                shininess=OBJECT_SHININESS,
+            )
+        )
+    return parts
+
+
+def silhouettes(scene: RenderScene, camera) -> np.ndarray:
+    """Each object's silhouette as if it were alone in the scene.
+
+    Rays are cast only inside the image box that the object's vertices
+    project to.
+
+    Returns
+    -------
+    (n_objects, H, W) bool
+    """
+    import open3d as o3d
+
+    h, w = camera.height, camera.width
+    out = np.zeros((len(scene.objects), h, w), bool)
+    for k, part in enumerate(p for p in scene_parts(scene) if p.instance > 0):
+        uv, z = camera.project(part.vertices)
+        ok = np.isfinite(uv).all(axis=1) & (z > 0)
+        if not ok.any():
+            continue
+        u0, v0 = np.clip(np.floor(uv[ok].min(axis=0)).astype(int) - 1, 0, [w - 1, h - 1])
+        u1, v1 = np.clip(np.ceil(uv[ok].max(axis=0)).astype(int) + 1, 0, [w - 1, h - 1])
+        if u0 > u1 or v0 > v1:
+            continue
+        u, v = np.meshgrid(np.arange(u0, u1 + 1), np.arange(v0, v1 + 1))
+        grid = np.column_stack([u.ravel(), v.ravel()]).astype(np.float64)
+        dirs = camera.lift(grid, np.ones(len(grid))) - camera.centre
+        rays = np.hstack([np.broadcast_to(camera.centre, dirs.shape), dirs]).astype(np.float32)
+        alone = o3d.t.geometry.RaycastingScene()
+        alone.add_triangles(
+            o3d.core.Tensor(part.vertices.astype(np.float32)),
+            o3d.core.Tensor(part.faces.astype(np.uint32)),
+        )
+        hit = np.isfinite(alone.cast_rays(o3d.core.Tensor(rays))["t_hit"].numpy())
+        out[k, v0 : v1 + 1, u0 : u1 + 1] = hit.reshape(u.shape)
+    return out

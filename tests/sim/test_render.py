@@ -1,0 +1,203 @@
+import dataclasses
+import sys
+from pathlib import Path
+
+import colour
+import numpy as np
+import pytest
+
+from sim.cell import workspace
+from sim.config import load_cell
+from sim.lighting import kelvin_to_rgb
+from sim.objects import build_mesh, load_objects
+from sim.placement import Placer, place_table
+from sim.render import RenderOutput, RenderScene, SceneObject, create_renderer
+from sim.render.scene import silhouettes
+from texrel.camera import Camera, transform_points
+from texrel.colour import checker_reference
+from texrel.errors import TexrelError
+
+ROOT = Path(__file__).parents[2]
+OBJECT_IDS = (1, 52, 60, 70, 75)  # block, printed block, tube... duck, lego
+
+
+@pytest.fixture(scope="module")
+def cell():
+    return load_cell(ROOT / "scenes" / "workcell.toml")
+
+
+@pytest.fixture(scope="module")
+def scene(cell):
+    objects = load_objects(ROOT / "scenes" / "objects100.toml")
+    specs = [objects.get(i) for i in OBJECT_IDS]
+    with Placer() as placer:
+        poses, _ = place_table(placer, specs, workspace(cell), np.random.default_rng(0))
+    placed = tuple(SceneObject(s, p) for s, p in zip(specs, poses, strict=True))
+    return RenderScene(cell, cell.lighting["standard"], placed)
+
+
+@pytest.fixture(scope="module")
+def renders(cell, scene):
+    """Every backend's rendering of the fixed scene from two Kinects."""
+    backends = {
+        "raycast": create_renderer("raycast"),
+        "pybullet": create_renderer("pybullet"),
+        "mitsuba": create_renderer("mitsuba", spp=4),
+    }
+    cams = cell.rgbd_cameras()[:2]
+    return {name: [r.render(scene, c) for c in cams] for name, r in backends.items()}
+
+
+def test_a_plane_at_known_distance(cell):
+    bare = RenderScene(dataclasses.replace(cell, checker=None), cell.lighting["standard"])
+    T = np.eye(4)
+    T[:3, :3] = np.diag([1.0, -1.0, -1.0])
+    T[:3, 3] = [0.05, -0.02, 1.0]
+    cam = Camera("down", cell.rgbd_cameras()[0].K, 640, 480, T)
+    for name, tol in (("raycast", 1e-4), ("pybullet", 1e-3), ("mitsuba", 1e-3)):
+        out = create_renderer(name, **({"spp": 1} if name == "mitsuba" else {})).render(bare, cam)
+        assert np.isfinite(out.depth).all(), name
+        assert np.abs(out.depth - 1.0).max() <= tol, (name, np.abs(out.depth - 1.0).max())
+        assert (out.instances == 0).all()
+        assert np.abs(out.normals[100:-100, 100:-100] - [0, 0, -1]).max() < 1e-3, name
+
+
+@pytest.mark.parametrize("backend", ["pybullet", "mitsuba"])
+def test_backends_agree_with_raycast_on_geometry(renders, backend):
+    for ref, out in zip(renders["raycast"], renders[backend], strict=True):
+        both = np.isfinite(ref.depth) & np.isfinite(out.depth)
+        assert both.mean() > 0.5
+        assert (np.abs(ref.depth - out.depth)[both] <= 1e-3).mean() >= 0.99
+        for k in range(1, len(OBJECT_IDS) + 1):
+            a, b = ref.instances == k, out.instances == k
+            if a.sum() + b.sum() == 0:
+                continue
+            assert (a & b).sum() / (a | b).sum() >= 0.98, (backend, k)
+
+
+@pytest.mark.parametrize("backend", ["raycast", "pybullet", "mitsuba"])
+def test_model_vertices_project_onto_their_depth(cell, scene, renders, backend):
+    occluder = create_renderer("raycast")
+    occluder.prepare(scene)
+    for cam, out in zip(cell.rgbd_cameras()[:2], renders[backend], strict=True):
+        for k, obj in enumerate(scene.objects, start=1):
+            # the model's vertices, densified so that flat faces have inner vertices too
+            mesh = build_mesh(obj.spec).subdivide_to_size(8.0)
+            pts = transform_points(obj.world_from_object, mesh.vertices * 1e-3)
+            # visible: nothing between the camera and a point just off the surface
+            towards = cam.centre - pts
+            towards /= np.linalg.norm(towards, axis=1, keepdims=True)
+            seen = ~occluder.occluded(np.broadcast_to(cam.centre, pts.shape), pts + 1e-3 * towards)
+            uv, z = cam.project(pts[seen])
+            inside = cam.in_image(uv) & (uv.min(axis=1) >= 1)
+            inside &= (uv[:, 0] < cam.width - 2) & (uv[:, 1] < cam.height - 2)
+            # 1/z is affine in the image over a plane: interpolate it between the
+            # four pixel centres around the projection, all on the object
+            uv = uv[inside]
+            u0, v0 = np.floor(uv).astype(int).T
+            fu, fv = (uv - np.floor(uv)).T
+            corners = [(v0, u0), (v0, u0 + 1), (v0 + 1, u0), (v0 + 1, u0 + 1)]
+            interior = np.all([out.instances[v, u] == k for v, u in corners], axis=0)
+            quad = np.array([out.depth[v, u] for v, u in corners])
+            interior &= np.ptp(quad, axis=0) < 5e-3  # no occlusion edge between them
+            inv = list(1 / quad)
+            w = [(1 - fu) * (1 - fv), fu * (1 - fv), (1 - fu) * fv, fu * fv]
+            d = 1 / sum(wi * ii for wi, ii in zip(w, inv, strict=True))[interior]
+            err = np.abs(d - z[inside][interior])
+            assert interior.sum() >= 20, (backend, k)
+            assert np.mean(err <= 2e-3) >= 0.99, (backend, k, np.median(err))
+
+
+def patch_rgb(cell, out, cam, index):
+    uv, _ = cam.project(cell.checker.geometry().centres[index : index + 1])
+    u, v = np.rint(uv[0]).astype(int)
+    return out.rgb[v - 1 : v + 2, u - 1 : u + 2].reshape(-1, 3).mean(axis=0)
+
+
+@pytest.mark.parametrize("backend", ["raycast", "mitsuba"])
+def test_lighting_presets_shift_the_colour_of_white(cell, backend):
+    cam = cell.rgbd_cameras()[0]
+    renderer = create_renderer(backend, **({"spp": 8} if backend == "mitsuba" else {}))
+    chroma = {}
+    for name, preset in cell.lighting.items():
+        white = patch_rgb(cell, renderer.render(RenderScene(cell, preset), cam), cam, 18)
+        chroma[name] = white / white.sum()
+    for a, b in (("standard", "dark"), ("standard", "bright"), ("dark", "bright")):
+        assert np.abs(chroma[a] - chroma[b]).max() > 0.02, (a, b, chroma)
+
+
+def test_neutral_patches_stay_neutral_under_a_white_light(cell):
+    """Under one light, a patch reflects its albedo times the light's colour;
+    divided by the light's colour (a white light) the grey patches keep their
+    published, near-neutral reflectance: shading adds no colour cast."""
+    preset = cell.lighting["bright"]
+    one_light = dataclasses.replace(
+        preset, lights=preset.lights[:1], ambient_temperature=preset.lights[0].temperature
+    )
+    cam = cell.rgbd_cameras()[1]
+    out = create_renderer("raycast").render(RenderScene(cell, one_light), cam)
+    light = kelvin_to_rgb(one_light.lights[0].temperature)
+    _, reference = checker_reference()
+    for index in range(18, 24):
+        rgb = patch_rgb(cell, out, cam, index) / light
+        assert np.abs(rgb / rgb.sum() - reference[index] / reference[index].sum()).max() < 0.003
+        assert np.ptp(rgb) / rgb.mean() < 0.07  # the chart's greys are neutral to a few %
+
+
+def test_shadows_only_darken(cell, scene):
+    cam = cell.rgbd_cameras()[0]
+    lit = create_renderer("raycast", shadows=False).render(scene, cam)
+    shadowed = create_renderer("raycast").render(scene, cam)
+    assert np.all(shadowed.rgb <= lit.rgb + 1e-6)
+    darker = (shadowed.rgb.sum(axis=2) < 0.8 * lit.rgb.sum(axis=2)).mean()
+    assert 0.001 < darker < 0.2
+    soft = create_renderer("raycast", soft_shadows=3).render(scene, cam)
+    soft_lit = create_renderer("raycast", shadows=False, soft_shadows=3).render(scene, cam)
+    assert np.all(soft.rgb <= soft_lit.rgb + 1e-6) and not np.allclose(soft.rgb, shadowed.rgb)
+
+
+def test_silhouettes_cover_the_visible_pixels(cell, scene, renders):
+    cam = cell.rgbd_cameras()[0]
+    full = silhouettes(scene, cam)
+    out = renders["raycast"][0]
+    for k in range(len(scene.objects)):
+        visible = out.instances == k + 1
+        assert np.mean(full[k][visible]) > 0.999 and full[k].sum() >= visible.sum()
+
+
+def test_kelvin_follows_the_planckian_locus():
+    sRGB = colour.RGB_COLOURSPACES["sRGB"]
+    for T in (2900.0, 4000.0, 5000.0, 6500.0, 9000.0):
+        xy = colour.XYZ_to_xy(colour.RGB_to_XYZ(kelvin_to_rgb(T), sRGB))
+        assert np.abs(xy - colour.temperature.CCT_to_xy_Kang2002(T)).max() < 3e-3, T
+    warm, cool = kelvin_to_rgb(2900), kelvin_to_rgb(9000)
+    assert warm[0] > warm[2] and cool[2] > cool[0]
+
+
+def test_checker_reference_matches_published_srgb():
+    names, rgb = checker_reference()
+    srgb8 = np.rint(colour.cctf_encoding(rgb) * 255).astype(int)
+    expected = {
+        "dark skin": (116, 79, 65),
+        "orange": (224, 124, 48),
+        "blue": (40, 62, 145),
+        "white 9.5 (.05 D)": (241, 242, 235),
+        "neutral 5 (.70 D)": (121, 121, 121),
+        "black 2 (1.5 D)": (50, 50, 50),
+    }
+    for name, value in expected.items():
+        assert np.abs(srgb8[names.index(name)] - value).max() <= 1, name
+
+
+def test_factory_errors(monkeypatch):
+    with pytest.raises(TexrelError, match="unknown render backend 'povray'"):
+        create_renderer("povray")
+    monkeypatch.setitem(sys.modules, "sim.render.mitsuba", None)
+    with pytest.raises(TexrelError, match="render backend 'mitsuba' is not installed"):
+        create_renderer("mitsuba")
+
+
+def test_render_output_is_validated():
+    z = np.zeros((4, 5), np.float32)
+    with pytest.raises(TexrelError, match="render output"):
+        RenderOutput(np.zeros((4, 5, 3)), z, np.zeros((4, 5, 3), np.float32), z.astype(np.int32))
