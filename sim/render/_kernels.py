@@ -13,42 +13,48 @@ from numba import njit, prange
 # Prefer OpenMP: probing TBB first warns when an old libtbb is installed.
 numba.config.THREADING_LAYER_PRIORITY = ["omp", "workqueue", "tbb"]
 
-__all__ = ["may_be_shadowed", "scatter", "shade", "shadow_rays", "surface"]
+__all__ = ["may_be_shadowed", "scatter", "shade", "shadow_rays", "surface", "table_hits"]
 
 
 @njit(parallel=True, cache=True, fastmath=True)
-def surface(centre, dirs, t, normals, gid, hit):
-    """Gather the hits of a ray cast: points, camera-facing normals, view vectors.
+def surface(centre, dirs, table_px, t_table, table_id, rest_px, t_rest, gid_rest, n_rest):
+    """Gather the hits of a view: points, camera-facing normals, view vectors.
 
     Parameters
     ----------
-    centre : (3,) float32 camera centre.
-    dirs : (N, 3) float32 ray directions; t : (N,) float32 hit parameters.
-    normals : (N, 3) float32 geometric normals; gid : (N,) uint32 part ids.
-    hit : (k,) int64 indices of the rays that hit.
+    centre : (3,) float32 camera centre; dirs : (N, 3) float32 ray directions.
+    table_px : (a,) int64 pixels on the open table top, at ``t_table`` (N,)
+        float32; table_id : part id of the table.
+    rest_px : (b,) int64 pixels hit by the general cast, with hit parameters
+        ``t_rest`` (b,), part ids ``gid_rest`` (b,) and normals ``n_rest`` (b, 3).
 
     Returns
     -------
-    pts, n, view : (k, 3) float32 (view: from the surface to the camera)
-    part : (k,) int64
+    pts, n, view : (a + b, 3) float32 (view: from the surface to the camera)
+    part : (a + b,) int64; t : (a + b,) float32; pixel : (a + b,) int64
     """
-    k = len(hit)
-    pts = np.empty((k, 3), np.float32)
-    n = np.empty((k, 3), np.float32)
-    view = np.empty((k, 3), np.float32)
-    part = np.empty(k, np.int64)
-    for i in prange(k):
-        r = hit[i]
-        part[i] = gid[r]
-        dot = 0.0
-        for c in range(3):
-            view[i, c] = -dirs[r, c] * t[r]
-            pts[i, c] = centre[c] - view[i, c]
-            dot += normals[r, c] * view[i, c]
-        s = 1.0 if dot >= 0 else -1.0
-        for c in range(3):
-            n[i, c] = s * normals[r, c]
-    return pts, n, view, part
+    a, b = len(table_px), len(rest_px)
+    pts = np.empty((a + b, 3), np.float32)
+    n = np.empty((a + b, 3), np.float32)
+    view = np.empty((a + b, 3), np.float32)
+    part = np.empty(a + b, np.int64)
+    t = np.empty(a + b, np.float32)
+    pixel = np.empty(a + b, np.int64)
+    for i in prange(a + b):
+        if i < a:
+            r = table_px[i]
+            ti, g, nx, ny, nz = t_table[r], table_id, 0.0, 0.0, 1.0
+        else:
+            j = i - a
+            r = rest_px[j]
+            ti, g, nx, ny, nz = t_rest[j], gid_rest[j], n_rest[j, 0], n_rest[j, 1], n_rest[j, 2]
+        pixel[i], part[i], t[i] = r, g, ti
+        vx, vy, vz = -dirs[r, 0] * ti, -dirs[r, 1] * ti, -dirs[r, 2] * ti
+        view[i, 0], view[i, 1], view[i, 2] = vx, vy, vz
+        pts[i, 0], pts[i, 1], pts[i, 2] = centre[0] - vx, centre[1] - vy, centre[2] - vz
+        s = 1.0 if nx * vx + ny * vy + nz * vz >= 0 else -1.0
+        n[i, 0], n[i, 1], n[i, 2] = s * nx, s * ny, s * nz
+    return pts, n, view, part, t, pixel
 
 
 @njit(parallel=True, cache=True, fastmath=True)
@@ -74,7 +80,7 @@ def scatter(size, hit, rgb, t, n, part, camera_from_world, instance_of):
     R = camera_from_world
     for i in prange(len(hit)):
         p = hit[i]
-        depth[p] = t[p]
+        depth[p] = t[i]
         instances[p] = instance_of[part[i]]
         for c in range(3):
             image[p, c] = rgb[i, c]
@@ -187,4 +193,43 @@ def may_be_shadowed(pts, lights, centres, radii):
                 if ex * ex + ey * ey + ez * ez <= radii[q] * radii[q]:
                     out[j, i] = True
                     break
+    return out
+
+
+@njit(parallel=True, cache=True, fastmath=True)
+def table_hits(centre, dirs, half_x, half_y, centres, radii):
+    """(N,) float32 hit parameter of rays that surely end on the table top, NaN
+    for the rest.
+
+    A ray surely ends on the plane z = 0 when it reaches it inside the
+    table's extent without meeting any occluder's bounding sphere on the way;
+    every other ray needs the general ray cast.
+    """
+    n, s = len(dirs), len(radii)
+    out = np.full(n, np.nan, np.float32)
+    for i in prange(n):
+        dz = dirs[i, 2]
+        if dz >= 0:
+            continue
+        t = -centre[2] / dz
+        x, y = centre[0] + t * dirs[i, 0], centre[1] + t * dirs[i, 1]
+        if abs(x) > half_x or abs(y) > half_y:
+            continue
+        dx, dy = dirs[i, 0] * t, dirs[i, 1] * t
+        dzt = dz * t
+        dd = dx * dx + dy * dy + dzt * dzt
+        clear = True
+        for q in range(s):
+            cx, cy, cz = (
+                centres[q, 0] - centre[0],
+                centres[q, 1] - centre[1],
+                centres[q, 2] - centre[2],
+            )
+            u = min(max((cx * dx + cy * dy + cz * dzt) / dd, 0.0), 1.0)
+            ex, ey, ez = cx - u * dx, cy - u * dy, cz - u * dzt
+            if ex * ex + ey * ey + ez * ez <= radii[q] * radii[q]:
+                clear = False
+                break
+        if clear:
+            out[i] = t
     return out

@@ -63,6 +63,7 @@ class RaycastRenderer:
                 o3d.core.Tensor(part.faces.astype(np.uint32)),
             )
         self._instances = np.array([p.instance for p in self._parts], np.int32)
+        self._table = next(k for k, p in enumerate(self._parts) if p.name == "table")
         self._albedo = np.array([p.mean_albedo for p in self._parts], np.float32)
         self._specular = np.array([p.specular for p in self._parts], np.float32)
         self._shininess = np.array([p.shininess for p in self._parts], np.float32)
@@ -102,15 +103,16 @@ class RaycastRenderer:
         rays = _rays(origins, targets - origins)
         return self._rays.test_occlusions(rays, 0.0, 1.0, THREADS).numpy().astype(bool)
 
-    def _primary(self, camera: Camera) -> tuple[np.ndarray, o3d.core.Tensor]:
+    def _primary(self, camera: Camera) -> tuple[np.ndarray, np.ndarray]:
         """A camera's pixel rays, cached: (H*W, 3) float32 world directions with
-        camera-frame z = 1 (so the hit parameter is planar depth) and the ray tensor."""
+        camera-frame z = 1 (so the hit parameter is planar depth) and the
+        (H*W, 6) float32 rays."""
         key = (camera.K.tobytes(), camera.world_from_camera.tobytes(), camera.width, camera.height)
         if key not in self._cameras:
             grid = camera.pixel_grid().reshape(-1, 2)
             dirs = (camera.lift(grid, np.ones(len(grid))) - camera.centre).astype(np.float32)
             recent = dict(list(self._cameras.items())[-(CAMERA_CACHE - 1) :])
-            self._cameras = {**recent, key: (dirs, _rays(camera.centre, dirs))}
+            self._cameras = {**recent, key: (dirs, _rays(camera.centre, dirs).numpy())}
         return self._cameras[key]
 
     def render(self, scene: RenderScene, camera: Camera) -> RenderOutput:
@@ -119,11 +121,28 @@ class RaycastRenderer:
         h, w = camera.height, camera.width
         centre = camera.centre.astype(np.float32)
         dirs, rays = self._primary(camera)
-        hits = self._rays.cast_rays(rays, nthreads=THREADS)
-        t = hits["t_hit"].numpy()
+        # Rays that surely end on the open table top are intersected analytically;
+        # Embree takes the others (objects, checker, table edges, misses).
+        half = self._scene.cell.table_size
+        t_table = K.table_hits(
+            centre, dirs, half[0] / 2, half[1] / 2, self._occ_centres, self._occ_radii
+        )
+        on_table = np.isfinite(t_table)
+        rest = np.flatnonzero(~on_table)
+        hits = self._rays.cast_rays(o3d.core.Tensor(rays[rest]), nthreads=THREADS)
         gid = hits["geometry_ids"].numpy()
-        hit = np.flatnonzero(gid != o3d.t.geometry.RaycastingScene.INVALID_ID)
-        pts, n, view, part = K.surface(centre, dirs, t, hits["primitive_normals"].numpy(), gid, hit)
+        found = gid != o3d.t.geometry.RaycastingScene.INVALID_ID
+        pts, n, view, part, t, hit = K.surface(
+            centre,
+            dirs,
+            np.flatnonzero(on_table),
+            t_table,
+            self._table,
+            rest[found],
+            hits["t_hit"].numpy()[found],
+            gid[found],
+            hits["primitive_normals"].numpy()[found],
+        )
         rgb = self._shade(pts, n, view, part)
         R = camera.camera_from_world[:3, :3].astype(np.float32)
         image, depth, normals, instances = K.scatter(
