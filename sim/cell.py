@@ -1,9 +1,11 @@
-"""The cell's geometry checked before anything is rendered (paper §III-B, Fig. 1b).
+"""The cell: its geometry checked, and its sensors' output (paper §III-B, Fig. 1b).
 
 :func:`check_cell` reports, for a loaded :class:`~sim.config.CellSpec`, each
 sensor's distance and viewing angle, the workspace the three RGBD cameras
 share within the robot's reach, and whether the colour checker is usable:
 fully in view of every camera, facing it, and off the workspace.
+:func:`sense` turns clean renderings into the :class:`~texrel.capture.Capture`
+the cell's sensors would deliver, with its :class:`~texrel.capture.GroundTruth`.
 """
 
 from __future__ import annotations
@@ -13,10 +15,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from sim.config import CellSpec
+from sim.sensors.kinect import kinect_depth, projector_centre, projector_reach
+from sim.sensors.response import camera_response, expose
 from texrel.camera import Camera, transform_points
+from texrel.capture import Capture, GroundTruth, ObjectPose, View
 from texrel.workspace import Workspace, compute_workspace
 
-__all__ = ["CellReport", "SensorReport", "check_cell", "workspace"]
+__all__ = ["CellReport", "SensorReport", "check_cell", "sense", "workspace"]
 
 CHECKER_SAMPLES = 24  # board samples per side when testing overlap with the workspace
 
@@ -122,3 +127,72 @@ def check_cell(spec: CellSpec) -> CellReport:
         if not off:
             problems.append("colour checker overlaps the workspace")
     return CellReport(spec, tuple(sensors), ws, radius, off, tuple(problems))
+
+
+def sense(scene, renders: dict, visibility, seed: int) -> tuple[Capture, GroundTruth]:
+    """Turn clean renderings of every camera into what the cell's sensors deliver.
+
+    Parameters
+    ----------
+    scene : RenderScene
+    renders : dict camera name -> RenderOutput, for every camera of the cell.
+    visibility : RaycastRenderer
+        Prepared on ``scene``; answers the projectors' line-of-sight queries.
+    seed : int
+        Seeds every camera's noise (one child seed per camera, in cell order).
+
+    Returns
+    -------
+    capture : Capture
+        Per head: the Kinect's RGBD view (noisy depth, camera-response colour)
+        and the stereo pair's colour views.
+    truth : GroundTruth
+        The objects' poses and each camera's instance map.
+    """
+    cell = scene.cell
+    sensors = cell.sensors
+    cams = cell.cameras()
+    rngs = dict(zip((c.name for c in cams), _rngs(seed, len(cams)), strict=True))
+    projectors = {
+        h.kinect.name: _projector(h.cameras()[0], h.kinect.projector_baseline)
+        for h in cell.heads
+        if h.kinect.active
+    }
+    views = []
+    for head in cell.heads:
+        kin, left, right = head.cameras()
+        out, rng = renders[kin.name], rngs[kin.name]
+        reach = projector_reach(
+            kin, out.depth, out.normals, list(projectors.values()), visibility.visible_from
+        )
+        names = list(projectors)
+        own = names.index(kin.name) if kin.name in names else None
+        lit = reach[own] if own is not None else np.zeros(out.depth.shape, bool)
+        others = reach.sum(axis=0) - (lit if own is not None else 0)
+        depth = kinect_depth(out.depth, out.normals, kin, head.kinect, sensors, lit, others, rng)
+        blur = sensors.vibration_blur if head.kinect.vibration else 0.0
+        rgb, exposure = expose(out.rgb, camera_response(kin.name, sensors), sensors, rng, blur)
+        views.append(View(kin, rgb, depth, "rgbd", {"exposure": exposure}))
+        for cam, kind in ((left, "stereo-left"), (right, "stereo-right")):
+            rgb, exposure = expose(
+                renders[cam.name].rgb, camera_response(cam.name, sensors), sensors, rngs[cam.name]
+            )
+            views.append(View(cam, rgb, None, kind, {"exposure": exposure}))
+    checker = cell.checker.geometry() if cell.checker else None
+    capture = Capture(tuple(views), scene.lighting.name, checker)
+    truth = GroundTruth(
+        tuple(ObjectPose(o.spec.id, o.world_from_object) for o in scene.objects),
+        {name: r.instances for name, r in renders.items()},
+    )
+    return capture, truth
+
+
+def _rngs(seed: int, n: int) -> list[np.random.Generator]:
+    return [np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(n)]
+
+
+def _projector(camera: Camera, baseline: float) -> Camera:
+    """The IR projector as a camera: the Kinect's field of view from the projector."""
+    T = camera.world_from_camera.copy()
+    T[:3, 3] = projector_centre(camera, baseline)
+    return Camera(f"{camera.name}_projector", camera.K, camera.width, camera.height, T)

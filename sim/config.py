@@ -27,6 +27,7 @@ __all__ = [
     "KinectSpec",
     "LightSpec",
     "LightingSpec",
+    "SensorSpec",
     "StereoSpec",
     "load_cell",
 ]
@@ -67,14 +68,54 @@ class KinectSpec:
     """A Kinect-like RGBD sensor; depth is registered to its colour camera.
 
     ``z_range`` is the (near, far) planar depth range in metres;
-    ``projector_baseline`` the IR projector's offset along the camera x axis.
+    ``projector_baseline`` the IR projector's offset along the camera x axis;
+    ``active`` whether its projector is on (and so interferes with others);
+    ``vibration`` whether a vibration motor shakes it (Shake'n'Sense).
     """
 
     name: str
     intrinsics: Intrinsics
     z_range: tuple[float, float]
     projector_baseline: float
+    active: bool
     vibration: bool
+
+
+@dataclass(frozen=True)
+class SensorSpec:
+    """Sensor-model settings shared by the cell's cameras.
+
+    Attributes
+    ----------
+    seed : int
+        Draws each camera's colour mixing and white-balance error.
+    interference_loss, interference_corrupt : float
+        Probability that a Kinect pixel also lit by another active projector
+        loses its depth, or gets a wrong one (without vibration).
+    mixing : float
+        Spread of the off-diagonal colour crosstalk of each camera.
+    white_balance_error : float
+        Relative spread of each camera's white-balance gains.
+    full_well, read_noise : float
+        Electrons at full scale, and the read noise (electrons).
+    exposure_target : float
+        Mean linear luma that auto exposure aims for.
+    vibration_blur : float
+        Motion blur (px) of a vibrating Kinect's colour image.
+    optical_blur : float
+        Gaussian point-spread σ (px) of every camera's lens.
+    """
+
+    seed: int
+    interference_loss: float
+    interference_corrupt: float
+    mixing: float
+    white_balance_error: float
+    full_well: float
+    read_noise: float
+    exposure_target: float
+    vibration_blur: float
+    optical_blur: float
 
 
 @dataclass(frozen=True)
@@ -181,6 +222,7 @@ class CellSpec:
     heads : tuple of HeadSpec
     checker : CheckerSpec or None
     lighting : dict name -> LightingSpec
+    sensors : SensorSpec
     """
 
     name: str
@@ -193,6 +235,7 @@ class CellSpec:
     heads: tuple[HeadSpec, ...]
     checker: CheckerSpec | None
     lighting: dict[str, LightingSpec]
+    sensors: SensorSpec
 
     def cameras(self) -> tuple[Camera, ...]:
         """Every camera of the cell, head by head: Kinect, stereo left, stereo right."""
@@ -212,6 +255,7 @@ def _read_kinect(sec: Section) -> KinectSpec:
         intrinsics=Intrinsics.read(sec),
         z_range=z_range,
         projector_baseline=sec.number("projector_baseline", 0, 0.5, lo_open=True),
+        active=sec.boolean("active"),
         vibration=sec.boolean("vibration"),
     )
     sec.done()
@@ -278,6 +322,25 @@ def _read_lighting(sec: Section, name: str) -> LightingSpec:
         lights=tuple(_read_light(s) for s in sec.sections("lights")),
     )
     ambient.done()
+    sec.done()
+    return spec
+
+
+def _read_sensors(sec: Section) -> SensorSpec:
+    spec = SensorSpec(
+        seed=sec.integer("seed", 0),
+        interference_loss=sec.number("interference_loss", 0.0, 1.0),
+        interference_corrupt=sec.number("interference_corrupt", 0.0, 1.0),
+        mixing=sec.number("mixing", 0.0, 0.5),
+        white_balance_error=sec.number("white_balance_error", 0.0, 0.5),
+        full_well=sec.number("full_well", 0, lo_open=True),
+        read_noise=sec.number("read_noise", 0.0),
+        exposure_target=sec.number("exposure_target", 0, 1.0, lo_open=True),
+        vibration_blur=sec.number("vibration_blur", 0.0, 20.0),
+        optical_blur=sec.number("optical_blur", 0.0, 10.0),
+    )
+    if spec.interference_loss + spec.interference_corrupt > 1:
+        raise sec.error("interference_corrupt", "loss and corrupt probabilities exceed 1 together")
     sec.done()
     return spec
 
@@ -352,6 +415,7 @@ def load_cell(path) -> CellSpec:
         heads=heads,
         checker=_read_checker(root.section("checker")) if root.has("checker") else None,
         lighting=lighting,
+        sensors=_read_sensors(root.section("sensors")),
     )
     for sec in (cell, table, robot, workspace, lighting_sec, root):
         sec.done()

@@ -5,10 +5,13 @@ __all__ = [
     "ANGULAR_REST",
     "BOARD_ALBEDO",
     "COLLISION_MARGIN",
+    "CORRUPT_DISPARITY_STD",
     "DENSITY",
+    "DISPARITY_STEP",
     "DROP_HEIGHT",
-    "EXPOSURE",
     "FRICTION",
+    "GRAZING_LIMIT",
+    "INTERFERENCE_BLOB",
     "LINEAR_REST",
     "LLVM_LIBRARY",
     "MAX_DIMENSION_MM",
@@ -30,6 +33,7 @@ __all__ = [
     "ROUND_SECTIONS",
     "SHADOW_OFFSET",
     "SPHERE_SUBDIVISIONS",
+    "SRGB_LUT_SIZE",
     "SYMMETRY_TOL_MM",
     "TABLE_ATTEMPTS",
     "TABLE_GAP",
@@ -37,6 +41,7 @@ __all__ = [
     "TABLE_SPECULAR",
     "TABLE_THICKNESS",
     "TIME_STEP",
+    "VIBRATION_RESIDUAL",
 ]
 
 # Object meshes (millimetres)
@@ -71,9 +76,16 @@ PATCH_LIFT = 3e-4  # m, patches sit this far above the board's face
 OBJECT_SPECULAR, OBJECT_SHININESS = 0.04, 40.0  # Blinn-Phong: painted plastic and wood
 TABLE_SPECULAR, TABLE_SHININESS = 0.0, 1.0  # matte laminate
 SHADOW_OFFSET = 1e-4  # m along the normal where shadow rays start
-EXPOSURE = 1.0  # linear radiance mapped to full scale by the plain sRGB conversion
 PYBULLET_NEAR, PYBULLET_FAR = 0.05, 10.0  # m, TinyRenderer clip planes
 LLVM_LIBRARY = "/usr/lib/x86_64-linux-gnu/libLLVM.so.19.1"  # Mitsuba's llvm variants need LLVM 19
 MITSUBA_SPP = 16  # samples per pixel of Mitsuba's colour pass
 MITSUBA_MAX_DEPTH = 4  # path length of Mitsuba's path tracer
 PREVIEW_WIDTH = 320  # px per tile of the contact sheet
+
+# Sensor models
+DISPARITY_STEP = 1.0 / 8.0  # px, the Kinect's disparity quantisation
+GRAZING_LIMIT = 1.309  # rad (75 deg): steeper surfaces return no structured-light depth
+INTERFERENCE_BLOB = 2.0  # px, correlation length of interference holes
+CORRUPT_DISPARITY_STD = 2.0  # px, disparity error where another pattern corrupts a match
+VIBRATION_RESIDUAL = 1.4 / 16.6  # interference kept under vibration (Maimone & Fuchs 2012)
+SRGB_LUT_SIZE = 16384  # entries of the linear -> sRGB8 table of the camera response

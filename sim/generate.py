@@ -1,12 +1,13 @@
 """Rendered scenes written to disk: BOP multi-sensor files and a contact sheet.
 
-One scene, one image per sensor: ``<root>/<split>/<scene:06d>/`` holds, for
-every camera of the cell, ``rgb_<sensor>/`` (linear radiance through a fixed
-exposure and the sRGB curve), ``depth_<sensor>/`` (clean planar depth),
-``mask_visib_<sensor>/`` (one mask per object) and the three scene JSON
-files; ``<root>/models/`` holds the objects' BOP models. Files are staged in
-a temporary folder and moved into place at the end, so an interrupted run
-leaves the output folder as it was.
+One scene, one image per sensor: ``<root>/test/000000/`` holds, for every
+camera of the cell, ``rgb_<sensor>/`` (the camera's colour image),
+``depth_<sensor>/`` (a Kinect's noisy depth), ``depth_gt_<sensor>/`` (the
+clean planar depth), ``mask_visib_<sensor>/`` (one mask per object) and the
+three scene JSON files; ``<root>/models/`` holds the objects' BOP models and
+``<root>/preview.png`` a contact sheet. Files are staged in a temporary
+folder and moved into place only when all are written, so a run that fails
+midway leaves the output folder untouched.
 """
 
 from __future__ import annotations
@@ -17,20 +18,15 @@ from pathlib import Path
 
 import numpy as np
 
-from sim.defaults import EXPOSURE, PREVIEW_WIDTH
+from sim.defaults import PREVIEW_WIDTH
 from sim.objects import ObjectSet, export_models
 from sim.render import RenderOutput, RenderScene
 from sim.render.scene import silhouettes
 from texrel.bop import camera_entry, gt_entries, gt_info_entries, write_depth, write_json, write_png
-from texrel.camera import Camera
-from texrel.colour import linear_to_srgb
+from texrel.capture import Capture, View
+from texrel.stereo import sgbm_depth
 
-__all__ = ["contact_sheet", "to_srgb8", "write_scene"]
-
-
-def to_srgb8(rgb: np.ndarray, exposure: float = EXPOSURE) -> np.ndarray:
-    """(H, W, 3) linear radiance -> uint8 sRGB through a fixed exposure."""
-    return np.rint(linear_to_srgb(rgb * exposure) * 255).astype(np.uint8)
+__all__ = ["contact_sheet", "preview_rows", "write_scene"]
 
 
 def _palette(n: int) -> np.ndarray:
@@ -40,51 +36,98 @@ def _palette(n: int) -> np.ndarray:
     return colours
 
 
-def contact_sheet(cameras, outputs: dict[str, RenderOutput]) -> np.ndarray:
-    """(rows, cols, 3) uint8: per camera a row of colour, depth (colour-mapped) and instances."""
-    import cv2
+def _depth_tile(depth: np.ndarray) -> np.ndarray:
     from matplotlib import colormaps
 
-    tiles = []
-    n = max((int(o.instances.max()) for o in outputs.values()), default=0)
-    palette, cmap = _palette(n), colormaps["viridis"]
-    for cam in cameras:
-        out = outputs[cam.name]
-        valid = np.isfinite(out.depth)
-        lo, hi = (np.nanmin(out.depth), np.nanmax(out.depth)) if valid.any() else (0.0, 1.0)
-        depth = cmap((np.nan_to_num(out.depth, nan=hi) - lo) / max(hi - lo, 1e-9))[..., :3] * 255
-        depth[~valid] = 0
-        row = [to_srgb8(out.rgb), depth.astype(np.uint8), palette[out.instances]]
-        h = round(cam.height * PREVIEW_WIDTH / cam.width)
-        row = [cv2.resize(t, (PREVIEW_WIDTH, h), interpolation=cv2.INTER_AREA) for t in row]
-        for t, label in zip(row, (cam.name, "depth", "instances"), strict=True):
-            cv2.putText(
-                t, label, (6, 18), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (255, 255, 255), 1, cv2.LINE_AA
+    valid = np.isfinite(depth)
+    lo, hi = (np.nanmin(depth), np.nanmax(depth)) if valid.any() else (0.0, 1.0)
+    tile = colormaps["viridis"]((np.nan_to_num(depth, nan=hi) - lo) / max(hi - lo, 1e-9))
+    tile = (tile[..., :3] * 255).astype(np.uint8)
+    tile[~valid] = 0
+    return tile
+
+
+def contact_sheet(rows) -> np.ndarray:
+    """A grid of labelled thumbnails.
+
+    Parameters
+    ----------
+    rows : sequence of sequences of (label, image)
+        Images are (H, W, 3) uint8 colour, (H, W) float depth (colour-mapped,
+        NaN black) or (H, W) int instance maps (one colour per instance).
+
+    Returns
+    -------
+    (rows, cols, 3) uint8
+    """
+    import cv2
+
+    n = max((int(im.max()) for row in rows for _, im in row if im.dtype == np.int32), default=0)
+    palette = _palette(n)
+    out = []
+    for row in rows:
+        tiles = []
+        for label, im in row:
+            if im.dtype == np.int32:
+                im = palette[im]
+            elif im.ndim == 2:
+                im = _depth_tile(im)
+            h = round(im.shape[0] * PREVIEW_WIDTH / im.shape[1])
+            tile = cv2.resize(
+                np.ascontiguousarray(im), (PREVIEW_WIDTH, h), interpolation=cv2.INTER_AREA
             )
-        tiles.append(np.hstack(row))
-    return np.vstack(tiles)
+            cv2.putText(
+                tile, label, (6, 18), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (255, 255, 255), 1, cv2.LINE_AA
+            )
+            tiles.append(tile)
+        out.append(np.hstack(tiles))
+    return np.vstack(out)
 
 
-def _write_sensor(folder: Path, cam: Camera, out: RenderOutput, full, objects, lighting) -> None:
-    s = cam.name
-    write_png(folder / f"rgb_{s}" / "000000.png", to_srgb8(out.rgb))
-    write_depth(folder / f"depth_{s}" / "000000.png", out.depth)
+def _write_view(folder: Path, view: View, render: RenderOutput, full, objects, lighting) -> None:
+    s, cam = view.name, view.camera
+    write_png(folder / f"rgb_{s}" / "000000.png", view.rgb)
+    if view.depth is not None:
+        write_depth(folder / f"depth_{s}" / "000000.png", view.depth)
+    write_depth(folder / f"depth_gt_{s}" / "000000.png", render.depth)
     for k in range(len(objects)):
-        mask = (out.instances == k + 1).astype(np.uint8) * 255
+        mask = (render.instances == k + 1).astype(np.uint8) * 255
         write_png(folder / f"mask_visib_{s}" / f"000000_{k:06d}.png", mask)
-    write_json(
-        folder / f"scene_camera_{s}.json", {"0": {**camera_entry(cam), "lighting": lighting}}
-    )
+    entry = {**camera_entry(cam), "lighting": lighting, **dict(view.metadata)}
+    write_json(folder / f"scene_camera_{s}.json", {"0": entry})
     write_json(folder / f"scene_gt_{s}.json", {"0": gt_entries(cam, objects)})
+    depth = view.depth if view.depth is not None else render.depth
     write_json(
-        folder / f"scene_gt_info_{s}.json", {"0": gt_info_entries(full, out.instances, out.depth)}
+        folder / f"scene_gt_info_{s}.json", {"0": gt_info_entries(full, render.instances, depth)}
     )
+
+
+def preview_rows(capture: Capture, renders: dict[str, RenderOutput]) -> list:
+    """Contact-sheet rows: per camera, what the sensor delivers, its depth and the
+    instances (stereo depth reconstructed by SGBM on the left camera)."""
+    pairs = {left.name: right for left, right in capture.stereo_pairs().values()}
+    rows = []
+    for view in capture.views:
+        if view.depth is not None:
+            depth, label = view.depth, "kinect depth"
+        elif view.name in pairs:
+            depth, label = sgbm_depth(view, pairs[view.name]), "SGBM depth"
+        else:
+            depth, label = renders[view.name].depth, "true depth"
+        rows.append(
+            [(view.name, view.rgb), (label, depth), ("instances", renders[view.name].instances)]
+        )
+    return rows
 
 
 def write_scene(
-    root, objects: ObjectSet, scene: RenderScene, cameras, outputs: dict[str, RenderOutput]
+    root,
+    objects: ObjectSet,
+    scene: RenderScene,
+    renders: dict[str, RenderOutput],
+    capture: Capture,
 ) -> Path:
-    """Write one rendered scene in BOP's multi-sensor layout under ``root``.
+    """Write one sensed scene in BOP's multi-sensor layout under ``root``.
 
     Parameters
     ----------
@@ -93,8 +136,9 @@ def write_scene(
     objects : ObjectSet
         The set the scene's objects come from (their models are written).
     scene : RenderScene
-    cameras : sequence of Camera
-    outputs : dict camera name -> RenderOutput
+    renders : dict camera name -> RenderOutput, the clean renderings.
+    capture : Capture
+        What the sensors delivered (colour, Kinect depth).
 
     Returns
     -------
@@ -103,17 +147,16 @@ def write_scene(
     root = Path(root)
     root.mkdir(parents=True, exist_ok=True)
     placed = [(o.spec.id, o.world_from_object) for o in scene.objects]
-    used = ObjectSet(
-        objects.name, objects.file, tuple({o.spec.id: o.spec for o in scene.objects}.values())
-    )
+    unique = {o.spec.id: o.spec for o in scene.objects}
+    used = ObjectSet(objects.name, objects.file, tuple(unique.values()))
     with tempfile.TemporaryDirectory(dir=root, prefix=".staging-") as tmp:
         stage = Path(tmp)
         folder = stage / "test" / "000000"
-        for cam in cameras:
-            full = silhouettes(scene, cam)
-            _write_sensor(folder, cam, outputs[cam.name], full, placed, scene.lighting.name)
+        for view in capture.views:
+            full = silhouettes(scene, view.camera)
+            _write_view(folder, view, renders[view.name], full, placed, scene.lighting.name)
         export_models(used, stage / "models")
-        write_png(stage / "preview.png", contact_sheet(cameras, outputs))
+        write_png(stage / "preview.png", contact_sheet(preview_rows(capture, renders)))
         for item in stage.iterdir():
             target = root / item.name
             if target.is_dir():

@@ -133,7 +133,14 @@ def test_render_writes_bop_files_and_a_preview(tmp_path, capsys):
         s = cam.name
         rgb = cv2.imread(str(folder / f"rgb_{s}" / "000000.png"))
         assert rgb.shape == (cam.height, cam.width, 3)
-        depth = read_depth(folder / f"depth_{s}" / "000000.png")
+        depth = read_depth(folder / f"depth_gt_{s}" / "000000.png")
+        kinect = (
+            read_depth(folder / f"depth_{s}" / "000000.png") if s.startswith("kinect") else None
+        )
+        assert (folder / f"depth_{s}").exists() == s.startswith("kinect")
+        if kinect is not None:  # noisy, with holes, close to the truth where valid
+            both = np.isfinite(kinect) & np.isfinite(depth)
+            assert 0.5 < both.mean() and np.median(np.abs(kinect - depth)[both]) < 0.005
         gt = json.loads((folder / f"scene_gt_{s}.json").read_text())["0"]
         info = json.loads((folder / f"scene_gt_info_{s}.json").read_text())["0"]
         assert [g["obj_id"] for g in gt] == [1, 4] and len(info) == 2

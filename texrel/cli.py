@@ -88,7 +88,7 @@ def _objects_export(args) -> int:
 def _render(args) -> int:
     import numpy as np
 
-    from sim.cell import workspace
+    from sim.cell import sense, workspace
     from sim.config import load_cell
     from sim.generate import write_scene
     from sim.objects import load_objects
@@ -107,11 +107,14 @@ def _render(args) -> int:
     placed = tuple(SceneObject(s, p) for s, p in zip(specs, poses, strict=True))
     scene = RenderScene(cell, cell.lighting[args.lighting], placed)
     cameras = cell.cameras()
-    outputs = {cam.name: renderer.render(scene, cam) for cam in cameras}
-    folder = write_scene(args.out, objects, scene, cameras, outputs)
+    renders = {cam.name: renderer.render(scene, cam) for cam in cameras}
+    visibility = renderer if args.backend == "raycast" else create_renderer("raycast")
+    visibility.prepare(scene)
+    capture, _ = sense(scene, renders, visibility, args.seed)
+    folder = write_scene(args.out, objects, scene, renders, capture)
     print(
-        f"rendered {len(cameras)} cameras of {len(specs)} objects with {args.backend} "
-        f"under {args.lighting!r}: {folder} and {args.out / 'preview.png'}"
+        f"rendered and sensed {len(cameras)} cameras of {len(specs)} objects with "
+        f"{args.backend} under {args.lighting!r}: {folder} and {args.out / 'preview.png'}"
     )
     return 0
 
@@ -163,9 +166,10 @@ def _parser() -> argparse.ArgumentParser:
     render = verbs.add_parser(
         "render",
         help="place objects and render every camera of the cell",
-        description="Drop the objects on the table (physics), render every camera and write "
-        "colour, clean depth and visible masks in BOP's multi-sensor layout "
-        "(OUT/test/000000/), the objects' models (OUT/models/) and a contact sheet "
+        description="Drop the objects on the table (physics), render every camera, apply the "
+        "sensor models and write what the sensors deliver (colour; Kinect depth) next to "
+        "the clean depth (depth_gt_<sensor>) and visible masks in BOP's multi-sensor "
+        "layout (OUT/test/000000/), the objects' models (OUT/models/) and a contact sheet "
         "(OUT/preview.png). A previous render in OUT is replaced.",
     )
     render.add_argument(
@@ -184,7 +188,7 @@ def _parser() -> argparse.ArgumentParser:
     )
     render.add_argument("--lighting", default="standard", help="lighting preset (default standard)")
     render.add_argument("--backend", default="raycast", help="raycast | pybullet | mitsuba")
-    render.add_argument("--seed", type=int, default=0, help="placement seed (default 0)")
+    render.add_argument("--seed", type=int, default=0, help="placement and noise seed (default 0)")
     render.add_argument("--out", type=Path, required=True, help="output folder")
     render.set_defaults(run=_render)
     return parser

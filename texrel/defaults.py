@@ -1,8 +1,29 @@
 """Tolerances and defaults of the texrel package, in one place."""
 
-__all__ = ["DISC_ANGLES", "DISC_TOL", "GRID_STEP", "ROTATION_TOL"]
+__all__ = [
+    "DISC_ANGLES",
+    "DISC_TOL",
+    "GRID_STEP",
+    "ROTATION_TOL",
+    "SGBM_BLOCK_SIZE",
+    "SGBM_DISP12_MAX_DIFF",
+    "SGBM_MIN_DISPARITY",
+    "SGBM_NUM_DISPARITIES",
+    "SGBM_SPECKLE_RANGE",
+    "SGBM_SPECKLE_WINDOW",
+    "SGBM_UNIQUENESS",
+]
 
 ROTATION_TOL = 1e-6  # |RᵀR − I| and bottom-row tolerance of a rigid transform
 GRID_STEP = 0.002  # metres between workspace grid samples on the table
 DISC_ANGLES = 1440  # samples per circle when searching the largest workspace disc
 DISC_TOL = 1e-5  # metres, bisection tolerance of the workspace disc radius
+
+# Stereo (OpenCV StereoSGBM on a rectified pair)
+SGBM_MIN_DISPARITY = 32  # f = 580 px, b = 0.12 m: depth <= 2.2 m (the far table edge)
+SGBM_NUM_DISPARITIES = 80  # multiple of 16: depth >= 0.62 m (the nearest object tops)
+SGBM_BLOCK_SIZE = 5
+SGBM_UNIQUENESS = 10  # percent margin of the best match over the second
+SGBM_SPECKLE_WINDOW = 100  # px; smaller blobs of consistent disparity are dropped
+SGBM_SPECKLE_RANGE = 2  # disparity levels within a speckle blob
+SGBM_DISP12_MAX_DIFF = 1  # px, left-right consistency

@@ -103,6 +103,29 @@ class RaycastRenderer:
         rays = _rays(origins, targets - origins)
         return self._rays.test_occlusions(rays, 0.0, 1.0, THREADS).numpy().astype(bool)
 
+    def visible_from(self, sources: np.ndarray, pts: np.ndarray, n: np.ndarray) -> np.ndarray:
+        """Which surface points each source point sees (lights, projectors).
+
+        Parameters
+        ----------
+        sources : (m, 3) float, world.
+        pts, n : (k, 3) float32 surface points and their normals, world.
+
+        Returns
+        -------
+        (m, k) bool; a point's own facing is not tested.
+        """
+        sources = np.asarray(sources, np.float32).reshape(-1, 3)
+        pts, n = np.asarray(pts, np.float32), np.asarray(n, np.float32)
+        visible = np.ones((len(sources), len(pts)), bool)
+        candidates = K.may_be_shadowed(pts, sources, self._occ_centres, self._occ_radii)
+        for j, src in enumerate(sources):
+            test = np.flatnonzero(candidates[j])
+            rays = K.shadow_rays(pts, n, test, src, np.float32(SHADOW_OFFSET))
+            hits = self._rays.test_occlusions(o3d.core.Tensor(rays), 0.0, 1.0, THREADS)
+            visible[j, test] = ~hits.numpy().astype(bool)
+        return visible
+
     def _primary(self, camera: Camera) -> tuple[np.ndarray, np.ndarray]:
         """A camera's pixel rays, cached: (H*W, 3) float32 world directions with
         camera-frame z = 1 (so the hit parameter is planar depth) and the
@@ -167,13 +190,7 @@ class RaycastRenderer:
         lights = light_samples(self._scene.lighting, self.soft_shadows)
         visible = np.ones((len(lights.positions), len(pts)), bool)
         if self.shadows:
-            positions = lights.positions.astype(np.float32)
-            candidates = K.may_be_shadowed(pts, positions, self._occ_centres, self._occ_radii)
-            for j, lp in enumerate(positions):
-                test = np.flatnonzero(candidates[j])
-                rays = K.shadow_rays(pts, n, test, lp, np.float32(SHADOW_OFFSET))
-                hits = self._rays.test_occlusions(o3d.core.Tensor(rays), 0.0, 1.0, THREADS)
-                visible[j, test] = ~hits.numpy().astype(bool)
+            visible = self.visible_from(lights.positions, pts, n)
         return K.shade(
             pts,
             n,
