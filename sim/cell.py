@@ -15,15 +15,14 @@ from dataclasses import dataclass
 import numpy as np
 
 from sim.config import CellSpec
+from sim.defaults import CHECKER_SAMPLES
 from sim.sensors.kinect import kinect_depth, projector_centre, projector_reach
 from sim.sensors.response import camera_response, expose
 from texrel.camera import Camera, transform_points
-from texrel.capture import Capture, GroundTruth, ObjectPose, View
+from texrel.capture import VIEW_KINDS, Capture, GroundTruth, ObjectPose, View
 from texrel.workspace import Workspace, compute_workspace
 
 __all__ = ["CellReport", "SensorReport", "check_cell", "sense", "workspace"]
-
-CHECKER_SAMPLES = 24  # board samples per side when testing overlap with the workspace
 
 
 @dataclass(frozen=True)
@@ -89,7 +88,7 @@ def check_cell(spec: CellSpec) -> CellReport:
     checker = spec.checker.geometry() if spec.checker else None
     sensors = []
     for head in spec.heads:
-        for cam, kind in zip(head.cameras(), ("rgbd", "stereo-left", "stereo-right"), strict=True):
+        for cam, kind in zip(head.cameras(), VIEW_KINDS, strict=True):
             sensors.append(
                 SensorReport(
                     name=cam.name,

@@ -204,7 +204,7 @@ class CheckerSpec:
         return CheckerGeometry(T, self.scale)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class CellSpec:
     """The work cell.
 

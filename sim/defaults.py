@@ -4,12 +4,16 @@ __all__ = [
     "ANGULAR_DAMPING",
     "ANGULAR_REST",
     "BOARD_ALBEDO",
+    "CAMERA_CACHE",
+    "CHECKER_SAMPLES",
     "COLLISION_MARGIN",
     "CORRUPT_DISPARITY_STD",
     "DENSITY",
     "DISPARITY_STEP",
     "DROP_HEIGHT",
     "FRICTION",
+    "GEAR_TOOTH_FRACTION",
+    "GRAVITY",
     "GRAZING_LIMIT",
     "INTERFERENCE_BLOB",
     "LINEAR_REST",
@@ -19,21 +23,28 @@ __all__ = [
     "MAX_SETTLE_TIME",
     "MIN_DIMENSION_MM",
     "MIN_SETTLE_TIME",
+    "MITSUBA_FAR",
     "MITSUBA_MAX_DEPTH",
+    "MITSUBA_NEAR",
     "MITSUBA_SPP",
     "OBJECT_SHININESS",
     "OBJECT_SPECULAR",
     "PATCH_LIFT",
     "PLACEMENT_ATTEMPTS",
     "PREVIEW_WIDTH",
+    "PYBULLET_DIFFUSE",
     "PYBULLET_FAR",
     "PYBULLET_NEAR",
+    "PYBULLET_SPECULAR",
     "REST_STEPS",
     "ROLLING_FRICTION",
     "ROUND_SECTIONS",
+    "SETTLE_ATTEMPTS",
     "SHADOW_OFFSET",
     "SPHERE_SUBDIVISIONS",
     "SRGB_LUT_SIZE",
+    "SYMMETRY_ANGLES",
+    "SYMMETRY_SAMPLES",
     "SYMMETRY_TOL_MM",
     "TABLE_ATTEMPTS",
     "TABLE_GAP",
@@ -89,3 +100,14 @@ INTERFERENCE_BLOB = 2.0  # px, correlation length of interference holes
 CORRUPT_DISPARITY_STD = 2.0  # px, disparity error where another pattern corrupts a match
 VIBRATION_RESIDUAL = 1.4 / 16.6  # interference kept under vibration (Maimone & Fuchs 2012)
 SRGB_LUT_SIZE = 16384  # entries of the linear -> sRGB8 table of the camera response
+
+# Checks and shapes
+CHECKER_SAMPLES = 24  # board samples per side when testing its overlap with the workspace
+SYMMETRY_SAMPLES = 500  # mesh vertices checked against a declared symmetry
+SYMMETRY_ANGLES = (0.9, 2.1, 3.14159)  # rad, turns tried about a continuous symmetry axis
+GEAR_TOOTH_FRACTION = 0.45  # share of a gear's tooth period spent on the tip
+CAMERA_CACHE = 16  # cameras whose pixel rays the raycast backend keeps (a cell has 9)
+MITSUBA_NEAR, MITSUBA_FAR = 1e-3, 100.0  # m, Mitsuba's clip planes
+PYBULLET_DIFFUSE, PYBULLET_SPECULAR = 0.8, 0.1  # TinyRenderer's light coefficients
+GRAVITY = 9.81  # m/s²
+SETTLE_ATTEMPTS = 5  # drops tried before an object that never rests is an error

@@ -19,12 +19,18 @@ import trimesh
 from scipy.spatial import ConvexHull
 from scipy.spatial.distance import pdist
 
-from sim.defaults import MAX_DIMENSION_MM, MIN_DIMENSION_MM, SYMMETRY_TOL_MM
+from sim.defaults import (
+    MAX_DIMENSION_MM,
+    MIN_DIMENSION_MM,
+    SYMMETRY_ANGLES,
+    SYMMETRY_SAMPLES,
+    SYMMETRY_TOL_MM,
+)
 from sim.schema import Section, read_toml
 from sim.shapes import FAMILIES, ShapeError, build_shape
 from sim.textures import PATTERNS, TextureSpec, hex_to_rgb, texture_rgb, triplanar_uv
 from texrel.bop import model_info, write_json, write_model_ply
-from texrel.camera import as_pose
+from texrel.camera import as_pose, transform_points
 from texrel.errors import ConfigError, TexrelError
 
 __all__ = [
@@ -222,16 +228,19 @@ def object_info(spec: ObjectSpec) -> dict:
 def export_models(objects: ObjectSet, folder) -> None:
     """Write the set as BOP models: ``obj_<id:06d>.ply`` and ``models_info.json``.
 
-    Vertex colours sample :func:`surface_colour` at the vertices (textures
-    show only as finely as the mesh is tessellated).
+    Each face has its own three vertices carrying the face normal, so part
+    colours follow the faces; vertex colours sample :func:`surface_colour` at
+    the vertices (textures show only as finely as the mesh is tessellated).
     """
     folder = Path(folder)
     infos = {}
     for spec in objects.objects:
         mesh = build_mesh(spec)
-        normals = mesh.vertex_normals
-        rgb = np.round(surface_colour(spec, mesh.vertices, normals) * 255).astype(np.uint8)
-        write_model_ply(folder / f"obj_{spec.id:06d}.ply", mesh.vertices, mesh.faces, normals, rgb)
+        pts = mesh.vertices[mesh.faces].reshape(-1, 3)
+        normals = np.repeat(mesh.face_normals, 3, axis=0)
+        faces = np.arange(len(pts)).reshape(-1, 3)
+        rgb = np.round(surface_colour(spec, pts, normals) * 255).astype(np.uint8)
+        write_model_ply(folder / f"obj_{spec.id:06d}.ply", pts, faces, normals, rgb)
         infos[str(spec.id)] = model_info(mesh.vertices, diameter(mesh), spec.symmetry.bop())
     write_json(folder / "models_info.json", infos)
 
@@ -313,16 +322,15 @@ def _check_symmetry(sec: Section, mesh: trimesh.Trimesh, sym: Symmetry) -> None:
         o3d.core.Tensor(mesh.vertices.astype(np.float32)),
         o3d.core.Tensor(mesh.faces.astype(np.uint32)),
     )
-    step = max(1, len(mesh.vertices) // 500)
+    step = max(1, len(mesh.vertices) // SYMMETRY_SAMPLES)
     pts = mesh.vertices[::step]
     checks = [("transforms", np.array(t).reshape(4, 4)) for t in sym.discrete]
     if sym.axis:
         checks += [
-            ("axis", trimesh.transformations.rotation_matrix(a, sym.axis))
-            for a in (0.9, 2.1, np.pi)
+            ("axis", trimesh.transformations.rotation_matrix(a, sym.axis)) for a in SYMMETRY_ANGLES
         ]
     for key, T in checks:
-        moved = (pts @ T[:3, :3].T + T[:3, 3]).astype(np.float32)
+        moved = transform_points(T, pts).astype(np.float32)
         err = float(scene.compute_distance(o3d.core.Tensor(moved)).numpy().max())
         if err > SYMMETRY_TOL_MM:
             raise sec.error(

@@ -38,8 +38,7 @@ __all__ = [
     "random_rotation",
 ]
 
-MM = 1e-3
-GRAVITY = 9.81
+MM = 1e-3  # m per mm
 
 
 def random_rotation(rng: np.random.Generator) -> np.ndarray:
@@ -181,9 +180,9 @@ class Placer:
         Rest
         """
         pb, cid = self._pb, self._client
-        body = self._bodies.get(spec) or self._bodies.setdefault(spec, _body(spec))
+        body = self._body(spec)
         pb.resetSimulation(physicsClientId=cid)
-        pb.setGravity(0, 0, -GRAVITY, physicsClientId=cid)
+        pb.setGravity(0, 0, -D.GRAVITY, physicsClientId=cid)
         pb.setTimeStep(D.TIME_STEP, physicsClientId=cid)
         plane = pb.createCollisionShape(pb.GEOM_PLANE, physicsClientId=cid)
         table = pb.createMultiBody(0, plane, physicsClientId=cid)
@@ -246,8 +245,12 @@ class Placer:
 
     def hull(self, spec: ObjectSpec) -> np.ndarray:
         """(k, 3) float64 convex hull vertices of the object in its frame (m)."""
-        body = self._bodies.get(spec) or self._bodies.setdefault(spec, _body(spec))
-        return body.hull
+        return self._body(spec).hull
+
+    def _body(self, spec: ObjectSpec) -> _Body:
+        if spec not in self._bodies:
+            self._bodies[spec] = _body(spec)
+        return self._bodies[spec]
 
 
 def footprint(hull_world: np.ndarray) -> np.ndarray:
@@ -323,6 +326,18 @@ def _arrange(rests, hulls, ws, rng, gap) -> list[np.ndarray] | None:
     return [placed[k][0] for k in range(len(rests))]
 
 
+def _rest(placer: Placer, spec: ObjectSpec, rng: np.random.Generator) -> Rest:
+    """A settled rest from a random release; a drop that never settles is retried."""
+    for _ in range(D.SETTLE_ATTEMPTS):
+        rest = placer.settle(spec, random_rotation(rng))
+        if rest.settled:
+            return rest
+    raise TexrelError(
+        f"object {spec.id} ({spec.name}) did not come to rest in {D.SETTLE_ATTEMPTS} drops of "
+        f"{D.MAX_SETTLE_TIME:g} s"
+    )
+
+
 def place_object(
     placer: Placer, spec: ObjectSpec, ws: Workspace, rng: np.random.Generator
 ) -> tuple[np.ndarray, Rest]:
@@ -366,7 +381,7 @@ def place_table(
     TexrelError
         When the objects do not fit.
     """
-    rests = [placer.settle(spec, random_rotation(rng)) for spec in specs]
+    rests = [_rest(placer, spec, rng) for spec in specs]
     hulls = [placer.hull(spec) for spec in specs]
     for _ in range(D.TABLE_ATTEMPTS):
         poses = _arrange(rests, hulls, ws, rng, gap)

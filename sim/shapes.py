@@ -14,12 +14,13 @@ import numpy as np
 import trimesh
 from shapely.geometry import Polygon
 
-from sim.defaults import ROUND_SECTIONS, SPHERE_SUBDIVISIONS
+from sim.defaults import GEAR_TOOTH_FRACTION, ROUND_SECTIONS, SPHERE_SUBDIVISIONS
+from texrel.errors import TexrelError
 
 __all__ = ["FAMILIES", "ShapeError", "build_shape"]
 
 
-class ShapeError(ValueError):
+class ShapeError(TexrelError):
     """Dimensions that do not make a valid solid of the family."""
 
 
@@ -146,7 +147,7 @@ def _star_polygon(n, r_out, r_in, tip_fraction):
 def _gear(teeth, outer_radius, root_radius, thickness):
     _require(teeth >= 6, f"teeth must be >= 6, got {teeth}")
     _require(root_radius < outer_radius, f"root_radius {root_radius} must be below {outer_radius}")
-    return _extrude(_star_polygon(teeth, outer_radius, root_radius, 0.45), thickness)
+    return _extrude(_star_polygon(teeth, outer_radius, root_radius, GEAR_TOOTH_FRACTION), thickness)
 
 
 def _star(points, outer_radius, inner_radius, thickness):

@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from texrel.camera import Camera, invert_pose
+from texrel.camera import Camera
 from texrel.errors import TexrelError
 
 __all__ = [
@@ -61,6 +61,9 @@ def _atomic_write(path: Path, data: bytes) -> None:
     try:
         with os.fdopen(fd, "wb") as fh:
             fh.write(data)
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes files private; datasets are shared
         os.replace(tmp, path)
     except BaseException:
         os.unlink(tmp)
@@ -173,6 +176,8 @@ def write_png(path, image: np.ndarray) -> None:
 def write_depth(path, depth: np.ndarray, depth_scale: float = DEPTH_SCALE) -> None:
     """Write planar depth (H, W) float metres, NaN invalid, as BOP's uint16 PNG."""
     mm = np.asarray(depth, dtype=np.float64) * 1000.0 / depth_scale
+    if np.nanmin(mm, initial=0.0) < 0:
+        raise TexrelError(f"{path}: negative depth {np.nanmin(depth):.4f} m")
     if np.nanmax(mm, initial=0.0) >= 65535:
         raise TexrelError(f"{path}: depth beyond {65535 * depth_scale / 1000:.2f} m does not fit")
     write_png(path, np.where(np.isfinite(mm), np.rint(mm), 0).astype(np.uint16))
@@ -213,7 +218,7 @@ def gt_entries(camera: Camera, objects) -> list[dict]:
     """
     out = []
     for obj_id, world_from_object in objects:
-        T = invert_pose(camera.world_from_camera) @ world_from_object
+        T = camera.camera_from_world @ world_from_object
         out.append(
             {
                 "obj_id": int(obj_id),

@@ -15,13 +15,14 @@ import numpy as np
 from texrel.defaults import ROTATION_TOL
 from texrel.errors import TexrelError
 
-__all__ = ["Camera", "as_pose", "invert_pose", "look_at", "transform_points"]
+__all__ = ["Camera", "as_pose", "frozen", "invert_pose", "look_at", "transform_points"]
 
 
-def _readonly(a: np.ndarray) -> np.ndarray:
-    view = a.view()
-    view.setflags(write=False)
-    return view
+def frozen(a: np.ndarray) -> np.ndarray:
+    """A read-only copy of ``a``: later changes to the caller's array do not leak in."""
+    out = np.array(a, copy=True)
+    out.setflags(write=False)
+    return out
 
 
 def as_pose(T, name: str = "pose") -> np.ndarray:
@@ -51,7 +52,7 @@ def as_pose(T, name: str = "pose") -> np.ndarray:
         raise TexrelError(f"{name}: rotation is not orthonormal")
     if np.linalg.det(R) < 0:
         raise TexrelError(f"{name}: rotation has determinant -1 (a reflection)")
-    return _readonly(T)
+    return frozen(T)
 
 
 def invert_pose(T: np.ndarray) -> np.ndarray:
@@ -146,7 +147,7 @@ class Camera:
         for label, n in (("width", self.width), ("height", self.height)):
             if isinstance(n, bool) or not isinstance(n, int | np.integer) or n <= 0:
                 raise TexrelError(f"{where}: {label} must be a positive integer, got {n!r}")
-        object.__setattr__(self, "K", _readonly(K))
+        object.__setattr__(self, "K", frozen(K))
         object.__setattr__(self, "width", int(self.width))
         object.__setattr__(self, "height", int(self.height))
         object.__setattr__(

@@ -15,7 +15,7 @@ from types import MappingProxyType
 
 import numpy as np
 
-from texrel.camera import Camera, _readonly, as_pose, transform_points
+from texrel.camera import Camera, as_pose, frozen, transform_points
 from texrel.errors import TexrelError
 
 __all__ = [
@@ -78,7 +78,7 @@ class View:
                 f"{where}: rgb must be uint8 of shape {(cam.height, cam.width, 3)}, "
                 f"got {rgb.dtype} {rgb.shape}"
             )
-        object.__setattr__(self, "rgb", _readonly(rgb))
+        object.__setattr__(self, "rgb", frozen(rgb))
         if self.depth is None:
             if self.kind == "rgbd":
                 raise TexrelError(f"{where}: an rgbd view needs a depth image")
@@ -91,7 +91,7 @@ class View:
                 )
             if np.any(depth <= 0) or np.any(np.isinf(depth)):
                 raise TexrelError(f"{where}: depth must be > 0 and finite, or NaN where invalid")
-            object.__setattr__(self, "depth", _readonly(depth))
+            object.__setattr__(self, "depth", frozen(depth))
         object.__setattr__(self, "metadata", MappingProxyType(dict(self.metadata)))
 
     @property
@@ -283,6 +283,6 @@ class GroundTruth:
                     f"ground truth mask {name!r}: values must lie in 0..{len(objects)}, "
                     f"got {mask.min()}..{mask.max()}"
                 )
-            masks[name] = _readonly(mask)
+            masks[name] = frozen(mask)
         object.__setattr__(self, "objects", objects)
         object.__setattr__(self, "masks", MappingProxyType(masks))

@@ -1,7 +1,8 @@
 """User-facing errors: one line that names the file, key or value at fault.
 
-The CLI catches :class:`TexrelError`, prints its message on one line and exits
-with status 2; every other exception is a bug and keeps its traceback.
+The CLI catches :class:`TexrelError`, and ``OSError`` from files and folders
+it reads or writes, prints the message on one line and exits with status 2;
+every other exception is a bug and keeps its traceback.
 """
 
 __all__ = ["ConfigError", "TexrelError"]

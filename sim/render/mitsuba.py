@@ -18,11 +18,13 @@ import tempfile
 from pathlib import Path
 
 import numpy as np
+import trimesh
 
-from sim.defaults import LLVM_LIBRARY, MITSUBA_MAX_DEPTH, MITSUBA_SPP
+from sim.defaults import LLVM_LIBRARY, MITSUBA_FAR, MITSUBA_MAX_DEPTH, MITSUBA_NEAR, MITSUBA_SPP
 from sim.lighting import kelvin_to_rgb
 from sim.render import RenderOutput, RenderScene
 from sim.render.scene import Part, scene_parts
+from texrel.bop import write_model_ply
 from texrel.camera import Camera
 from texrel.errors import TexrelError
 
@@ -47,15 +49,9 @@ def choose_variant() -> str:
 
 
 def _write_ply(path: Path, part: Part) -> None:
-    v = part.vertices.astype("<f4")
-    counts = np.full((len(part.faces), 1), 3, "u1")
-    f = np.hstack([counts, part.faces.astype("<i4").view("u1").reshape(-1, 12)])
-    header = (
-        f"ply\nformat binary_little_endian 1.0\nelement vertex {len(v)}\n"
-        "property float x\nproperty float y\nproperty float z\n"
-        f"element face {len(part.faces)}\nproperty list uchar int vertex_indices\nend_header\n"
-    )
-    path.write_bytes(header.encode() + v.tobytes() + f.tobytes())
+    mesh = trimesh.Trimesh(part.vertices, part.faces, process=False)
+    colours = np.zeros((len(part.vertices), 3), np.uint8)  # the BSDF gives the colour
+    write_model_ply(path, part.vertices, part.faces, mesh.vertex_normals, colours)
 
 
 class MitsubaRenderer:
@@ -128,7 +124,6 @@ class MitsubaRenderer:
                         "to_world": to_world,
                         "emitter": {"type": "area", "radiance": {"type": "rgb", "value": rgb}},
                     }
-            self._shapes, self._emitters = shapes, emitters
             self._colour = mi.load_dict(
                 {
                     "type": "scene",
@@ -151,6 +146,10 @@ class MitsubaRenderer:
 
     def _sensor(self, camera: Camera, spp: int):
         K, w, h = camera.K, camera.width, camera.height
+        if not np.isclose(K[0, 0], K[1, 1]) or K[0, 1] != 0:
+            raise TexrelError(
+                f"camera {camera.name!r}: the mitsuba backend needs fx = fy and no skew"
+            )
         fov = np.degrees(2 * np.arctan(h / (2 * K[1, 1])))
         to_world = mi.ScalarTransform4f((camera.world_from_camera @ MI_FROM_CV).tolist())
         return mi.load_dict(
@@ -158,10 +157,10 @@ class MitsubaRenderer:
                 "type": "perspective",
                 "fov_axis": "y",
                 "fov": float(fov),
-                "principal_point_offset_x": float((K[0, 2] - (w - 1) / 2) / w),
-                "principal_point_offset_y": float((K[1, 2] - (h - 1) / 2) / h),
-                "near_clip": 1e-3,
-                "far_clip": 100.0,
+                "principal_point_offset_x": float(((w - 1) / 2 - K[0, 2]) / w),
+                "principal_point_offset_y": float(((h - 1) / 2 - K[1, 2]) / h),
+                "near_clip": MITSUBA_NEAR,
+                "far_clip": MITSUBA_FAR,
                 "to_world": to_world,
                 "film": {
                     "type": "hdrfilm",

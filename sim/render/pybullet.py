@@ -15,12 +15,12 @@ from __future__ import annotations
 import numpy as np
 import pybullet
 
-from sim.defaults import PYBULLET_FAR, PYBULLET_NEAR
+from sim.defaults import PYBULLET_DIFFUSE, PYBULLET_FAR, PYBULLET_NEAR, PYBULLET_SPECULAR
 from sim.lighting import kelvin_to_rgb
 from sim.render import RenderOutput, RenderScene
 from sim.render.scene import scene_parts
 from texrel.camera import Camera
-from texrel.colour import srgb_to_linear
+from texrel.colour import linear_to_srgb, srgb_to_linear
 
 __all__ = ["PybulletRenderer", "opengl_projection"]
 
@@ -95,11 +95,17 @@ class PybulletRenderer:
         pybullet.resetSimulation(physicsClientId=cid)
         self._body_instance = {}
         for part in scene_parts(scene):
-            rgb = np.clip(part.mean_albedo, 0.0, 1.0)
+            # TinyRenderer colours are display (sRGB) values; flat faces need
+            # their own vertices so that each carries its face's normal
+            rgb = linear_to_srgb(np.clip(part.mean_albedo, 0.0, 1.0))
+            tris = part.vertices[part.faces]
+            normals = np.cross(tris[:, 1] - tris[:, 0], tris[:, 2] - tris[:, 0])
+            normals /= np.linalg.norm(normals, axis=1, keepdims=True)
             shape = pybullet.createVisualShape(
                 pybullet.GEOM_MESH,
-                vertices=part.vertices.tolist(),
-                indices=part.faces.ravel().tolist(),
+                vertices=tris.reshape(-1, 3).tolist(),
+                indices=list(range(3 * len(tris))),
+                normals=np.repeat(normals, 3, axis=0).tolist(),
                 rgbaColor=[*rgb.tolist(), 1.0],
                 specularColor=[part.specular] * 3,
                 physicsClientId=cid,
@@ -117,8 +123,8 @@ class PybulletRenderer:
             "lightColor": (rgb / rgb.max()).tolist(),
             "lightDistance": float(np.linalg.norm(key.position)),
             "lightAmbientCoeff": float(np.clip(scene.lighting.ambient_intensity, 0.0, 1.0)),
-            "lightDiffuseCoeff": 0.8,
-            "lightSpecularCoeff": 0.1,
+            "lightDiffuseCoeff": PYBULLET_DIFFUSE,
+            "lightSpecularCoeff": PYBULLET_SPECULAR,
             "shadow": int(self.shadows),
         }
 

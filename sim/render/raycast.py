@@ -5,8 +5,8 @@ light sample, Lambertian diffuse and a normalised Blinn-Phong specular term,
 masked by shadow rays (hard shadows by default, soft with ``soft_shadows``
 samples per side of an area light). Albedo comes from each surface's
 material, including printed textures. The same scene answers visibility
-queries between arbitrary points (:meth:`RaycastRenderer.occluded`), which
-the sensor models use for projector shadows and interference.
+queries (:meth:`RaycastRenderer.visible_from`, :meth:`RaycastRenderer.occluded`),
+which the sensor models use for projector shadows and interference.
 """
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ import os
 import numpy as np
 import open3d as o3d
 
-from sim.defaults import SHADOW_OFFSET
+from sim.defaults import CAMERA_CACHE, SHADOW_OFFSET
 from sim.lighting import light_samples
 from sim.render import RenderOutput, RenderScene
 from sim.render import _kernels as K
@@ -28,7 +28,6 @@ __all__ = ["RaycastRenderer"]
 # Embree's default thread count follows the host, not this process's CPU
 # affinity, and oversubscribes a small container (4x slower here).
 THREADS = len(os.sched_getaffinity(0))
-CAMERA_CACHE = 16  # cameras whose pixel rays are kept (a cell has 9)
 
 
 class RaycastRenderer:
@@ -74,24 +73,6 @@ class RaycastRenderer:
         self._occ_centres = np.array([c for c, _ in spheres], np.float32).reshape(-1, 3)
         self._occ_radii = np.array([r for _, r in spheres], np.float32)
         self._scene = scene
-
-    def cast(self, origins: np.ndarray, directions: np.ndarray) -> dict[str, np.ndarray]:
-        """Cast rays through the prepared scene.
-
-        Parameters
-        ----------
-        origins, directions : (n, 3) float, world frame.
-
-        Returns
-        -------
-        dict with ``t`` (n,) float32 hit parameter in units of ``directions``
-        (inf on a miss), ``part`` (n,) int64 part index (-1 on a miss) and
-        ``normal`` (n, 3) float32 geometric normals in the world frame.
-        """
-        hit = self._rays.cast_rays(_rays(origins, directions), nthreads=THREADS)
-        gid = hit["geometry_ids"].numpy().astype(np.int64)
-        gid[gid == o3d.t.geometry.RaycastingScene.INVALID_ID] = -1
-        return {"t": hit["t_hit"].numpy(), "part": gid, "normal": hit["primitive_normals"].numpy()}
 
     def occluded(self, origins: np.ndarray, targets: np.ndarray) -> np.ndarray:
         """(n,) bool: whether a surface lies strictly between each origin and target.

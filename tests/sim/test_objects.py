@@ -361,3 +361,15 @@ def test_image_textures_tile_the_image(tmp_path):
     missing = f'{H}{BOX}texture = {{ pattern = "image", image = "tex/none.png", size = 20.0 }}\n'
     err = error(tmp_path, missing)
     assert err.key == "objects[0].texture.image" and "file not found" in err.message
+
+
+def test_exported_models_keep_part_colours(tmp_path):
+    from sim.objects import export_models
+    from texrel.bop import read_model_ply
+
+    objs = load_objects(write_set(tmp_path, f'{H}{BOX}colours = {{ top = "#00ff00" }}\n'))
+    export_models(objs, tmp_path / "models")
+    ply = read_model_ply(tmp_path / "models" / "obj_000001.ply")
+    up = ply["normals"][:, 2] > 0.99
+    assert up.sum() == 6  # two triangles, three vertices each
+    assert np.all(ply["colors"][up] == [0, 255, 0]) and np.all(ply["colors"][~up] == [255, 0, 0])

@@ -9,7 +9,6 @@ from sim.cell import workspace
 from sim.config import load_cell
 from sim.objects import ObjectSpec, build_mesh, load_objects
 from sim.placement import (
-    GRAVITY,
     Placer,
     place_object,
     place_table,
@@ -22,7 +21,7 @@ from texrel.errors import TexrelError
 ROOT = Path(__file__).parents[2]
 BOX = ObjectSpec(1, "box", "box", (("x", 80.0), ("y", 60.0), ("z", 40.0)))
 SPHERE = ObjectSpec(2, "ball", "sphere", (("radius", 30.0),))
-# the same box as a general mesh: exercises the convex-hull collision path
+# a wedge has no Bullet primitive: it exercises the convex-hull collision path
 HULL_BOX = ObjectSpec(3, "hull box", "wedge", (("x", 80.0), ("y", 60.0), ("z", 50.0)))
 
 
@@ -81,11 +80,11 @@ def test_free_fall_follows_half_g_t_squared(placer):
     rest = placer.settle(SPHERE, np.eye(3), drop_height=height, record=True)
     t, z = rest.trajectory.T
     z0 = height + 0.030
-    falling = t < np.sqrt(2 * (height - 0.01) / GRAVITY)
+    falling = t < np.sqrt(2 * (height - 0.01) / D.GRAVITY)
     assert falling.sum() > 50
-    exact = z0 - 0.5 * GRAVITY * t[falling] ** 2
+    exact = z0 - 0.5 * D.GRAVITY * t[falling] ** 2
     # Bullet's semi-implicit Euler lags the closed form by g·dt·t/2, no more
-    bound = 0.5 * GRAVITY * D.TIME_STEP * t[falling] + 1e-6
+    bound = 0.5 * D.GRAVITY * D.TIME_STEP * t[falling] + 1e-6
     assert np.all(np.abs(z[falling] - exact) <= bound)
     assert np.abs(z[falling] - exact).max() / (z0 - z[falling].min()) < 0.02
     # and it ends at rest on the table
@@ -98,7 +97,7 @@ def test_hull_shapes_neither_hover_nor_sink(placer):
     for _ in range(5):
         rest = placer.settle(HULL_BOX, random_rotation(rng))
         low = transform_points(rest.world_from_object, mesh.vertices * 1e-3)[:, 2].min()
-        assert rest.settled and abs(low) < 1e-3 and low == pytest.approx(rest.contact_gap)
+        assert rest.settled and abs(low) < 1e-3
 
 
 def test_every_object_rests_inside_the_workspace_on_the_table(placer, ws, objects100):

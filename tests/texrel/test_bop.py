@@ -3,7 +3,6 @@ import json
 import numpy as np
 import pytest
 import trimesh
-from scipy.spatial.distance import pdist
 
 from texrel.bop import model_info, read_model_ply, write_json, write_model_ply
 from texrel.errors import TexrelError
@@ -63,8 +62,8 @@ def test_bad_models_are_rejected(tmp_path, model):
 def test_model_info_follows_bop(tmp_path):
     box = trimesh.creation.box([80.0, 60.0, 40.0])
     sym = {"symmetries_discrete": [[-1, 0, 0, 0, 0, -1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1]]}
-    info = model_info(box.vertices, float(pdist(box.vertices).max()), sym)
-    assert info["diameter"] == pytest.approx(np.sqrt(80**2 + 60**2 + 40**2))
+    info = model_info(box.vertices, 107.7, sym)
+    assert info["diameter"] == 107.7
     assert (info["min_x"], info["min_y"], info["min_z"]) == (-40.0, -30.0, -20.0)
     assert (info["size_x"], info["size_y"], info["size_z"]) == (80.0, 60.0, 40.0)
     assert info["symmetries_discrete"] == sym["symmetries_discrete"]
@@ -108,8 +107,8 @@ def test_camera_and_gt_entries_round_trip_poses():
 
     K = np.array([[580.0, 0, 319.5], [0, 580.0, 239.5], [0, 0, 1]])
     cam = Camera("k", K, 640, 480, look_at([0.5, 0.6, 0.8], [0, 0, 0]))
-    obj = np.eye(4)
-    obj[:3, 3] = [0.1, -0.05, 0.02]
+    obj = look_at([0.1, -0.05, 0.02], [0.4, 0.3, -0.2])  # any rigid pose
+
     entry = camera_entry(cam)
     R_w2c = np.array(entry["cam_R_w2c"]).reshape(3, 3)
     t_w2c = np.array(entry["cam_t_w2c"]) / 1000
@@ -118,4 +117,5 @@ def test_camera_and_gt_entries_round_trip_poses():
     R = np.array(gt["cam_R_m2c"]).reshape(3, 3)
     t = np.array(gt["cam_t_m2c"]) / 1000
     assert gt["obj_id"] == 7
-    assert np.allclose(R @ [0, 0, 0] + t, R_w2c @ obj[:3, 3] + t_w2c)
+    assert np.allclose(R, R_w2c @ obj[:3, :3])
+    assert np.allclose(t, R_w2c @ obj[:3, 3] + t_w2c)
