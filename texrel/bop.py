@@ -75,7 +75,7 @@ def write_json(path, obj) -> None:
     _atomic_write(Path(path), (json.dumps(obj, indent=2) + "\n").encode())
 
 
-def write_model_ply(path, vertices, faces, normals, colours) -> None:
+def write_model_ply(path, vertices, faces, normals, colours=None) -> None:
     """Write a BOP model as binary little-endian PLY.
 
     Parameters
@@ -84,27 +84,35 @@ def write_model_ply(path, vertices, faces, normals, colours) -> None:
     vertices : (n, 3) float, mm.
     faces : (m, 3) int, vertex indices.
     normals : (n, 3) float, unit vertex normals.
-    colours : (n, 3) uint8, sRGB vertex colours.
+    colours : (n, 3) uint8 or None
+        sRGB vertex colours; None writes geometry only (renderer input, which
+        :func:`read_model_ply` does not read back).
     """
-    vertices, normals = np.asarray(vertices), np.asarray(normals)
-    faces, colours = np.asarray(faces), np.asarray(colours)
+    vertices, normals, faces = np.asarray(vertices), np.asarray(normals), np.asarray(faces)
     n, m = len(vertices), len(faces)
-    if vertices.shape != (n, 3) or normals.shape != (n, 3) or colours.shape != (n, 3):
+    shapes = [vertices.shape, normals.shape] + ([] if colours is None else [np.shape(colours)])
+    if any(s != (n, 3) for s in shapes):
         raise TexrelError(f"{path}: vertices, normals and colours must all be ({n}, 3)")
     if faces.shape != (m, 3) or (m and (faces.min() < 0 or faces.max() >= n)):
         raise TexrelError(f"{path}: faces must be (m, 3) indices below {n}")
-    v = np.empty(n, _VERTEX)
+    dtype = _VERTEX if colours is not None else np.dtype(_VERTEX.descr[:6])
+    v = np.empty(n, dtype)
     for i, k in enumerate("xyz"):
         v[k], v[f"n{k}"] = vertices[:, i], normals[:, i]
-    v["red"], v["green"], v["blue"] = colours.T
+    if colours is not None:
+        v["red"], v["green"], v["blue"] = np.asarray(colours).T
     f = np.empty(m, _FACE)
     f["n"], f["v"] = 3, faces
     header = (
         "ply\nformat binary_little_endian 1.0\ncomment texrel BOP model (mm)\n"
         f"element vertex {n}\n"
         + "".join(f"property float {k}\n" for k in ("x", "y", "z", "nx", "ny", "nz"))
-        + "property uchar red\nproperty uchar green\nproperty uchar blue\n"
-        f"element face {m}\nproperty list uchar int vertex_indices\nend_header\n"
+        + (
+            ""
+            if colours is None
+            else "property uchar red\nproperty uchar green\nproperty uchar blue\n"
+        )
+        + f"element face {m}\nproperty list uchar int vertex_indices\nend_header\n"
     )
     _atomic_write(Path(path), header.encode() + v.tobytes() + f.tobytes())
 

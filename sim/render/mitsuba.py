@@ -50,8 +50,7 @@ def choose_variant() -> str:
 
 def _write_ply(path: Path, part: Part) -> None:
     mesh = trimesh.Trimesh(part.vertices, part.faces, process=False)
-    colours = np.zeros((len(part.vertices), 3), np.uint8)  # the BSDF gives the colour
-    write_model_ply(path, part.vertices, part.faces, mesh.vertex_normals, colours)
+    write_model_ply(path, part.vertices, part.faces, mesh.vertex_normals)  # the BSDF colours it
 
 
 class MitsubaRenderer:
