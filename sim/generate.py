@@ -1,166 +1,350 @@
-"""Rendered scenes written to disk: BOP multi-sensor files and a contact sheet.
+"""Synthetic datasets (paper §IV-A, §V): many sensed samples in BOP format.
 
-One scene, one image per sensor: ``<root>/test/000000/`` holds, for every
-camera of the cell, ``rgb_<sensor>/`` (the camera's colour image),
-``depth_<sensor>/`` (a Kinect's noisy depth), ``depth_gt_<sensor>/`` (the
-clean planar depth), ``mask_visib_<sensor>/`` (one mask per object) and the
-three scene JSON files; ``<root>/models/`` holds the objects' BOP models and
-``<root>/preview.png`` a contact sheet. Files are staged in a temporary
-folder inside ``<root>`` and moved into place only when all are written, so
-a run that fails while writing leaves the output folder untouched (the final
-moves themselves are one rename per top-level entry).
+``objects`` sets hold one scene per object with ``samples`` resting poses
+spread evenly over the lighting presets (§IV-A: 30 per object, 10 per
+preset); ``tables`` sets hold one scene per table of separated objects
+(§V). Every sample has its own seed, derived from the dataset seed and the
+sample's (scene, image) ids, so the files are the same whatever the number
+of workers. A sample is complete once its entry file is written
+(:mod:`sim.output`); a re-run of the same command makes only the missing
+ones, and a dataset's manifest refuses a re-run with other arguments.
 """
 
 from __future__ import annotations
 
+import hashlib
+import json
+import os
 import shutil
-import tempfile
+import sys
+import time
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
 
-from sim.defaults import PREVIEW_WIDTH
-from sim.objects import ObjectSet, export_models
-from sim.render import RenderOutput, RenderScene
-from sim.render.scene import silhouettes
-from texrel.bop import camera_entry, gt_entries, gt_info_entries, write_depth, write_json, write_png
-from texrel.capture import Capture, View
-from texrel.stereo import sgbm_depth
+from sim.output import SAMPLES, assemble_scene, write_sample
+from texrel.bop import read_json, write_json
+from texrel.errors import TexrelError
 
-__all__ = ["contact_sheet", "preview_rows", "write_scene"]
+__all__ = ["GenerateConfig", "Task", "Worker", "generate", "plan"]
+
+MANIFEST = "manifest.json"
 
 
-def _palette(n: int) -> np.ndarray:
-    rng = np.random.default_rng(12345)  # fixed colours per instance index
-    colours = rng.integers(64, 256, (n + 1, 3), dtype=np.uint8)
-    colours[0] = 0
-    return colours
+@dataclass(frozen=True)
+class GenerateConfig:
+    """Everything that decides a dataset's content (and so its manifest).
 
-
-def _depth_tile(depth: np.ndarray) -> np.ndarray:
-    from matplotlib import colormaps
-
-    valid = np.isfinite(depth)
-    lo, hi = (np.nanmin(depth), np.nanmax(depth)) if valid.any() else (0.0, 1.0)
-    tile = colormaps["viridis"]((np.nan_to_num(depth, nan=hi) - lo) / max(hi - lo, 1e-9))
-    tile = (tile[..., :3] * 255).astype(np.uint8)
-    tile[~valid] = 0
-    return tile
-
-
-def contact_sheet(rows) -> np.ndarray:
-    """A grid of labelled thumbnails.
-
-    Parameters
-    ----------
-    rows : sequence of sequences of (label, image)
-        Images are (H, W, 3) uint8 colour, (H, W) float depth (colour-mapped,
-        NaN black) or (H, W) int instance maps (one colour per instance).
-
-    Returns
-    -------
-    (rows, cols, 3) uint8
+    ``kind`` is ``objects`` (one scene per object, ``samples`` images over the
+    lighting presets) or ``tables`` (one scene per table of ``per_table``
+    separated objects, presets in turn).
     """
-    import cv2
 
-    n = max((int(im.max()) for row in rows for _, im in row if im.dtype == np.int32), default=0)
-    palette = _palette(n)
-    out = []
-    for row in rows:
-        tiles = []
-        for label, im in row:
-            if im.dtype == np.int32:
-                im = palette[im]
-            elif im.ndim == 2:
-                im = _depth_tile(im)
-            h = round(im.shape[0] * PREVIEW_WIDTH / im.shape[1])
-            tile = cv2.resize(
-                np.ascontiguousarray(im), (PREVIEW_WIDTH, h), interpolation=cv2.INTER_AREA
+    scene: str
+    objects: str
+    kind: str
+    seed: int
+    lighting: tuple[str, ...]
+    backend: str = "raycast"
+    samples: int = 30
+    subset: tuple[int, ...] = ()
+    tables: int = 0
+    per_table: tuple[int, int] = (3, 6)
+
+
+@dataclass(frozen=True)
+class Task:
+    """One sample to make: image ``im_id`` of scene ``scene_id``."""
+
+    scene_id: int
+    im_id: int
+    lighting: str
+    obj_ids: tuple[int, ...] = ()  # objects of a single-object scene, else drawn per table
+
+
+def plan(config: GenerateConfig, ids: list[int]) -> list[Task]:
+    """The samples of a dataset, in a fixed order; ``ids`` are the set's object ids."""
+    presets = config.lighting
+    if config.kind == "objects":
+        if config.samples % len(presets):
+            raise TexrelError(
+                f"--samples {config.samples} is not a multiple of the {len(presets)} presets"
             )
-            cv2.putText(
-                tile, label, (6, 18), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (255, 255, 255), 1, cv2.LINE_AA
-            )
-            tiles.append(tile)
-        out.append(np.hstack(tiles))
-    return np.vstack(out)
+        per = config.samples // len(presets)
+        chosen = [i for i in ids if not config.subset or i in config.subset]
+        missing = sorted(set(config.subset) - set(ids))
+        if missing:
+            raise TexrelError(f"{config.objects}: no objects with ids {missing}")
+        return [
+            Task(obj, k * per + j, preset, (obj,))
+            for obj in chosen
+            for k, preset in enumerate(presets)
+            for j in range(per)
+        ]
+    return [Task(t, 0, presets[t % len(presets)]) for t in range(config.tables)]
 
 
-def _write_view(folder: Path, view: View, render: RenderOutput, full, objects, lighting) -> None:
-    s, cam = view.name, view.camera
-    write_png(folder / f"rgb_{s}" / "000000.png", view.rgb)
-    if view.depth is not None:
-        write_depth(folder / f"depth_{s}" / "000000.png", view.depth)
-    write_depth(folder / f"depth_gt_{s}" / "000000.png", render.depth)
-    for k in range(len(objects)):
-        mask = (render.instances == k + 1).astype(np.uint8) * 255
-        write_png(folder / f"mask_visib_{s}" / f"000000_{k:06d}.png", mask)
-    entry = {**camera_entry(cam), "lighting": lighting, **dict(view.metadata)}
-    write_json(folder / f"scene_camera_{s}.json", {"0": entry})
-    write_json(folder / f"scene_gt_{s}.json", {"0": gt_entries(cam, objects)})
-    depth = view.depth if view.depth is not None else render.depth
-    write_json(
-        folder / f"scene_gt_info_{s}.json", {"0": gt_info_entries(full, render.instances, depth)}
-    )
+def _seeds(config: GenerateConfig, task: Task) -> np.random.SeedSequence:
+    return np.random.SeedSequence([config.seed, task.scene_id, task.im_id])
 
 
-def preview_rows(capture: Capture, renders: dict[str, RenderOutput]) -> list:
-    """Contact-sheet rows: per camera, what the sensor delivers, its depth and the
-    instances (stereo depth reconstructed by SGBM on the left camera)."""
-    pairs = {left.name: right for left, right in capture.stereo_pairs().values()}
-    rows = []
-    for view in capture.views:
-        if view.depth is not None:
-            depth, label = view.depth, "kinect depth"
-        elif view.name in pairs:
-            depth, label = sgbm_depth(view, pairs[view.name]), "SGBM depth"
-        else:
-            depth, label = renders[view.name].depth, "true depth"
-        rows.append(
-            [(view.name, view.rgb), (label, depth), ("instances", renders[view.name].instances)]
+class Worker:
+    """Makes samples in one process: the cell, the objects, a renderer and physics."""
+
+    def __init__(self, config: GenerateConfig, threads: int | None = None):
+        from sim.cell import workspace
+        from sim.config import load_cell
+        from sim.objects import load_objects
+        from sim.placement import Placer
+        from sim.render import create_renderer
+
+        if threads:
+            import numba
+
+            numba.set_num_threads(threads)
+        self.config = config
+        self.cell = load_cell(config.scene)
+        self.objects = load_objects(config.objects)
+        self.workspace = workspace(self.cell)
+        options = {"threads": threads} if threads and config.backend == "raycast" else {}
+        self.renderer = create_renderer(config.backend, **options)
+        self.visibility = (
+            self.renderer if config.backend == "raycast" else create_renderer("raycast")
         )
-    return rows
+        self.placer = Placer()
+
+    def specs(self, task: Task, rng: np.random.Generator):
+        if task.obj_ids:
+            return [self.objects.get(i) for i in task.obj_ids]
+        pool = [
+            o for o in self.objects.objects if not self.config.subset or o.id in self.config.subset
+        ]
+        lo, hi = self.config.per_table
+        n = int(rng.integers(lo, hi + 1))
+        return [pool[i] for i in rng.choice(len(pool), size=min(n, len(pool)), replace=False)]
+
+    def run(self, task: Task, folder: Path) -> None:
+        """Make one sample and write it into ``folder`` (its scene folder)."""
+        from sim.cell import sense
+        from sim.placement import place_table
+        from sim.render import RenderScene, SceneObject
+
+        place_seq, sense_seq = _seeds(self.config, task).spawn(2)
+        rng = np.random.default_rng(place_seq)
+        specs = self.specs(task, rng)
+        poses, _ = place_table(self.placer, specs, self.workspace, rng)
+        placed = tuple(SceneObject(s, p) for s, p in zip(specs, poses, strict=True))
+        scene = RenderScene(self.cell, self.cell.lighting[task.lighting], placed)
+        renders = {c.name: self.renderer.render(scene, c) for c in self.cell.cameras()}
+        self.visibility.prepare(scene)
+        seed = int(np.random.default_rng(sense_seq).integers(2**32))
+        capture, _ = sense(scene, renders, self.visibility, seed)
+        write_sample(folder, task.im_id, scene, renders, capture)
 
 
-def write_scene(
-    root,
-    objects: ObjectSet,
-    scene: RenderScene,
-    renders: dict[str, RenderOutput],
-    capture: Capture,
-) -> Path:
-    """Write one sensed scene in BOP's multi-sensor layout under ``root``.
+def _sha256(path) -> str:
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+def _versions() -> dict:
+    import cv2
+    import open3d
+    import pybullet  # noqa: F401  (its version is not exposed; the wheel pins it)
+
+    import texrel
+
+    return {
+        "texrel": texrel.__version__,
+        "numpy": np.__version__,
+        "open3d": open3d.__version__,
+        "opencv": cv2.__version__,
+        "python": sys.version.split()[0],
+    }
+
+
+def manifest(config: GenerateConfig, tasks: list[Task]) -> dict:
+    """What a dataset is made of: its arguments, input hashes, versions and counts."""
+    return {
+        "config": asdict(config),
+        "hashes": {"scene": _sha256(config.scene), "objects": _sha256(config.objects)},
+        "versions": _versions(),
+        "counts": {"scenes": len({t.scene_id for t in tasks}), "samples": len(tasks)},
+    }
+
+
+def _identity(m: dict) -> dict:
+    """What must match for a re-run to continue a dataset: everything but the
+    input paths (their contents are hashed), as JSON would hold it."""
+    m = json.loads(json.dumps(m))
+    m["config"].pop("scene"), m["config"].pop("objects")
+    return m
+
+
+def split_of(config: GenerateConfig) -> str:
+    """BOP split folder: ``train`` for object sets, ``test`` for tables."""
+    return "train" if config.kind == "objects" else "test"
+
+
+def _done(folder: Path, task: Task) -> bool:
+    return (folder / f"{task.scene_id:06d}" / SAMPLES / f"{task.im_id:06d}.json").exists()
+
+
+_WORKER: Worker | None = None
+
+
+def _init(config: GenerateConfig, threads: int) -> None:
+    global _WORKER
+    _WORKER = Worker(config, threads)
+
+
+def _run(task: Task, folder: str) -> int:
+    _WORKER.run(task, Path(folder) / f"{task.scene_id:06d}")
+    return task.scene_id
+
+
+class _Progress:
+    """A tqdm bar on a terminal, else a log line every 10 % (rate and ETA)."""
+
+    def __init__(self, total: int, log):
+        self.total, self.done, self.log, self.t0 = total, 0, log, time.perf_counter()
+        self.bar = None
+        if sys.stderr.isatty():
+            from tqdm import tqdm
+
+            self.bar = tqdm(total=total, unit="sample", smoothing=0.1)
+        self.next = max(1, total // 10)
+
+    def step(self) -> None:
+        self.done += 1
+        if self.bar is not None:
+            self.bar.update()
+            return
+        if self.done % self.next == 0 or self.done == self.total:
+            rate = self.done / max(time.perf_counter() - self.t0, 1e-9)
+            eta = (self.total - self.done) / rate
+            self.log(
+                f"generate: {self.done}/{self.total} samples, {rate:.2f} samples/s, ETA {eta:.0f} s"
+            )
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+
+
+def _execute(config, todo, folder, workers, executor, ray_address, progress) -> None:
+    threads = max(1, len(os.sched_getaffinity(0)) // workers)
+    if executor == "ray":
+        _execute_ray(config, todo, folder, workers, ray_address, progress, threads)
+    elif workers == 1:
+        worker = Worker(config)
+        for task in todo:
+            worker.run(task, folder / f"{task.scene_id:06d}")
+            progress.step()
+    else:
+        import multiprocessing
+        from concurrent.futures import ProcessPoolExecutor, as_completed
+
+        ctx = multiprocessing.get_context("spawn")
+        with ProcessPoolExecutor(
+            workers, mp_context=ctx, initializer=_init, initargs=(config, threads)
+        ) as pool:
+            for future in as_completed([pool.submit(_run, t, str(folder)) for t in todo]):
+                future.result()
+                progress.step()
+
+
+def _execute_ray(config, todo, folder, workers, address, progress, threads) -> None:
+    try:
+        import ray
+    except ImportError:
+        raise TexrelError("--executor ray needs Ray: pip install 'texrel[ray]'") from None
+    if address:
+        ray.init(address=address, log_to_driver=False)
+    else:
+        ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)
+    try:
+
+        @ray.remote(max_retries=3, retry_exceptions=True, num_cpus=1)
+        def run(task: Task) -> int:
+            if _WORKER is None:
+                _init(config, threads)
+            return _run(task, str(folder))
+
+        pending = [run.remote(t) for t in todo]
+        while pending:
+            ready, pending = ray.wait(pending, num_returns=1)
+            ray.get(ready)
+            progress.step()
+    finally:
+        ray.shutdown()
+
+
+def generate(
+    config: GenerateConfig,
+    out,
+    workers: int = 1,
+    executor: str = "local",
+    ray_address: str | None = None,
+    overwrite: bool = False,
+    log=print,
+) -> dict:
+    """Make (or finish) a dataset in ``out``.
 
     Parameters
     ----------
-    root : str or Path
-        Dataset folder; created if missing.
-    objects : ObjectSet
-        The set the scene's objects come from (their models are written).
-    scene : RenderScene
-    renders : dict camera name -> RenderOutput, the clean renderings.
-    capture : Capture
-        What the sensors delivered (colour, Kinect depth).
+    config : GenerateConfig
+    out : str or Path
+    workers : int
+        Processes (local) or Ray CPUs (a local Ray).
+    executor : str
+        ``local`` or ``ray``.
+    ray_address : str or None
+        A running Ray cluster to use.
+    overwrite : bool
+        Replace a dataset in ``out`` that was made with other arguments.
+    log : callable
+        Where progress lines go when not on a terminal.
 
     Returns
     -------
-    Path of the scene folder.
+    dict of counts: ``samples``, ``made`` (this run), ``scenes``.
     """
-    root = Path(root)
-    root.mkdir(parents=True, exist_ok=True)
-    placed = [(o.spec.id, o.world_from_object) for o in scene.objects]
-    unique = {o.spec.id: o.spec for o in scene.objects}
-    used = ObjectSet(objects.name, objects.file, tuple(unique.values()))
-    with tempfile.TemporaryDirectory(dir=root, prefix=".staging-") as tmp:
-        stage = Path(tmp)
-        folder = stage / "test" / "000000"
-        for view in capture.views:
-            full = silhouettes(scene, view.camera)
-            _write_view(folder, view, renders[view.name], full, placed, scene.lighting.name)
-        export_models(used, stage / "models")
-        write_png(stage / "preview.png", contact_sheet(preview_rows(capture, renders)))
-        for item in stage.iterdir():
-            target = root / item.name
-            if target.is_dir():
-                shutil.rmtree(target)
-            item.replace(target)
-    return root / "test" / "000000"
+    from sim.objects import ObjectSet, export_models, load_objects
+
+    out = Path(out)
+    objects = load_objects(config.objects)
+    tasks = plan(config, [o.id for o in objects.objects])
+    wanted = manifest(config, tasks)
+    target = out / MANIFEST
+    if target.exists():
+        if _identity(read_json(target)) != _identity(wanted):
+            if not overwrite:
+                raise TexrelError(
+                    f"{out}: holds a dataset made with other arguments; "
+                    "use --overwrite to replace it"
+                )
+            shutil.rmtree(out)
+    elif out.exists() and any(out.iterdir()) and not overwrite:
+        raise TexrelError(f"{out}: not empty and not a texrel dataset; use --overwrite")
+    elif out.exists() and overwrite:
+        shutil.rmtree(out)
+    out.mkdir(parents=True, exist_ok=True)
+    write_json(target, wanted)
+    folder = out / split_of(config)
+    todo = [t for t in tasks if not _done(folder, t)]
+    log(
+        f"generate: {len(tasks)} samples in {wanted['counts']['scenes']} scenes, "
+        f"{len(tasks) - len(todo)} already done, {workers} worker(s), executor {executor}"
+    )
+    progress = _Progress(len(todo), log)
+    try:
+        if todo:
+            _execute(config, todo, folder, workers, executor, ray_address, progress)
+    finally:
+        progress.close()
+    for scene_id in sorted({t.scene_id for t in tasks}):
+        assemble_scene(folder / f"{scene_id:06d}")
+    used = [o for o in objects.objects if not config.subset or o.id in config.subset]
+    export_models(ObjectSet(objects.name, objects.file, tuple(used)), out / "models")
+    return {"samples": len(tasks), "made": len(todo), "scenes": wanted["counts"]["scenes"]}

@@ -179,3 +179,34 @@ def test_render_to_an_unwritable_folder_exits_2(tmp_path):
     result = run("render", "--object", "1", "--out", str(blocker / "sub"))
     assert result.returncode == 2 and "Traceback" not in result.stderr
     assert len(result.stderr.strip().splitlines()) == 1
+
+
+@pytest.mark.parametrize(
+    "extra, words",
+    [
+        (["--lighting", "standard,disco"], "unknown lighting ['disco']"),
+        (["--objects-subset", "999"], "no objects with ids [999]"),
+        (["--samples", "4"], "not a multiple of the 3 presets"),
+        (["--workers", "0"], "--workers must be >= 1"),
+    ],
+)
+def test_generate_bad_arguments_exit_2(tmp_path, extra, words):
+    result = run("generate", "--out", str(tmp_path / "d"), "--objects-subset", "1", *extra)
+    assert result.returncode == 2 and "Traceback" not in result.stderr
+    assert words in result.stderr.strip().splitlines()[-1]
+
+
+def test_generate_refuses_a_foreign_folder(tmp_path):
+    (tmp_path / "d").mkdir()
+    (tmp_path / "d" / "notes.txt").write_text("mine")
+    result = run(
+        "generate", "--out", str(tmp_path / "d"), "--objects-subset", "1", "--samples", "3"
+    )
+    assert result.returncode == 2 and "not empty and not a texrel dataset" in result.stderr
+    assert (tmp_path / "d" / "notes.txt").read_text() == "mine"
+
+
+@pytest.mark.parametrize("verb", ["generate", "generate-tables"])
+def test_generate_help(verb):
+    result = run(verb, "--help")
+    assert result.returncode == 0 and "--workers" in result.stdout

@@ -273,3 +273,28 @@ def gt_info_entries(full: np.ndarray, instances: np.ndarray, depth: np.ndarray) 
             }
         )
     return out
+
+
+# ---------------------------------------------------------------- reading
+
+
+def read_json(path) -> dict:
+    """A JSON file; a missing or malformed file raises TexrelError naming it."""
+    path = Path(path)
+    try:
+        return json.loads(path.read_text())
+    except FileNotFoundError:
+        raise TexrelError(f"{path}: missing") from None
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise TexrelError(f"{path}: not valid JSON ({exc})") from None
+
+
+def _read_image(path: Path, flags) -> np.ndarray:
+    import cv2
+
+    if not path.is_file():
+        raise TexrelError(f"{path}: missing")
+    image = cv2.imread(str(path), flags)
+    if image is None:
+        raise TexrelError(f"{path}: not a readable image")
+    return image

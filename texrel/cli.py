@@ -90,8 +90,8 @@ def _render(args) -> int:
 
     from sim.cell import sense, workspace
     from sim.config import load_cell
-    from sim.generate import write_scene
     from sim.objects import load_objects
+    from sim.output import write_scene
     from sim.placement import Placer, place_table
     from sim.render import RenderScene, SceneObject, create_renderer
 
@@ -115,6 +115,69 @@ def _render(args) -> int:
     print(
         f"rendered and sensed {len(cameras)} cameras of {len(specs)} objects with "
         f"{args.backend} under {args.lighting!r}: {folder} and {args.out / 'preview.png'}"
+    )
+    return 0
+
+
+def _ids(text: str) -> tuple[int, ...]:
+    """``1-20,25`` -> (1, ..., 20, 25)."""
+    out = []
+    for part in text.split(","):
+        lo, _, hi = part.strip().partition("-")
+        try:
+            a, b = int(lo), int(hi or lo)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"bad id range {part!r} (use e.g. 1-20,25)") from None
+        if a < 1 or b < a:
+            raise argparse.ArgumentTypeError(f"bad id range {part!r}")
+        out += range(a, b + 1)
+    return tuple(out)
+
+
+def _range(text: str) -> tuple[int, int]:
+    """``3-6`` -> (3, 6)."""
+    ids = _ids(text)
+    return ids[0], ids[-1]
+
+
+def _generate(args) -> int:
+    from sim.config import load_cell
+    from sim.generate import GenerateConfig, generate
+
+    cell = load_cell(args.scene)
+    lighting = tuple(p.strip() for p in args.lighting.split(",") if p.strip())
+    unknown = [p for p in lighting if p not in cell.lighting]
+    if not lighting or unknown:
+        raise TexrelError(
+            f"unknown lighting {unknown or args.lighting!r}; the cell has {list(cell.lighting)}"
+        )
+    if args.workers < 1:
+        raise TexrelError(f"--workers must be >= 1, got {args.workers}")
+    tables = args.verb == "generate-tables"
+    config = GenerateConfig(
+        scene=str(args.scene),
+        objects=str(args.objects),
+        kind="tables" if tables else "objects",
+        seed=args.seed,
+        lighting=lighting,
+        backend=args.backend,
+        samples=0 if tables else args.samples,
+        subset=args.objects_subset or (),
+        tables=args.tables if tables else 0,
+        per_table=args.per_table if tables else (3, 6),
+    )
+    counts = generate(
+        config,
+        args.out,
+        args.workers,
+        args.executor,
+        args.ray_address,
+        args.overwrite,
+        log=lambda line: print(line, file=sys.stderr),
+    )
+    print(
+        f"{counts['samples']} samples in {counts['scenes']} scenes in {args.out} "
+        f"({counts['made']} made now)"
     )
     return 0
 
@@ -191,6 +254,73 @@ def _parser() -> argparse.ArgumentParser:
     render.add_argument("--seed", type=int, default=0, help="placement and noise seed (default 0)")
     render.add_argument("--out", type=Path, required=True, help="output folder")
     render.set_defaults(run=_render)
+
+    for verb in ("generate", "generate-tables"):
+        tables = verb == "generate-tables"
+        gen = verbs.add_parser(
+            verb,
+            help="make a multi-object pose dataset (BOP)"
+            if tables
+            else "make a single-object recognition dataset (BOP)",
+            description=(
+                "Separated multi-object tables, one BOP scene each (paper §V)."
+                if tables
+                else "One BOP scene per object with SAMPLES resting poses spread evenly over the "
+                "lighting presets (paper §IV-A)."
+            )
+            + " Every sensor is written; re-running the same command finishes an "
+            "interrupted run; the files do not depend on --workers.",
+        )
+        gen.add_argument(
+            "--scene", default=DEFAULT_SCENE, help=f"cell TOML (default {DEFAULT_SCENE})"
+        )
+        gen.add_argument(
+            "--objects",
+            default=DEFAULT_OBJECTS,
+            help=f"object-set TOML (default {DEFAULT_OBJECTS})",
+        )
+        if tables:
+            gen.add_argument("--tables", type=int, required=True, help="number of tables")
+            gen.add_argument(
+                "--per-table",
+                type=_range,
+                default=(3, 6),
+                metavar="LO-HI",
+                help="objects per table (default 3-6)",
+            )
+        else:
+            gen.add_argument(
+                "--samples",
+                type=int,
+                default=30,
+                help="samples per object over all presets (default 30)",
+            )
+        gen.add_argument(
+            "--lighting",
+            default="standard,dark,bright",
+            help="comma-separated presets (default standard,dark,bright)",
+        )
+        gen.add_argument("--seed", type=int, default=0, help="dataset seed (default 0)")
+        gen.add_argument("--out", type=Path, required=True, help="dataset folder")
+        gen.add_argument(
+            "--objects-subset",
+            type=_ids,
+            metavar="IDS",
+            help="object ids to use, e.g. 1-20,25 (default all)",
+        )
+        gen.add_argument("--backend", default="raycast", help="raycast | pybullet | mitsuba")
+        gen.add_argument("--workers", type=int, default=1, help="parallel workers (default 1)")
+        gen.add_argument(
+            "--executor",
+            choices=("local", "ray"),
+            default="local",
+            help="local process pool (default) or Ray tasks",
+        )
+        gen.add_argument("--ray-address", help="address of a running Ray cluster")
+        gen.add_argument(
+            "--overwrite", action="store_true", help="replace a dataset made with other arguments"
+        )
+        gen.set_defaults(run=_generate)
     return parser
 
 

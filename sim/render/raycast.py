@@ -39,12 +39,14 @@ class RaycastRenderer:
         Cast shadow rays (off: every light reaches every surface).
     soft_shadows : int
         Samples per side of each area light; 1 gives hard shadows.
+    threads : int
+        Embree threads (default: the CPUs this process may use).
     """
 
     name = "raycast"
 
-    def __init__(self, shadows: bool = True, soft_shadows: int = 1):
-        self.shadows, self.soft_shadows = shadows, int(soft_shadows)
+    def __init__(self, shadows: bool = True, soft_shadows: int = 1, threads: int = THREADS):
+        self.shadows, self.soft_shadows, self.threads = shadows, int(soft_shadows), int(threads)
         self._scene: RenderScene | None = None
         self._parts: list[Part] = []
         self._rays: o3d.t.geometry.RaycastingScene | None = None
@@ -82,7 +84,7 @@ class RaycastRenderer:
         origins, targets : (n, 3) float, world frame.
         """
         rays = _rays(origins, targets - origins)
-        return self._rays.test_occlusions(rays, 0.0, 1.0, THREADS).numpy().astype(bool)
+        return self._rays.test_occlusions(rays, 0.0, 1.0, self.threads).numpy().astype(bool)
 
     def visible_from(self, sources: np.ndarray, pts: np.ndarray, n: np.ndarray) -> np.ndarray:
         """Which surface points each source point sees (lights, projectors).
@@ -103,7 +105,7 @@ class RaycastRenderer:
         for j, src in enumerate(sources):
             test = np.flatnonzero(candidates[j])
             rays = K.shadow_rays(pts, n, test, src, np.float32(SHADOW_OFFSET))
-            hits = self._rays.test_occlusions(o3d.core.Tensor(rays), 0.0, 1.0, THREADS)
+            hits = self._rays.test_occlusions(o3d.core.Tensor(rays), 0.0, 1.0, self.threads)
             visible[j, test] = ~hits.numpy().astype(bool)
         return visible
 
@@ -133,7 +135,7 @@ class RaycastRenderer:
         )
         on_table = np.isfinite(t_table)
         rest = np.flatnonzero(~on_table)
-        hits = self._rays.cast_rays(o3d.core.Tensor(rays[rest]), nthreads=THREADS)
+        hits = self._rays.cast_rays(o3d.core.Tensor(rays[rest]), nthreads=self.threads)
         gid = hits["geometry_ids"].numpy()
         found = gid != o3d.t.geometry.RaycastingScene.INVALID_ID
         pts, n, view, part, t, hit = K.surface(

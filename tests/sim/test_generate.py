@@ -1,0 +1,251 @@
+import hashlib
+import json
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from sim.cell import sense, workspace
+from sim.config import load_cell
+from sim.generate import GenerateConfig, generate, plan
+from sim.objects import load_objects
+from sim.output import assemble_scene, write_sample
+from sim.placement import Placer, place_table
+from sim.render import RenderScene, SceneObject, create_renderer
+from texrel.bop import DEPTH_SCALE, write_depth, write_json, write_png
+from texrel.dataset import BopDataset
+from texrel.errors import TexrelError
+
+ROOT = Path(__file__).parents[2]
+SCENE, OBJECTS = ROOT / "scenes" / "workcell.toml", ROOT / "scenes" / "objects100.toml"
+TINY = GenerateConfig(
+    scene=str(SCENE),
+    objects=str(OBJECTS),
+    kind="objects",
+    seed=3,
+    lighting=("standard", "dark"),
+    samples=2,
+    subset=(4, 52),
+)
+
+
+def hashes(folder: Path) -> dict[str, str]:
+    return {
+        str(p.relative_to(folder)): hashlib.sha256(p.read_bytes()).hexdigest()
+        for p in sorted(folder.rglob("*"))
+        if p.is_file()
+    }
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory):
+    out = tmp_path_factory.mktemp("one") / "data"
+    counts = generate(TINY, out, workers=1, log=lambda _: None)
+    assert counts == {"samples": 4, "made": 4, "scenes": 2}
+    return out
+
+
+def test_plan_spreads_samples_over_the_presets():
+    tasks = plan(
+        GenerateConfig(
+            str(SCENE),
+            str(OBJECTS),
+            "objects",
+            0,
+            ("standard", "dark", "bright"),
+            samples=30,
+            subset=(1, 2),
+        ),
+        list(range(1, 101)),
+    )
+    assert len(tasks) == 60 and {t.scene_id for t in tasks} == {1, 2}
+    per = [
+        sum(t.lighting == p and t.scene_id == 1 for t in tasks)
+        for p in ("standard", "dark", "bright")
+    ]
+    assert per == [10, 10, 10] and sorted(t.im_id for t in tasks if t.scene_id == 1) == list(
+        range(30)
+    )
+    with pytest.raises(TexrelError, match="not a multiple"):
+        plan(
+            GenerateConfig(str(SCENE), str(OBJECTS), "objects", 0, ("standard", "dark"), samples=3),
+            [1],
+        )
+
+
+def test_write_then_read_round_trips(tmp_path):
+    cell = load_cell(SCENE)
+    objects = load_objects(OBJECTS)
+    specs = [objects.get(1), objects.get(52)]
+    with Placer() as placer:
+        poses, _ = place_table(placer, specs, workspace(cell), np.random.default_rng(0))
+    scene = RenderScene(
+        cell,
+        cell.lighting["dark"],
+        tuple(SceneObject(s, p) for s, p in zip(specs, poses, strict=True)),
+    )
+    renderer = create_renderer("raycast")
+    renders = {c.name: renderer.render(scene, c) for c in cell.cameras()}
+    capture, truth = sense(scene, renders, renderer, 0)
+    folder = tmp_path / "train" / "000007"
+    write_sample(folder, 5, scene, renders, capture)
+    assemble_scene(folder)
+    sample = BopDataset(tmp_path, "train").read(7, 5)
+    assert sample.capture.lighting == "dark"
+    back = {v.name: v for v in sample.capture.views}
+    for view in capture.views:
+        got = back[view.name]
+        assert got.kind == view.kind and np.array_equal(got.rgb, view.rgb)
+        assert np.allclose(got.camera.K, view.camera.K)
+        assert np.allclose(got.camera.world_from_camera, view.camera.world_from_camera, atol=1e-9)
+        if view.depth is None:
+            assert got.depth is None
+        else:
+            assert np.array_equal(np.isnan(got.depth), np.isnan(view.depth))
+            ok = np.isfinite(view.depth)
+            assert np.abs(got.depth[ok] - view.depth[ok]).max() <= DEPTH_SCALE / 2000 + 1e-6
+        assert np.array_equal(sample.truth.masks[view.name], truth.masks[view.name])
+    for a, b in zip(sample.truth.objects, truth.objects, strict=True):
+        assert a.obj_id == b.obj_id
+        assert np.abs(a.world_from_object - b.world_from_object).max() < 1e-6
+    assert np.allclose(sample.capture.checker.centres, capture.checker.centres)
+
+
+def test_files_do_not_depend_on_the_number_of_workers(reference, tmp_path):
+    generate(TINY, tmp_path / "two", workers=2, log=lambda _: None)
+    assert hashes(tmp_path / "two") == hashes(reference)
+
+
+def test_a_killed_run_resumes_to_the_same_files(reference, tmp_path):
+    out = tmp_path / "killed"
+    cmd = [
+        sys.executable,
+        "-m",
+        "texrel.cli",
+        "generate",
+        "--scene",
+        str(SCENE),
+        "--objects",
+        str(OBJECTS),
+        "--objects-subset",
+        "4,52",
+        "--samples",
+        "2",
+        "--lighting",
+        "standard,dark",
+        "--seed",
+        "3",
+        "--out",
+        str(out),
+    ]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.time() + 120
+    while time.time() < deadline and not list(out.glob("train/*/.samples/*.json")):
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    done = len(list(out.glob("train/*/.samples/*.json")))
+    assert 1 <= done < 4
+    counts = generate(TINY, out, workers=1, log=lambda _: None)
+    assert counts["made"] == 4 - done
+    assert hashes(out) == hashes(reference)
+
+
+def test_other_arguments_are_refused_unless_overwrite(reference, tmp_path):
+    out = tmp_path / "copy"
+    generate(TINY, out, log=lambda _: None)
+    other = GenerateConfig(**{**TINY.__dict__, "seed": 4})
+    with pytest.raises(TexrelError, match="other arguments"):
+        generate(other, out, log=lambda _: None)
+    assert generate(TINY, out, log=lambda _: None)["made"] == 0  # same arguments: nothing to do
+    assert generate(other, out, overwrite=True, log=lambda _: None)["made"] == 4
+    assert json.loads((out / "manifest.json").read_text())["config"]["seed"] == 4
+
+
+def test_ray_gives_the_same_files(reference, tmp_path):
+    pytest.importorskip("ray")
+    generate(TINY, tmp_path / "ray", workers=2, executor="ray", log=lambda _: None)
+    assert hashes(tmp_path / "ray") == hashes(reference)
+
+
+def test_reader_names_bad_files(reference, tmp_path):
+    import shutil
+
+    data = tmp_path / "bad"
+    shutil.copytree(reference, data)
+    scene = data / "train" / "000004"
+    (scene / "rgb_kinect2" / "000001.png").write_bytes(b"not a png")
+    with pytest.raises(TexrelError, match=r"rgb_kinect2/000001\.png: not a readable image"):
+        BopDataset(data, "train").read(4, 1)
+    text = (scene / "scene_gt_stereo1_left.json").read_text()
+    (scene / "scene_gt_stereo1_left.json").write_text(text[: len(text) // 2])
+    with pytest.raises(TexrelError, match=r"scene_gt_stereo1_left\.json: not valid JSON"):
+        BopDataset(data, "train").read(4, 0)
+    other = data / "train" / "000052"
+    (other / "scene_camera_kinect3.json").unlink()
+    (other / "rgb_kinect3").rename(other / "rgb_kinect3_moved")
+    for name in list(other.glob("scene_camera_*.json")):
+        name.unlink()
+    with pytest.raises(TexrelError, match=r"000052/scene_camera\.json: missing"):
+        BopDataset(data, "train").read(52, 0)
+
+
+def test_reader_reads_the_classic_single_sensor_layout(tmp_path):
+    scene = tmp_path / "test" / "000001"
+    rgb = np.zeros((48, 64, 3), np.uint8)
+    rgb[..., 1] = 90
+    depth = np.full((48, 64), 0.8, np.float32)
+    mask = np.zeros((48, 64), np.uint8)
+    mask[10:20, 10:30] = 255
+    write_png(scene / "rgb" / "000000.png", rgb)
+    write_depth(scene / "depth" / "000000.png", depth, 1.0)
+    write_png(scene / "mask_visib" / "000000_000000.png", mask)
+    K = [500.0, 0, 31.5, 0, 500.0, 23.5, 0, 0, 1]
+    write_json(scene / "scene_camera.json", {"0": {"cam_K": K, "depth_scale": 1.0}})
+    write_json(
+        scene / "scene_gt.json",
+        {
+            "0": [
+                {
+                    "obj_id": 3,
+                    "cam_R_m2c": np.eye(3).ravel().tolist(),
+                    "cam_t_m2c": [10.0, 0.0, 800.0],
+                }
+            ]
+        },
+    )
+    sample = BopDataset(tmp_path).read(1, 0)
+    (view,) = sample.capture.views
+    assert view.kind == "rgbd" and np.array_equal(view.rgb, rgb)
+    assert np.allclose(view.depth, 0.8, atol=5e-4)
+    assert sample.truth.objects[0].obj_id == 3
+    assert np.allclose(sample.truth.objects[0].world_from_object[:3, 3], [0.01, 0, 0.8])
+    assert (sample.truth.masks["camera"] == 1).sum() == 200
+    assert cv2.imread(str(scene / "rgb" / "000000.png")) is not None
+
+
+def test_tables_hold_separated_objects(tmp_path):
+    config = GenerateConfig(
+        scene=str(SCENE),
+        objects=str(OBJECTS),
+        kind="tables",
+        seed=1,
+        lighting=("standard", "bright"),
+        tables=2,
+        per_table=(2, 3),
+    )
+    assert generate(config, tmp_path / "t", log=lambda _: None)["scenes"] == 2
+    data = BopDataset(tmp_path / "t", "test")
+    samples = list(data)
+    assert [s.scene_id for s in samples] == [0, 1]
+    assert [s.capture.lighting for s in samples] == ["standard", "bright"]
+    for sample in samples:
+        assert 2 <= len(sample.truth.objects) <= 3
+        xy = np.array([o.world_from_object[:2, 3] for o in sample.truth.objects])
+        gaps = np.linalg.norm(xy[:, None] - xy[None], axis=2)[np.triu_indices(len(xy), 1)]
+        assert gaps.min() > 0.03  # separated clusters (§V)

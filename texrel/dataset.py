@@ -1,0 +1,156 @@
+"""BOP datasets read back into captures (the BOP toolkit's layouts).
+
+Two layouts are read: the multi-sensor one that the simulator writes
+(``rgb_<sensor>/``, ``scene_camera_<sensor>.json``, ...; the camera entries
+carry each view's ``kind`` and the image's ``lighting``), and the classic
+single-sensor one (``rgb/``, ``depth/``, ``scene_camera.json``), read as one
+RGBD view. Samples are read lazily, one at a time; a missing or corrupt file
+raises a :class:`~texrel.errors.TexrelError` naming it.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from dataclasses import dataclass
+from functools import lru_cache
+from pathlib import Path
+
+import numpy as np
+
+from texrel.bop import _read_image, read_depth, read_json
+from texrel.camera import Camera, invert_pose
+from texrel.capture import Capture, CheckerGeometry, GroundTruth, ObjectPose, View
+from texrel.errors import TexrelError
+
+__all__ = ["BopDataset", "Sample"]
+
+
+@dataclass(frozen=True)
+class Sample:
+    """One image of every sensor of a scene, with its ground truth."""
+
+    scene_id: int
+    im_id: int
+    capture: Capture
+    truth: GroundTruth
+
+
+def _pose(R, t_mm) -> np.ndarray:
+    T = np.eye(4)
+    T[:3, :3] = np.asarray(R, np.float64).reshape(3, 3)
+    T[:3, 3] = np.asarray(t_mm, np.float64) / 1000.0
+    return T
+
+
+class BopDataset:
+    """A BOP dataset split on disk.
+
+    Parameters
+    ----------
+    root : str or Path
+        Dataset folder (holding ``models/`` and the split folders).
+    split : str
+        Split folder name, e.g. ``test`` or ``train``.
+    """
+
+    def __init__(self, root, split: str = "test"):
+        self.root, self.split = Path(root), split
+        self.folder = self.root / split
+        if not self.folder.is_dir():
+            raise TexrelError(f"{self.folder}: missing split folder")
+
+    def scene_ids(self) -> list[int]:
+        """Scene ids of the split, ascending."""
+        return sorted(int(p.name) for p in self.folder.iterdir() if p.name.isdigit())
+
+    def sensors(self, scene_id: int) -> list[str]:
+        """Sensor names of a scene; ``[""]`` for the classic single-sensor layout."""
+        folder = self._scene(scene_id)
+        names = sorted(
+            p.name[len("scene_camera_") : -5] for p in folder.glob("scene_camera_*.json")
+        )
+        if names:
+            return names
+        if (folder / "scene_camera.json").exists():
+            return [""]
+        raise TexrelError(f"{folder / 'scene_camera.json'}: missing (no camera file in the scene)")
+
+    def image_ids(self, scene_id: int) -> list[int]:
+        """Image ids of a scene, ascending (from its first sensor's camera file)."""
+        return sorted(
+            int(k) for k in self._json(scene_id, "scene_camera", self.sensors(scene_id)[0])
+        )
+
+    def __iter__(self) -> Iterator[Sample]:
+        for scene_id in self.scene_ids():
+            for im_id in self.image_ids(scene_id):
+                yield self.read(scene_id, im_id)
+
+    def _scene(self, scene_id: int) -> Path:
+        folder = self.folder / f"{scene_id:06d}"
+        if not folder.is_dir():
+            raise TexrelError(f"{folder}: missing scene folder")
+        return folder
+
+    @lru_cache(maxsize=64)  # noqa: B019  (one dataset object lives as long as its reads)
+    def _json(self, scene_id: int, name: str, sensor: str) -> dict:
+        suffix = f"_{sensor}" if sensor else ""
+        return read_json(self._scene(scene_id) / f"{name}{suffix}.json")
+
+    def _entry(self, scene_id, name, sensor, im_id):
+        table = self._json(scene_id, name, sensor)
+        if str(im_id) not in table:
+            suffix = f"_{sensor}" if sensor else ""
+            raise TexrelError(f"{self._scene(scene_id) / f'{name}{suffix}.json'}: no image {im_id}")
+        return table[str(im_id)]
+
+    def read(self, scene_id: int, im_id: int) -> Sample:
+        """Read image ``im_id`` of every sensor of scene ``scene_id``."""
+        import cv2
+
+        folder = self._scene(scene_id)
+        views, masks, objects = [], {}, None
+        lighting = "unknown"
+        for sensor in self.sensors(scene_id):
+            sub = f"_{sensor}" if sensor else ""
+            cam_json = folder / f"scene_camera{sub}.json"
+            entry = self._entry(scene_id, "scene_camera", sensor, im_id)
+            try:
+                K = np.asarray(entry["cam_K"], np.float64).reshape(3, 3)
+                R = entry.get("cam_R_w2c", np.eye(3).ravel().tolist())
+                t = entry.get("cam_t_w2c", [0.0, 0.0, 0.0])
+                scale = float(entry.get("depth_scale", 1.0))
+            except (KeyError, ValueError) as exc:
+                raise TexrelError(f"{cam_json}: image {im_id}: bad camera entry ({exc})") from None
+            rgb = _read_image(folder / f"rgb{sub}" / f"{im_id:06d}.png", cv2.IMREAD_COLOR)[
+                ..., ::-1
+            ]
+            h, w = rgb.shape[:2]
+            camera = Camera(sensor or "camera", K, w, h, invert_pose(_pose(R, t)))
+            depth_file = folder / f"depth{sub}" / f"{im_id:06d}.png"
+            kind = entry.get("kind", "rgbd")
+            depth = read_depth(depth_file, scale) if kind == "rgbd" else None
+            meta = {k: v for k, v in entry.items() if k in ("exposure",)}
+            views.append(View(camera, np.ascontiguousarray(rgb), depth, kind, meta))
+            lighting = entry.get("lighting", lighting)
+            gts = self._entry(scene_id, "scene_gt", sensor, im_id)
+            instance = np.zeros((h, w), np.int32)
+            for k in range(len(gts)):
+                mask_file = folder / f"mask_visib{sub}" / f"{im_id:06d}_{k:06d}.png"
+                instance[_read_image(mask_file, cv2.IMREAD_GRAYSCALE) > 0] = k + 1
+            masks[camera.name] = instance
+            if objects is None:
+                objects = tuple(
+                    ObjectPose(
+                        g["obj_id"],
+                        camera.world_from_camera @ _pose(g["cam_R_m2c"], g["cam_t_m2c"]),
+                    )
+                    for g in gts
+                )
+        checker_file = folder / "scene_checker.json"
+        checker = None
+        if checker_file.exists():
+            c = read_json(checker_file)
+            checker = CheckerGeometry(np.asarray(c["world_from_checker"]).reshape(4, 4), c["scale"])
+        capture = Capture(tuple(views), lighting, checker)
+        return Sample(scene_id, im_id, capture, GroundTruth(objects or (), masks))
