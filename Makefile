@@ -47,4 +47,5 @@ lint: setup
 	$(VENV)/bin/ruff format --check .
 
 bench: setup
-	@for f in benchmarks/*.py; do echo "== $$f"; $(PY) $$f || exit 1; done
+	@for f in benchmarks/*.py; do [ "$$f" = benchmarks/common.py ] && continue; \
+	  echo "== $$f"; $(PY) $$f || exit 1; done

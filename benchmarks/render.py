@@ -7,39 +7,17 @@ on the same scene, is the baseline of the ratio.
 """
 
 import json
-import time
-from pathlib import Path
 
 import numpy as np
+from common import IDS, default_scene, median_time
 
-from sim.cell import workspace
-from sim.config import load_cell
 from sim.lighting import light_samples
-from sim.objects import load_objects
-from sim.placement import Placer, place_table
-from sim.render import RenderScene, SceneObject, create_renderer
-
-ROOT = Path(__file__).parents[1]
-IDS = (1, 52, 60, 70, 75)
-
-
-def median_time(fn, repeats):
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return float(np.median(times))
+from sim.render import RenderScene, create_renderer
 
 
 def main():
-    cell = load_cell(ROOT / "scenes" / "workcell.toml")
-    objects = load_objects(ROOT / "scenes" / "objects100.toml")
-    specs = [objects.get(i) for i in IDS]
-    with Placer() as placer:
-        poses, _ = place_table(placer, specs, workspace(cell), np.random.default_rng(0))
-    placed = tuple(SceneObject(s, p) for s, p in zip(specs, poses, strict=True))
-    scene = RenderScene(cell, cell.lighting["standard"], placed)
+    scene = default_scene()
+    cell, placed = scene.cell, scene.objects
     cam = cell.rgbd_cameras()[0]
     rgbd = cell.rgbd_cameras()
     figures = {"scene_objects": len(IDS), "lighting": "standard", "width": 640, "height": 480}

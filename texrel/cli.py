@@ -182,6 +182,16 @@ def _generate(args) -> int:
     return 0
 
 
+def _add_inputs(parser: argparse.ArgumentParser, scene: bool = True) -> None:
+    if scene:
+        parser.add_argument(
+            "--scene", default=DEFAULT_SCENE, help=f"cell TOML (default {DEFAULT_SCENE})"
+        )
+    parser.add_argument(
+        "--objects", default=DEFAULT_OBJECTS, help=f"object-set TOML (default {DEFAULT_OBJECTS})"
+    )
+
+
 def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="texrel",
@@ -209,9 +219,7 @@ def _parser() -> argparse.ArgumentParser:
         description="One row per object: id, name, family or mesh, size and diameter (mm), "
         "colour, whether it is textured, symmetry. Exit 2 on a bad file.",
     )
-    listing.add_argument(
-        "--objects", default=DEFAULT_OBJECTS, help=f"object-set TOML (default {DEFAULT_OBJECTS})"
-    )
+    _add_inputs(listing, scene=False)
     listing.add_argument("--json", action="store_true", help="print a JSON list instead")
     listing.set_defaults(run=_objects_list)
     export = object_verbs.add_parser(
@@ -220,9 +228,7 @@ def _parser() -> argparse.ArgumentParser:
         description="Write OUT/models/obj_<id:06d>.ply (mm, vertex normals and colours) and "
         "OUT/models/models_info.json (diameter, bounding box, symmetries).",
     )
-    export.add_argument(
-        "--objects", default=DEFAULT_OBJECTS, help=f"object-set TOML (default {DEFAULT_OBJECTS})"
-    )
+    _add_inputs(export, scene=False)
     export.add_argument("--out", type=Path, required=True, help="dataset folder")
     export.set_defaults(run=_objects_export)
 
@@ -235,12 +241,7 @@ def _parser() -> argparse.ArgumentParser:
         "layout (OUT/test/000000/), the objects' models (OUT/models/) and a contact sheet "
         "(OUT/preview.png). A previous render in OUT is replaced.",
     )
-    render.add_argument(
-        "--scene", default=DEFAULT_SCENE, help=f"cell TOML (default {DEFAULT_SCENE})"
-    )
-    render.add_argument(
-        "--objects", default=DEFAULT_OBJECTS, help=f"object-set TOML (default {DEFAULT_OBJECTS})"
-    )
+    _add_inputs(render)
     render.add_argument(
         "--object",
         type=int,
@@ -271,14 +272,7 @@ def _parser() -> argparse.ArgumentParser:
             + " Every sensor is written; re-running the same command finishes an "
             "interrupted run; the files do not depend on --workers.",
         )
-        gen.add_argument(
-            "--scene", default=DEFAULT_SCENE, help=f"cell TOML (default {DEFAULT_SCENE})"
-        )
-        gen.add_argument(
-            "--objects",
-            default=DEFAULT_OBJECTS,
-            help=f"object-set TOML (default {DEFAULT_OBJECTS})",
-        )
+        _add_inputs(gen)
         if tables:
             gen.add_argument("--tables", type=int, required=True, help="number of tables")
             gen.add_argument(
