@@ -197,39 +197,57 @@ def may_be_shadowed(pts, lights, centres, radii):
 
 
 @njit(parallel=True, cache=True, fastmath=True)
-def table_hits(centre, dirs, half_x, half_y, centres, radii):
-    """(N,) float32 hit parameter of rays that surely end on the table top, NaN
-    for the rest.
+def table_hits(centre, dirs, half_x, half_y, thickness, centres, radii):
+    """Rays settled without the general cast.
 
-    A ray surely ends on the plane z = 0 when it reaches it inside the
-    table's extent without meeting any occluder's bounding sphere on the way;
-    every other ray needs the general ray cast.
+    Returns (N,) float32: the hit parameter of rays that surely end on the
+    table top (they reach z = 0 inside the table without meeting any
+    occluder's bounding sphere), -1 for rays that surely hit nothing (they
+    miss the table's box and every sphere), NaN for the rest.
     """
     n, s = len(dirs), len(radii)
     out = np.full(n, np.nan, np.float32)
     for i in prange(n):
-        dz = dirs[i, 2]
-        if dz >= 0:
-            continue
-        t = -centre[2] / dz
-        x, y = centre[0] + t * dirs[i, 0], centre[1] + t * dirs[i, 1]
-        if abs(x) > half_x or abs(y) > half_y:
-            continue
-        dx, dy = dirs[i, 0] * t, dirs[i, 1] * t
-        dzt = dz * t
-        dd = dx * dx + dy * dy + dzt * dzt
-        clear = True
+        dx, dy, dz = dirs[i, 0], dirs[i, 1], dirs[i, 2]
+        dd = dx * dx + dy * dy + dz * dz
+        t = -centre[2] / dz if dz < 0 else np.inf
+        top = (
+            np.isfinite(t)
+            and abs(centre[0] + t * dx) <= half_x
+            and abs(centre[1] + t * dy) <= half_y
+        )
+        blocked = False
         for q in range(s):
             cx, cy, cz = (
                 centres[q, 0] - centre[0],
                 centres[q, 1] - centre[1],
                 centres[q, 2] - centre[2],
             )
-            u = min(max((cx * dx + cy * dy + cz * dzt) / dd, 0.0), 1.0)
-            ex, ey, ez = cx - u * dx, cy - u * dy, cz - u * dzt
+            u = max((cx * dx + cy * dy + cz * dz) / dd, 0.0)
+            if top:
+                u = min(u, t)
+            ex, ey, ez = cx - u * dx, cy - u * dy, cz - u * dz
             if ex * ex + ey * ey + ez * ez <= radii[q] * radii[q]:
-                clear = False
+                blocked = True
                 break
-        if clear:
+        if blocked:
+            continue
+        if top:
             out[i] = t
+            continue
+        # slab test against the table's box
+        lo, hi = 0.0, np.inf
+        for o, d, a, b in (
+            (centre[0], dx, -half_x, half_x),
+            (centre[1], dy, -half_y, half_y),
+            (centre[2], dz, -thickness, 0.0),
+        ):
+            if d == 0:
+                if o < a or o > b:
+                    hi = -1.0
+            else:
+                t0, t1 = (a - o) / d, (b - o) / d
+                lo, hi = max(lo, min(t0, t1)), min(hi, max(t0, t1))
+        if lo > hi:
+            out[i] = -1.0
     return out

@@ -16,7 +16,7 @@ import os
 import numpy as np
 import open3d as o3d
 
-from sim.defaults import CAMERA_CACHE, SHADOW_OFFSET
+from sim.defaults import CAMERA_CACHE, SHADOW_OFFSET, TABLE_THICKNESS
 from sim.lighting import light_samples
 from sim.render import RenderOutput, RenderScene
 from sim.render import _kernels as K
@@ -127,14 +127,20 @@ class RaycastRenderer:
         h, w = camera.height, camera.width
         centre = camera.centre.astype(np.float32)
         dirs, rays = self._primary(camera)
-        # Rays that surely end on the open table top are intersected analytically;
-        # Embree takes the others (objects, checker, table edges, misses).
+        # Rays that surely end on the open table top are intersected analytically,
+        # rays that surely miss everything are dropped; Embree takes the rest.
         half = self._scene.cell.table_size
         t_table = K.table_hits(
-            centre, dirs, half[0] / 2, half[1] / 2, self._occ_centres, self._occ_radii
+            centre,
+            dirs,
+            half[0] / 2,
+            half[1] / 2,
+            TABLE_THICKNESS,
+            self._occ_centres,
+            self._occ_radii,
         )
-        on_table = np.isfinite(t_table)
-        rest = np.flatnonzero(~on_table)
+        on_table = t_table > 0
+        rest = np.flatnonzero(np.isnan(t_table))
         hits = self._rays.cast_rays(o3d.core.Tensor(rays[rest]), nthreads=self.threads)
         gid = hits["geometry_ids"].numpy()
         found = gid != o3d.t.geometry.RaycastingScene.INVALID_ID
