@@ -1,19 +1,40 @@
-"""Colour spaces and the ColorChecker reference (paper §III-C, §III-E).
+"""Colour spaces, the ColorChecker reference and colour calibration (paper §III-C, E).
 
-sRGB transfer functions (IEC 61966-2-1) and the ColorChecker Classic 24
-reference colours, taken from colour-science's published xyY values under
-D50 and adapted to sRGB's D65 white with the Bradford transform.
+sRGB transfer functions (IEC 61966-2-1); CIELAB (D65 white, as the paper
+prescribes for sRGB sensors) and HSV; the ColorChecker Classic 24 reference
+colours, from colour-science's published xyY values under D50 adapted to
+sRGB's D65 white with the Bradford transform; and the paper's calibration:
+a normalisation that maps the observed black and white patches to m and
+255 − m (eq. 1), then a 3×3 least-squares colour matrix (eq. 2).
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
 
-__all__ = ["CHECKER_NAME", "checker_reference", "linear_to_srgb", "srgb_to_linear"]
+from texrel.defaults import CALIBRATION_MARGIN, CALIBRATION_WINDOW
+from texrel.errors import TexrelError
+
+__all__ = [
+    "CHECKER_BLACK",
+    "CHECKER_NAME",
+    "CHECKER_WHITE",
+    "Calibration",
+    "checker_reference",
+    "fit_calibration",
+    "linear_to_srgb",
+    "read_patches",
+    "reference_srgb8",
+    "srgb_to_hsv",
+    "srgb_to_lab",
+    "srgb_to_linear",
+]
 
 CHECKER_NAME = "ColorChecker24 - After November 2014"
+CHECKER_WHITE, CHECKER_BLACK = 18, 23  # white 9.5 and black 2 in chart order
 
 
 def srgb_to_linear(c) -> np.ndarray:
@@ -55,3 +76,182 @@ def checker_reference() -> tuple[tuple[str, ...], np.ndarray]:
     rgb : (24, 3) float64, linear, read-only.
     """
     return _reference()
+
+
+# ---------------------------------------------------------------- colour spaces
+
+_SRGB_TO_XYZ = np.array(
+    [
+        [0.4124564, 0.3575761, 0.1804375],
+        [0.2126729, 0.7151522, 0.0721750],
+        [0.0193339, 0.1191920, 0.9503041],
+    ]
+)  # IEC 61966-2-1, D65
+_D65 = _SRGB_TO_XYZ.sum(axis=1)  # the white point (Y = 1)
+
+
+def srgb_to_lab(rgb) -> np.ndarray:
+    """sRGB in [0, 1] to CIELAB with the D65 white (paper §III-E).
+
+    Parameters
+    ----------
+    rgb : (..., 3) float
+
+    Returns
+    -------
+    (..., 3) float64: L in [0, 100], a and b roughly in [-128, 127].
+    """
+    xyz = srgb_to_linear(rgb) @ _SRGB_TO_XYZ.T / _D65
+    eps, kappa = 216 / 24389, 24389 / 27
+    f = np.where(xyz > eps, np.cbrt(xyz), (kappa * xyz + 16) / 116)
+    return np.stack(
+        [116 * f[..., 1] - 16, 500 * (f[..., 0] - f[..., 1]), 200 * (f[..., 1] - f[..., 2])],
+        axis=-1,
+    )
+
+
+def srgb_to_hsv(rgb) -> np.ndarray:
+    """sRGB in [0, 1] to HSV: hue in degrees [0, 360), saturation and value in [0, 1].
+
+    Parameters
+    ----------
+    rgb : (..., 3) float
+
+    Returns
+    -------
+    (..., 3) float64
+    """
+    rgb = np.asarray(rgb, dtype=np.float64)
+    v = rgb.max(axis=-1)
+    c = v - rgb.min(axis=-1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        s = np.where(v > 0, c / v, 0.0)
+        r, g, b = np.moveaxis(rgb, -1, 0)
+        h = np.select(
+            [c == 0, v == r, v == g],
+            [0.0, np.mod((g - b) / c, 6.0), (b - r) / c + 2.0],
+            default=(r - g) / c + 4.0,
+        )
+    return np.stack([np.mod(60.0 * h, 360.0), s, v], axis=-1)
+
+
+# ---------------------------------------------------------------- calibration (§III-C)
+
+
+@dataclass(frozen=True)
+class Calibration:
+    """Colour correction of one sensor after the paper's eqs. (1) and (2).
+
+    Eq. (1) normalises the image so that the observed black patch's grey is
+    ``m`` and the white one's ``255 - m``; eq. (2) maps the result with a 3×3
+    matrix ``M``, fitted by least squares to the reference colours
+    normalised the same way (their own black to ``m``, white to ``255 - m``).
+    Anchoring both ends of the grey axis in both spaces leaves ``M`` the
+    colour mixing; undoing the reference's normalisation gives sRGB values
+    on the chart's scale: ``I_c = (M (s I + t) - t_ref) / s_ref``.
+
+    Attributes
+    ----------
+    s, t : float
+        Image normalisation (eq. 1).
+    M : (3, 3) float64
+        Colour matrix (eq. 2).
+    s_ref, t_ref : float
+        The reference colours' normalisation.
+    """
+
+    s: float
+    t: float
+    M: np.ndarray
+    s_ref: float
+    t_ref: float
+
+    def correct(self, rgb: np.ndarray) -> np.ndarray:
+        """Corrected sRGB values (0-255, float) of (..., 3) observed values."""
+        normalised = self.s * np.asarray(rgb, np.float64) + self.t
+        return (normalised @ self.M.T - self.t_ref) / self.s_ref
+
+    def apply(self, rgb: np.ndarray) -> np.ndarray:
+        """Correct an (H, W, 3) uint8 sRGB image; returns uint8."""
+        return np.clip(np.rint(self.correct(rgb)), 0, 255).astype(np.uint8)
+
+
+def reference_srgb8() -> np.ndarray:
+    """(24, 3) float64 sRGB values (0-255) of the chart's patches."""
+    return linear_to_srgb(checker_reference()[1]) * 255.0
+
+
+def _normalisation(patches: np.ndarray, margin: float) -> tuple[float, float]:
+    """(s, t) of eq. (1): black grey -> m, white grey -> 255 - m.
+
+    (The paper prints t = m - b_o; mapping b_o to m needs t = m - s·b_o.)
+    """
+    white, black = patches[CHECKER_WHITE].mean(), patches[CHECKER_BLACK].mean()
+    if white - black < 1.0:
+        raise TexrelError(
+            f"calibration: white patch ({white:.1f}) is not brighter than black ({black:.1f})"
+        )
+    s = (255.0 - 2 * margin) / (white - black)
+    return float(s), float(margin - s * black)
+
+
+def fit_calibration(observed: np.ndarray, margin: float = CALIBRATION_MARGIN) -> Calibration:
+    """Fit eqs. (1) and (2) to the 24 observed patch colours.
+
+    Parameters
+    ----------
+    observed : (24, 3) float, mean sRGB (0-255) of each patch in the image.
+    margin : float
+        ``m`` of eq. (1).
+
+    Returns
+    -------
+    Calibration
+    """
+    observed = np.asarray(observed, np.float64)
+    if observed.shape != (24, 3) or not np.all(np.isfinite(observed)):
+        raise TexrelError(f"calibration needs 24 finite patch colours, got {observed.shape}")
+    reference = reference_srgb8()
+    s, t = _normalisation(observed, margin)
+    s_ref, t_ref = _normalisation(reference, margin)
+    M, *_ = np.linalg.lstsq(s * observed + t, s_ref * reference + t_ref, rcond=None)
+    return Calibration(s, t, M.T, s_ref, t_ref)
+
+
+def read_patches(view, checker) -> np.ndarray:
+    """Mean sRGB (0-255) of each checker patch in a view.
+
+    The patch centres are projected into the view and a square window of
+    half the patch's projected size averaged around each.
+
+    Parameters
+    ----------
+    view : texrel.capture.View
+    checker : texrel.capture.CheckerGeometry
+
+    Returns
+    -------
+    (24, 3) float64
+
+    Raises
+    ------
+    TexrelError
+        When a patch lies out of the frame or behind the camera.
+    """
+    cam = view.camera
+    uv, z = cam.project(checker.centres)
+    edge = cam.project(
+        checker.centres + checker.patch_size / 2 * checker.world_from_checker[:3, 0]
+    )[0]
+    half = np.maximum(1, np.floor(np.linalg.norm(edge - uv, axis=1) * CALIBRATION_WINDOW)).astype(
+        int
+    )
+    out = np.empty((24, 3))
+    for k in range(24):
+        if not (z[k] > 0 and cam.in_image(uv[k : k + 1])[0]):
+            raise TexrelError(f"view {cam.name!r}: colour checker patch {k} is out of frame")
+        u, v = np.rint(uv[k]).astype(int)
+        h = half[k]
+        window = view.rgb[max(v - h, 0) : v + h + 1, max(u - h, 0) : u + h + 1]
+        out[k] = window.reshape(-1, 3).mean(axis=0)
+    return out

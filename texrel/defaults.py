@@ -1,6 +1,8 @@
 """Tolerances and defaults of the texrel package, in one place."""
 
 __all__ = [
+    "CALIBRATION_MARGIN",
+    "CALIBRATION_WINDOW",
     "DISC_ANGLES",
     "DISC_TOL",
     "GRID_STEP",
@@ -27,3 +29,7 @@ SGBM_UNIQUENESS = 10  # percent margin of the best match over the second
 SGBM_SPECKLE_WINDOW = 100  # px; smaller blobs of consistent disparity are dropped
 SGBM_SPECKLE_RANGE = 2  # disparity levels within a speckle blob
 SGBM_DISP12_MAX_DIFF = 1  # px, left-right consistency
+
+# Colour calibration (§III-C)
+CALIBRATION_MARGIN = 10.0  # m of eq. (1): normalised values span [m, 255 - m]
+CALIBRATION_WINDOW = 0.5  # half-width of the averaged window, in projected half-patches

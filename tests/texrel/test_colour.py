@@ -1,0 +1,111 @@
+import colour
+import cv2
+import numpy as np
+import pytest
+
+from texrel.camera import Camera, look_at
+from texrel.capture import CheckerGeometry, View
+from texrel.colour import (
+    fit_calibration,
+    linear_to_srgb,
+    read_patches,
+    reference_srgb8,
+    srgb_to_hsv,
+    srgb_to_lab,
+    srgb_to_linear,
+)
+from texrel.errors import TexrelError
+
+D65 = colour.CCS_ILLUMINANTS["CIE 1931 2 Degree Standard Observer"]["D65"]
+
+
+def test_srgb_curve_matches_colour_science():
+    x = np.linspace(0, 1, 1001)
+    assert np.allclose(srgb_to_linear(x), colour.cctf_decoding(x, "sRGB"), atol=1e-12)
+    assert np.allclose(linear_to_srgb(x), colour.cctf_encoding(x, "sRGB"), atol=1e-12)
+
+
+def test_lab_matches_colour_science():
+    rgb = np.random.default_rng(0).random((2000, 3))
+    ref = colour.XYZ_to_Lab(colour.sRGB_to_XYZ(rgb), D65)
+    assert np.abs(srgb_to_lab(rgb) - ref).max() < 0.05
+    assert np.allclose(srgb_to_lab([1.0, 1.0, 1.0]), [100, 0, 0], atol=1e-4)
+
+
+def test_hsv_matches_opencv():
+    rgb = np.random.default_rng(1).random((2000, 3)).astype(np.float32)
+    ref = cv2.cvtColor(rgb[None], cv2.COLOR_RGB2HSV)[0]
+    assert np.abs(srgb_to_hsv(rgb) - ref).max() < 1e-3
+    assert np.allclose(srgb_to_hsv([0.5, 0.5, 0.5]), [0, 0, 0.5])
+
+
+def delta_e(a8, b8):
+    lab = [colour.XYZ_to_Lab(colour.sRGB_to_XYZ(np.asarray(x) / 255.0), D65) for x in (a8, b8)]
+    return colour.delta_E(lab[0], lab[1], method="CIE 2000")
+
+
+def test_calibration_recovers_a_distortion_and_offset():
+    ref = reference_srgb8()
+    D = np.array([[0.82, 0.10, 0.03], [0.06, 0.88, 0.05], [0.02, 0.12, 0.74]])
+    observed = np.clip(ref @ D.T + np.array([9.0, 7.0, 11.0]), 0, 255)
+    cal = fit_calibration(observed)
+    # the normalisation puts the black patch at m and the white one at 255 - m
+    assert cal.s * observed[23].mean() + cal.t == pytest.approx(10.0)
+    assert cal.s * observed[18].mean() + cal.t == pytest.approx(245.0)
+    corrected = cal.correct(observed)
+    assert delta_e(observed, ref).mean() > 5
+    assert delta_e(corrected, ref).mean() < 1.0
+    image = np.broadcast_to(np.rint(observed).astype(np.uint8)[:, None], (24, 4, 3))
+    expected = np.clip(np.rint(cal.correct(image[:, 0].astype(float))), 0, 255)
+    assert np.array_equal(cal.apply(image)[:, 0], expected)
+
+
+def test_calibration_rejects_bad_patches():
+    with pytest.raises(TexrelError, match="24 finite"):
+        fit_calibration(np.zeros((23, 3)))
+    with pytest.raises(TexrelError, match="not brighter"):
+        fit_calibration(np.full((24, 3), 80.0))
+
+
+def test_read_patches_averages_each_patch_and_refuses_an_unseen_checker():
+    T = np.eye(4)
+    T[:3, 3] = [0.0, 0.0, 0.003]
+    checker = CheckerGeometry(T)
+    K = np.array([[600.0, 0, 319.5], [0, 600.0, 239.5], [0, 0, 1]])
+    cam = Camera("c", K, 640, 480, look_at([0.0, -0.05, 0.6], [0.0, 0.0, 0.0]))
+    rgb = np.zeros((480, 640, 3), np.uint8)
+    uv, _ = cam.project(checker.centres)
+    for k, (u, v) in enumerate(np.rint(uv).astype(int)):
+        rgb[v - 12 : v + 13, u - 12 : u + 13] = [k * 10, 255 - k * 10, 7]
+    view = View(cam, rgb, np.ones((480, 640), np.float32))
+    patches = read_patches(view, checker)
+    assert np.allclose(patches[:, 0], np.arange(24) * 10) and np.allclose(patches[:, 2], 7)
+    away = Camera("c", K, 640, 480, look_at([0.0, -0.05, 0.6], [0.5, 0.4, 0.0]))
+    with pytest.raises(TexrelError, match="out of frame"):
+        read_patches(View(away, rgb, np.ones((480, 640), np.float32)), checker)
+
+
+def test_calibration_makes_a_surface_look_alike_across_lighting():
+    """§III-C on simulated captures: the table's colour under the three presets,
+    raw and calibrated with each capture's own checker."""
+    from pathlib import Path
+
+    from sim.cell import sense
+    from sim.config import load_cell
+    from sim.render import RenderScene, create_renderer
+
+    cell = load_cell(Path(__file__).parents[2] / "scenes" / "workcell.toml")
+    renderer = create_renderer("raycast")
+    raw, calibrated = [], []
+    for k, preset in enumerate(cell.lighting.values()):
+        scene = RenderScene(cell, preset)
+        renders = {c.name: renderer.render(scene, c) for c in cell.cameras()}
+        capture, _ = sense(scene, renders, renderer, k)
+        view = capture.view("kinect1")
+        table = view.rgb[300:400, 250:390].reshape(-1, 3).astype(float).mean(axis=0)
+        raw.append(table)
+        calibrated.append(fit_calibration(read_patches(view, capture.checker)).correct(table))
+    spread_raw = max(delta_e(a, b) for a in raw for b in raw)
+    spread_cal = max(delta_e(a, b) for a in calibrated for b in calibrated)
+    assert spread_cal < 0.5 * spread_raw, (spread_raw, spread_cal)  # 19 -> 8 here
+    assert delta_e(np.mean(calibrated, axis=0), [140, 140, 132]) < 8  # table #8c8c84
