@@ -6,6 +6,7 @@ __all__ = [
     "DISC_ANGLES",
     "DISC_TOL",
     "GRID_STEP",
+    "RELATION_RANGES",
     "ROTATION_TOL",
     "SGBM_BLOCK_SIZE",
     "SGBM_DISP12_MAX_DIFF",
@@ -33,3 +34,16 @@ SGBM_DISP12_MAX_DIFF = 1  # px, left-right consistency
 # Colour calibration (§III-C)
 CALIBRATION_MARGIN = 10.0  # m of eq. (1): normalised values span [m, 255 - m]
 CALIBRATION_WINDOW = 0.5  # half-width of the averaged window, in projected half-patches
+
+# Relations (§III-E) and their histogram ranges (§IV-C: distance 0-300 mm, angle 0-180 deg)
+RELATION_RANGES = {
+    "angle": (0.0, 180.0),  # degrees between normals
+    "distance": (0.0, 300.0),  # mm
+    "normal_distance": (-300.0, 300.0),  # mm, inward positive
+    "L": (0.0, 100.0),  # CIELAB lightness
+    "a": (-128.0, 128.0),
+    "b": (-128.0, 128.0),
+    "H": (0.0, 360.0),  # HSV hue, degrees
+    "S": (0.0, 1.0),
+    "V": (0.0, 1.0),
+}

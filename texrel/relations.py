@@ -1,0 +1,161 @@
+"""Pairwise texlet relations binned into histograms (paper §III-E, F).
+
+For every pair of texlets i ≠ j:
+
+- ``angle``: the angle between the normals, 0–180°;
+- ``distance``: |p_i − p_j| in mm;
+- ``normal_distance``: min((p_j − p_i)·n_i, (p_i − p_j)·n_j) in mm, positive
+  when the surfaces face each other (inward), negative when they face away;
+- ``L``, ``a``, ``b`` (CIELAB) and ``H``, ``S``, ``V`` (HSV): the pair's mean
+  of that channel (the circular mean for hue).
+
+Every relation is symmetric in i and j, so each unordered pair is counted
+once; the ordered pairs of the paper give the same normalised histograms.
+Pairs are binned on the fly by a compiled kernel, never stored.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit, prange
+
+from texrel.defaults import RELATION_RANGES
+
+__all__ = ["RELATIONS", "relation_histograms", "relation_values"]
+
+RELATIONS = tuple(RELATION_RANGES)  # angle, distance, normal_distance, L, a, b, H, S, V
+_ANGLE, _DIST, _NDIST, _L, _A, _B, _H, _S, _V = range(9)
+
+
+@njit(cache=True, fastmath=True, inline="always")
+def _relation(code, pi, ni, ci, pj, nj, cj):
+    if code == _ANGLE:
+        c = ni[0] * nj[0] + ni[1] * nj[1] + ni[2] * nj[2]
+        return np.degrees(np.arccos(min(max(c, -1.0), 1.0)))
+    dx, dy, dz = pj[0] - pi[0], pj[1] - pi[1], pj[2] - pi[2]
+    if code == _DIST:
+        return 1000.0 * np.sqrt(dx * dx + dy * dy + dz * dz)
+    if code == _NDIST:
+        a = dx * ni[0] + dy * ni[1] + dz * ni[2]
+        b = -(dx * nj[0] + dy * nj[1] + dz * nj[2])
+        return 1000.0 * min(a, b)
+    if code == _H:  # circular mean of two hues (degrees)
+        hx = np.cos(np.radians(ci[3])) + np.cos(np.radians(cj[3]))
+        hy = np.sin(np.radians(ci[3])) + np.sin(np.radians(cj[3]))
+        return np.degrees(np.arctan2(hy, hx)) % 360.0
+    k = code - _L
+    return 0.5 * (ci[k] + cj[k])
+
+
+@njit(parallel=True, cache=True, fastmath=True)
+def _histograms(pts, normals, colours, codes, dims, bins, lows, highs, offsets, total, chunks):
+    n = len(pts)
+    out = np.zeros((chunks, total), np.float64)
+    for chunk in prange(chunks):
+        for i in range(chunk, n, chunks):
+            pi, ni, ci = pts[i], normals[i], colours[i]
+            for j in range(i + 1, n):
+                pj, nj, cj = pts[j], normals[j], colours[j]
+                for h in range(len(dims)):
+                    index, inside = 0, True
+                    for d in range(dims[h]):
+                        r = codes[h, d]
+                        v = _relation(r, pi, ni, ci, pj, nj, cj)
+                        k = int((v - lows[r]) / (highs[r] - lows[r]) * bins[h])
+                        if k == bins[h] and v == highs[r]:
+                            k -= 1  # the top edge belongs to the last bin
+                        if k < 0 or k >= bins[h]:
+                            inside = False
+                            break
+                        index = index * bins[h] + k
+                    if inside:
+                        out[chunk, offsets[h] + index] += 1.0
+    return out.sum(axis=0)
+
+
+def _colours(rgb: np.ndarray) -> np.ndarray:
+    from texrel.colour import srgb_to_hsv, srgb_to_lab
+
+    return np.hstack([srgb_to_lab(rgb), srgb_to_hsv(rgb)])
+
+
+def relation_histograms(pts, normals, rgb, groups, threads: int | None = None) -> list[np.ndarray]:
+    """Counts of texlet pairs per histogram bin.
+
+    Parameters
+    ----------
+    pts : (n, 3) float, texlet positions (m).
+    normals : (n, 3) float, unit normals.
+    rgb : (n, 3) float, sRGB colours in [0, 1].
+    groups : sequence of (relations, bins)
+        Each a tuple of relation names (1 to 3, see :data:`RELATIONS`) and the
+        bins per dimension.
+    threads : int, optional
+        Chunks to split the pairs into (default: numba's thread count × 4).
+
+    Returns
+    -------
+    list of float64 arrays, one (bins,) * D array of pair counts per group.
+    Relations outside their range (:data:`texrel.defaults.RELATION_RANGES`)
+    are not counted.
+    """
+    import numba
+
+    pts = np.ascontiguousarray(pts, np.float64)
+    normals = np.ascontiguousarray(normals, np.float64)
+    colours = np.ascontiguousarray(_colours(np.asarray(rgb, np.float64)))
+    dims = np.array([len(rel) for rel, _ in groups], np.int64)
+    codes = np.zeros((len(groups), 3), np.int64)
+    for h, (rel, _) in enumerate(groups):
+        codes[h, : len(rel)] = [RELATIONS.index(r) for r in rel]
+    bins = np.array([b for _, b in groups], np.int64)
+    sizes = bins**dims
+    offsets = np.concatenate([[0], np.cumsum(sizes)[:-1]]).astype(np.int64)
+    lows = np.array([RELATION_RANGES[r][0] for r in RELATIONS], np.float64)
+    highs = np.array([RELATION_RANGES[r][1] for r in RELATIONS], np.float64)
+    chunks = threads or numba.get_num_threads() * 4
+    flat = _histograms(
+        pts,
+        normals,
+        colours,
+        codes,
+        dims,
+        bins,
+        lows,
+        highs,
+        offsets,
+        int(sizes.sum()),
+        max(1, min(chunks, len(pts))),
+    )
+    return [
+        flat[o : o + s].reshape((b,) * d)
+        for o, s, b, d in zip(offsets, sizes, bins, dims, strict=True)
+    ]
+
+
+def relation_values(name: str, pts, normals, rgb) -> np.ndarray:
+    """All unordered-pair values of one relation, for inspection and tests.
+
+    Returns
+    -------
+    (n (n - 1) / 2,) float64, pairs (i, j) with i < j in row order.
+    """
+    pts, normals = np.asarray(pts, np.float64), np.asarray(normals, np.float64)
+    colours = _colours(np.asarray(rgb, np.float64))
+    i, j = np.triu_indices(len(pts), 1)
+    if name == "angle":
+        return np.degrees(np.arccos(np.clip(np.einsum("ij,ij->i", normals[i], normals[j]), -1, 1)))
+    d = pts[j] - pts[i]
+    if name == "distance":
+        return 1000.0 * np.linalg.norm(d, axis=1)
+    if name == "normal_distance":
+        a = np.einsum("ij,ij->i", d, normals[i])
+        b = -np.einsum("ij,ij->i", d, normals[j])
+        return 1000.0 * np.minimum(a, b)
+    k = RELATIONS.index(name) - _L
+    if name == "H":
+        h = np.radians(colours[:, 3])
+        return (
+            np.degrees(np.arctan2(np.sin(h[i]) + np.sin(h[j]), np.cos(h[i]) + np.cos(h[j]))) % 360
+        )
+    return 0.5 * (colours[i, k] + colours[j, k])
