@@ -3,8 +3,13 @@
 __all__ = [
     "CALIBRATION_MARGIN",
     "CALIBRATION_WINDOW",
+    "CANDIDATE_THRESHOLD",
     "DISC_ANGLES",
     "DISC_TOL",
+    "FOREST_MAX_DEPTH",
+    "FOREST_MIN_SPLIT",
+    "FOREST_SUBSAMPLE",
+    "FOREST_TREES",
     "GRID_STEP",
     "RELATION_RANGES",
     "ROTATION_TOL",
@@ -47,3 +52,10 @@ RELATION_RANGES = {
     "S": (0.0, 1.0),
     "V": (0.0, 1.0),
 }
+
+# Random Forest (§III-H)
+FOREST_TREES = 100  # M
+FOREST_SUBSAMPLE = 0.5  # gamma: each tree sees half the training set, without replacement
+FOREST_MAX_DEPTH = 10
+FOREST_MIN_SPLIT = 5  # nodes with fewer samples are leaves
+CANDIDATE_THRESHOLD = 0.25  # vote share of a recognition candidate (§IV-F, §V: unknown below)

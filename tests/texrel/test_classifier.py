@@ -1,0 +1,54 @@
+import numpy as np
+import pytest
+from sklearn.utils.estimator_checks import parametrize_with_checks
+
+from texrel.classifier import TexletForest
+
+
+@parametrize_with_checks([TexletForest(n_estimators=10, random_state=0)])
+def test_scikit_learn_estimator_checks(estimator, check):
+    check(estimator)
+
+
+@pytest.fixture
+def blobs():
+    rng = np.random.default_rng(0)
+    centres = rng.normal(size=(6, 64)) * 3
+    y = np.repeat(np.arange(1, 7) * 10, 20)
+    X = centres[y // 10 - 1] + rng.normal(size=(len(y), 64))
+    return X, y
+
+
+def test_confidence_is_the_share_of_tree_votes(blobs):
+    X, y = blobs
+    forest = TexletForest(random_state=1).fit(X, y)
+    manual = np.zeros((len(X), 6))
+    for tree in forest.estimators_:
+        manual[np.arange(len(X)), tree.classes_[tree.predict(X)].astype(int)] += 1
+    assert np.array_equal(forest.predict_proba(X), manual / 100)
+    assert np.array_equal(forest.predict(X), forest.classes_[manual.argmax(axis=1)])
+    assert (forest.predict(X) == y).mean() > 0.95
+
+
+def test_trees_follow_the_paper(blobs):
+    X, y = blobs
+    forest = TexletForest(random_state=2).fit(X, y)
+    assert len(forest.estimators_) == 100
+    assert forest.max_features_ == 7  # floor(log2 64 + 1); scikit-learn's "log2" gives 6
+    for tree in forest.estimators_:
+        assert tree.tree_.n_node_samples[0] == 60  # half of 120, drawn without replacement
+        assert tree.get_depth() <= 10 and tree.min_samples_split == 5
+        assert tree.criterion == "gini"
+
+
+def test_candidates_and_seeding(blobs):
+    X, y = blobs
+    a = TexletForest(random_state=3).fit(X, y)
+    b = TexletForest(random_state=3).fit(X, y)
+    assert np.array_equal(a.predict_proba(X), b.predict_proba(X))
+    noisy = X + np.random.default_rng(4).normal(size=X.shape) * 3
+    for row, cands in zip(a.predict_proba(noisy), a.predict_candidates(noisy), strict=True):
+        shares = [c for _, c in cands]
+        assert len(cands) <= 4 and all(c >= 0.25 for c in shares)
+        assert shares == sorted(shares, reverse=True)
+        assert len(cands) == int((row >= 0.25).sum())
