@@ -4,6 +4,8 @@ __all__ = [
     "CALIBRATION_MARGIN",
     "CALIBRATION_WINDOW",
     "CANDIDATE_THRESHOLD",
+    "CLUSTER_EPS",
+    "CLUSTER_MIN_POINTS",
     "DISC_ANGLES",
     "DISC_TOL",
     "FOREST_MAX_DEPTH",
@@ -11,8 +13,11 @@ __all__ = [
     "FOREST_SUBSAMPLE",
     "FOREST_TREES",
     "GRID_STEP",
+    "PLANE_DISTANCE",
+    "PLANE_ITERATIONS",
     "RELATION_RANGES",
     "ROTATION_TOL",
+    "SEGMENT_VOXEL",
     "SGBM_BLOCK_SIZE",
     "SGBM_DISP12_MAX_DIFF",
     "SGBM_MIN_DISPARITY",
@@ -20,6 +25,11 @@ __all__ = [
     "SGBM_SPECKLE_RANGE",
     "SGBM_SPECKLE_WINDOW",
     "SGBM_UNIQUENESS",
+    "TABLE_CLEARANCE",
+    "TEXLET_FLATNESS",
+    "TEXLET_MIN_POINTS",
+    "TEXLET_RADIUS",
+    "TEXLET_STRIDE",
 ]
 
 ROTATION_TOL = 1e-6  # |RᵀR − I| and bottom-row tolerance of a rigid transform
@@ -59,3 +69,17 @@ FOREST_SUBSAMPLE = 0.5  # gamma: each tree sees half the training set, without r
 FOREST_MAX_DEPTH = 10
 FOREST_MIN_SPLIT = 5  # nodes with fewer samples are leaves
 CANDIDATE_THRESHOLD = 0.25  # vote share of a recognition candidate (§IV-F, §V: unknown below)
+
+# Segmentation (§III-A)
+SEGMENT_VOXEL = 0.005  # m, down-sampling of the fused cloud for the plane fit
+PLANE_DISTANCE = 0.005  # m, RANSAC inlier distance of the table plane
+PLANE_ITERATIONS = 500
+TABLE_CLEARANCE = 0.008  # m above the plane where objects begin (Kinect noise is ~2 mm here)
+CLUSTER_EPS = 0.01  # m, DBSCAN neighbourhood
+CLUSTER_MIN_POINTS = 200  # smaller clusters are noise
+
+# Texlets (§III-D)
+TEXLET_STRIDE = 3  # px between sampled image positions
+TEXLET_RADIUS = 4  # px: a texlet fits a plane to a (2r + 1)^2 window (~15 mm at 1 m)
+TEXLET_MIN_POINTS = 12  # valid object points a window needs
+TEXLET_FLATNESS = 0.3  # max smallest/largest eigenvalue ratio: Kinect noise is ~2 mm on a 15 mm patch

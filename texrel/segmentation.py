@@ -1,0 +1,102 @@
+"""Table removal and object clustering (paper §III-A).
+
+The views' depth is lifted to world points and fused; a RANSAC plane fit
+(Open3D) finds the table, and the points more than a few millimetres above
+it, inside an optional crop box, are clustered by Euclidean distance
+(Open3D's DBSCAN). Clusters with too few points are noise. Each cluster is
+returned as one pixel mask per view, so texlets can be taken from the images.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from texrel.capture import Capture
+from texrel.defaults import (
+    CLUSTER_EPS,
+    CLUSTER_MIN_POINTS,
+    PLANE_DISTANCE,
+    PLANE_ITERATIONS,
+    SEGMENT_VOXEL,
+    TABLE_CLEARANCE,
+)
+from texrel.errors import TexrelError
+
+__all__ = ["Cluster", "segment"]
+
+
+@dataclass(frozen=True, eq=False)
+class Cluster:
+    """One object candidate: per view name, an (H, W) bool mask of its pixels."""
+
+    masks: dict
+    centroid: np.ndarray
+    size: int
+
+
+def segment(capture: Capture, views=None, crop=None, seed: int = 0) -> list[Cluster]:
+    """Find the objects standing on the table.
+
+    Parameters
+    ----------
+    capture : Capture
+    views : sequence of str, optional
+        Names of the RGBD views to use (default: all of them).
+    crop : (xmin, xmax, ymin, ymax, zmax) in metres, optional
+        World box that objects lie in.
+    seed : int
+        Seeds the RANSAC plane fit.
+
+    Returns
+    -------
+    list of Cluster, largest first; empty when nothing stands on the table.
+    """
+    import open3d as o3d
+
+    chosen = [v for v in capture.rgbd_views if views is None or v.name in views]
+    if not chosen:
+        raise TexrelError(f"capture has no RGBD views named {list(views or [])}")
+    pts, owner, pixel = [], [], []
+    for k, view in enumerate(chosen):
+        p = view.points().reshape(-1, 3)
+        ok = np.flatnonzero(np.isfinite(p[:, 0]))
+        pts.append(p[ok])
+        owner.append(np.full(len(ok), k))
+        pixel.append(ok)
+    pts, owner, pixel = np.vstack(pts), np.concatenate(owner), np.concatenate(pixel)
+    if len(pts) < 3:
+        return []
+    cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(pts))
+    o3d.utility.random.seed(seed)
+    plane, _ = cloud.voxel_down_sample(SEGMENT_VOXEL).segment_plane(
+        PLANE_DISTANCE, 3, PLANE_ITERATIONS
+    )
+    normal, d = np.asarray(plane[:3]), plane[3]
+    scale = np.linalg.norm(normal)
+    normal, d = normal / scale, d / scale
+    if normal[2] < 0:  # the table's normal points up, towards the cameras
+        normal, d = -normal, -d
+    above = pts @ normal + d > TABLE_CLEARANCE
+    if crop is not None:
+        x0, x1, y0, y1, z1 = crop
+        above &= (pts[:, 0] >= x0) & (pts[:, 0] <= x1) & (pts[:, 1] >= y0) & (pts[:, 1] <= y1)
+        above &= pts[:, 2] <= z1
+    keep = np.flatnonzero(above)
+    if len(keep) < CLUSTER_MIN_POINTS:
+        return []
+    objects = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(pts[keep]))
+    labels = np.asarray(objects.cluster_dbscan(CLUSTER_EPS, 10))
+    clusters = []
+    for label in range(labels.max() + 1):
+        members = keep[labels == label]
+        if len(members) < CLUSTER_MIN_POINTS:
+            continue
+        masks = {}
+        for k, view in enumerate(chosen):
+            mask = np.zeros(view.depth.size, bool)
+            mask[pixel[members[owner[members] == k]]] = True
+            masks[view.name] = mask.reshape(view.depth.shape)
+        clusters.append(Cluster(masks, pts[members].mean(axis=0), len(members)))
+    return sorted(clusters, key=lambda c: -c.size)
