@@ -9,6 +9,7 @@ Pixel centres lie at integer coordinates, so an image of width ``W`` spans
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
@@ -109,6 +110,18 @@ def look_at(eye, target, up=(0.0, 0.0, 1.0)) -> np.ndarray:
     T = np.eye(4)
     T[:3, 0], T[:3, 1], T[:3, 2], T[:3, 3] = x, y, z, eye
     return T
+
+
+@lru_cache(maxsize=32)
+def _world_rays(K: bytes, R: bytes, width: int, height: int) -> np.ndarray:
+    """(H, W, 3) world directions of the pixel centres with camera-frame z = 1."""
+    T = np.eye(4)
+    T[:3, :3] = np.frombuffer(R).reshape(3, 3)
+    cam = Camera("rays", np.frombuffer(K).reshape(3, 3), width, height, T)
+    grid = cam.pixel_grid().reshape(-1, 2)
+    rays = cam.lift(grid, np.ones(len(grid))).reshape(height, width, 3)
+    rays.setflags(write=False)
+    return rays
 
 
 @dataclass(frozen=True, eq=False)
@@ -246,5 +259,6 @@ class Camera:
                 f"camera {self.name!r}: depth shape {depth.shape} does not match "
                 f"{(self.height, self.width)}"
             )
-        pts = self.lift(self.pixel_grid().reshape(-1, 2), depth.reshape(-1))
-        return pts.reshape(self.height, self.width, 3)
+        R = self.world_from_camera[:3, :3]
+        rays = _world_rays(self.K.tobytes(), R.tobytes(), self.width, self.height)
+        return self.world_from_camera[:3, 3] + rays * depth[..., None]

@@ -192,6 +192,92 @@ def _add_inputs(parser: argparse.ArgumentParser, scene: bool = True) -> None:
     )
 
 
+def _settings(args):
+    from texrel.features import PRESETS
+    from texrel.recognize import Settings
+
+    if args.features not in PRESETS:
+        raise TexrelError(f"unknown --features {args.features!r}; choose from {list(PRESETS)}")
+    views = tuple(v.strip() for v in (args.views or "").split(",") if v.strip())
+    return Settings(args.sensor, views, not args.no_calibration, PRESETS[args.features])
+
+
+def _names(text):
+    return None if not text else {p.strip() for p in text.split(",") if p.strip()}
+
+
+def _train(args) -> int:
+    from texrel.dataset import BopDataset
+    from texrel.training import extract_features, train
+
+    settings = _settings(args)
+    data = BopDataset(args.data, args.split)
+    feats = extract_features(
+        data,
+        settings,
+        _names(args.lighting),
+        args.samples_per_object,
+        args.seed,
+        log=lambda line: print(line, file=sys.stderr),
+    )
+    model = train(feats["X"], feats["y"], settings, args.seed)
+    model.save(args.out)
+    print(
+        f"trained on {len(feats['y'])} samples of {len(model.classes)} objects "
+        f"({feats['missed']} without an object, {feats['seconds'] * 1000:.0f} ms per sample): "
+        f"{args.out}"
+    )
+    return 0
+
+
+def _evaluate(args) -> int:
+    import json
+    import time
+
+    from texrel.bop import write_json
+    from texrel.dataset import BopDataset
+    from texrel.recognize import load_model
+    from texrel.training import evaluate, extract_features
+
+    model = load_model(args.model)
+    data = BopDataset(args.data, args.split)
+    feats = extract_features(
+        data,
+        model.settings,
+        _names(args.lighting),
+        None,
+        0,
+        log=lambda line: print(line, file=sys.stderr),
+    )
+    t0 = time.perf_counter()
+    results = evaluate(model, feats["X"], feats["y"])
+    results["seconds_per_sample_features"] = feats["seconds"]
+    results["seconds_per_sample_prediction"] = (time.perf_counter() - t0) / len(feats["y"])
+    results["missed"] = feats["missed"]
+    write_json(args.out, results)
+    print(json.dumps({k: results[k] for k in ("accuracy", "top_k_accuracy", "samples", "missed")}))
+    return 0
+
+
+def _recognize(args) -> int:
+    from texrel.dataset import BopDataset
+    from texrel.recognize import load_model
+
+    model = load_model(args.model)
+    sample = BopDataset(args.data, args.split).read(args.scene_id, args.image)
+    result = model.recognise(sample.capture)
+    if result.obj_id is None and not result.candidates:
+        print(
+            "no object"
+            if result.confidence == 0
+            else f"unknown (confidence {result.confidence:.2f})"
+        )
+        return 0
+    cands = ", ".join(f"{o} ({c:.2f})" for o, c in result.candidates)
+    print(f"object {result.obj_id} confidence {result.confidence:.2f}; candidates: {cands}")
+    return 0
+
+
 def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="texrel",
@@ -315,6 +401,45 @@ def _parser() -> argparse.ArgumentParser:
             "--overwrite", action="store_true", help="replace a dataset made with other arguments"
         )
         gen.set_defaults(run=_generate)
+
+    tr = verbs.add_parser(
+        "train",
+        help="train the recogniser on a dataset",
+        description="Extract texlet-relation signatures from a dataset's "
+        "single-object samples and train the Random Forest (paper §III).",
+    )
+    tr.add_argument("--data", type=Path, required=True, help="dataset folder")
+    tr.add_argument("--out", type=Path, required=True, help="model file (.npz)")
+    tr.add_argument("--sensor", choices=("kinect", "stereo"), default="kinect")
+    tr.add_argument("--views", help="comma-separated views (default all), e.g. kinect1,kinect2")
+    tr.add_argument("--features", default="paper", help="feature preset: paper, colour, shape")
+    tr.add_argument("--no-calibration", action="store_true", help="skip colour calibration")
+    tr.add_argument("--lighting", help="train on these presets only, e.g. standard,dark")
+    tr.add_argument("--samples-per-object", type=int, help="images per object (default all)")
+    tr.add_argument("--seed", type=int, default=0)
+    tr.add_argument("--split", default="train", help="dataset split (default train)")
+    tr.set_defaults(run=_train)
+
+    ev = verbs.add_parser(
+        "evaluate",
+        help="evaluate a model on a dataset",
+        description="Accuracy (trace mean of the confusion matrix), the "
+        "confusion matrix, per-object accuracy and top-k accuracy at 0.25.",
+    )
+    ev.add_argument("--data", type=Path, required=True)
+    ev.add_argument("--model", type=Path, required=True)
+    ev.add_argument("--lighting", help="evaluate on these presets only, e.g. bright")
+    ev.add_argument("--out", type=Path, required=True, help="results JSON")
+    ev.add_argument("--split", default="train", help="dataset split (default train)")
+    ev.set_defaults(run=_evaluate)
+
+    rc = verbs.add_parser("recognize", help="recognise the object of one capture")
+    rc.add_argument("--data", type=Path, required=True)
+    rc.add_argument("--scene", dest="scene_id", type=int, required=True)
+    rc.add_argument("--image", type=int, required=True)
+    rc.add_argument("--model", type=Path, required=True)
+    rc.add_argument("--split", default="train", help="dataset split (default train)")
+    rc.set_defaults(run=_recognize)
     return parser
 
 

@@ -104,6 +104,11 @@ class BopDataset:
             raise TexrelError(f"{self._scene(scene_id) / f'{name}{suffix}.json'}: no image {im_id}")
         return table[str(im_id)]
 
+    def read_lighting(self, scene_id: int, im_id: int) -> str:
+        """The lighting an image was taken under (``unknown`` if not recorded)."""
+        sensor = self.sensors(scene_id)[0]
+        return self._entry(scene_id, "scene_camera", sensor, im_id).get("lighting", "unknown")
+
     def read(self, scene_id: int, im_id: int) -> Sample:
         """Read image ``im_id`` of every sensor of scene ``scene_id``."""
         import cv2

@@ -17,7 +17,7 @@ __all__ = [
     "PLANE_ITERATIONS",
     "RELATION_RANGES",
     "ROTATION_TOL",
-    "SEGMENT_VOXEL",
+    "SEGMENT_STRIDE",
     "SGBM_BLOCK_SIZE",
     "SGBM_DISP12_MAX_DIFF",
     "SGBM_MIN_DISPARITY",
@@ -71,7 +71,7 @@ FOREST_MIN_SPLIT = 5  # nodes with fewer samples are leaves
 CANDIDATE_THRESHOLD = 0.25  # vote share of a recognition candidate (§IV-F, §V: unknown below)
 
 # Segmentation (§III-A)
-SEGMENT_VOXEL = 0.005  # m, down-sampling of the fused cloud for the plane fit
+SEGMENT_STRIDE = 16  # the table plane is fitted to every 16th point of the fused cloud
 PLANE_DISTANCE = 0.005  # m, RANSAC inlier distance of the table plane
 PLANE_ITERATIONS = 500
 TABLE_CLEARANCE = 0.008  # m above the plane where objects begin (Kinect noise is ~2 mm here)
@@ -82,4 +82,6 @@ CLUSTER_MIN_POINTS = 200  # smaller clusters are noise
 TEXLET_STRIDE = 3  # px between sampled image positions
 TEXLET_RADIUS = 4  # px: a texlet fits a plane to a (2r + 1)^2 window (~15 mm at 1 m)
 TEXLET_MIN_POINTS = 12  # valid object points a window needs
-TEXLET_FLATNESS = 0.3  # max smallest/largest eigenvalue ratio: Kinect noise is ~2 mm on a 15 mm patch
+TEXLET_FLATNESS = (
+    0.3  # max smallest/largest eigenvalue ratio: Kinect noise is ~2 mm on a 15 mm patch
+)

@@ -19,6 +19,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
+import texrel.jit  # noqa: F401  (numba's threading layer)
 from texrel.defaults import RELATION_RANGES
 
 __all__ = ["RELATIONS", "relation_histograms", "relation_values"]

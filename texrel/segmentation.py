@@ -19,7 +19,7 @@ from texrel.defaults import (
     CLUSTER_MIN_POINTS,
     PLANE_DISTANCE,
     PLANE_ITERATIONS,
-    SEGMENT_VOXEL,
+    SEGMENT_STRIDE,
     TABLE_CLEARANCE,
 )
 from texrel.errors import TexrelError
@@ -36,7 +36,7 @@ class Cluster:
     size: int
 
 
-def segment(capture: Capture, views=None, crop=None, seed: int = 0) -> list[Cluster]:
+def segment(capture: Capture, views=None, crop=None, seed: int = 0, points=None) -> list[Cluster]:
     """Find the objects standing on the table.
 
     Parameters
@@ -48,6 +48,8 @@ def segment(capture: Capture, views=None, crop=None, seed: int = 0) -> list[Clus
         World box that objects lie in.
     seed : int
         Seeds the RANSAC plane fit.
+    points : dict view name -> (H, W, 3) world points, optional
+        The views' back-projected depth, when the caller has it already.
 
     Returns
     -------
@@ -60,7 +62,7 @@ def segment(capture: Capture, views=None, crop=None, seed: int = 0) -> list[Clus
         raise TexrelError(f"capture has no RGBD views named {list(views or [])}")
     pts, owner, pixel = [], [], []
     for k, view in enumerate(chosen):
-        p = view.points().reshape(-1, 3)
+        p = (points[view.name] if points is not None else view.points()).reshape(-1, 3)
         ok = np.flatnonzero(np.isfinite(p[:, 0]))
         pts.append(p[ok])
         owner.append(np.full(len(ok), k))
@@ -68,11 +70,10 @@ def segment(capture: Capture, views=None, crop=None, seed: int = 0) -> list[Clus
     pts, owner, pixel = np.vstack(pts), np.concatenate(owner), np.concatenate(pixel)
     if len(pts) < 3:
         return []
-    cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(pts))
+    # the plane is fitted to every k-th point: the table dominates any view
+    cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(pts[::SEGMENT_STRIDE]))
     o3d.utility.random.seed(seed)
-    plane, _ = cloud.voxel_down_sample(SEGMENT_VOXEL).segment_plane(
-        PLANE_DISTANCE, 3, PLANE_ITERATIONS
-    )
+    plane, _ = cloud.segment_plane(PLANE_DISTANCE, 3, PLANE_ITERATIONS)
     normal, d = np.asarray(plane[:3]), plane[3]
     scale = np.linalg.norm(normal)
     normal, d = normal / scale, d / scale

@@ -42,6 +42,7 @@ def extract(
     rgb: np.ndarray | None = None,
     stride: int = TEXLET_STRIDE,
     radius: int = TEXLET_RADIUS,
+    points: np.ndarray | None = None,
 ) -> Texlets:
     """Texlets of one view.
 
@@ -55,12 +56,14 @@ def extract(
         Colours to use (e.g. calibrated); default the view's own.
     stride, radius : int
         Grid step and window radius in pixels.
+    points : (H, W, 3) float, optional
+        The view's back-projected depth, when the caller has it already.
 
     Returns
     -------
     Texlets
     """
-    pts = view.points()
+    pts = view.points() if points is None else points
     valid = mask & np.isfinite(pts[..., 0])
     colour = (view.rgb if rgb is None else rgb).astype(np.float64) / 255.0
     h, w = mask.shape

@@ -6,12 +6,10 @@ these loops do the same arithmetic in one pass per pixel on all cores.
 
 from __future__ import annotations
 
-import numba
 import numpy as np
 from numba import njit, prange
 
-# Prefer OpenMP: probing TBB first warns when an old libtbb is installed.
-numba.config.THREADING_LAYER_PRIORITY = ["omp", "workqueue", "tbb"]
+import texrel.jit  # noqa: F401  (numba's threading layer)
 
 __all__ = ["may_be_shadowed", "scatter", "shade", "shadow_rays", "surface", "table_hits"]
 

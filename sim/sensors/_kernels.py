@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
-from sim.render import _kernels as _  # noqa: F401  (sets numba's threading layer)
+import texrel.jit  # noqa: F401  (numba's threading layer)
 
 __all__ = ["record"]
 

@@ -1,0 +1,219 @@
+"""From a capture to an object identity (paper §III-A, Fig. 2; §IV-F, §V step 1).
+
+Per view: colour calibration on the checker (§III-C), then texlets of the
+object's cluster (§III-A, D); the views' texlets are fused, described by the
+feature spec's histograms (§III-E–G) and classified by the forest (§III-H).
+A capture with nothing on the table gives an explicit "no object" result; a
+confidence below 0.25 means "unknown" (§V).
+
+Model files are ``.npz`` archives of plain arrays (the trees' node tables, the
+classes, and the settings as JSON text), loaded with ``allow_pickle=False``:
+loading one never runs code.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from texrel.capture import Capture, View
+from texrel.classifier import TexletForest
+from texrel.colour import fit_calibration, read_patches
+from texrel.defaults import CANDIDATE_THRESHOLD
+from texrel.errors import TexrelError
+from texrel.features import DEFAULT, FeatureSpec
+from texrel.segmentation import segment
+from texrel.stereo import sgbm_depth
+from texrel.texlets import Texlets, extract, fuse
+
+__all__ = ["Model", "Recognition", "Settings", "describe", "load_model", "texlets_of"]
+
+
+@dataclass(frozen=True)
+class Settings:
+    """How objects are described: ``sensor`` (``kinect`` or ``stereo``), the
+    ``views`` to use (RGBD view or stereo pair names; empty = all), whether to
+    ``calibrate`` colours, and the feature ``spec``."""
+
+    sensor: str = "kinect"
+    views: tuple[str, ...] = ()
+    calibrate: bool = True
+    spec: FeatureSpec = field(default=DEFAULT)
+
+    def to_dict(self) -> dict:
+        return {
+            "sensor": self.sensor,
+            "views": list(self.views),
+            "calibrate": self.calibrate,
+            "spec": self.spec.to_dict(),
+        }
+
+    @staticmethod
+    def from_dict(d: dict) -> Settings:
+        return Settings(
+            d["sensor"], tuple(d["views"]), bool(d["calibrate"]), FeatureSpec.from_dict(d["spec"])
+        )
+
+
+def _sensor_views(capture: Capture, settings: Settings) -> list[View]:
+    """The depth-carrying views of the chosen sensor (stereo depth by SGBM)."""
+    if settings.sensor == "kinect":
+        views = list(capture.rgbd_views)
+    elif settings.sensor == "stereo":
+        views = [
+            View(left.camera, left.rgb, sgbm_depth(left, right), "rgbd")
+            for left, right in capture.stereo_pairs().values()
+        ]
+    else:
+        raise TexrelError(f"sensor must be kinect or stereo, got {settings.sensor!r}")
+    if settings.views:
+        names = {v.name for v in views} | set(capture.stereo_pairs())
+        unknown = sorted(set(settings.views) - names)
+        if unknown:
+            raise TexrelError(f"capture has no views {unknown}; it has {sorted(names)}")
+        pairs = capture.stereo_pairs()
+        keep = {pairs[n][0].name if n in pairs else n for n in settings.views}
+        views = [v for v in views if v.name in keep]
+    return views
+
+
+def texlets_of(capture: Capture, settings: Settings, cluster: int = 0) -> Texlets | None:
+    """The fused texlets of one object of a capture, None when nothing is on the table.
+
+    Parameters
+    ----------
+    capture : Capture
+    settings : Settings
+    cluster : int
+        Which cluster, largest first.
+    """
+    views = _sensor_views(capture, settings)
+    only = Capture(tuple(views), capture.lighting, capture.checker)
+    points = {v.name: v.points() for v in views}
+    clusters = segment(only, points=points)
+    if cluster >= len(clusters):
+        return None
+    masks = clusters[cluster].masks
+    parts = []
+    for view in views:
+        rgb = view.rgb
+        if settings.calibrate:
+            if capture.checker is None:
+                raise TexrelError("colour calibration needs the checker's geometry in the capture")
+            rgb = fit_calibration(read_patches(view, capture.checker)).apply(view.rgb)
+        parts.append(extract(view, masks[view.name], rgb, points=points[view.name]))
+    return fuse(parts)
+
+
+def describe(capture: Capture, settings: Settings, cluster: int = 0) -> np.ndarray | None:
+    """The object's signature, (spec.size,) float64, or None when there is no object."""
+    texlets = texlets_of(capture, settings, cluster)
+    if texlets is None or len(texlets) < 2:
+        return None
+    return settings.spec.signature(texlets.pts, texlets.normals, texlets.rgb)
+
+
+@dataclass(frozen=True)
+class Recognition:
+    """``obj_id`` (None: no object, or unknown below the threshold), the vote
+    ``confidence`` and the ``candidates`` (obj_id, confidence) of §IV-F."""
+
+    obj_id: int | None
+    confidence: float
+    candidates: tuple[tuple[int, float], ...]
+
+
+class Model:
+    """A trained recogniser: settings plus the forest's trees as node arrays."""
+
+    def __init__(self, settings: Settings, classes: np.ndarray, trees: list[dict]):
+        self.settings, self.classes, self.trees = settings, np.asarray(classes), trees
+
+    @staticmethod
+    def from_forest(settings: Settings, forest: TexletForest) -> Model:
+        trees = []
+        for est in forest.estimators_:
+            t = est.tree_
+            leaf = est.classes_[np.argmax(t.value[:, 0, :], axis=1)].astype(np.int64)
+            trees.append(
+                {
+                    "left": t.children_left.astype(np.int64),
+                    "right": t.children_right.astype(np.int64),
+                    "feature": t.feature.astype(np.int64),
+                    "threshold": t.threshold.astype(np.float64),
+                    "leaf": leaf,
+                }
+            )
+        return Model(settings, forest.classes_, trees)
+
+    def votes(self, X: np.ndarray) -> np.ndarray:
+        """(n, C) tree votes, the same as the forest's."""
+        X = np.atleast_2d(np.asarray(X, np.float64))
+        out = np.zeros((len(X), len(self.classes)), np.int64)
+        rows = np.arange(len(X))
+        for t in self.trees:
+            node = np.zeros(len(X), np.int64)
+            while True:
+                inner = t["left"][node] >= 0
+                if not inner.any():
+                    break
+                f = np.where(inner, t["feature"][node], 0)
+                go_left = X[rows, f] <= t["threshold"][node]
+                node = np.where(inner, np.where(go_left, t["left"][node], t["right"][node]), node)
+            out[rows, t["leaf"][node]] += 1
+        return out
+
+    def recognise(
+        self, capture: Capture, cluster: int = 0, threshold: float = CANDIDATE_THRESHOLD
+    ) -> Recognition:
+        """Identify one object of a capture."""
+        x = describe(capture, self.settings, cluster)
+        if x is None:
+            return Recognition(None, 0.0, ())
+        share = self.votes(x)[0] / len(self.trees)
+        order = np.argsort(-share, kind="stable")
+        cands = tuple(
+            (int(self.classes[k]), float(share[k])) for k in order if share[k] >= threshold
+        )
+        best = order[0]
+        obj = int(self.classes[best]) if share[best] >= threshold else None
+        return Recognition(obj, float(share[best]), cands)
+
+    def save(self, path) -> None:
+        """Write the model as an ``.npz`` of plain arrays."""
+        arrays = {
+            "settings": np.array(json.dumps(self.settings.to_dict())),
+            "classes": self.classes,
+        }
+        for k, t in enumerate(self.trees):
+            for key, value in t.items():
+                arrays[f"tree{k:04d}_{key}"] = value
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with open(path, "wb") as fh:
+            np.savez_compressed(fh, **arrays)
+
+
+def load_model(path) -> Model:
+    """Read a model written by :meth:`Model.save` (no code is executed)."""
+    path = Path(path)
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            settings = Settings.from_dict(json.loads(str(data["settings"])))
+            classes = data["classes"]
+            count = len([k for k in data.files if k.endswith("_leaf")])
+            trees = [
+                {
+                    key: data[f"tree{k:04d}_{key}"]
+                    for key in ("left", "right", "feature", "threshold", "leaf")
+                }
+                for k in range(count)
+            ]
+    except FileNotFoundError:
+        raise TexrelError(f"{path}: missing") from None
+    except (OSError, ValueError, KeyError) as exc:
+        raise TexrelError(f"{path}: not a texrel model ({exc})") from None
+    return Model(settings, classes, trees)

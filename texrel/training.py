@@ -1,0 +1,119 @@
+"""Training and evaluating the recogniser on a BOP dataset (paper §IV-B).
+
+Features are extracted per sample (one object per scene); training fits the
+forest on them; evaluation reports the accuracy as the trace mean of the
+row-normalised confusion matrix (the mean per-object recall), the confusion
+matrix, per-object accuracy and the top-k accuracy at the 0.25 threshold
+(§IV-F).
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from texrel.classifier import TexletForest
+from texrel.dataset import BopDataset
+from texrel.defaults import CANDIDATE_THRESHOLD
+from texrel.errors import TexrelError
+from texrel.recognize import Model, Settings, describe
+
+__all__ = ["evaluate", "extract_features", "train"]
+
+
+def extract_features(
+    dataset: BopDataset,
+    settings: Settings,
+    lighting=None,
+    per_object: int | None = None,
+    seed: int = 0,
+    log=None,
+) -> dict:
+    """Signatures of the dataset's single-object samples.
+
+    Parameters
+    ----------
+    dataset : BopDataset
+    settings : Settings
+    lighting : collection of str, optional
+        Keep only images taken under these presets.
+    per_object : int, optional
+        Keep this many images per object, drawn with ``seed``.
+    log : callable, optional
+        Gets a line per 50 samples.
+
+    Returns
+    -------
+    dict with ``X`` (n, f), ``y`` (n,) obj ids, ``ids`` (n, 2) (scene, image)
+    and ``seconds`` per sample; samples where nothing was found are skipped
+    and counted in ``missed``.
+    """
+    rng = np.random.default_rng(seed)
+    X, y, ids, missed, t0, done = [], [], [], 0, time.perf_counter(), 0
+    for scene_id in dataset.scene_ids():
+        images = dataset.image_ids(scene_id)
+        if lighting is not None or per_object is not None:
+            keep = [
+                i
+                for i in images
+                if lighting is None or dataset.read_lighting(scene_id, i) in lighting
+            ]
+            if per_object is not None and len(keep) > per_object:
+                keep = sorted(rng.choice(keep, per_object, replace=False).tolist())
+            images = keep
+        for im_id in images:
+            sample = dataset.read(scene_id, im_id)
+            if len(sample.truth.objects) != 1:
+                raise TexrelError(f"scene {scene_id} image {im_id}: not a single-object sample")
+            x = describe(sample.capture, settings)
+            done += 1
+            if log and done % 50 == 0:
+                log(f"features: {done} samples")
+            if x is None:
+                missed += 1
+                continue
+            X.append(x)
+            y.append(sample.truth.objects[0].obj_id)
+            ids.append((scene_id, im_id))
+    if not X:
+        raise TexrelError(f"{dataset.folder}: no samples with a recognisable object")
+    seconds = (time.perf_counter() - t0) / max(done, 1)
+    return {
+        "X": np.array(X),
+        "y": np.array(y),
+        "ids": np.array(ids),
+        "missed": missed,
+        "seconds": seconds,
+    }
+
+
+def train(X, y, settings: Settings, seed: int = 0) -> Model:
+    """Fit the forest and wrap it as a :class:`Model`."""
+    return Model.from_forest(settings, TexletForest(random_state=seed).fit(X, y))
+
+
+def evaluate(model: Model, X, y, threshold: float = CANDIDATE_THRESHOLD) -> dict:
+    """Accuracy figures of a model on labelled signatures."""
+    votes = model.votes(X)
+    share = votes / len(model.trees)
+    pred = model.classes[np.argmax(votes, axis=1)]
+    labels = np.union1d(model.classes, np.unique(y))
+    index = {v: k for k, v in enumerate(labels)}
+    confusion = np.zeros((len(labels), len(labels)), np.int64)
+    for t, p in zip(y, pred, strict=True):
+        confusion[index[t], index[p]] += 1
+    present = confusion.sum(axis=1) > 0
+    recall = np.diag(confusion)[present] / confusion.sum(axis=1)[present]
+    col = {c: k for k, c in enumerate(model.classes)}
+    topk = np.mean([t in col and share[i, col[t]] >= threshold for i, t in enumerate(y)])
+    return {
+        "accuracy": float(recall.mean()),
+        "top_k_accuracy": float(topk),
+        "per_object": {
+            int(labels[k]): float(r) for k, r in zip(np.flatnonzero(present), recall, strict=True)
+        },
+        "labels": labels.tolist(),
+        "confusion": confusion.tolist(),
+        "samples": len(y),
+    }
