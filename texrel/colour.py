@@ -240,6 +240,9 @@ def read_patches(view, checker) -> np.ndarray:
     """
     cam = view.camera
     uv, z = cam.project(checker.centres)
+    for k in range(24):
+        if not (z[k] > 0 and cam.in_image(uv[k : k + 1])[0]):
+            raise TexrelError(f"view {cam.name!r}: colour checker patch {k} is out of frame")
     edge = cam.project(
         checker.centres + checker.patch_size / 2 * checker.world_from_checker[:3, 0]
     )[0]
@@ -248,8 +251,6 @@ def read_patches(view, checker) -> np.ndarray:
     )
     out = np.empty((24, 3))
     for k in range(24):
-        if not (z[k] > 0 and cam.in_image(uv[k : k + 1])[0]):
-            raise TexrelError(f"view {cam.name!r}: colour checker patch {k} is out of frame")
         u, v = np.rint(uv[k]).astype(int)
         h = half[k]
         window = view.rgb[max(v - h, 0) : v + h + 1, max(u - h, 0) : u + h + 1]

@@ -69,6 +69,8 @@ def extract(
     h, w = mask.shape
     rows, cols = np.nonzero(valid[radius : h - radius : stride, radius : w - radius : stride])
     rows, cols = rows * stride + radius, cols * stride + radius
+    if len(rows) == 0:  # the object is not seen in this view
+        return Texlets(np.empty((0, 3)), np.empty((0, 3)), np.empty((0, 3)))
     size = 2 * radius + 1
     win = lambda a: sliding_window_view(a, (size, size), axis=(0, 1))  # noqa: E731
     r0, c0 = rows - radius, cols - radius

@@ -1,0 +1,133 @@
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from sim.cell import sense, workspace
+from sim.config import load_cell
+from sim.objects import load_objects
+from sim.placement import Placer, place_table
+from sim.render import RenderScene, SceneObject, create_renderer
+from texrel.capture import Capture, View
+from texrel.classifier import TexletForest
+from texrel.errors import TexrelError
+from texrel.recognize import Model, Recognition, Settings, describe, load_model, texlets_of
+from texrel.segmentation import segment
+from texrel.training import evaluate
+
+ROOT = Path(__file__).parents[2]
+IDS = (1, 4, 17)  # red block, yellow cylinder, teal capsule
+
+
+@pytest.fixture(scope="module")
+def captures():
+    """(obj_id, lighting, capture, truth): three objects, two poses under standard
+    light and one under bright light, and an empty table."""
+    cell = load_cell(ROOT / "scenes" / "workcell.toml")
+    objects = load_objects(ROOT / "scenes" / "objects100.toml")
+    renderer = create_renderer("raycast")
+    out = []
+    with Placer() as placer:
+        for k, obj_id in enumerate(IDS):
+            for j, lighting in enumerate(("standard", "standard", "bright")):
+                rng = np.random.default_rng(10 * k + j)
+                (pose,), _ = place_table(placer, [objects.get(obj_id)], workspace(cell), rng)
+                scene = RenderScene(
+                    cell, cell.lighting[lighting], (SceneObject(objects.get(obj_id), pose),)
+                )
+                renders = {c.name: renderer.render(scene, c) for c in cell.cameras()}
+                capture, truth = sense(scene, renders, renderer, 10 * k + j)
+                out.append((obj_id, lighting, capture, truth))
+        empty = RenderScene(cell, cell.lighting["standard"])
+        renders = {c.name: renderer.render(empty, c) for c in cell.cameras()}
+        out.append((None, "standard", *sense(empty, renders, renderer, 99)))
+    return out
+
+
+def test_segmentation_finds_the_object_in_every_view(captures):
+    for obj_id, _, capture, truth in captures:
+        clusters = segment(capture)
+        if obj_id is None:
+            assert clusters == []
+            continue
+        assert len(clusters) == 1
+        for view in capture.rgbd_views:
+            found, true = clusters[0].masks[view.name], truth.masks[view.name] == 1
+            assert (found & true).sum() / max(found.sum(), 1) > 0.9  # precision
+            assert (found & true).sum() / true.sum() > 0.5  # the bottom 8 mm is cut
+
+
+def test_texlets_of_a_box_lie_on_its_faces(captures):
+    _, _, capture, truth = captures[0]  # the red block, 80 x 60 x 40 mm
+    tex = texlets_of(capture, Settings())
+    assert 200 <= len(tex) <= 3000
+    R = truth.objects[0].world_from_object[:3, :3]
+    local = np.abs(tex.normals @ R)  # normals in the box frame
+    assert np.mean(local.max(axis=1) > np.cos(np.radians(15))) > 0.85
+    centre = truth.objects[0].world_from_object[:3, 3]
+    inside = np.abs((tex.pts - centre) @ R) <= np.array([0.04, 0.03, 0.02]) + 0.006
+    assert inside.all(axis=1).mean() > 0.95
+
+
+def test_train_recognise_and_round_trip_the_model(captures, tmp_path):
+    settings = Settings()
+    X, y, test = [], [], []
+    for obj_id, lighting, capture, _ in captures:
+        if obj_id is None:
+            continue
+        if lighting == "standard":
+            X.append(describe(capture, settings))
+            y.append(obj_id)
+        else:
+            test.append((obj_id, capture))
+    # two samples per object: split every node (the paper's 5 would leave stumps)
+    forest = TexletForest(min_samples_split=2, subsample=1.0, random_state=0)
+    model = Model.from_forest(settings, forest.fit(np.array(X), np.array(y)))
+    model.save(tmp_path / "m.npz")
+    loaded = load_model(tmp_path / "m.npz")
+    assert loaded.settings == settings and np.array_equal(loaded.classes, model.classes)
+    assert np.array_equal(loaded.votes(np.array(X)), model.votes(np.array(X)))
+    for obj_id, capture in test:  # held-out lighting
+        result = loaded.recognise(capture)
+        assert result.obj_id == obj_id, result
+        assert result.candidates[0] == (obj_id, result.confidence)
+    scores = evaluate(loaded, np.array(X), np.array(y))
+    assert scores["accuracy"] == 1.0 and scores["samples"] == 6
+    empty = captures[-1][2]
+    assert loaded.recognise(empty) == Recognition(None, 0.0, ())
+
+
+def test_stereo_sensor_and_view_selection(captures):
+    _, _, capture, _ = captures[0]
+    one = describe(capture, Settings(views=("kinect2",)))
+    stereo = describe(capture, Settings(sensor="stereo", views=("stereo1", "stereo3")))
+    assert one is not None and stereo is not None and one.shape == stereo.shape
+    with pytest.raises(TexrelError, match="no views"):
+        describe(capture, Settings(views=("kinect9",)))
+
+
+def test_bad_inputs_give_clear_errors(captures, tmp_path):
+    _, _, capture, _ = captures[0]
+    moved = dataclasses.replace(
+        capture.checker, world_from_checker=np.eye(4) @ np.diag([1, 1, 1, 1.0])
+    )
+    far = moved.world_from_checker.copy()
+    far[:3, 3] = [0.0, 3.0, 0.0]
+    away = Capture(
+        capture.views, capture.lighting, dataclasses.replace(moved, world_from_checker=far)
+    )
+    with pytest.raises(TexrelError, match="out of frame"):
+        describe(away, Settings())
+    with pytest.raises(TexrelError, match="needs the checker"):
+        describe(Capture(capture.views, capture.lighting, None), Settings())
+    blind = tuple(
+        View(v.camera, v.rgb, np.full(v.rgb.shape[:2], np.nan, np.float32), v.kind)
+        if v.kind == "rgbd"
+        else v
+        for v in capture.views
+    )
+    assert describe(Capture(blind, capture.lighting, capture.checker), Settings()) is None
+    (tmp_path / "x.npz").write_bytes(b"not a model")
+    with pytest.raises(TexrelError, match="not a texrel model"):
+        load_model(tmp_path / "x.npz")
