@@ -131,3 +131,16 @@ def test_bad_inputs_give_clear_errors(captures, tmp_path):
     (tmp_path / "x.npz").write_bytes(b"not a model")
     with pytest.raises(TexrelError, match="not a texrel model"):
         load_model(tmp_path / "x.npz")
+
+
+def test_signatures_are_pose_invariant_on_simulated_objects(captures):
+    """Each object in three poses (two lights) is closer to itself than to the others."""
+    sigs = {}
+    for obj_id, _, capture, _ in captures:
+        if obj_id is not None:
+            sigs.setdefault(obj_id, []).append(describe(capture, Settings()))
+    within = max(np.abs(a - b).sum() for s in sigs.values() for a in s for b in s)
+    between = min(
+        np.abs(a - b).sum() for i in sigs for j in sigs if i < j for a in sigs[i] for b in sigs[j]
+    )
+    assert within * 1.2 < between, (within, between)

@@ -1,0 +1,110 @@
+"""Feature extraction speed; prints JSON figures.
+
+Per 3-view object of a generated sample: colour calibration, segmentation
+and texlets, relations + histograms, and prediction with a trained model.
+Relation throughput: pairs per second of the default signature for 500,
+1000, 2000 and 4000 texlets on one core (numba set to one thread), and the
+exponent of time against texlet count (2 for all pairs). Targets (issue:
+recognition pipeline): <= 100 ms per 3-view object, >= 50 million relation
+pairs per second on one core. A texlet-free pass over the same samples
+(reading them) is the baseline.
+"""
+
+import json
+import tempfile
+import time
+from pathlib import Path
+
+import numba
+import numpy as np
+from common import ROOT, median_time
+
+from sim.generate import GenerateConfig, generate
+from texrel.colour import fit_calibration, read_patches
+from texrel.dataset import BopDataset
+from texrel.features import DEFAULT
+from texrel.recognize import Settings
+from texrel.segmentation import segment
+from texrel.texlets import extract, fuse
+from texrel.training import extract_features, train
+
+
+def stages(sample):
+    capture = sample.capture
+    views = capture.rgbd_views
+    t0 = time.perf_counter()
+    calibrated = {
+        v.name: fit_calibration(read_patches(v, capture.checker)).apply(v.rgb) for v in views
+    }
+    t1 = time.perf_counter()
+    points = {v.name: v.points() for v in views}
+    (cluster, *_) = segment(capture, points=points)
+    tex = fuse(
+        extract(v, cluster.masks[v.name], calibrated[v.name], points=points[v.name]) for v in views
+    )
+    t2 = time.perf_counter()
+    x = DEFAULT.signature(tex.pts, tex.normals, tex.rgb)
+    t3 = time.perf_counter()
+    return x, len(tex), (t1 - t0, t2 - t1, t3 - t2)
+
+
+def main():
+    config = GenerateConfig(
+        str(ROOT / "scenes" / "workcell.toml"),
+        str(ROOT / "scenes" / "objects100.toml"),
+        "objects",
+        0,
+        ("standard", "dark", "bright"),
+        samples=3,
+        subset=(1, 4, 52, 60, 70, 75),
+    )
+    with tempfile.TemporaryDirectory() as tmp:
+        generate(config, Path(tmp) / "d", log=lambda _: None)
+        data = BopDataset(Path(tmp) / "d", "train")
+        samples = list(data)
+        feats = extract_features(data, Settings())
+        model = train(feats["X"], feats["y"], Settings())
+        stages(samples[0])  # compile
+        times, counts = [], []
+        for s in samples:
+            x, n, t = stages(s)
+            t0 = time.perf_counter()
+            model.votes(x[None])
+            times.append((*t, time.perf_counter() - t0))
+            counts.append(n)
+        base = median_time(lambda: [data.read(s.scene_id, s.im_id) for s in samples[:3]], 3) / 3
+    med = np.median(np.array(times), axis=0)
+    numba.set_num_threads(1)
+    rng = np.random.default_rng(0)
+    rates, sizes, secs = {}, (500, 1000, 2000, 4000), []
+    for n in sizes:
+        pts = rng.normal(size=(n, 3)) * 0.05
+        nrm = rng.normal(size=(n, 3))
+        nrm /= np.linalg.norm(nrm, axis=1, keepdims=True)
+        rgb = rng.random((n, 3))
+        DEFAULT.signature(pts, nrm, rgb)
+        t = median_time(lambda p=pts, q=nrm, c=rgb: DEFAULT.signature(p, q, c), 3)
+        secs.append(t)
+        rates[str(n)] = round(n * (n - 1) / 2 / t)
+    exponent = float(np.polyfit(np.log(sizes), np.log(secs), 1)[0])
+    print(
+        json.dumps(
+            {
+                "texlets_per_object_median": int(np.median(counts)),
+                "calibration_ms": round(med[0] * 1000, 1),
+                "segmentation_and_texlets_ms": round(med[1] * 1000, 1),
+                "relations_histograms_ms": round(med[2] * 1000, 1),
+                "prediction_ms": round(med[3] * 1000, 2),
+                "total_ms_per_object": round(med.sum() * 1000, 1),
+                "baseline_read_sample_ms": round(base * 1000, 1),
+                "relation_pairs_per_s_one_core": rates,
+                "scaling_exponent": round(exponent, 2),
+                "target_ms_per_object": 100,
+                "target_pairs_per_s": 50_000_000,
+            }
+        )
+    )
+
+
+if __name__ == "__main__":
+    main()
