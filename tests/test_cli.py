@@ -210,3 +210,99 @@ def test_generate_refuses_a_foreign_folder(tmp_path):
 def test_generate_help(verb):
     result = run(verb, "--help")
     assert result.returncode == 0 and "--workers" in result.stdout
+
+
+def test_train_evaluate_recognize(tmp_path, capsys):
+    data, model, results = tmp_path / "d", tmp_path / "m.npz", tmp_path / "r.json"
+    assert (
+        main(
+            [
+                "generate",
+                "--scene",
+                str(SCENE),
+                "--objects",
+                str(OBJECTS),
+                "--objects-subset",
+                "1,4",
+                "--samples",
+                "4",
+                "--lighting",
+                "standard,bright",
+                "--seed",
+                "2",
+                "--out",
+                str(data),
+            ]
+        )
+        == 0
+    )
+    assert (
+        main(
+            [
+                "train",
+                "--data",
+                str(data),
+                "--out",
+                str(model),
+                "--lighting",
+                "standard",
+                "--seed",
+                "1",
+            ]
+        )
+        == 0
+    )
+    assert "trained on 4 samples of 2 objects" in capsys.readouterr().out
+    assert (
+        main(
+            [
+                "evaluate",
+                "--data",
+                str(data),
+                "--model",
+                str(model),
+                "--lighting",
+                "bright",
+                "--out",
+                str(results),
+            ]
+        )
+        == 0
+    )
+    scores = json.loads(results.read_text())
+    assert scores["samples"] == 4 and 0.0 <= scores["accuracy"] <= 1.0
+    assert np.array(scores["confusion"]).sum() == 4
+    capsys.readouterr()
+    assert (
+        main(
+            [
+                "recognize",
+                "--data",
+                str(data),
+                "--scene",
+                "4",
+                "--image",
+                "0",
+                "--model",
+                str(model),
+            ]
+        )
+        == 0
+    )
+    out = capsys.readouterr().out
+    assert out.startswith(("object ", "unknown"))  # four samples train no real forest
+
+
+def test_train_bad_arguments_exit_2(tmp_path):
+    result = run("train", "--data", str(tmp_path / "none"), "--out", str(tmp_path / "m.npz"))
+    assert result.returncode == 2 and "missing split folder" in result.stderr
+    result = run(
+        "evaluate",
+        "--data",
+        str(tmp_path),
+        "--model",
+        str(tmp_path / "m.npz"),
+        "--out",
+        str(tmp_path / "r.json"),
+    )
+    assert result.returncode == 2 and "m.npz: missing" in result.stderr
