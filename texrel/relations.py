@@ -29,10 +29,29 @@ _ANGLE, _DIST, _NDIST, _L, _A, _B, _H, _S, _V = range(9)
 
 
 @njit(cache=True, fastmath=True, inline="always")
+def _acos_degrees(c):
+    """arccos in degrees by Abramowitz & Stegun 4.4.46 (|error| <= 2e-8 rad),
+    several times faster than the library call that dominated the kernel."""
+    x = min(abs(c), 1.0)
+    p = -0.0012624911
+    for a in (
+        0.0066700901,
+        -0.0170881256,
+        0.0308918810,
+        -0.0501743046,
+        0.0889789874,
+        -0.2145988016,
+        1.5707963050,
+    ):
+        p = p * x + a
+    r = np.sqrt(1.0 - x) * p
+    return np.degrees(r if c >= 0 else np.pi - r)
+
+
+@njit(cache=True, fastmath=True, inline="always")
 def _relation(code, pi, ni, ci, pj, nj, cj):
     if code == _ANGLE:
-        c = ni[0] * nj[0] + ni[1] * nj[1] + ni[2] * nj[2]
-        return np.degrees(np.arccos(min(max(c, -1.0), 1.0)))
+        return _acos_degrees(ni[0] * nj[0] + ni[1] * nj[1] + ni[2] * nj[2])
     dx, dy, dz = pj[0] - pi[0], pj[1] - pi[1], pj[2] - pi[2]
     if code == _DIST:
         return 1000.0 * np.sqrt(dx * dx + dy * dy + dz * dz)
@@ -50,20 +69,31 @@ def _relation(code, pi, ni, ci, pj, nj, cj):
 
 @njit(parallel=True, cache=True, fastmath=True)
 def _histograms(pts, normals, colours, codes, dims, bins, lows, highs, offsets, total, chunks):
-    n = len(pts)
+    n, m = len(pts), len(dims)
+    needed = np.zeros(9, np.bool_)
+    for h in range(m):
+        for d in range(dims[h]):
+            needed[codes[h, d]] = True
+    factor = np.zeros((m, 3))  # bins per unit of each histogram dimension
+    for h in range(m):
+        for d in range(dims[h]):
+            factor[h, d] = bins[h] / (highs[codes[h, d]] - lows[codes[h, d]])
     out = np.zeros((chunks, total), np.float64)
     for chunk in prange(chunks):
+        vals = np.empty(9)
         for i in range(chunk, n, chunks):
             pi, ni, ci = pts[i], normals[i], colours[i]
             for j in range(i + 1, n):
                 pj, nj, cj = pts[j], normals[j], colours[j]
-                for h in range(len(dims)):
+                for r in range(9):
+                    if needed[r]:
+                        vals[r] = _relation(r, pi, ni, ci, pj, nj, cj)
+                for h in range(m):
                     index, inside = 0, True
                     for d in range(dims[h]):
                         r = codes[h, d]
-                        v = _relation(r, pi, ni, ci, pj, nj, cj)
-                        k = int((v - lows[r]) / (highs[r] - lows[r]) * bins[h])
-                        if k == bins[h] and v == highs[r]:
+                        k = int((vals[r] - lows[r]) * factor[h, d])
+                        if k == bins[h] and vals[r] == highs[r]:
                             k -= 1  # the top edge belongs to the last bin
                         if k < 0 or k >= bins[h]:
                             inside = False
