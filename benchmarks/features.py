@@ -30,22 +30,22 @@ from texrel.training import extract_features, train
 
 
 def stages(sample):
+    """The steps of ``texrel.recognize.describe``, timed one by one."""
     capture = sample.capture
     views = capture.rgbd_views
     t0 = time.perf_counter()
-    calibrated = {
-        v.name: fit_calibration(read_patches(v, capture.checker)).apply(v.rgb) for v in views
-    }
-    t1 = time.perf_counter()
     points = {v.name: v.points() for v in views}
     (cluster, *_) = segment(capture, points=points)
-    tex = fuse(
-        extract(v, cluster.masks[v.name], calibrated[v.name], points=points[v.name]) for v in views
-    )
+    parts = [extract(v, cluster.masks[v.name], points=points[v.name]) for v in views]
+    t1 = time.perf_counter()
+    for v, tex in zip(views, parts, strict=True):
+        cal = fit_calibration(read_patches(v, capture.checker))
+        tex.rgb[:] = np.clip(cal.correct(tex.rgb * 255.0) / 255.0, 0, 1)
+    tex = fuse(parts)
     t2 = time.perf_counter()
     x = DEFAULT.signature(tex.pts, tex.normals, tex.rgb)
     t3 = time.perf_counter()
-    return x, len(tex), (t1 - t0, t2 - t1, t3 - t2)
+    return x, len(tex), (t2 - t1, t1 - t0, t3 - t2)
 
 
 def main():

@@ -99,12 +99,15 @@ def texlets_of(capture: Capture, settings: Settings, cluster: int = 0) -> Texlet
     masks = clusters[cluster].masks
     parts = []
     for view in views:
-        rgb = view.rgb
-        if settings.calibrate:
+        tex = extract(view, masks[view.name], points=points[view.name])
+        if settings.calibrate and len(tex):
             if capture.checker is None:
                 raise TexrelError("colour calibration needs the checker's geometry in the capture")
-            rgb = fit_calibration(read_patches(view, capture.checker)).apply(view.rgb)
-        parts.append(extract(view, masks[view.name], rgb, points=points[view.name]))
+            # eqs. (1, 2) are affine: correcting a texlet's mean colour equals
+            # averaging the corrected pixels (up to clipping)
+            cal = fit_calibration(read_patches(view, capture.checker))
+            tex = Texlets(tex.pts, tex.normals, np.clip(cal.correct(tex.rgb * 255.0) / 255.0, 0, 1))
+        parts.append(tex)
     return fuse(parts)
 
 

@@ -60,38 +60,41 @@ def segment(capture: Capture, views=None, crop=None, seed: int = 0, points=None)
     chosen = [v for v in capture.rgbd_views if views is None or v.name in views]
     if not chosen:
         raise TexrelError(f"capture has no RGBD views named {list(views or [])}")
-    pts, owner, pixel = [], [], []
-    for k, view in enumerate(chosen):
-        p = (points[view.name] if points is not None else view.points()).reshape(-1, 3)
-        ok = np.flatnonzero(np.isfinite(p[:, 0]))
-        pts.append(p[ok])
-        owner.append(np.full(len(ok), k))
-        pixel.append(ok)
-    pts, owner, pixel = np.vstack(pts), np.concatenate(owner), np.concatenate(pixel)
-    if len(pts) < 3:
-        return []
+    clouds = [(points[v.name] if points is not None else v.points()).reshape(-1, 3) for v in chosen]
     # the plane is fitted to every k-th point: the table dominates any view
-    cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(pts[::SEGMENT_STRIDE]))
+    sample = np.vstack([c[::SEGMENT_STRIDE] for c in clouds])
+    sample = sample[np.isfinite(sample[:, 0])]
+    if len(sample) < 3:
+        return []
     o3d.utility.random.seed(seed)
-    plane, _ = cloud.segment_plane(PLANE_DISTANCE, 3, PLANE_ITERATIONS)
+    sampled = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(sample))
+    plane, _ = sampled.segment_plane(PLANE_DISTANCE, 3, PLANE_ITERATIONS)
     normal, d = np.asarray(plane[:3]), plane[3]
     scale = np.linalg.norm(normal)
     normal, d = normal / scale, d / scale
     if normal[2] < 0:  # the table's normal points up, towards the cameras
         normal, d = -normal, -d
-    above = pts @ normal + d > TABLE_CLEARANCE
-    if crop is not None:
-        x0, x1, y0, y1, z1 = crop
-        above &= (pts[:, 0] >= x0) & (pts[:, 0] <= x1) & (pts[:, 1] >= y0) & (pts[:, 1] <= y1)
-        above &= pts[:, 2] <= z1
-    keep = np.flatnonzero(above)
-    if len(keep) < CLUSTER_MIN_POINTS:
+    pts, owner, pixel = [], [], []
+    for k, cloud in enumerate(clouds):
+        with np.errstate(invalid="ignore"):
+            above = cloud @ normal + d > TABLE_CLEARANCE  # NaN (no depth) is never above
+        if crop is not None:
+            x0, x1, y0, y1, z1 = crop
+            x, y, z = cloud.T
+            with np.errstate(invalid="ignore"):
+                above &= (x >= x0) & (x <= x1) & (y >= y0) & (y <= y1) & (z <= z1)
+        index = np.flatnonzero(above)
+        pts.append(cloud[index])
+        owner.append(np.full(len(index), k))
+        pixel.append(index)
+    pts, owner, pixel = np.vstack(pts), np.concatenate(owner), np.concatenate(pixel)
+    if len(pts) < CLUSTER_MIN_POINTS:
         return []
-    objects = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(pts[keep]))
+    objects = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(pts))
     labels = np.asarray(objects.cluster_dbscan(CLUSTER_EPS, 10))
     clusters = []
     for label in range(labels.max() + 1):
-        members = keep[labels == label]
+        members = np.flatnonzero(labels == label)
         if len(members) < CLUSTER_MIN_POINTS:
             continue
         masks = {}
