@@ -144,3 +144,24 @@ def test_signatures_are_pose_invariant_on_simulated_objects(captures):
         np.abs(a - b).sum() for i in sigs for j in sigs if i < j for a in sigs[i] for b in sigs[j]
     )
     assert within * 1.2 < between, (within, between)
+
+
+def test_ten_poses_of_an_object_stay_closer_than_other_objects(captures):
+    """The red block in ten random resting poses against the other objects."""
+    cell = load_cell(ROOT / "scenes" / "workcell.toml")
+    objects = load_objects(ROOT / "scenes" / "objects100.toml")
+    renderer = create_renderer("raycast")
+    block = objects.get(1)
+    poses = []
+    with Placer() as placer:
+        for k in range(10):
+            (pose,), _ = place_table(
+                placer, [block], workspace(cell), np.random.default_rng(100 + k)
+            )
+            scene = RenderScene(cell, cell.lighting["standard"], (SceneObject(block, pose),))
+            renders = {c.name: renderer.render(scene, c) for c in cell.cameras()}
+            poses.append(describe(sense(scene, renders, renderer, 100 + k)[0], Settings()))
+    others = [describe(c, Settings()) for obj_id, _, c, _ in captures if obj_id not in (None, 1)]
+    within = max(np.abs(a - b).sum() for a in poses for b in poses)
+    between = min(np.abs(a - b).sum() for a in poses for b in others)
+    assert within * 1.2 < between, (within, between)
