@@ -219,8 +219,9 @@ def _train(args) -> int:
         args.samples_per_object,
         args.seed,
         log=lambda line: print(line, file=sys.stderr),
+        keep_clouds=True,
     )
-    model = train(feats["X"], feats["y"], settings, args.seed)
+    model = train(feats["X"], feats["y"], settings, args.seed, feats["clouds"], feats["poses"])
     model.save(args.out)
     print(
         f"trained on {len(feats['y'])} samples of {len(model.classes)} objects "
@@ -275,6 +276,30 @@ def _recognize(args) -> int:
         return 0
     cands = ", ".join(f"{o} ({c:.2f})" for o, c in result.candidates)
     print(f"object {result.obj_id} confidence {result.confidence:.2f}; candidates: {cands}")
+    return 0
+
+
+def _pose(args) -> int:
+    import json
+
+    from texrel.dataset import BopDataset
+    from texrel.pose_eval import run
+    from texrel.recognize import load_model
+
+    model = load_model(args.model)
+    data = BopDataset(args.data, args.split)
+    metrics = run(
+        data, model, args.model_source, args.out, log=lambda line: print(line, file=sys.stderr)
+    )
+    pose = metrics["pose"]
+    summary = {
+        "recognition_accuracy": metrics["recognition_accuracy"],
+        "recall": pose.get("recall"),
+        "median_re_sym": pose.get("median_re_sym"),
+        "median_te_sym": pose.get("median_te_sym"),
+        "median_seconds_per_object": metrics["seconds_per_object"].get("total", {}).get("median"),
+    }
+    print(json.dumps(summary))
     return 0
 
 
@@ -440,6 +465,21 @@ def _parser() -> argparse.ArgumentParser:
     rc.add_argument("--model", type=Path, required=True)
     rc.add_argument("--split", default="train", help="dataset split (default train)")
     rc.set_defaults(run=_recognize)
+
+    po = verbs.add_parser(
+        "pose",
+        help="recognise and pose every object of a dataset's tables",
+        description="Recognise each cluster of each table, align the nearest training "
+        "sample (or the mesh) and score the poses against the ground truth (paper §V). "
+        "Writes OUT/results.csv (BOP results, kinect1 frame), OUT/metrics.json and "
+        "OUT/overlays/.",
+    )
+    po.add_argument("--data", type=Path, required=True, help="dataset of tables")
+    po.add_argument("--model", type=Path, required=True, help="model from texrel train")
+    po.add_argument("--out", type=Path, required=True, help="output folder")
+    po.add_argument("--model-source", choices=("training", "mesh"), default="training")
+    po.add_argument("--split", default="test", help="dataset split (default test)")
+    po.set_defaults(run=_pose)
     return parser
 
 

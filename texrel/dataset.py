@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from texrel.bop import _read_image, read_depth, read_json
+from texrel.bop import _read_image, read_depth, read_json, read_model_ply
 from texrel.camera import Camera, invert_pose
 from texrel.capture import Capture, CheckerGeometry, GroundTruth, ObjectPose, View
 from texrel.errors import TexrelError
@@ -103,6 +103,18 @@ class BopDataset:
             suffix = f"_{sensor}" if sensor else ""
             raise TexrelError(f"{self._scene(scene_id) / f'{name}{suffix}.json'}: no image {im_id}")
         return table[str(im_id)]
+
+    @lru_cache(maxsize=1)  # noqa: B019
+    def models_info(self) -> dict[int, dict]:
+        """``models/models_info.json`` keyed by obj_id."""
+        return {int(k): v for k, v in read_json(self.root / "models" / "models_info.json").items()}
+
+    def model(self, obj_id: int) -> dict[str, np.ndarray]:
+        """An object's ``models/obj_XXXXXX.ply`` (see :func:`texrel.bop.read_model_ply`)."""
+        path = self.root / "models" / f"obj_{obj_id:06d}.ply"
+        if not path.exists():
+            raise TexrelError(f"{path}: missing model")
+        return read_model_ply(path)
 
     def read_lighting(self, scene_id: int, im_id: int) -> str:
         """The lighting an image was taken under (``unknown`` if not recorded)."""

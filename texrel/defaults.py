@@ -15,16 +15,34 @@ __all__ = [
     "GRID_STEP",
     "PLANE_DISTANCE",
     "PLANE_ITERATIONS",
+    "POSE_COLOUR_WEIGHT",
+    "POSE_EDGE_LENGTH",
+    "POSE_FPFH_RADIUS",
+    "POSE_ICP_ITERATIONS",
+    "POSE_INLIER",
+    "POSE_MESH_POINTS",
+    "POSE_NORMAL_ANGLE",
+    "POSE_NORMAL_NEIGHBOURS",
+    "POSE_RANSAC_CONFIDENCE",
+    "POSE_RANSAC_ITERATIONS",
+    "POSE_RANSAC_VOXEL",
+    "POSE_REFERENCES",
+    "POSE_SCORE_POINTS",
+    "POSE_TIE",
+    "POSE_TOP",
+    "POSE_TURN_STEP",
+    "POSE_VOXEL",
+    "RECALL_FRACTION",
     "RELATION_RANGES",
     "ROTATION_TOL",
     "SEGMENT_STRIDE",
     "SGBM_BLOCK_SIZE",
-    "SGBM_DISP12_MAX_DIFF",
     "SGBM_MIN_DISPARITY",
     "SGBM_NUM_DISPARITIES",
     "SGBM_SPECKLE_RANGE",
     "SGBM_SPECKLE_WINDOW",
     "SGBM_UNIQUENESS",
+    "SYMMETRY_STEP",
     "TABLE_CLEARANCE",
     "TEXLET_FLATNESS",
     "TEXLET_MIN_POINTS",
@@ -85,3 +103,24 @@ TEXLET_MIN_POINTS = 12  # valid object points a window needs
 TEXLET_FLATNESS = (
     0.3  # max smallest/largest eigenvalue ratio: Kinect noise is ~2 mm on a 15 mm patch
 )
+
+# Pose estimation (§V) and its evaluation (bop_toolkit's pose_error.py)
+POSE_INLIER = 0.005  # m, RANSAC inlier distance and the score's "within" distance
+POSE_VOXEL = 0.004  # m, object clouds keep one point per voxel
+POSE_NORMAL_NEIGHBOURS = 16  # points a cloud's normal is fitted to
+POSE_RANSAC_VOXEL = 0.006  # m, clouds are thinned further for FPFH matching
+POSE_FPFH_RADIUS = 0.03  # m, FPFH neighbourhood
+POSE_COLOUR_WEIGHT = 1.0  # weight of CIELAB (L in 0-100) next to the FPFH bins (thirds sum to 100)
+POSE_RANSAC_ITERATIONS = 10_000
+POSE_RANSAC_CONFIDENCE = 0.999
+POSE_EDGE_LENGTH = 0.9  # pre-rejection: edge lengths of the two triangles agree to 10 %
+POSE_NORMAL_ANGLE = 30.0  # degrees, pre-rejection: matched normals agree after the turn
+POSE_TURN_STEP = 15.0  # degrees between turns about the vertical of a resting hypothesis
+POSE_SCORE_POINTS = 300  # cluster points a hypothesis is scored on
+POSE_TOP = 3  # best-scored hypotheses refined by ICP
+POSE_TIE = 0.02  # refined fits this close to the best are told apart by colour
+POSE_ICP_ITERATIONS = 15  # per ICP round (10 mm, then 5 mm correspondences)
+POSE_REFERENCES = 3  # nearest training samples aligned with source "training"
+POSE_MESH_POINTS = 20_000  # surface samples of a mesh model before thinning
+RECALL_FRACTION = 0.1  # an ADD(-S) below this fraction of the diameter is a correct pose
+SYMMETRY_STEP = 0.01  # bop_toolkit's max_sym_disc_step for continuous symmetries

@@ -21,15 +21,26 @@ import numpy as np
 
 from texrel.capture import Capture, View
 from texrel.classifier import TexletForest
+from texrel.clouds import References, fuse_clouds, view_cloud
 from texrel.colour import fit_calibration, read_patches
 from texrel.defaults import CANDIDATE_THRESHOLD
 from texrel.errors import TexrelError
 from texrel.features import DEFAULT, FeatureSpec
-from texrel.segmentation import segment
+from texrel.segmentation import Cluster, segment
 from texrel.stereo import sgbm_depth
 from texrel.texlets import Texlets, extract, fuse
 
-__all__ = ["Model", "Recognition", "Settings", "describe", "load_model", "texlets_of"]
+__all__ = [
+    "Model",
+    "Recognition",
+    "Settings",
+    "TableObject",
+    "describe",
+    "load_model",
+    "signature",
+    "table_objects",
+    "texlets_of",
+]
 
 
 @dataclass(frozen=True)
@@ -80,6 +91,67 @@ def _sensor_views(capture: Capture, settings: Settings) -> list[View]:
     return views
 
 
+@dataclass(frozen=True, eq=False)
+class TableObject:
+    """One cluster of a table: its masks, fused ``texlets`` and, when asked
+    for, its fused ``cloud`` (see :mod:`texrel.clouds`)."""
+
+    cluster: Cluster
+    texlets: Texlets
+    cloud: Texlets | None
+
+
+def table_objects(
+    capture: Capture, settings: Settings, limit: int | None = None, clouds: bool = False
+) -> list[TableObject]:
+    """Every object on the table with its fused, colour-corrected texlets.
+
+    Parameters
+    ----------
+    capture : Capture
+    settings : Settings
+    limit : int, optional
+        Keep only this many clusters, largest first.
+    clouds : bool
+        Also build each object's point cloud (for pose estimation).
+
+    Returns
+    -------
+    list of TableObject, largest cluster first; empty for an empty table.
+    """
+    views = _sensor_views(capture, settings)
+    only = Capture(tuple(views), capture.lighting, capture.checker)
+    points = {v.name: v.points() for v in views}
+    clusters = segment(only, points=points)[:limit]
+    calibrations: dict = {}
+
+    def calibration(view):
+        if not settings.calibrate:
+            return None
+        if capture.checker is None:
+            raise TexrelError("colour calibration needs the checker's geometry")
+        if view.name not in calibrations:
+            calibrations[view.name] = fit_calibration(read_patches(view, capture.checker))
+        return calibrations[view.name]
+
+    out = []
+    for cl in clusters:
+        parts, cloud_parts = [], []
+        for view in views:
+            mask = cl.masks[view.name]
+            tex = extract(view, mask, points=points[view.name])
+            if len(tex) and (cal := calibration(view)) is not None:
+                # eqs. (1, 2) are affine: correcting a texlet's mean colour equals
+                # averaging the corrected pixels (up to clipping)
+                corrected = cal.correct(tex.rgb * 255.0) / 255.0
+                tex = Texlets(tex.pts, tex.normals, np.clip(corrected, 0, 1))
+            parts.append(tex)
+            if clouds and mask.any():
+                cloud_parts.append(view_cloud(view, mask, points[view.name], calibration(view)))
+        out.append(TableObject(cl, fuse(parts), fuse_clouds(cloud_parts) if clouds else None))
+    return out
+
+
 def texlets_of(capture: Capture, settings: Settings, cluster: int = 0) -> Texlets | None:
     """The fused texlets of one object of a capture, None when nothing is on the table.
 
@@ -90,33 +162,21 @@ def texlets_of(capture: Capture, settings: Settings, cluster: int = 0) -> Texlet
     cluster : int
         Which cluster, largest first.
     """
-    views = _sensor_views(capture, settings)
-    only = Capture(tuple(views), capture.lighting, capture.checker)
-    points = {v.name: v.points() for v in views}
-    clusters = segment(only, points=points)
-    if cluster >= len(clusters):
+    objects = table_objects(capture, settings, limit=cluster + 1)
+    return objects[cluster].texlets if cluster < len(objects) else None
+
+
+def signature(texlets: Texlets, settings: Settings) -> np.ndarray | None:
+    """The signature of fused texlets, (spec.size,) float64; None below two texlets."""
+    if len(texlets) < 2:
         return None
-    masks = clusters[cluster].masks
-    parts = []
-    for view in views:
-        tex = extract(view, masks[view.name], points=points[view.name])
-        if settings.calibrate and len(tex):
-            if capture.checker is None:
-                raise TexrelError("colour calibration needs the checker's geometry in the capture")
-            # eqs. (1, 2) are affine: correcting a texlet's mean colour equals
-            # averaging the corrected pixels (up to clipping)
-            cal = fit_calibration(read_patches(view, capture.checker))
-            tex = Texlets(tex.pts, tex.normals, np.clip(cal.correct(tex.rgb * 255.0) / 255.0, 0, 1))
-        parts.append(tex)
-    return fuse(parts)
+    return settings.spec.signature(texlets.pts, texlets.normals, texlets.rgb)
 
 
 def describe(capture: Capture, settings: Settings, cluster: int = 0) -> np.ndarray | None:
     """The object's signature, (spec.size,) float64, or None when there is no object."""
     texlets = texlets_of(capture, settings, cluster)
-    if texlets is None or len(texlets) < 2:
-        return None
-    return settings.spec.signature(texlets.pts, texlets.normals, texlets.rgb)
+    return None if texlets is None else signature(texlets, settings)
 
 
 @dataclass(frozen=True)
@@ -132,11 +192,20 @@ class Recognition:
 class Model:
     """A trained recogniser: settings plus the forest's trees as node arrays."""
 
-    def __init__(self, settings: Settings, classes: np.ndarray, trees: list[dict]):
+    def __init__(
+        self,
+        settings: Settings,
+        classes: np.ndarray,
+        trees: list[dict],
+        references: References | None = None,
+    ):
         self.settings, self.classes, self.trees = settings, np.asarray(classes), trees
+        self.references = references
 
     @staticmethod
-    def from_forest(settings: Settings, forest: TexletForest) -> Model:
+    def from_forest(
+        settings: Settings, forest: TexletForest, references: References | None = None
+    ) -> Model:
         trees = []
         for est in forest.estimators_:
             t = est.tree_
@@ -150,7 +219,7 @@ class Model:
                     "leaf": leaf,
                 }
             )
-        return Model(settings, forest.classes_, trees)
+        return Model(settings, forest.classes_, trees, references)
 
     def votes(self, X: np.ndarray) -> np.ndarray:
         """(n, C) tree votes, the same as the forest's."""
@@ -169,11 +238,8 @@ class Model:
             out[rows, t["leaf"][node]] += 1
         return out
 
-    def recognise(
-        self, capture: Capture, cluster: int = 0, threshold: float = CANDIDATE_THRESHOLD
-    ) -> Recognition:
-        """Identify one object of a capture."""
-        x = describe(capture, self.settings, cluster)
+    def classify(self, x: np.ndarray | None, threshold: float = CANDIDATE_THRESHOLD) -> Recognition:
+        """Identify a signature; None (no object) gives the "no object" result."""
         if x is None:
             return Recognition(None, 0.0, ())
         share = self.votes(x)[0] / len(self.trees)
@@ -185,6 +251,12 @@ class Model:
         obj = int(self.classes[best]) if share[best] >= threshold else None
         return Recognition(obj, float(share[best]), cands)
 
+    def recognise(
+        self, capture: Capture, cluster: int = 0, threshold: float = CANDIDATE_THRESHOLD
+    ) -> Recognition:
+        """Identify one object of a capture."""
+        return self.classify(describe(capture, self.settings, cluster), threshold)
+
     def save(self, path) -> None:
         """Write the model as an ``.npz`` of plain arrays."""
         arrays = {
@@ -194,6 +266,8 @@ class Model:
         for k, t in enumerate(self.trees):
             for key, value in t.items():
                 arrays[f"tree{k:04d}_{key}"] = value
+        if self.references is not None:
+            arrays.update({f"ref_{k}": v for k, v in self.references.arrays().items()})
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
         with open(path, "wb") as fh:
@@ -215,8 +289,10 @@ def load_model(path) -> Model:
                 }
                 for k in range(count)
             ]
+            refs = {k[4:]: data[k] for k in data.files if k.startswith("ref_")}
+            references = References(**refs) if refs else None
     except FileNotFoundError:
         raise TexrelError(f"{path}: missing") from None
-    except (OSError, ValueError, KeyError) as exc:
+    except (OSError, ValueError, KeyError, TypeError) as exc:
         raise TexrelError(f"{path}: not a texrel model ({exc})") from None
-    return Model(settings, classes, trees)
+    return Model(settings, classes, trees, references)

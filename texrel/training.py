@@ -13,11 +13,14 @@ import time
 
 import numpy as np
 
+from texrel.camera import invert_pose, transform_points
 from texrel.classifier import TexletForest
+from texrel.clouds import References
 from texrel.dataset import BopDataset
 from texrel.defaults import CANDIDATE_THRESHOLD
 from texrel.errors import TexrelError
-from texrel.recognize import Model, Settings, describe
+from texrel.recognize import Model, Settings, signature, table_objects
+from texrel.texlets import Texlets
 
 __all__ = ["evaluate", "extract_features", "train"]
 
@@ -29,6 +32,7 @@ def extract_features(
     per_object: int | None = None,
     seed: int = 0,
     log=None,
+    keep_clouds: bool = False,
 ) -> dict:
     """Signatures of the dataset's single-object samples.
 
@@ -42,15 +46,19 @@ def extract_features(
         Keep this many images per object, drawn with ``seed``.
     log : callable, optional
         Gets a line per 50 samples.
+    keep_clouds : bool
+        Also return each sample's point cloud in its object's frame (the
+        pose references, see :mod:`texrel.clouds`).
 
     Returns
     -------
     dict with ``X`` (n, f), ``y`` (n,) obj ids, ``ids`` (n, 2) (scene, image)
-    and ``seconds`` per sample; samples where nothing was found are skipped
-    and counted in ``missed``.
+    and ``seconds`` per sample (and, when asked, ``clouds``, a list of
+    object-frame clouds, and their ground-truth ``poses`` (n, 4, 4));
+    samples where nothing was found are skipped and counted in ``missed``.
     """
     rng = np.random.default_rng(seed)
-    X, y, ids, missed, t0, done = [], [], [], 0, time.perf_counter(), 0
+    X, y, ids, kept, poses, missed, t0, done = [], [], [], [], [], 0, time.perf_counter(), 0
     for scene_id in dataset.scene_ids():
         images = dataset.image_ids(scene_id)
         if lighting is not None or per_object is not None:
@@ -66,7 +74,8 @@ def extract_features(
             sample = dataset.read(scene_id, im_id)
             if len(sample.truth.objects) != 1:
                 raise TexrelError(f"scene {scene_id} image {im_id}: not a single-object sample")
-            x = describe(sample.capture, settings)
+            found = table_objects(sample.capture, settings, limit=1, clouds=keep_clouds)
+            x = signature(found[0].texlets, settings) if found else None
             done += 1
             if log and done % 50 == 0:
                 log(f"features: {done} samples")
@@ -76,21 +85,37 @@ def extract_features(
             X.append(x)
             y.append(sample.truth.objects[0].obj_id)
             ids.append((scene_id, im_id))
+            if keep_clouds:
+                pose = sample.truth.objects[0].world_from_object
+                kept.append(_object_frame(found[0].cloud, pose))
+                poses.append(pose)
     if not X:
         raise TexrelError(f"{dataset.folder}: no samples with a recognisable object")
     seconds = (time.perf_counter() - t0) / max(done, 1)
-    return {
+    out = {
         "X": np.array(X),
         "y": np.array(y),
         "ids": np.array(ids),
         "missed": missed,
         "seconds": seconds,
     }
+    if keep_clouds:
+        out["clouds"], out["poses"] = kept, np.array(poses).reshape(-1, 4, 4)
+    return out
 
 
-def train(X, y, settings: Settings, seed: int = 0) -> Model:
-    """Fit the forest and wrap it as a :class:`Model`."""
-    return Model.from_forest(settings, TexletForest(random_state=seed).fit(X, y))
+def _object_frame(cloud: Texlets, world_from_object: np.ndarray) -> Texlets:
+    """A cloud moved from the world into the object's frame."""
+    T = invert_pose(world_from_object)
+    return Texlets(transform_points(T, cloud.pts), cloud.normals @ T[:3, :3].T, cloud.rgb)
+
+
+def train(X, y, settings: Settings, seed: int = 0, clouds=None, poses=None) -> Model:
+    """Fit the forest and wrap it as a :class:`Model`; with the samples'
+    object-frame ``clouds`` and ground-truth ``poses`` (n, 4, 4) the model
+    also keeps them as pose references."""
+    references = None if clouds is None else References.build(X, y, poses, clouds)
+    return Model.from_forest(settings, TexletForest(random_state=seed).fit(X, y), references)
 
 
 def evaluate(model: Model, X, y, threshold: float = CANDIDATE_THRESHOLD) -> dict:

@@ -1,0 +1,338 @@
+"""Recognition and 6D pose of every object on a table (paper §V).
+
+1. The table is segmented into clusters (separated objects).
+2. Each cluster's fused texlets are recognised; a vote share below 0.25
+   marks it unknown and stops there.
+3. The model to align is the nearest training sample of the recognised
+   object (L1 distance between signatures, :meth:`References.nearest`; the
+   ``POSE_REFERENCES`` nearest are tried), its cloud in the object's frame;
+   or, with ``source="mesh"``, points sampled on the object's mesh.
+4. Pose hypotheses come from pre-rejective RANSAC on local features (Open3D's
+   feature-matching RANSAC; FPFH histograms with the points' CIELAB colour
+   appended; edge-length, distance and normal checkers reject a sampled
+   triple before it is scored) and, because objects rest on the table
+   (world z up), from the resting orientations seen in training turned
+   about the vertical in ``POSE_TURN_STEP`` steps. Each is scored on a
+   sample of the cluster's points; the best few are refined by
+   point-to-plane ICP, and the one that fits most cluster points wins (ties
+   go to the best colour correlation, which tells the turns of a printed
+   object apart). The cluster is aligned to the model, not the model to the
+   cluster, so the model's unseen side cannot attract correspondences.
+5. Each detection carries obj_id, confidence, world_from_object, the score
+   (fraction of model points within ``POSE_INLIER`` of the cluster) and the
+   seconds spent per stage.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from texrel.camera import invert_pose
+from texrel.capture import Capture
+from texrel.clouds import fuse_clouds, to_open3d
+from texrel.colour import srgb_to_lab
+from texrel.defaults import (
+    CANDIDATE_THRESHOLD,
+    POSE_COLOUR_WEIGHT,
+    POSE_EDGE_LENGTH,
+    POSE_FPFH_RADIUS,
+    POSE_ICP_ITERATIONS,
+    POSE_INLIER,
+    POSE_MESH_POINTS,
+    POSE_NORMAL_ANGLE,
+    POSE_RANSAC_CONFIDENCE,
+    POSE_RANSAC_ITERATIONS,
+    POSE_RANSAC_VOXEL,
+    POSE_REFERENCES,
+    POSE_SCORE_POINTS,
+    POSE_TIE,
+    POSE_TOP,
+    POSE_TURN_STEP,
+)
+from texrel.errors import TexrelError
+from texrel.recognize import Model, signature, table_objects
+from texrel.segmentation import Cluster
+from texrel.texlets import Texlets
+
+__all__ = ["SOURCES", "STAGES", "Detection", "align", "estimate", "mesh_cloud"]
+
+SOURCES = ("training", "mesh")
+STAGES = ("segment", "recognise", "nearest", "hypotheses", "icp")
+
+
+@dataclass(frozen=True, eq=False)
+class Detection:
+    """One cluster of a table.
+
+    ``obj_id`` None means unknown (vote share below the threshold); then
+    ``world_from_object`` is None too. ``reference`` is the training sample
+    aligned (None for a mesh). ``seconds`` maps each of :data:`STAGES` to
+    the time spent on this object (the table's segmentation shared out).
+    """
+
+    obj_id: int | None
+    confidence: float
+    world_from_object: np.ndarray | None
+    score: float
+    cluster: Cluster
+    reference: int | None
+    seconds: dict
+
+
+def mesh_cloud(model: dict, count: int = POSE_MESH_POINTS, seed: int = 0) -> Texlets:
+    """Points sampled evenly over a mesh's surface, thinned like a sensed cloud.
+
+    Parameters
+    ----------
+    model : dict
+        A model from :func:`texrel.bop.read_model_ply` (mm, vertex colours).
+    count : int
+        Number of surface samples (area-weighted) before thinning.
+    seed : int
+
+    Returns
+    -------
+    Texlets in the object's frame: pts in metres, the faces' normals and the
+    interpolated vertex colours.
+    """
+    v, f = model["pts"] / 1000.0, model["faces"]
+    a, b, c = v[f[:, 0]], v[f[:, 1]], v[f[:, 2]]
+    cross = np.cross(b - a, c - a)
+    area = np.linalg.norm(cross, axis=1)
+    if not area.sum() > 0:
+        raise TexrelError("mesh has no surface to sample")
+    rng = np.random.default_rng(seed)
+    face = rng.choice(len(f), count, p=area / area.sum())
+    u, w = rng.random(count), rng.random(count)
+    flip = u + w > 1
+    u[flip], w[flip] = 1 - u[flip], 1 - w[flip]
+    bary = np.column_stack([1 - u - w, u, w])
+    pts = np.einsum("nk,nkd->nd", bary, v[f[face]])
+    colour = np.einsum("nk,nkd->nd", bary, model["colors"][f[face]].astype(np.float64)) / 255.0
+    normals = cross[face] / np.maximum(area[face], 1e-30)[:, None]
+    return fuse_clouds([Texlets(pts, normals, colour)])
+
+
+def _features(cloud):
+    """FPFH (33 bins, each third summing to 100) with weighted CIELAB appended."""
+    import open3d as o3d
+
+    fpfh = o3d.pipelines.registration.compute_fpfh_feature(
+        cloud, o3d.geometry.KDTreeSearchParamHybrid(radius=POSE_FPFH_RADIUS, max_nn=100)
+    )
+    lab = srgb_to_lab(np.asarray(cloud.colors)) * POSE_COLOUR_WEIGHT
+    feature = o3d.pipelines.registration.Feature()
+    feature.data = np.vstack([np.asarray(fpfh.data), lab.T])
+    return feature
+
+
+def _ransac(source, target, seed: int) -> np.ndarray:
+    """object_from_world by pre-rejective RANSAC on FPFH + colour features."""
+    import open3d as o3d
+
+    reg = o3d.pipelines.registration
+    source = source.voxel_down_sample(POSE_RANSAC_VOXEL)
+    target = target.voxel_down_sample(POSE_RANSAC_VOXEL)
+    checkers = [
+        reg.CorrespondenceCheckerBasedOnEdgeLength(POSE_EDGE_LENGTH),
+        reg.CorrespondenceCheckerBasedOnDistance(POSE_INLIER * 1.5),
+        reg.CorrespondenceCheckerBasedOnNormal(np.radians(POSE_NORMAL_ANGLE)),
+    ]
+    o3d.utility.random.seed(seed)
+    result = reg.registration_ransac_based_on_feature_matching(
+        source,
+        target,
+        _features(source),
+        _features(target),
+        False,
+        POSE_INLIER,
+        reg.TransformationEstimationPointToPoint(False),
+        3,
+        checkers,
+        reg.RANSACConvergenceCriteria(POSE_RANSAC_ITERATIONS, POSE_RANSAC_CONFIDENCE),
+    )
+    return np.asarray(result.transformation)
+
+
+def _turns(scene: Texlets, model: Texlets, rests: np.ndarray) -> np.ndarray:
+    """world_from_object hypotheses (k, 4, 4): each resting orientation turned
+    about the vertical, its height kept, centred on the cluster's footprint."""
+    angles = np.radians(np.arange(0.0, 360.0, POSE_TURN_STEP))
+    c, s = np.cos(angles), np.sin(angles)
+    Rz = np.zeros((len(angles), 3, 3))
+    Rz[:, 0, 0], Rz[:, 0, 1], Rz[:, 1, 0], Rz[:, 1, 1], Rz[:, 2, 2] = c, -s, s, c, 1.0
+    R = np.einsum("aij,rjk->arik", Rz, rests[:, :3, :3]).reshape(-1, 3, 3)
+    posed = np.einsum("hij,nj->hni", R, model.pts)
+    footprint = (posed.min(axis=1) + posed.max(axis=1)) / 2.0
+    centre = (scene.pts.min(axis=0) + scene.pts.max(axis=0)) / 2.0
+    T = np.tile(np.eye(4), (len(R), 1, 1))
+    T[:, :3, :3] = R
+    T[:, :2, 3] = centre[:2] - footprint[:, :2]
+    T[:, 2, 3] = np.tile(rests[:, 2, 3], len(angles))
+    return T
+
+
+def _fits(tree: cKDTree, pts: np.ndarray, hypotheses: np.ndarray) -> np.ndarray:
+    """Fraction of ``pts`` (world) within the inlier distance of the model
+    under each world_from_object hypothesis (k, 4, 4)."""
+    local = np.einsum("hji,hnj->hni", hypotheses[:, :3, :3], pts[None] - hypotheses[:, None, :3, 3])
+    dist, _ = tree.query(local.reshape(-1, 3), distance_upper_bound=POSE_INLIER)
+    return (dist.reshape(len(hypotheses), -1) <= POSE_INLIER).mean(axis=1)
+
+
+def _colour_match(scene: Texlets, model: Texlets, index: np.ndarray, near: np.ndarray) -> float:
+    """Correlation of the CIELAB colours of matched scene and model points."""
+    if near.sum() < 10:
+        return -1.0
+    a = srgb_to_lab(scene.rgb[near])
+    b = srgb_to_lab(model.rgb[index[near]])
+    a, b = a - a.mean(axis=0), b - b.mean(axis=0)
+    return float((a * b).sum() / np.sqrt((a * a).sum() * (b * b).sum() + 1e-12))
+
+
+def align(
+    scene: Texlets, model: Texlets, rests: np.ndarray, ransac: bool = True, seed: int = 0
+) -> tuple[np.ndarray, float, float, dict]:
+    """Pose of an object model in a scene cluster.
+
+    Parameters
+    ----------
+    scene : Texlets
+        The cluster's cloud, world frame.
+    model : Texlets
+        The object's cloud, its own frame.
+    rests : (r, 4, 4) float
+        world_from_object poses the object was seen resting in.
+    ransac : bool
+        Add the feature-matching RANSAC hypothesis to the resting ones.
+    seed : int
+        Seeds the RANSAC sampling and the scoring sample.
+
+    Returns
+    -------
+    world_from_object (4, 4); its fit (fraction of scene points within
+    ``POSE_INLIER`` of the model); its score (fraction of model points
+    within ``POSE_INLIER`` of the scene); seconds per stage (``hypotheses``,
+    ``icp``).
+    """
+    import open3d as o3d
+
+    reg = o3d.pipelines.registration
+    t0 = time.perf_counter()
+    source, target = to_open3d(scene), to_open3d(model)
+    hypotheses = _turns(scene, model, rests)
+    if ransac:
+        hypotheses = np.concatenate([invert_pose(_ransac(source, target, seed))[None], hypotheses])
+    tree = cKDTree(model.pts)
+    rng = np.random.default_rng(seed)
+    probe = scene.pts[rng.choice(len(scene), min(POSE_SCORE_POINTS, len(scene)), replace=False)]
+    best = np.argsort(-_fits(tree, probe, hypotheses), kind="stable")[:POSE_TOP]
+    t1 = time.perf_counter()
+    refined = []
+    for k in best:
+        T = invert_pose(hypotheses[k])
+        for distance in (2.0 * POSE_INLIER, POSE_INLIER):
+            T = reg.registration_icp(
+                source,
+                target,
+                distance,
+                T,
+                reg.TransformationEstimationPointToPlane(),
+                reg.ICPConvergenceCriteria(max_iteration=POSE_ICP_ITERATIONS),
+            ).transformation
+        world_from_object = invert_pose(np.asarray(T))
+        local = (scene.pts - world_from_object[:3, 3]) @ world_from_object[:3, :3]
+        dist, index = tree.query(local, distance_upper_bound=POSE_INLIER)
+        near = dist <= POSE_INLIER
+        refined.append((near.mean(), _colour_match(scene, model, index, near), world_from_object))
+    top = max(fit for fit, _, _ in refined)
+    fit, _, world_from_object = max(
+        (r for r in refined if r[0] >= top - POSE_TIE), key=lambda r: r[1]
+    )
+    posed = model.pts @ world_from_object[:3, :3].T + world_from_object[:3, 3]
+    dist, _ = cKDTree(scene.pts).query(posed, distance_upper_bound=POSE_INLIER)
+    score = float(np.mean(dist <= POSE_INLIER))
+    return (
+        world_from_object,
+        float(fit),
+        score,
+        {"hypotheses": t1 - t0, "icp": time.perf_counter() - t1},
+    )
+
+
+def estimate(
+    capture: Capture,
+    model: Model,
+    source: str = "training",
+    meshes: dict | None = None,
+    threshold: float = CANDIDATE_THRESHOLD,
+    seed: int = 0,
+) -> list[Detection]:
+    """Recognise and pose every object on a table.
+
+    Parameters
+    ----------
+    capture : Capture
+    model : Model
+        A recogniser; ``source="training"`` needs its references.
+    source : {"training", "mesh"}
+        Align the nearest training sample, or the object's mesh.
+    meshes : dict obj_id -> Texlets, optional
+        Object-frame models for ``source="mesh"`` (e.g. :func:`mesh_cloud`).
+    threshold : float
+        Vote share below which a cluster is unknown.
+    seed : int
+
+    Returns
+    -------
+    list of Detection, largest cluster first; empty for an empty table.
+    """
+    if source not in SOURCES:
+        raise TexrelError(f"model source must be one of {SOURCES}, got {source!r}")
+    if model.references is None:
+        raise TexrelError("the model holds no training references; retrain it with texrel train")
+    t0 = time.perf_counter()
+    objects = table_objects(capture, model.settings, clouds=True)
+    share = (time.perf_counter() - t0) / max(len(objects), 1)
+    detections = []
+    for found in objects:
+        t1 = time.perf_counter()
+        x = signature(found.texlets, model.settings)
+        result = model.classify(x, threshold)
+        t2 = time.perf_counter()
+        seconds = dict.fromkeys(STAGES, 0.0) | {"segment": share, "recognise": t2 - t1}
+        if result.obj_id is None:
+            detections.append(
+                Detection(None, result.confidence, None, 0.0, found.cluster, None, seconds)
+            )
+            continue
+        refs = model.references
+        if refs is None or not (refs.obj_ids == result.obj_id).any():
+            raise TexrelError(f"the model holds no training sample of object {result.obj_id}")
+        if source == "training":
+            nearest = refs.nearest(result.obj_id, x, POSE_REFERENCES)
+            candidates = [(int(k), refs.cloud(k), refs.poses[k][None]) for k in nearest]
+        else:
+            if meshes is None or result.obj_id not in meshes:
+                raise TexrelError(f"no mesh given for object {result.obj_id}")
+            candidates = [(None, meshes[result.obj_id], refs.rests(result.obj_id))]
+        seconds["nearest"] = time.perf_counter() - t2
+        best = None
+        for k, (reference, target, rests) in enumerate(candidates):
+            # RANSAC once per cluster: the other references add resting hypotheses
+            pose, fit, score, spent = align(found.cloud, target, rests, k == 0, seed)
+            for key, value in spent.items():
+                seconds[key] += value
+            if best is None or fit > best[1]:
+                best = (pose, fit, score, reference)
+        pose, _, score, reference = best
+        detections.append(
+            Detection(
+                result.obj_id, result.confidence, pose, score, found.cluster, reference, seconds
+            )
+        )
+    return detections

@@ -1,0 +1,241 @@
+"""Pose estimation on a dataset of tables, scored against its ground truth.
+
+Each detection is matched to the ground-truth instance that owns most of its
+cluster's pixels (the visible-instance masks of every view); a cluster on no
+instance is a false detection. Recognition accuracy is over matched
+clusters; pose errors (:mod:`texrel.metrics`) are over clusters recognised
+as the right object. Objects absent from the model's classes count towards
+the rejection rate: the share of them reported unknown.
+
+Outputs: ``results.csv`` (BOP results: ``scene_id,im_id,obj_id,score,R,t,
+time``, pose in the frame of the sensor ``POSE_FRAME``, t in mm, R row-major,
+time in seconds per image), ``metrics.json`` and ``overlays/*.png`` (the
+sensor's colour image, the aligned models in purple, the ground truth
+outlined in green, unknown clusters outlined in red).
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import time
+from pathlib import Path
+
+import numpy as np
+
+from texrel.bop import _atomic_write, write_json, write_png
+from texrel.camera import invert_pose
+from texrel.dataset import BopDataset
+from texrel.errors import TexrelError
+from texrel.metrics import pose_errors, summarise
+from texrel.pose import STAGES, Detection, estimate, mesh_cloud
+from texrel.recognize import Model
+
+__all__ = ["POSE_FRAME", "match", "overlay", "run"]
+
+POSE_FRAME = "kinect1"
+_PURPLE, _GREEN, _RED = (170, 40, 200), (40, 220, 60), (230, 30, 30)
+
+
+def match(detections: list[Detection], masks: dict) -> list[int]:
+    """Ground-truth instance (1-based; 0 = none) of each detection.
+
+    Parameters
+    ----------
+    detections : list of Detection
+    masks : dict view name -> (H, W) int32 instance map (0 = no object)
+    """
+    out = []
+    for det in detections:
+        labels = np.concatenate(
+            [masks[name][m] for name, m in det.cluster.masks.items() if name in masks]
+        )
+        counts = np.bincount(labels, minlength=1) if len(labels) else np.zeros(1, np.int64)
+        best = int(np.argmax(counts[1:]) + 1) if len(counts) > 1 else 0
+        out.append(best if best and counts[best] > counts[0] else 0)
+    return out
+
+
+def overlay(image: np.ndarray, camera, drawn: list, outlines: list) -> np.ndarray:
+    """A colour image with models drawn on it (Fig. 18).
+
+    Parameters
+    ----------
+    image : (H, W, 3) uint8
+    camera : Camera
+    drawn : list of (n, 3) world points, drawn as purple dots
+    outlines : list of ((H, W) bool mask, (r, g, b)), outlined
+
+    Returns
+    -------
+    (H, W, 3) uint8
+    """
+    import cv2
+
+    out = np.ascontiguousarray(image // 2 + 64)
+    for pts in drawn:
+        uv, z = camera.project(pts)
+        ok = (z > 0) & np.isfinite(uv).all(axis=1)
+        for u, v in np.rint(uv[ok]).astype(int):
+            cv2.circle(out, (int(u), int(v)), 1, _PURPLE, -1)
+    for mask, colour in outlines:
+        contours, _ = cv2.findContours(
+            mask.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE
+        )
+        cv2.drawContours(out, contours, -1, colour, 1)
+    return out
+
+
+def _frame_camera(capture):
+    for view in capture.rgbd_views:
+        if view.name == POSE_FRAME:
+            return view.camera, view.rgb
+    raise TexrelError(f"the tables have no sensor {POSE_FRAME!r}")
+
+
+def run(dataset: BopDataset, model: Model, source: str, out: Path, log=None) -> dict:
+    """Estimate and score the poses of every table of a dataset.
+
+    Parameters
+    ----------
+    dataset : BopDataset
+        Multi-object tables (ground truth and ``models/``).
+    model : Model
+        A model trained with pose references.
+    source : {"training", "mesh"}
+    out : Path
+        Folder for ``results.csv``, ``metrics.json`` and ``overlays/``.
+    log : callable, optional
+        Gets a line per table.
+
+    Returns
+    -------
+    The metrics written to ``metrics.json``.
+    """
+    infos = dataset.models_info()
+    clouds: dict = {}
+
+    def cloud(obj_id):
+        if obj_id not in clouds:
+            clouds[obj_id] = mesh_cloud(dataset.model(obj_id))
+        return clouds[obj_id]
+
+    known = {int(c) for c in model.classes}
+    meshes = {o: cloud(o) for o in sorted(known & set(infos))} if source == "mesh" else None
+    records, rows, images, overlays = [], [], [], {}
+    for scene_id in dataset.scene_ids():
+        for im_id in dataset.image_ids(scene_id):
+            sample = dataset.read(scene_id, im_id)
+            t0 = time.perf_counter()
+            detections = estimate(sample.capture, model, source, meshes)
+            seconds = time.perf_counter() - t0
+            images.append(seconds)
+            owners = match(detections, sample.truth.masks)
+            camera, rgb = _frame_camera(sample.capture)
+            drawn, outlines = [], []
+            for det, owner in zip(detections, owners, strict=True):
+                truth = sample.truth.objects[owner - 1] if owner else None
+                rec = {
+                    "scene_id": scene_id,
+                    "im_id": im_id,
+                    "obj_id": det.obj_id,
+                    "gt_obj_id": truth.obj_id if truth else None,
+                    "confidence": det.confidence,
+                    "score": det.score,
+                    "seconds": det.seconds,
+                }
+                if det.obj_id is not None:
+                    rows.append((scene_id, im_id, det, seconds, camera))
+                    pts = cloud(det.obj_id).pts
+                    drawn.append(
+                        pts @ det.world_from_object[:3, :3].T + det.world_from_object[:3, 3]
+                    )
+                    if truth is not None and truth.obj_id == det.obj_id:
+                        model_pts = dataset.model(det.obj_id)["pts"] / 1000.0
+                        rec["errors"] = pose_errors(
+                            det.world_from_object,
+                            truth.world_from_object,
+                            model_pts,
+                            infos[det.obj_id],
+                        )
+                elif POSE_FRAME in det.cluster.masks:
+                    outlines.append((det.cluster.masks[POSE_FRAME], _RED))
+                records.append(rec)
+            instances = sample.truth.masks.get(POSE_FRAME)
+            if instances is not None:
+                outlines += [(instances == k + 1, _GREEN) for k in range(len(sample.truth.objects))]
+            overlays[f"{scene_id:06d}_{im_id:06d}.png"] = overlay(rgb, camera, drawn, outlines)
+            if log:
+                log(
+                    f"pose: scene {scene_id} image {im_id}: {len(detections)} clusters {seconds:.2f} s"
+                )
+    metrics = _metrics(records, known, images, source)
+    _write(out, rows, metrics, overlays)
+    return metrics
+
+
+def _stage_stats(records: list[dict]) -> dict:
+    posed = [r for r in records if r["obj_id"] is not None]
+    out = {}
+    for stage in (*STAGES, "total"):
+        values = np.array(
+            [sum(r["seconds"].values()) if stage == "total" else r["seconds"][stage] for r in posed]
+        )
+        if len(values):
+            out[stage] = {
+                "median": float(np.median(values)),
+                "p95": float(np.percentile(values, 95)),
+            }
+    return out
+
+
+def _metrics(records: list[dict], known: set, images: list[float], source: str) -> dict:
+    matched = [r for r in records if r["gt_obj_id"] is not None]
+    in_training = [r for r in matched if r["gt_obj_id"] in known]
+    absent = [r for r in matched if r["gt_obj_id"] not in known]
+    right = [r for r in in_training if r["obj_id"] == r["gt_obj_id"]]
+    errors = [r["errors"] for r in right]
+    per_object = {}
+    for obj_id in sorted({r["gt_obj_id"] for r in in_training}):
+        mine = [r for r in in_training if r["gt_obj_id"] == obj_id]
+        good = [r["errors"] for r in mine if r["obj_id"] == obj_id]
+        per_object[str(obj_id)] = {
+            "clusters": len(mine),
+            "recognised": len(good),
+            **summarise(good),
+        }
+    return {
+        "source": source,
+        "images": len(images),
+        "clusters": len(records),
+        "false_clusters": len(records) - len(matched),
+        "recognition_accuracy": len(right) / len(in_training) if in_training else None,
+        "unknown_rejection_rate": (
+            float(np.mean([r["obj_id"] is None for r in absent])) if absent else None
+        ),
+        "absent_clusters": len(absent),
+        "pose": summarise(errors),
+        "per_object": per_object,
+        "seconds_per_object": _stage_stats(records),
+        "seconds_per_image": {
+            "median": float(np.median(images)) if images else None,
+            "p95": float(np.percentile(images, 95)) if images else None,
+        },
+    }
+
+
+def _write(out: Path, rows: list, metrics: dict, overlays: dict) -> None:
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "overlays").mkdir(exist_ok=True)
+    text = io.StringIO()
+    writer = csv.writer(text, lineterminator="\n")
+    writer.writerow(["scene_id", "im_id", "obj_id", "score", "R", "t", "time"])
+    for scene_id, im_id, det, seconds, camera in rows:
+        T = invert_pose(camera.world_from_camera) @ det.world_from_object
+        R = " ".join(f"{v:.8f}" for v in T[:3, :3].ravel())
+        t = " ".join(f"{v * 1000.0:.4f}" for v in T[:3, 3])
+        writer.writerow([scene_id, im_id, det.obj_id, f"{det.score:.4f}", R, t, f"{seconds:.4f}"])
+    _atomic_write(out / "results.csv", text.getvalue().encode())
+    for name, image in overlays.items():
+        write_png(out / "overlays" / name, image)
+    write_json(out / "metrics.json", metrics)
