@@ -166,9 +166,8 @@ def run(dataset: BopDataset, model: Model, source: str, out: Path, log=None) -> 
                 outlines += [(instances == k + 1, _GREEN) for k in range(len(sample.truth.objects))]
             overlays[f"{scene_id:06d}_{im_id:06d}.png"] = overlay(rgb, camera, drawn, outlines)
             if log:
-                log(
-                    f"pose: scene {scene_id} image {im_id}: {len(detections)} clusters {seconds:.2f} s"
-                )
+                found = len(detections)
+                log(f"pose: scene {scene_id} image {im_id}: {found} clusters, {seconds:.2f} s")
     metrics = _metrics(records, known, images, source)
     _write(out, rows, metrics, overlays)
     return metrics
