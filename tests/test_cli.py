@@ -291,6 +291,27 @@ def test_train_evaluate_recognize(tmp_path, capsys):
     )
     out = capsys.readouterr().out
     assert out.startswith(("object ", "unknown"))  # four samples train no real forest
+    tables, posed = tmp_path / "t", tmp_path / "p"
+    args = ["--objects-subset", "1,4", "--per-table", "2-2", "--seed", "3"]
+    assert main(["generate-tables", "--tables", "1", "--out", str(tables), *args]) == 0
+    capsys.readouterr()
+    assert main(["pose", "--data", str(tables), "--model", str(model), "--out", str(posed)]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert set(summary) >= {"recognition_accuracy", "recall", "median_seconds_per_object"}
+    metrics = json.loads((posed / "metrics.json").read_text())
+    assert metrics["images"] == 1 and metrics["clusters"] == 2 and metrics["source"] == "training"
+    lines = (posed / "results.csv").read_text().splitlines()
+    assert lines[0] == "scene_id,im_id,obj_id,score,R,t,time"
+    for line in lines[1:]:
+        fields = line.split(",")
+        R = np.array(fields[4].split(), float).reshape(3, 3)
+        assert np.allclose(R @ R.T, np.eye(3), atol=1e-6) and len(fields[5].split()) == 3
+    assert len(list((posed / "overlays").glob("*.png"))) == 1
+    result = run(
+        "pose", "--data", str(tables), "--model", str(tmp_path / "none.npz"), "--out", str(posed)
+    )
+    assert result.returncode == 2 and "none.npz: missing" in result.stderr
+    assert len(result.stderr.strip().splitlines()) == 1
 
 
 def test_train_bad_arguments_exit_2(tmp_path):

@@ -150,14 +150,3 @@ class References:
         rows = np.flatnonzero(self.obj_ids == obj_id)
         dist = np.abs(self.X[rows].astype(np.float64) - x).sum(axis=1)
         return rows[np.argsort(dist, kind="stable")[:count]]
-
-    def rests(self, obj_id: int, tolerance: float = 10.0) -> np.ndarray:
-        """How ``obj_id`` rested in training: one (4, 4) world_from_object per
-        distinct up direction in the object's frame (those within
-        ``tolerance`` degrees are one), as the samples give them."""
-        kept: list[np.ndarray] = []
-        for T in self.poses[self.obj_ids == obj_id]:
-            up = T[2, :3]  # world z in the object's frame
-            if all(np.degrees(np.arccos(np.clip(up @ K[2, :3], -1, 1))) > tolerance for K in kept):
-                kept.append(T)
-        return np.array(kept).reshape(-1, 4, 4)

@@ -21,12 +21,15 @@ __all__ = [
     "POSE_ICP_ITERATIONS",
     "POSE_INLIER",
     "POSE_MESH_POINTS",
+    "POSE_MIN_FIT",
+    "POSE_MIN_SCORE",
     "POSE_NORMAL_ANGLE",
     "POSE_NORMAL_NEIGHBOURS",
     "POSE_RANSAC_CONFIDENCE",
     "POSE_RANSAC_ITERATIONS",
     "POSE_RANSAC_VOXEL",
     "POSE_REFERENCES",
+    "POSE_REST_TOLERANCE",
     "POSE_SCORE_POINTS",
     "POSE_TIE",
     "POSE_TOP",
@@ -115,11 +118,14 @@ POSE_RANSAC_ITERATIONS = 10_000
 POSE_RANSAC_CONFIDENCE = 0.999
 POSE_EDGE_LENGTH = 0.9  # pre-rejection: edge lengths of the two triangles agree to 10 %
 POSE_NORMAL_ANGLE = 30.0  # degrees, pre-rejection: matched normals agree after the turn
+POSE_REST_TOLERANCE = 10.0  # degrees between up directions of two distinct resting orientations
 POSE_TURN_STEP = 15.0  # degrees between turns about the vertical of a resting hypothesis
-POSE_SCORE_POINTS = 300  # cluster points a hypothesis is scored on
+POSE_SCORE_POINTS = 200  # cluster points a hypothesis is scored on
 POSE_TOP = 3  # best-scored hypotheses refined by ICP
 POSE_TIE = 0.02  # refined fits this close to the best are told apart by colour
 POSE_ICP_ITERATIONS = 15  # per ICP round (10 mm, then 5 mm correspondences)
+POSE_MIN_FIT = 0.9  # a mesh pose fitting fewer cluster points within POSE_INLIER is unverified
+POSE_MIN_SCORE = 0.7  # a training-sample pose matching fewer of its points is unverified
 POSE_REFERENCES = 3  # nearest training samples aligned with source "training"
 POSE_MESH_POINTS = 20_000  # surface samples of a mesh model before thinning
 RECALL_FRACTION = 0.1  # an ADD(-S) below this fraction of the diameter is a correct pose

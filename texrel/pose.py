@@ -43,11 +43,14 @@ from texrel.defaults import (
     POSE_ICP_ITERATIONS,
     POSE_INLIER,
     POSE_MESH_POINTS,
+    POSE_MIN_FIT,
+    POSE_MIN_SCORE,
     POSE_NORMAL_ANGLE,
     POSE_RANSAC_CONFIDENCE,
     POSE_RANSAC_ITERATIONS,
     POSE_RANSAC_VOXEL,
     POSE_REFERENCES,
+    POSE_REST_TOLERANCE,
     POSE_SCORE_POINTS,
     POSE_TIE,
     POSE_TOP,
@@ -69,18 +72,28 @@ class Detection:
     """One cluster of a table.
 
     ``obj_id`` None means unknown (vote share below the threshold); then
-    ``world_from_object`` is None too. ``reference`` is the training sample
-    aligned (None for a mesh). ``seconds`` maps each of :data:`STAGES` to
-    the time spent on this object (the table's segmentation shared out).
+    ``world_from_object`` is None too. ``fit`` is the fraction of the
+    cluster's points within ``POSE_INLIER`` of the aligned model, ``score``
+    the fraction of the model's points within ``POSE_INLIER`` of the
+    cluster. A pose is ``verified`` when what must match does: every
+    cluster point lies on a complete mesh (fit ≥ ``POSE_MIN_FIT``), and
+    what a training sample saw is seen again (score ≥ ``POSE_MIN_SCORE``).
+    An object absent from training may be recognised as something, but its
+    pose is then not verified.
+    ``reference`` is the training sample aligned (None for a mesh).
+    ``seconds`` maps each of :data:`STAGES` to the time spent on this
+    object (the table's segmentation shared out).
     """
 
     obj_id: int | None
     confidence: float
     world_from_object: np.ndarray | None
     score: float
+    fit: float
     cluster: Cluster
     reference: int | None
     seconds: dict
+    verified: bool
 
 
 def mesh_cloud(model: dict, count: int = POSE_MESH_POINTS, seed: int = 0) -> Texlets:
@@ -158,21 +171,47 @@ def _ransac(source, target, seed: int) -> np.ndarray:
     return np.asarray(result.transformation)
 
 
+def _rests(given: np.ndarray, axes: bool, tolerance: float = POSE_REST_TOLERANCE) -> np.ndarray:
+    """Distinct resting orientations (k, 3, 3): the given ones, then (with
+    ``axes``) the six with an axis of the object's frame pointing up; two
+    are the same when their up directions (in the object's frame) are
+    within ``tolerance`` degrees (the turns about the vertical cover the rest)."""
+    ups = [s * np.eye(3)[i] for i in range(3) for s in (1.0, -1.0)] if axes else []
+    candidates = list(given) + [_turn_to_up(a) for a in ups]
+    kept: list[np.ndarray] = []
+    cos = np.cos(np.radians(tolerance))
+    for R in candidates:
+        if all(R[2] @ K[2] < cos for K in kept):  # row 2: world up in the object's frame
+            kept.append(R)
+    return np.array(kept)
+
+
+def _turn_to_up(axis: np.ndarray) -> np.ndarray:
+    """The smallest rotation taking the object-frame ``axis`` to world z."""
+    z = np.array([0.0, 0.0, 1.0])
+    v, c = np.cross(axis, z), float(axis @ z)
+    if np.linalg.norm(v) < 1e-12:
+        return np.eye(3) if c > 0 else np.diag([1.0, -1.0, -1.0])
+    K = np.array([[0, -v[2], v[1]], [v[2], 0, -v[0]], [-v[1], v[0], 0]])
+    return np.eye(3) + K + K @ K / (1.0 + c)
+
+
 def _turns(scene: Texlets, model: Texlets, rests: np.ndarray) -> np.ndarray:
-    """world_from_object hypotheses (k, 4, 4): each resting orientation turned
-    about the vertical, its height kept, centred on the cluster's footprint."""
+    """world_from_object hypotheses (k, 4, 4): each resting orientation (r, 3,
+    3) turned about the vertical, centred on the cluster's footprint, its top
+    at the cluster's top (the one part every camera sees)."""
     angles = np.radians(np.arange(0.0, 360.0, POSE_TURN_STEP))
     c, s = np.cos(angles), np.sin(angles)
     Rz = np.zeros((len(angles), 3, 3))
     Rz[:, 0, 0], Rz[:, 0, 1], Rz[:, 1, 0], Rz[:, 1, 1], Rz[:, 2, 2] = c, -s, s, c, 1.0
-    R = np.einsum("aij,rjk->arik", Rz, rests[:, :3, :3]).reshape(-1, 3, 3)
+    R = np.einsum("aij,rjk->arik", Rz, rests).reshape(-1, 3, 3)
     posed = np.einsum("hij,nj->hni", R, model.pts)
-    footprint = (posed.min(axis=1) + posed.max(axis=1)) / 2.0
-    centre = (scene.pts.min(axis=0) + scene.pts.max(axis=0)) / 2.0
+    lo, hi = posed.min(axis=1), posed.max(axis=1)
+    scene_lo, scene_hi = scene.pts.min(axis=0), scene.pts.max(axis=0)
     T = np.tile(np.eye(4), (len(R), 1, 1))
     T[:, :3, :3] = R
-    T[:, :2, 3] = centre[:2] - footprint[:, :2]
-    T[:, 2, 3] = np.tile(rests[:, 2, 3], len(angles))
+    T[:, :2, 3] = (scene_lo + scene_hi)[:2] / 2.0 - (lo + hi)[:, :2] / 2.0
+    T[:, 2, 3] = scene_hi[2] - hi[:, 2]
     return T
 
 
@@ -195,7 +234,7 @@ def _colour_match(scene: Texlets, model: Texlets, index: np.ndarray, near: np.nd
 
 
 def align(
-    scene: Texlets, model: Texlets, rests: np.ndarray, ransac: bool = True, seed: int = 0
+    scene: Texlets, model: Texlets, rests: np.ndarray, broad: bool = True, seed: int = 0
 ) -> tuple[np.ndarray, float, float, dict]:
     """Pose of an object model in a scene cluster.
 
@@ -205,10 +244,11 @@ def align(
         The cluster's cloud, world frame.
     model : Texlets
         The object's cloud, its own frame.
-    rests : (r, 4, 4) float
-        world_from_object poses the object was seen resting in.
-    ransac : bool
-        Add the feature-matching RANSAC hypothesis to the resting ones.
+    rests : (r, 3, 3) float
+        Orientations (world from object) the object was seen resting in.
+    broad : bool
+        Add the feature-matching RANSAC hypothesis and the six axis-up
+        resting orientations.
     seed : int
         Seeds the RANSAC sampling and the scoring sample.
 
@@ -224,8 +264,8 @@ def align(
     reg = o3d.pipelines.registration
     t0 = time.perf_counter()
     source, target = to_open3d(scene), to_open3d(model)
-    hypotheses = _turns(scene, model, rests)
-    if ransac:
+    hypotheses = _turns(scene, model, _rests(rests, broad))
+    if broad:
         hypotheses = np.concatenate([invert_pose(_ransac(source, target, seed))[None], hypotheses])
     tree = cKDTree(model.pts)
     rng = np.random.default_rng(seed)
@@ -307,7 +347,9 @@ def estimate(
         seconds = dict.fromkeys(STAGES, 0.0) | {"segment": share, "recognise": t2 - t1}
         if result.obj_id is None:
             detections.append(
-                Detection(None, result.confidence, None, 0.0, found.cluster, None, seconds)
+                Detection(
+                    None, result.confidence, None, 0.0, 0.0, found.cluster, None, seconds, False
+                )
             )
             continue
         refs = model.references
@@ -315,24 +357,35 @@ def estimate(
             raise TexrelError(f"the model holds no training sample of object {result.obj_id}")
         if source == "training":
             nearest = refs.nearest(result.obj_id, x, POSE_REFERENCES)
-            candidates = [(int(k), refs.cloud(k), refs.poses[k][None]) for k in nearest]
+            candidates = [(int(k), refs.cloud(k), refs.poses[k][None, :3, :3]) for k in nearest]
         else:
             if meshes is None or result.obj_id not in meshes:
                 raise TexrelError(f"no mesh given for object {result.obj_id}")
-            candidates = [(None, meshes[result.obj_id], refs.rests(result.obj_id))]
+            rests = refs.poses[refs.obj_ids == result.obj_id][:, :3, :3]
+            candidates = [(None, meshes[result.obj_id], rests)]
         seconds["nearest"] = time.perf_counter() - t2
         best = None
         for k, (reference, target, rests) in enumerate(candidates):
-            # RANSAC once per cluster: the other references add resting hypotheses
+            # RANSAC and the axis-up rests once per cluster: the other
+            # references add their own resting orientation only
             pose, fit, score, spent = align(found.cloud, target, rests, k == 0, seed)
             for key, value in spent.items():
                 seconds[key] += value
             if best is None or fit > best[1]:
                 best = (pose, fit, score, reference)
-        pose, _, score, reference = best
+        pose, fit, score, reference = best
+        verified = fit >= POSE_MIN_FIT if source == "mesh" else score >= POSE_MIN_SCORE
         detections.append(
             Detection(
-                result.obj_id, result.confidence, pose, score, found.cluster, reference, seconds
+                result.obj_id,
+                result.confidence,
+                pose,
+                score,
+                fit,
+                found.cluster,
+                reference,
+                seconds,
+                verified,
             )
         )
     return detections

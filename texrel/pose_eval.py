@@ -142,6 +142,8 @@ def run(dataset: BopDataset, model: Model, source: str, out: Path, log=None) -> 
                     "gt_obj_id": truth.obj_id if truth else None,
                     "confidence": det.confidence,
                     "score": det.score,
+                    "fit": det.fit,
+                    "verified": det.verified,
                     "seconds": det.seconds,
                 }
                 if det.obj_id is not None:
@@ -212,6 +214,10 @@ def _metrics(records: list[dict], known: set, images: list[float], source: str) 
         "unknown_rejection_rate": (
             float(np.mean([r["obj_id"] is None for r in absent])) if absent else None
         ),
+        "unknown_rejected_or_flagged": (
+            float(np.mean([not r["verified"] for r in absent])) if absent else None
+        ),
+        "false_flags": (float(np.mean([not r["verified"] for r in right])) if right else None),
         "absent_clusters": len(absent),
         "pose": summarise(errors),
         "per_object": per_object,

@@ -1,0 +1,119 @@
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from sim.cell import sense, workspace
+from sim.config import load_cell
+from sim.objects import ObjectSet, export_models, load_objects
+from sim.placement import Placer, place_table
+from sim.render import RenderScene, SceneObject, create_renderer
+from texrel.bop import read_json, read_model_ply
+from texrel.classifier import TexletForest
+from texrel.errors import TexrelError
+from texrel.metrics import pose_errors
+from texrel.pose import estimate, mesh_cloud
+from texrel.pose_eval import match
+from texrel.recognize import Model, Settings, signature, table_objects
+from texrel.training import _object_frame
+
+ROOT = Path(__file__).parents[2]
+KNOWN = (70, 1)  # duck (no symmetry), red block (discrete symmetry)
+ABSENT = 13  # red ball: not in training
+
+
+def _capture(cell, objects, renderer, placer, ids, seed):
+    rng = np.random.default_rng(seed)
+    specs = [objects.get(i) for i in ids]
+    poses, _ = place_table(placer, specs, workspace(cell), rng)
+    scene = RenderScene(
+        cell,
+        cell.lighting["standard"],
+        tuple(SceneObject(s, p) for s, p in zip(specs, poses, strict=True)),
+    )
+    renders = {c.name: renderer.render(scene, c) for c in cell.cameras()}
+    return sense(scene, renders, renderer, seed)
+
+
+@pytest.fixture(scope="module")
+def world(tmp_path_factory):
+    """A model trained on three resting poses of each known object, its
+    meshes, and a table holding both known objects and an absent one."""
+    cell = load_cell(ROOT / "scenes" / "workcell.toml")
+    objects = load_objects(ROOT / "scenes" / "objects100.toml")
+    renderer = create_renderer("raycast")
+    folder = tmp_path_factory.mktemp("models")
+    ids = (*KNOWN, ABSENT)
+    export_models(ObjectSet(objects.name, objects.file, tuple(objects.get(i) for i in ids)), folder)
+    settings = Settings()
+    X, y, poses, clouds = [], [], [], []
+    with Placer() as placer:
+        for obj_id in KNOWN:
+            for seed in range(3):
+                capture, truth = _capture(cell, objects, renderer, placer, [obj_id], 50 + seed)
+                (found,) = table_objects(capture, settings, clouds=True)
+                X.append(signature(found.texlets, settings))
+                y.append(obj_id)
+                poses.append(truth.objects[0].world_from_object)
+                clouds.append(_object_frame(found.cloud, poses[-1]))
+        table = _capture(cell, objects, renderer, placer, list(ids), 7)
+        empty = _capture(cell, objects, renderer, placer, [], 8)
+    from texrel.clouds import References
+
+    forest = TexletForest(min_samples_split=2, subsample=1.0, random_state=0)
+    forest.fit(np.array(X), np.array(y))
+    model = Model.from_forest(settings, forest, References.build(X, y, poses, clouds))
+    models = {i: read_model_ply(folder / f"obj_{i:06d}.ply") for i in ids}
+    infos = {int(k): v for k, v in read_json(folder / "models_info.json").items()}
+    return model, models, infos, table, empty
+
+
+@pytest.mark.parametrize("source", ["training", "mesh"])
+def test_known_objects_are_posed_and_the_absent_one_is_rejected_or_flagged(world, source):
+    model, models, infos, (capture, truth), _ = world
+    meshes = {i: mesh_cloud(models[i]) for i in KNOWN}
+    detections = estimate(capture, model, source, meshes)
+    owners = match(detections, truth.masks)
+    assert sorted(o for o in owners if o) == [1, 2, 3]  # every object is one cluster
+    for det, owner in zip(detections, owners, strict=True):
+        gt = truth.objects[owner - 1]
+        if gt.obj_id == ABSENT:
+            assert det.obj_id is None or not det.verified, det
+            continue
+        assert det.obj_id == gt.obj_id and det.verified
+        pts = models[gt.obj_id]["pts"] / 1000.0
+        e = pose_errors(det.world_from_object, gt.world_from_object, pts, infos[gt.obj_id])
+        assert e["re_sym"] <= 2.0 and e["te_sym"] <= 3.0, (source, gt.obj_id, e)
+        assert e["correct"] and 0.0 < det.score <= 1.0
+        assert set(det.seconds) == {"segment", "recognise", "nearest", "hypotheses", "icp"}
+
+
+def test_an_empty_table_gives_no_detections(world):
+    model, _, _, _, (capture, _) = world
+    assert estimate(capture, model) == []
+
+
+def test_bad_requests_are_clear_errors(world):
+    model, _, _, (capture, _), _ = world
+    with pytest.raises(TexrelError, match="model source"):
+        estimate(capture, model, "cad")
+    with pytest.raises(TexrelError, match="no mesh given"):
+        estimate(capture, model, "mesh", meshes={})
+    bare = Model(model.settings, model.classes, model.trees)
+    with pytest.raises(TexrelError, match="no training references"):
+        estimate(capture, bare)
+
+
+def test_mesh_cloud_lies_on_the_mesh(world):
+    _, models, _, _, _ = world
+    cloud = mesh_cloud(models[1])  # the 80 x 60 x 40 mm block
+    half = np.array([0.04, 0.03, 0.02])
+    assert (np.abs(cloud.pts) <= half + 1e-9).all()
+    # thinning averages the samples of a voxel: off a face only at the edges
+    gap = (half - np.abs(cloud.pts)).min(axis=1)
+    assert np.mean(gap < 1e-6) > 0.85 and gap.max() < 0.004
+    # normals point outwards along the axis of the nearest face
+    axis = np.argmin(half - np.abs(cloud.pts), axis=1)
+    rows = np.arange(len(axis))
+    along = cloud.normals[rows, axis] * np.sign(cloud.pts[rows, axis])
+    assert np.mean(along > 0.99) > 0.85 and (along > 0).all()
