@@ -220,6 +220,7 @@ def _train(args) -> int:
         args.seed,
         log=lambda line: print(line, file=sys.stderr),
         keep_clouds=True,
+        jobs=args.jobs,
     )
     model = train(feats["X"], feats["y"], settings, args.seed, feats["clouds"], feats["poses"])
     model.save(args.out)
@@ -249,6 +250,7 @@ def _evaluate(args) -> int:
         None,
         0,
         log=lambda line: print(line, file=sys.stderr),
+        jobs=args.jobs,
     )
     t0 = time.perf_counter()
     results = evaluate(model, feats["X"], feats["y"])
@@ -443,6 +445,7 @@ def _parser() -> argparse.ArgumentParser:
     tr.add_argument("--samples-per-object", type=int, help="images per object (default all)")
     tr.add_argument("--seed", type=int, default=0)
     tr.add_argument("--split", default="train", help="dataset split (default train)")
+    tr.add_argument("--jobs", type=int, default=1, help="feature extraction processes")
     tr.set_defaults(run=_train)
 
     ev = verbs.add_parser(
@@ -456,6 +459,7 @@ def _parser() -> argparse.ArgumentParser:
     ev.add_argument("--lighting", help="evaluate on these presets only, e.g. bright")
     ev.add_argument("--out", type=Path, required=True, help="results JSON")
     ev.add_argument("--split", default="train", help="dataset split (default train)")
+    ev.add_argument("--jobs", type=int, default=1, help="feature extraction processes")
     ev.set_defaults(run=_evaluate)
 
     rc = verbs.add_parser("recognize", help="recognise the object of one capture")

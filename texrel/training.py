@@ -22,7 +22,40 @@ from texrel.errors import TexrelError
 from texrel.recognize import Model, Settings, signature, table_objects
 from texrel.texlets import Texlets
 
-__all__ = ["evaluate", "extract_features", "train"]
+__all__ = ["evaluate", "extract_features", "sample_features", "select", "train"]
+
+
+def select(dataset: BopDataset, lighting=None, per_object: int | None = None, seed: int = 0):
+    """(scene_id, im_id) of the images kept: under ``lighting`` (any when
+    None), at most ``per_object`` per scene, drawn with ``seed``."""
+    rng = np.random.default_rng(seed)
+    chosen = []
+    for scene_id in dataset.scene_ids():
+        images = dataset.image_ids(scene_id)
+        if lighting is not None:
+            images = [i for i in images if dataset.read_lighting(scene_id, i) in lighting]
+        if per_object is not None and len(images) > per_object:
+            images = sorted(rng.choice(images, per_object, replace=False).tolist())
+        chosen += [(scene_id, int(i)) for i in images]
+    return chosen
+
+
+def sample_features(dataset: BopDataset, settings: Settings, scene_id, im_id, clouds=False):
+    """One single-object sample's (obj_id, signature or None, object-frame
+    cloud or None, ground-truth world_from_object)."""
+    sample = dataset.read(scene_id, im_id)
+    if len(sample.truth.objects) != 1:
+        raise TexrelError(f"scene {scene_id} image {im_id}: not a single-object sample")
+    truth = sample.truth.objects[0]
+    found = table_objects(sample.capture, settings, limit=1, clouds=clouds)
+    x = signature(found[0].texlets, settings) if found else None
+    cloud = _object_frame(found[0].cloud, truth.world_from_object) if clouds and found else None
+    return truth.obj_id, x, cloud, truth.world_from_object
+
+
+def _work(job):
+    root, split, settings, scene_id, im_id, clouds = job
+    return sample_features(BopDataset(root, split), settings, scene_id, im_id, clouds)
 
 
 def extract_features(
@@ -33,6 +66,7 @@ def extract_features(
     seed: int = 0,
     log=None,
     keep_clouds: bool = False,
+    jobs: int = 1,
 ) -> dict:
     """Signatures of the dataset's single-object samples.
 
@@ -49,6 +83,8 @@ def extract_features(
     keep_clouds : bool
         Also return each sample's point cloud in its object's frame (the
         pose references, see :mod:`texrel.clouds`).
+    jobs : int
+        Worker processes (the result does not depend on it).
 
     Returns
     -------
@@ -57,51 +93,40 @@ def extract_features(
     object-frame clouds, and their ground-truth ``poses`` (n, 4, 4));
     samples where nothing was found are skipped and counted in ``missed``.
     """
-    rng = np.random.default_rng(seed)
-    X, y, ids, kept, poses, missed, t0, done = [], [], [], [], [], 0, time.perf_counter(), 0
-    for scene_id in dataset.scene_ids():
-        images = dataset.image_ids(scene_id)
-        if lighting is not None or per_object is not None:
-            keep = [
-                i
-                for i in images
-                if lighting is None or dataset.read_lighting(scene_id, i) in lighting
-            ]
-            if per_object is not None and len(keep) > per_object:
-                keep = sorted(rng.choice(keep, per_object, replace=False).tolist())
-            images = keep
-        for im_id in images:
-            sample = dataset.read(scene_id, im_id)
-            if len(sample.truth.objects) != 1:
-                raise TexrelError(f"scene {scene_id} image {im_id}: not a single-object sample")
-            found = table_objects(sample.capture, settings, limit=1, clouds=keep_clouds)
-            x = signature(found[0].texlets, settings) if found else None
-            done += 1
-            if log and done % 50 == 0:
-                log(f"features: {done} samples")
-            if x is None:
-                missed += 1
-                continue
-            X.append(x)
-            y.append(sample.truth.objects[0].obj_id)
-            ids.append((scene_id, im_id))
-            if keep_clouds:
-                pose = sample.truth.objects[0].world_from_object
-                kept.append(_object_frame(found[0].cloud, pose))
-                poses.append(pose)
-    if not X:
+    chosen = select(dataset, lighting, per_object, seed)
+    t0 = time.perf_counter()
+    jobs_ = [(dataset.root, dataset.split, settings, s, i, keep_clouds) for s, i in chosen]
+    if jobs > 1:
+        import multiprocessing
+        from concurrent.futures import ProcessPoolExecutor
+
+        pool = ProcessPoolExecutor(jobs, mp_context=multiprocessing.get_context("spawn"))
+        with pool:
+            results = pool.map(_work, jobs_, chunksize=4)
+            results = list(_logged(results, log))
+    else:
+        results = list(_logged(map(_work, jobs_), log))
+    kept = [(ids, r) for ids, r in zip(chosen, results, strict=True) if r[1] is not None]
+    if not kept:
         raise TexrelError(f"{dataset.folder}: no samples with a recognisable object")
-    seconds = (time.perf_counter() - t0) / max(done, 1)
     out = {
-        "X": np.array(X),
-        "y": np.array(y),
-        "ids": np.array(ids),
-        "missed": missed,
-        "seconds": seconds,
+        "X": np.array([r[1] for _, r in kept]),
+        "y": np.array([r[0] for _, r in kept]),
+        "ids": np.array([ids for ids, _ in kept]),
+        "missed": len(chosen) - len(kept),
+        "seconds": (time.perf_counter() - t0) / max(len(chosen), 1),
     }
     if keep_clouds:
-        out["clouds"], out["poses"] = kept, np.array(poses).reshape(-1, 4, 4)
+        out["clouds"] = [r[2] for _, r in kept]
+        out["poses"] = np.array([r[3] for _, r in kept]).reshape(-1, 4, 4)
     return out
+
+
+def _logged(results, log):
+    for done, r in enumerate(results, 1):
+        if log and done % 50 == 0:
+            log(f"features: {done} samples")
+        yield r
 
 
 def _object_frame(cloud: Texlets, world_from_object: np.ndarray) -> Texlets:
