@@ -305,6 +305,25 @@ def _pose(args) -> int:
     return 0
 
 
+def _experiment(args) -> int:
+    from texrel.dataset import BopDataset
+    from texrel.experiment import Plan, run
+    from texrel.report import write_report
+
+    data = BopDataset(args.data, args.split)
+    plan = Plan.quick() if args.quick else Plan()
+    log = lambda line: print(line, file=sys.stderr)  # noqa: E731
+    cache = args.cache or args.out / "cache"
+    results = run(data, cache, plan, args.jobs, log)
+    report = write_report(results, data, args.out)
+    cs = results["combined_vs_single"]
+    print(
+        f"combined {100 * cs['combined']:.1f} %, shape {100 * cs['shape']:.1f} %, "
+        f"colour {100 * cs['colour']:.1f} % ({results['seconds']['total']:.0f} s): {report}"
+    )
+    return 0
+
+
 def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="texrel",
@@ -484,6 +503,22 @@ def _parser() -> argparse.ArgumentParser:
     po.add_argument("--model-source", choices=("training", "mesh"), default="training")
     po.add_argument("--split", default="test", help="dataset split (default test)")
     po.set_defaults(run=_pose)
+
+    ex = verbs.add_parser("experiment", help="run the paper's experiments")
+    ex_verbs = ex.add_subparsers(dest="experiment", required=True)
+    paper = ex_verbs.add_parser(
+        "paper",
+        help="§IV on a generated dataset: protocol, sweeps, learning curves, sensors",
+        description="Run every experiment of the paper's §IV on a dataset from texrel "
+        "generate; write REPORT/results.json, the figures and REPORT/report.md.",
+    )
+    paper.add_argument("--data", type=Path, required=True, help="dataset from texrel generate")
+    paper.add_argument("--out", type=Path, required=True, help="report folder")
+    paper.add_argument("--quick", action="store_true", help="a small subset (tests, demo)")
+    paper.add_argument("--jobs", type=int, default=1, help="feature extraction processes")
+    paper.add_argument("--cache", type=Path, help="feature cache (default REPORT/cache)")
+    paper.add_argument("--split", default="train", help="dataset split (default train)")
+    paper.set_defaults(run=_experiment)
     return parser
 
 

@@ -116,6 +116,11 @@ class BopDataset:
             raise TexrelError(f"{path}: missing model")
         return read_model_ply(path)
 
+    def obj_ids(self, scene_id: int, im_id: int) -> list[int]:
+        """The obj_ids of an image's ground-truth instances (from its first sensor)."""
+        sensor = self.sensors(scene_id)[0]
+        return [int(g["obj_id"]) for g in self._entry(scene_id, "scene_gt", sensor, im_id)]
+
     def read_lighting(self, scene_id: int, im_id: int) -> str:
         """The lighting an image was taken under (``unknown`` if not recorded)."""
         sensor = self.sensors(scene_id)[0]

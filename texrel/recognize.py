@@ -37,6 +37,7 @@ __all__ = [
     "TableObject",
     "describe",
     "load_model",
+    "sensor_views",
     "signature",
     "table_objects",
     "texlets_of",
@@ -69,7 +70,7 @@ class Settings:
         )
 
 
-def _sensor_views(capture: Capture, settings: Settings) -> list[View]:
+def sensor_views(capture: Capture, settings: Settings) -> list[View]:
     """The depth-carrying views of the chosen sensor (stereo depth by SGBM)."""
     if settings.sensor == "kinect":
         views = list(capture.rgbd_views)
@@ -119,7 +120,7 @@ def table_objects(
     -------
     list of TableObject, largest cluster first; empty for an empty table.
     """
-    views = _sensor_views(capture, settings)
+    views = sensor_views(capture, settings)
     only = Capture(tuple(views), capture.lighting, capture.checker)
     points = {v.name: v.points() for v in views}
     clusters = segment(only, points=points)[:limit]

@@ -1,0 +1,393 @@
+"""The paper's experiments (§IV) on a generated dataset.
+
+- §IV-B protocol: train on two lighting presets (20 samples per object),
+  test on the third (10), each preset held out in turn, several seeded
+  forests each; accuracy is the trace mean of the row-normalised confusion.
+- §IV-C: colour relations (L, a, b; H, S, V; 1D, 2D, 3D) over bins and σ,
+  with and without calibration; shape relations (angle, distance, normal
+  distance; 1D, 2D, 3D) over bins and σ; combined vs shape vs colour.
+- §IV-D: learning curves, 1…20 training samples per object drawn across
+  all presets (10 test), with 1, 2 and 3 views.
+- §IV-E: Kinect vs stereo.
+- §IV-F: the least recognised objects, their confusions, top-k accuracy.
+
+Every figure's numbers go to ``results.json``; :mod:`texrel.report` draws
+the plots and writes ``report.md``. ``quick`` runs the same code on a small
+subset (fewer objects, samples, sweep points and seeds).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from texrel.classifier import TexletForest
+from texrel.dataset import BopDataset
+from texrel.errors import TexrelError
+from texrel.features import PRESETS, FeatureSpec, HistogramSpec
+from texrel.features_cache import FeatureCache
+from texrel.recognize import Model, Settings
+from texrel.training import evaluate
+
+__all__ = ["PAPER", "Plan", "learning_split", "protocol_splits", "run"]
+
+# the paper's figures (§IV), in percent or points
+PAPER = {
+    "combined": 94.0,
+    "shape": 81.0,
+    "colour": 74.0,
+    "random_light_20": 96.0,
+    "one_sample": 60.0,
+    "five_samples": 90.0,
+    "three_vs_one_views": 17.0,
+    "three_vs_two_views": 5.0,
+    "kinect_vs_stereo": 26.0,
+    "top_k": 99.76,
+}
+
+
+@dataclass(frozen=True)
+class Plan:
+    """How much to run: objects (None = all), samples per object for
+    training and testing, seeds per held-out preset for headline figures
+    and for sweeps, the sweep points and the learning-curve sizes."""
+
+    objects: int | None = None
+    train_per_object: int = 20
+    test_per_object: int = 10
+    seeds: int = 5
+    sweep_seeds: int = 1
+    bins: tuple[int, ...] = (5, 10, 20)  # nested: one pass at the finest serves all
+    shape_bins: tuple[int, ...] = (6, 12, 24)
+    sigmas: tuple[float, ...] = (0.0, 0.5, 1.0, 2.0)
+    curve: tuple[int, ...] = tuple(range(1, 21))
+
+    @staticmethod
+    def quick() -> Plan:
+        return Plan(
+            objects=6,
+            train_per_object=4,
+            test_per_object=2,
+            seeds=2,
+            sweep_seeds=1,
+            bins=(5, 10),
+            shape_bins=(6, 12),
+            sigmas=(0.0, 1.0),
+            curve=(1, 2, 4),
+        )
+
+
+def _index(dataset: BopDataset, objects: int | None) -> list[tuple[int, int, int, str]]:
+    """(scene_id, im_id, obj_id, lighting) of every single-object image."""
+    rows = []
+    for scene_id in dataset.scene_ids()[:objects]:
+        for im_id in dataset.image_ids(scene_id):
+            obj_ids = dataset.obj_ids(scene_id, im_id)
+            if len(obj_ids) != 1:
+                raise TexrelError(f"scene {scene_id} image {im_id}: not a single-object sample")
+            rows.append((scene_id, im_id, obj_ids[0], dataset.read_lighting(scene_id, im_id)))
+    if not rows:
+        raise TexrelError(f"{dataset.folder}: no samples")
+    return rows
+
+
+def protocol_splits(index, train_per_object: int, test_per_object: int, seed: int = 0):
+    """§IV-B: for each preset, (held-out preset, train rows, test rows).
+
+    Train rows: up to ``train_per_object`` images per object under the other
+    presets; test rows: up to ``test_per_object`` under the held-out one.
+    Rows are positions in ``index``.
+    """
+    presets = sorted({r[3] for r in index})
+    rng = np.random.default_rng(seed)
+    out = []
+    for held in presets:
+        train, test = [], []
+        for obj in sorted({r[2] for r in index}):
+            mine = [k for k, r in enumerate(index) if r[2] == obj]
+            other = [k for k in mine if index[k][3] != held]
+            same = [k for k in mine if index[k][3] == held]
+            train += sorted(rng.permutation(other)[:train_per_object].tolist())
+            test += sorted(rng.permutation(same)[:test_per_object].tolist())
+        out.append((held, train, test))
+    return out
+
+
+def learning_split(index, sizes, test_per_object: int, seed: int = 0):
+    """§IV-D: per object, ``test_per_object`` test images and nested training
+    sets of each size in ``sizes``, drawn across all presets.
+
+    Returns
+    -------
+    (test rows, {size: train rows})
+    """
+    rng = np.random.default_rng(seed)
+    test, train = [], {n: [] for n in sizes}
+    for obj in sorted({r[2] for r in index}):
+        mine = rng.permutation([k for k, r in enumerate(index) if r[2] == obj]).tolist()
+        test += mine[:test_per_object]
+        rest = mine[test_per_object:]
+        for n in sizes:
+            train[n] += rest[:n]
+    return sorted(test), {n: sorted(v) for n, v in train.items()}
+
+
+_VIEWS = (("kinect1",), ("kinect1", "kinect2"), ())  # 1, 2 and all 3 views
+
+
+def _fit_score(X, y, train, test, seed: int, settings: Settings) -> dict:
+    ok_train = [k for k in train if not np.isnan(X[k]).any()]
+    ok_test = [k for k in test if not np.isnan(X[k]).any()]
+    split = 2 if len(ok_train) < 5 * len(set(y[ok_train])) else 5
+    forest = TexletForest(random_state=seed, min_samples_split=split).fit(X[ok_train], y[ok_train])
+    scores = evaluate(Model.from_forest(settings, forest), X[ok_test], y[ok_test])
+    missed = len(test) - len(ok_test)
+    return {**scores, "missed": missed}
+
+
+def _protocol(cache, index, settings: Settings, plan: Plan, seeds: int, bases=None) -> dict:
+    """Mean ± std accuracy over held-out presets × seeds, and the pooled confusion."""
+    ids = [(r[0], r[1]) for r in index]
+    y = np.array([r[2] for r in index])
+    X = cache.signatures(ids, settings, bases)
+    runs, confusion, labels, topk = [], None, None, []
+    for held, train, test in protocol_splits(index, plan.train_per_object, plan.test_per_object):
+        for seed in range(seeds):
+            s = _fit_score(X, y, train, test, seed, settings)
+            runs.append({"held_out": held, "seed": seed, "accuracy": s["accuracy"]})
+            topk.append(s["top_k_accuracy"])
+            c = np.array(s["confusion"])
+            if confusion is None:
+                confusion, labels = c, s["labels"]
+            elif s["labels"] == labels:
+                confusion = confusion + c
+    acc = np.array([r["accuracy"] for r in runs])
+    return {
+        "settings": settings.to_dict(),
+        "mean": float(acc.mean()),
+        "std": float(acc.std()),
+        "runs": runs,
+        "top_k": float(np.mean(topk)),
+        "labels": labels,
+        "confusion": confusion.tolist(),
+    }
+
+
+def _spec(name: str, histograms) -> FeatureSpec:
+    return FeatureSpec(name, tuple(histograms))
+
+
+def _colour_specs(plan: Plan) -> dict:
+    """Fig. 9/10: colour relation sets over bins (σ = 1) and σ (10 bins)."""
+    sets = {
+        "Lab 1D": [("L",), ("a",), ("b",)],
+        "HSV 1D": [("H",), ("S",), ("V",)],
+        "ab 2D": [("a", "b")],
+        "HS 2D": [("H", "S")],
+        "Lab 3D": [("L", "a", "b")],
+        "HSV 3D": [("H", "S", "V")],
+    }
+    out = {}
+    for name, rels in sets.items():
+        for b in plan.bins:
+            bins = b if len(rels[0]) < 3 else max(3, b // 2)  # 3D histograms grow as bins^3
+            out[(name, "bins", b)] = _spec(name, [HistogramSpec(r, bins, 1.0) for r in rels])
+        for s in plan.sigmas:
+            bins = 10 if len(rels[0]) < 3 else 5
+            out[(name, "sigma", s)] = _spec(name, [HistogramSpec(r, bins, s) for r in rels])
+    return out
+
+
+def _shape_specs(plan: Plan) -> dict:
+    """Fig. 11/12: shape relation sets over bins (σ = 0.5) and σ (12 bins)."""
+    sets = {
+        "1D": [("angle",), ("distance",), ("normal_distance",)],
+        "angle-distance 2D": [("angle", "distance")],
+        "angle-normal distance 2D": [("angle", "normal_distance")],
+        "3D": [("angle", "distance", "normal_distance")],
+    }
+    out = {}
+    for name, rels in sets.items():
+        for b in plan.shape_bins:
+            bins = b if len(rels[0]) < 3 else max(3, b // 2)
+            out[(name, "bins", b)] = _spec(name, [HistogramSpec(r, bins, 0.5) for r in rels])
+        for s in plan.sigmas:
+            bins = 12 if len(rels[0]) < 3 else 6
+            out[(name, "sigma", s)] = _spec(name, [HistogramSpec(r, bins, s) for r in rels])
+    return out
+
+
+def _sweep(cache, index, plan, specs: dict, calibrations, bases) -> list[dict]:
+    rows = []
+    for calibrate in calibrations:
+        for (name, axis, value), spec in specs.items():
+            settings = Settings(calibrate=calibrate, spec=spec)
+            r = _protocol(cache, index, settings, plan, plan.sweep_seeds, bases)
+            rows.append(
+                {
+                    "set": name,
+                    "axis": axis,
+                    "value": value,
+                    "calibrate": calibrate,
+                    "mean": r["mean"],
+                    "std": r["std"],
+                }
+            )
+    return rows
+
+
+def _best(rows, specs, calibrate=True) -> tuple[FeatureSpec, dict]:
+    pool = [r for r in rows if r["calibrate"] == calibrate]
+    top = max(pool, key=lambda r: r["mean"])
+    return specs[(top["set"], top["axis"], top["value"])], top
+
+
+def _curves(cache, index, plan: Plan, bases) -> dict:
+    """Fig. 14: accuracy against training samples per object for 1, 2, 3 views."""
+    test, train = learning_split(index, plan.curve, plan.test_per_object)
+    ids = [(r[0], r[1]) for r in index]
+    y = np.array([r[2] for r in index])
+    out = {}
+    for count, views in enumerate(_VIEWS, 1):
+        settings = Settings(views=views)
+        X = cache.signatures(ids, settings, bases)
+        out[str(count)] = {
+            str(n): _fit_score(X, y, train[n], test, 0, settings)["accuracy"] for n in plan.curve
+        }
+    return out
+
+
+def _least(protocol: dict, index, count: int = 3) -> list[dict]:
+    """§IV-F: the least recognised objects and what they are taken for."""
+    labels, confusion = protocol["labels"], np.array(protocol["confusion"], float)
+    totals = confusion.sum(axis=1)
+    recall = np.where(totals > 0, np.diag(confusion) / np.maximum(totals, 1), np.inf)
+    out = []
+    for k in np.argsort(recall, kind="stable")[:count]:
+        row = confusion[k].copy()
+        row[k] = 0
+        taken = [
+            (int(labels[j]), float(row[j] / totals[k])) for j in np.argsort(-row)[:3] if row[j] > 0
+        ]
+        sample = next((r for r in index if r[2] == labels[k]), None)
+        out.append(
+            {
+                "obj_id": int(labels[k]),
+                "accuracy": float(recall[k]),
+                "confused_with": taken,
+                "sample": sample[:2] if sample else None,
+            }
+        )
+    return out
+
+
+def run(dataset: BopDataset, cache_folder, plan: Plan, jobs: int = 1, log=None) -> dict:
+    """Every experiment of §IV; returns the results (see the module docstring)."""
+    t0 = time.perf_counter()
+    cache = FeatureCache(cache_folder, dataset, jobs, log)
+    index = _index(dataset, plan.objects)
+    timings = {}
+
+    def timed(name, fn):
+        t = time.perf_counter()
+        value = fn()
+        timings[name] = time.perf_counter() - t
+        if log:
+            log(f"{name}: {timings[name]:.0f} s")
+        return value
+
+    cspecs, sspecs = _colour_specs(plan), _shape_specs(plan)
+    bases = _bases([*cspecs.values(), *sspecs.values()])
+    timed("features", lambda: _prefetch(cache, index, bases))
+
+    def protocol(**kw):
+        return _protocol(cache, index, Settings(**kw), plan, plan.seeds, bases)
+
+    combined = timed("protocol", protocol)
+    shape = timed("shape", lambda: protocol(spec=PRESETS["shape"]))
+    colour = timed("colour", lambda: protocol(spec=PRESETS["colour"]))
+    colour_raw = timed("colour_raw", lambda: protocol(calibrate=False, spec=PRESETS["colour"]))
+    colour_rows = timed(
+        "colour_sweep", lambda: _sweep(cache, index, plan, cspecs, (True, False), bases)
+    )
+    shape_rows = timed("shape_sweep", lambda: _sweep(cache, index, plan, sspecs, (True,), bases))
+    best_colour, best_colour_row = _best(colour_rows, cspecs)
+    best_shape, best_shape_row = _best(shape_rows, sspecs)
+    best = FeatureSpec("best", best_colour.histograms + best_shape.histograms)
+    best_combined = timed("best", lambda: protocol(spec=best))
+    curves = timed("curves", lambda: _curves(cache, index, plan, bases))
+    stereo = timed("stereo", lambda: protocol(sensor="stereo"))
+    results = {
+        "plan": plan.__dict__,
+        "samples": len(index),
+        "objects": len({r[2] for r in index}),
+        "protocol": combined,
+        "combined_vs_single": {
+            "combined": combined["mean"],
+            "shape": shape["mean"],
+            "colour": colour["mean"],
+            "colour_uncalibrated": colour_raw["mean"],
+            "best_combined": best_combined["mean"],
+            "std": {
+                "combined": combined["std"],
+                "shape": shape["std"],
+                "colour": colour["std"],
+                "colour_uncalibrated": colour_raw["std"],
+                "best_combined": best_combined["std"],
+            },
+        },
+        "calibration_by_held_out": {
+            "calibrated": _by_preset(colour),
+            "uncalibrated": _by_preset(colour_raw),
+        },
+        "colour_sweep": colour_rows,
+        "shape_sweep": shape_rows,
+        "best": {
+            "colour": best_colour_row,
+            "shape": best_shape_row,
+            "combined_spec": best.to_dict(),
+        },
+        "learning_curves": curves,
+        "sensors": {
+            "kinect": combined["mean"],
+            "stereo": stereo["mean"],
+            "stereo_std": stereo["std"],
+        },
+        "least_recognised": _least(combined, index),
+        "top_k": combined["top_k"],
+        "features_computed": cache.computed,
+        "seconds": {**timings, "total": time.perf_counter() - t0},
+    }
+    return results
+
+
+def _bases(specs) -> dict:
+    """Per relation tuple, the least common multiple of the bins asked for."""
+    out: dict = {}
+    for spec in (*specs, *PRESETS.values()):
+        for h in spec.histograms:
+            out[h.relations] = math.lcm(out.get(h.relations, 1), h.bins)
+    return out
+
+
+def _prefetch(cache: FeatureCache, index, bases: dict) -> None:
+    """Every histogram the experiments need at its base bins, one pass per
+    (sensor, views, calibration) over the samples."""
+    ids = [(r[0], r[1]) for r in index]
+    groups = list(bases.items())
+    default = [(h.relations, bases[h.relations]) for h in PRESETS["paper"].histograms]
+    cache.counts(ids, "kinect", (), True, groups)
+    cache.counts(ids, "kinect", (), False, groups)
+    for views in _VIEWS[:2]:
+        cache.counts(ids, "kinect", views, True, default)
+    cache.counts(ids, "stereo", (), True, default)
+
+
+def _by_preset(protocol: dict) -> dict:
+    out = {}
+    for r in protocol["runs"]:
+        out.setdefault(r["held_out"], []).append(r["accuracy"])
+    return {k: float(np.mean(v)) for k, v in out.items()}

@@ -1,0 +1,294 @@
+"""Features of a dataset's samples, computed once and kept on disk (paper §IV).
+
+Two levels, each keyed by a hash of what decides it:
+
+- texlets: per (sample, sensor), every view's raw texlets (segmentation on
+  all the sensor's views) and its colour calibration, one ``.npz`` per
+  sample. Calibration is applied to texlet colours (the correction is
+  affine, so this equals correcting the pixels), so one extraction serves
+  both the calibrated and the raw experiments.
+- counts: per (sensor, views, calibration, histogram group), the pair counts
+  of every sample, one ``.npz`` per key. Shape groups do not depend on
+  calibration and share one key. The σ of a spec is applied to the counts
+  when a signature is asked for, so σ sweeps cost nothing.
+
+The dataset is identified by its manifest's hash; the texlet and relation
+tolerances by :mod:`texrel.defaults`. ``computed`` counts the samples whose
+texlets or counts were made in this process (a warm run makes none).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import multiprocessing
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+import numpy as np
+
+from texrel import defaults
+from texrel.capture import Capture
+from texrel.colour import Calibration, fit_calibration, read_patches
+from texrel.dataset import BopDataset
+from texrel.errors import TexrelError
+from texrel.features import FeatureSpec
+from texrel.histograms import normalise, smooth
+from texrel.recognize import Settings, sensor_views
+from texrel.relations import relation_histograms
+from texrel.segmentation import segment
+from texrel.texlets import extract
+
+__all__ = ["COLOUR_RELATIONS", "FeatureCache", "rebin"]
+
+COLOUR_RELATIONS = frozenset("LabHSV")
+_TEXLET_KEYS = (  # the defaults a texlet file depends on
+    "TEXLET_STRIDE",
+    "TEXLET_RADIUS",
+    "TEXLET_MIN_POINTS",
+    "TEXLET_FLATNESS",
+    "SEGMENT_STRIDE",
+    "PLANE_DISTANCE",
+    "PLANE_ITERATIONS",
+    "TABLE_CLEARANCE",
+    "CLUSTER_EPS",
+    "CLUSTER_MIN_POINTS",
+    "CALIBRATION_MARGIN",
+    "CALIBRATION_WINDOW",
+    "SGBM_MIN_DISPARITY",
+    "SGBM_NUM_DISPARITIES",
+    "SGBM_BLOCK_SIZE",
+)
+
+
+def _digest(obj) -> str:
+    return hashlib.sha256(json.dumps(obj, sort_keys=True).encode()).hexdigest()[:16]
+
+
+def _texlets_of(root: str, split: str, sensor: str, scene_id: int, im_id: int) -> dict:
+    """Per view: raw texlets and calibration; ``found`` False when nothing is on the table."""
+    sample = BopDataset(root, split).read(scene_id, im_id)
+    views = sensor_views(sample.capture, Settings(sensor=sensor))
+    points = {v.name: v.points() for v in views}
+    clusters = segment(
+        Capture(tuple(views), sample.capture.lighting, sample.capture.checker), points=points
+    )
+    out = {"found": np.array(bool(clusters)), "views": np.array([v.name for v in views])}
+    for k, view in enumerate(views):
+        if clusters:
+            tex = extract(view, clusters[0].masks[view.name], points=points[view.name])
+            out[f"pts{k}"], out[f"normals{k}"], out[f"rgb{k}"] = tex.pts, tex.normals, tex.rgb
+        cal = fit_calibration(read_patches(view, sample.capture.checker))
+        out[f"cal{k}"] = np.concatenate([[cal.s, cal.t, cal.s_ref, cal.t_ref], cal.M.ravel()])
+    return out
+
+
+def _texlet_job(job):
+    root, split, sensor, scene_id, im_id, path = job
+    data = _texlets_of(root, split, sensor, scene_id, im_id)
+    tmp = path.with_suffix(".tmp.npz")
+    np.savez(tmp, **data)
+    tmp.replace(path)
+
+
+def _fused(data, views, calibrate: bool):
+    """Fused texlets of the chosen views from a texlet file's arrays; None if none."""
+    names = list(data["views"])
+    parts = []
+    for name in views or names:
+        if name not in names:
+            raise TexrelError(f"no view {name!r} in the cached texlets (views: {names})")
+        k = names.index(name)
+        if f"pts{k}" not in data:
+            return None
+        rgb = data[f"rgb{k}"]
+        if calibrate and len(rgb):
+            c = data[f"cal{k}"]
+            cal = Calibration(c[0], c[1], c[4:].reshape(3, 3), c[2], c[3])
+            rgb = np.clip(cal.correct(rgb * 255.0) / 255.0, 0, 1)
+        parts.append((data[f"pts{k}"], data[f"normals{k}"], rgb))
+    pts = np.vstack([p for p, _, _ in parts])
+    if len(pts) < 2:
+        return None
+    return pts, np.vstack([n for _, n, _ in parts]), np.vstack([c for _, _, c in parts])
+
+
+def _count_job(job):
+    path, views, calibrate, groups = job
+    with np.load(path) as data:
+        fused = _fused(data, views, calibrate)
+    if fused is None:
+        return None
+    return relation_histograms(*fused, groups)
+
+
+class FeatureCache:
+    """Features of one dataset under ``folder``.
+
+    Parameters
+    ----------
+    folder : Path
+        Cache folder (created).
+    dataset : BopDataset
+    jobs : int
+        Worker processes for missing features.
+    log : callable, optional
+    """
+
+    def __init__(self, folder, dataset: BopDataset, jobs: int = 1, log=None):
+        self.folder, self.dataset, self.jobs, self.log = Path(folder), dataset, jobs, log
+        self.folder.mkdir(parents=True, exist_ok=True)
+        manifest = dataset.root / "manifest.json"
+        ident = manifest.read_bytes() if manifest.exists() else str(dataset.root).encode()
+        self.dataset_key = hashlib.sha256(ident + dataset.split.encode()).hexdigest()[:16]
+        self.computed = 0
+
+    def _map(self, fn, jobs: list) -> list:
+        if self.jobs > 1 and len(jobs) > 1:
+            context = multiprocessing.get_context("spawn")
+            with ProcessPoolExecutor(self.jobs, mp_context=context) as pool:
+                return list(pool.map(fn, jobs, chunksize=4))
+        return [fn(j) for j in jobs]
+
+    def _texlet_folder(self, sensor: str) -> Path:
+        key = _digest(
+            {
+                "dataset": self.dataset_key,
+                "sensor": sensor,
+                "texlets": [
+                    defaults.TEXLET_STRIDE,
+                    defaults.TEXLET_RADIUS,
+                    defaults.TEXLET_MIN_POINTS,
+                    defaults.TEXLET_FLATNESS,
+                ],
+                "segment": [
+                    defaults.SEGMENT_STRIDE,
+                    defaults.PLANE_DISTANCE,
+                    defaults.TABLE_CLEARANCE,
+                    defaults.CLUSTER_EPS,
+                    defaults.CLUSTER_MIN_POINTS,
+                ],
+            }
+        )
+        return self.folder / f"texlets-{sensor}-{key}"
+
+    def texlets(self, ids, sensor: str) -> list[Path]:
+        """The texlet files of samples ``ids`` ((scene, image) pairs), made if missing."""
+        folder = self._texlet_folder(sensor)
+        folder.mkdir(exist_ok=True)
+        paths = [folder / f"{s:06d}_{i:06d}.npz" for s, i in ids]
+        root, split = str(self.dataset.root), self.dataset.split
+        missing = [
+            (root, split, sensor, s, i, p)
+            for (s, i), p in zip(ids, paths, strict=True)
+            if not p.exists()
+        ]
+        if missing:
+            if self.log:
+                self.log(f"texlets ({sensor}): {len(missing)} samples")
+            self._map(_texlet_job, missing)
+            self.computed += len(missing)
+        return paths
+
+    def _count_path(self, sensor, views, calibrate, group) -> Path:
+        relations, bins = group
+        colour = bool(COLOUR_RELATIONS & set(relations))
+        key = _digest(
+            {
+                "texlets": self._texlet_folder(sensor).name,
+                "views": sorted(views),
+                "calibrate": bool(calibrate and colour),
+                "group": [list(relations), bins],
+                "ranges": {r: defaults.RELATION_RANGES[r] for r in relations},
+            }
+        )
+        return self.folder / f"counts-{'-'.join(relations)}-{bins}-{key}.npz"
+
+    def counts(self, ids, sensor: str, views, calibrate: bool, groups) -> dict:
+        """Pair counts per group for samples ``ids``.
+
+        Returns
+        -------
+        dict (relations, bins) -> (n, bins**d) float64, rows NaN where the
+        sample had no object.
+        """
+        ids = [tuple(map(int, i)) for i in ids]
+        groups = list(dict.fromkeys((tuple(r), int(b)) for r, b in groups))
+        stored, wanted = {}, {}
+        for g in groups:
+            path = self._count_path(sensor, views, calibrate, g)
+            table = {}
+            if path.exists():
+                with np.load(path) as data:
+                    table = {
+                        tuple(k): row
+                        for k, row in zip(data["ids"].tolist(), data["counts"], strict=True)
+                    }
+            stored[g] = (path, table)
+            wanted[g] = [i for i in ids if i not in table]
+        todo = sorted({i for g in groups for i in wanted[g]})
+        if todo:
+            if self.log:
+                what = f"{sensor}, views {list(views) or 'all'}, calibrate {calibrate}"
+                self.log(f"relations ({what}): {len(todo)} samples, {len(groups)} histograms")
+            paths = dict(zip(todo, self.texlets(todo, sensor), strict=True))
+            need = {g: set(wanted[g]) for g in groups}
+            jobs = [
+                (paths[i], tuple(views), calibrate, [g for g in groups if i in need[g]])
+                for i in todo
+            ]
+            results = self._map(_count_job, jobs)
+            self.computed += len(todo)
+            for i, job, result in zip(todo, jobs, results, strict=True):
+                for k, g in enumerate(job[3]):
+                    size = g[1] ** len(g[0])
+                    stored[g][1][i] = np.full(size, np.nan) if result is None else result[k].ravel()
+            for g in groups:
+                path, table = stored[g]
+                if wanted[g]:
+                    keys = sorted(table)
+                    tmp = path.with_suffix(".tmp.npz")
+                    np.savez(
+                        tmp,
+                        ids=np.array(keys).reshape(-1, 2),
+                        counts=np.array([table[k] for k in keys]),
+                    )
+                    tmp.replace(path)
+        return {g: np.array([stored[g][1][i] for i in ids]) for g in groups}
+
+    def signatures(self, ids, settings: Settings, bases: dict | None = None) -> np.ndarray:
+        """(n, spec.size) signatures of samples ``ids``; NaN rows where no object was found.
+
+        ``bases`` maps a relation tuple to a finer bin count that its
+        histograms' counts are summed down from (bin edges nest when the
+        base is a multiple), so one pass serves a whole bin sweep.
+        """
+        spec: FeatureSpec = settings.spec
+        bases = bases or {}
+        source = {h: (h.relations, bases.get(h.relations, h.bins)) for h in spec.histograms}
+        for h, (_, base) in source.items():
+            if base % h.bins:
+                raise TexrelError(f"histogram {h.name}: {h.bins} bins do not divide {base}")
+        counts = self.counts(
+            ids, settings.sensor, settings.views, settings.calibrate, source.values()
+        )
+        parts = []
+        for h in spec.histograms:
+            rows = []
+            for row in counts[source[h]]:
+                if np.isnan(row).any():
+                    rows.append(np.full(h.size, np.nan))
+                    continue
+                hist = rebin(row.reshape((source[h][1],) * len(h.relations)), h.bins)
+                rows.append(smooth(normalise(hist), h.sigma).ravel())
+            parts.append(np.array(rows).reshape(len(ids), h.size))
+        return np.hstack(parts)
+
+
+def rebin(counts: np.ndarray, bins: int) -> np.ndarray:
+    """(B,) * D counts summed down to (bins,) * D (B a multiple of bins)."""
+    base, d = counts.shape[0], counts.ndim
+    f = base // bins
+    return counts.reshape(sum(((bins, f) for _ in range(d)), ())).sum(
+        axis=tuple(range(1, 2 * d, 2))
+    )

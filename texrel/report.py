@@ -1,0 +1,326 @@
+"""Plots mirroring the paper's Figs. 9–16 and ``report.md`` from experiment results."""
+
+from __future__ import annotations
+
+import json
+import platform
+from pathlib import Path
+
+import numpy as np
+
+from texrel.bop import _atomic_write, write_json
+from texrel.dataset import BopDataset
+from texrel.experiment import PAPER
+
+__all__ = ["FIGURES", "write_report"]
+
+FIGURES = {
+    "fig09_colour_bins.png": "Colour relations against bins per dimension (σ = 1)",
+    "fig10_colour_sigma.png": "Colour relations against smoothing σ",
+    "fig11_shape_bins.png": "Shape relations against bins per dimension (σ = 0.5)",
+    "fig12_shape_sigma.png": "Shape relations against smoothing σ",
+    "fig13_combined.png": "Combined vs shape only vs colour only",
+    "fig14_learning_curves.png": "Accuracy against training samples per object, 1–3 views",
+    "fig15_sensors.png": "Kinect vs stereo",
+    "fig16_least_recognised.png": "The least recognised objects and what they are taken for",
+}
+
+
+def _sweep_plot(path, rows, axis, title, xlabel):
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for (name, calibrate), group in _groups(rows, axis).items():
+        group.sort(key=lambda r: r["value"])
+        label = name if calibrate else f"{name} (uncalibrated)"
+        ax.errorbar(
+            [r["value"] for r in group],
+            [100 * r["mean"] for r in group],
+            yerr=[100 * r["std"] for r in group],
+            marker="o",
+            capsize=3,
+            linestyle="-" if calibrate else "--",
+            label=label,
+        )
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel("accuracy (%)")
+    ax.set_title(title)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+def _groups(rows, axis):
+    out: dict = {}
+    for r in rows:
+        if r["axis"] == axis:
+            out.setdefault((r["set"], r["calibrate"]), []).append(r)
+    return out
+
+
+def _bars(path, labels, values, errors, title):
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6, 4))
+    ax.bar(labels, [100 * v for v in values], yerr=[100 * e for e in errors], capsize=4)
+    ax.set_ylabel("accuracy (%)")
+    ax.set_ylim(0, 100)
+    ax.set_title(title)
+    ax.grid(axis="y", alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+def _curves_plot(path, curves):
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for views, points in curves.items():
+        n = sorted(int(k) for k in points)
+        ax.plot(n, [100 * points[str(k)] for k in n], marker="o", label=f"{views} view(s)")
+    ax.set_xlabel("training samples per object")
+    ax.set_ylabel("accuracy (%)")
+    ax.set_title(FIGURES["fig14_learning_curves.png"])
+    ax.grid(alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+def _thumbnail(dataset: BopDataset, scene_id: int, im_id: int, size: int = 96) -> np.ndarray:
+    """The object's crop from the first RGBD view (its ground-truth mask's box)."""
+    import cv2
+
+    sample = dataset.read(scene_id, im_id)
+    view = sample.capture.rgbd_views[0]
+    mask = sample.truth.masks[view.name] > 0
+    if not mask.any():
+        return np.zeros((size, size, 3), np.uint8)
+    rows, cols = np.nonzero(mask)
+    r0, r1, c0, c1 = rows.min(), rows.max() + 1, cols.min(), cols.max() + 1
+    pad = max(r1 - r0, c1 - c0) // 4
+    crop = view.rgb[max(r0 - pad, 0) : r1 + pad, max(c0 - pad, 0) : c1 + pad]
+    return cv2.resize(crop, (size, size), interpolation=cv2.INTER_AREA)
+
+
+def _least_plot(path, dataset: BopDataset, least, index_of):
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(
+        max(len(least), 1), 4, figsize=(8, 2.2 * max(len(least), 1)), squeeze=False
+    )
+    for ax in axes.ravel():
+        ax.axis("off")
+    for row, item in enumerate(least):
+        objs = [(item["obj_id"], item["accuracy"])] + [
+            (o, share) for o, share in item["confused_with"]
+        ]
+        for col, (obj, share) in enumerate(objs[:4]):
+            where = index_of.get(obj)
+            if where is not None:
+                axes[row, col].imshow(_thumbnail(dataset, *where))
+            label = (
+                f"obj {obj}: {100 * share:.0f}% right"
+                if col == 0
+                else f"as obj {obj}: {100 * share:.0f}%"
+            )
+            axes[row, col].set_title(label, fontsize=8)
+    fig.suptitle(FIGURES["fig16_least_recognised.png"], fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+def _row(name, ours, paper, unit="%"):
+    if ours is None:
+        return f"| {name} | n/a | {paper}{unit} | |"
+    return f"| {name} | {ours:.1f}{unit} | {paper}{unit} | {ours - paper:+.1f} |"
+
+
+def write_report(results: dict, dataset: BopDataset, out: Path) -> Path:
+    """Write ``results.json``, the figures and ``report.md`` into ``out``."""
+    out.mkdir(parents=True, exist_ok=True)
+    write_json(out / "results.json", results)
+    cs = results["combined_vs_single"]
+    _sweep_plot(
+        out / "fig09_colour_bins.png",
+        results["colour_sweep"],
+        "bins",
+        FIGURES["fig09_colour_bins.png"],
+        "bins per dimension",
+    )
+    _sweep_plot(
+        out / "fig10_colour_sigma.png",
+        results["colour_sweep"],
+        "sigma",
+        FIGURES["fig10_colour_sigma.png"],
+        "σ (bins)",
+    )
+    _sweep_plot(
+        out / "fig11_shape_bins.png",
+        results["shape_sweep"],
+        "bins",
+        FIGURES["fig11_shape_bins.png"],
+        "bins per dimension",
+    )
+    _sweep_plot(
+        out / "fig12_shape_sigma.png",
+        results["shape_sweep"],
+        "sigma",
+        FIGURES["fig12_shape_sigma.png"],
+        "σ (bins)",
+    )
+    _bars(
+        out / "fig13_combined.png",
+        ["combined", "best combined", "shape", "colour", "colour raw"],
+        [cs["combined"], cs["best_combined"], cs["shape"], cs["colour"], cs["colour_uncalibrated"]],
+        [
+            cs["std"][k]
+            for k in ("combined", "best_combined", "shape", "colour", "colour_uncalibrated")
+        ],
+        FIGURES["fig13_combined.png"],
+    )
+    _curves_plot(out / "fig14_learning_curves.png", results["learning_curves"])
+    sensors = results["sensors"]
+    _bars(
+        out / "fig15_sensors.png",
+        ["Kinect", "stereo"],
+        [sensors["kinect"], sensors["stereo"]],
+        [results["protocol"]["std"], sensors["stereo_std"]],
+        FIGURES["fig15_sensors.png"],
+    )
+    index_of = {}
+    for item in results["least_recognised"]:
+        if item["sample"]:
+            index_of[item["obj_id"]] = tuple(item["sample"])
+    for item in results["least_recognised"]:
+        for obj, _ in item["confused_with"]:
+            if obj not in index_of:
+                scene = next(
+                    (
+                        s
+                        for s in dataset.scene_ids()
+                        if dataset.obj_ids(s, dataset.image_ids(s)[0]) == [obj]
+                    ),
+                    None,
+                )
+                if scene is not None:
+                    index_of[obj] = (scene, dataset.image_ids(scene)[0])
+    _least_plot(out / "fig16_least_recognised.png", dataset, results["least_recognised"], index_of)
+    text = _markdown(results, dataset)
+    _atomic_write(out / "report.md", text.encode())
+    return out / "report.md"
+
+
+def _markdown(results: dict, dataset: BopDataset) -> str:
+    cs, curves = results["combined_vs_single"], results["learning_curves"]
+    manifest_path = dataset.root / "manifest.json"
+    manifest = json.loads(manifest_path.read_text()) if manifest_path.exists() else {}
+    pct = lambda v: None if v is None else 100.0 * v  # noqa: E731
+    three = curves.get("3", {})
+    largest = max((int(k) for k in three), default=None)
+    at = lambda views, n: pct(curves.get(views, {}).get(str(n)))  # noqa: E731
+    one, five = at("3", 1), at("3", 5)
+    v3, v2, v1 = at("3", largest), at("2", largest), at("1", largest)
+    lines = [
+        "# texrel: the paper's experiments on the simulated benchmark",
+        "",
+        f"Dataset: `{dataset.root}` ({results['objects']} objects, {results['samples']} samples). "
+        f"Plan: `{json.dumps(results['plan'])}`.",
+        "",
+        f"Generation: `{json.dumps(manifest.get('config', {}))}`; versions "
+        f"`{json.dumps(manifest.get('versions', {}))}`; "
+        f"this run on Python {platform.python_version()}.",
+        "",
+        f"Wall time: {results['seconds']['total']:.0f} s "
+        f"({results['features_computed']} samples' features computed, the rest from the cache). "
+        "Per stage (s): "
+        + ", ".join(f"{k} {v:.0f}" for k, v in results["seconds"].items() if k != "total")
+        + ".",
+        "",
+        "## Our numbers next to the paper's",
+        "",
+        "| figure | ours | paper | difference |",
+        "|---|---|---|---|",
+        _row("combined (§IV-B protocol)", pct(cs["combined"]), PAPER["combined"]),
+        _row("best combined of the sweeps", pct(cs["best_combined"]), PAPER["combined"]),
+        _row("shape only", pct(cs["shape"]), PAPER["shape"]),
+        _row("colour only (calibrated)", pct(cs["colour"]), PAPER["colour"]),
+        _row(f"{largest} samples across presets, 3 views", v3, PAPER["random_light_20"]),
+        _row("1 sample per object", one, PAPER["one_sample"]),
+        _row("5 samples per object", five, PAPER["five_samples"]),
+        _row(
+            "3 views over 1 (points)",
+            None if v3 is None or v1 is None else v3 - v1,
+            PAPER["three_vs_one_views"],
+            " pt",
+        ),
+        _row(
+            "3 views over 2 (points)",
+            None if v3 is None or v2 is None else v3 - v2,
+            PAPER["three_vs_two_views"],
+            " pt",
+        ),
+        _row(
+            "Kinect over stereo (points)",
+            pct(results["sensors"]["kinect"] - results["sensors"]["stereo"]),
+            PAPER["kinect_vs_stereo"],
+            " pt",
+        ),
+        _row("top-k at 0.25", pct(results["top_k"]), PAPER["top_k"]),
+        "",
+        f"Calibration, colour only: {pct(cs['colour']):.1f} % calibrated vs "
+        f"{pct(cs['colour_uncalibrated']):.1f} % raw; per held-out preset "
+        f"`{json.dumps(results['calibration_by_held_out'])}`.",
+        "",
+        "## Reading",
+        "",
+        *_reading(results, v1, v2, v3),
+        "",
+        "## Figures",
+        "",
+    ]
+    for name, title in FIGURES.items():
+        lines += [f"### {title}", "", f"![{title}]({name})", ""]
+    least = results["least_recognised"]
+    lines += ["Least recognised (§IV-F):", ""]
+    for item in least:
+        taken = (
+            ", ".join(f"obj {o} ({100 * s:.0f} %)" for o, s in item["confused_with"]) or "nothing"
+        )
+        lines.append(
+            f"- obj {item['obj_id']}: {100 * item['accuracy']:.0f} % right; taken for {taken}"
+        )
+    best = results["best"]
+    lines += [
+        "",
+        f"Best colour set: {best['colour']['set']} "
+        f"({best['colour']['axis']} {best['colour']['value']}, "
+        f"{100 * best['colour']['mean']:.1f} %); best shape set: {best['shape']['set']} "
+        f"({best['shape']['axis']} {best['shape']['value']}, {100 * best['shape']['mean']:.1f} %).",
+        "",
+    ]
+    return "\n".join(lines)
+
+
+def _reading(results, v1, v2, v3) -> list[str]:
+    """Each of the paper's effects: holds with the paper's sign or not."""
+    cs, sensors = results["combined_vs_single"], results["sensors"]
+    checks = [
+        ("three views beat two, two beat one", None if None in (v1, v2, v3) else v3 > v2 > v1),
+        ("Kinect beats stereo", sensors["kinect"] > sensors["stereo"]),
+        ("calibration helps colour under held-out light", cs["colour"] > cs["colour_uncalibrated"]),
+        (
+            "combined beats shape only and colour only",
+            cs["combined"] > max(cs["shape"], cs["colour"]),
+        ),
+        ("combined reaches the paper's 94 %", cs["combined"] >= 0.94),
+    ]
+    return [
+        f"- {name}: {'yes' if ok else 'no' if ok is not None else 'not measured'}"
+        for name, ok in checks
+    ]
