@@ -1,0 +1,142 @@
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from sim.generate import GenerateConfig, generate
+from texrel.dataset import BopDataset
+from texrel.experiment import Plan, _index, learning_split, protocol_splits, run
+from texrel.features import FeatureSpec, HistogramSpec
+from texrel.features_cache import FeatureCache, rebin
+from texrel.recognize import Settings, describe
+from texrel.relations import relation_histograms
+from texrel.report import FIGURES, write_report
+
+ROOT = Path(__file__).parents[2]
+
+
+@pytest.fixture(scope="module")
+def dataset(tmp_path_factory):
+    """Three objects, six samples each (two per lighting preset)."""
+    folder = tmp_path_factory.mktemp("paper") / "d"
+    config = GenerateConfig(
+        str(ROOT / "scenes" / "workcell.toml"),
+        str(ROOT / "scenes" / "objects100.toml"),
+        "objects",
+        5,
+        ("standard", "dark", "bright"),
+        samples=6,
+        subset=(1, 4, 52),
+    )
+    generate(config, folder, log=lambda _: None)
+    return BopDataset(folder, "train")
+
+
+def fake_index():
+    """(scene, image, obj, lighting): 4 objects x 3 presets x 10 images."""
+    return [
+        (obj, 10 * p + k, obj, preset)
+        for obj in (1, 2, 3, 4)
+        for p, preset in enumerate(("standard", "dark", "bright"))
+        for k in range(10)
+    ]
+
+
+def test_protocol_holds_out_each_preset_with_the_asked_counts():
+    index = fake_index()
+    splits = protocol_splits(index, 20, 10)
+    assert [held for held, _, _ in splits] == ["bright", "dark", "standard"]
+    for held, train, test in splits:
+        assert not set(train) & set(test)
+        assert all(index[k][3] != held for k in train)
+        assert all(index[k][3] == held for k in test)
+        for obj in (1, 2, 3, 4):
+            assert sum(index[k][2] == obj for k in train) == 20
+            assert sum(index[k][2] == obj for k in test) == 10
+    fewer = protocol_splits(index, 5, 3)
+    for _, train, test in fewer:
+        assert len(train) == 4 * 5 and len(test) == 4 * 3
+
+
+def test_learning_split_is_nested_and_disjoint_from_test():
+    index = fake_index()
+    test, train = learning_split(index, (1, 5, 20), 10)
+    assert len(test) == 40
+    for n in (1, 5, 20):
+        assert not set(train[n]) & set(test)
+        for obj in (1, 2, 3, 4):
+            assert sum(index[k][2] == obj for k in train[n]) == n
+    assert set(train[1]) <= set(train[5]) <= set(train[20])
+    assert len({index[k][3] for k in train[20]}) == 3  # drawn across all presets
+
+
+def test_rebinning_equals_counting_at_the_coarser_bins():
+    rng = np.random.default_rng(0)
+    pts = rng.normal(scale=0.05, size=(300, 3))
+    normals = rng.normal(size=(300, 3))
+    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+    rgb = rng.random((300, 3))
+    for rel, fine, coarse in (
+        (("L",), 20, 5),
+        (("angle", "distance"), 24, 6),
+        (("L", "a", "b"), 10, 5),
+    ):
+        (f,) = relation_histograms(pts, normals, rgb, [(rel, fine)])
+        (c,) = relation_histograms(pts, normals, rgb, [(rel, coarse)])
+        assert np.array_equal(rebin(f, coarse), c), rel
+
+
+def test_cached_signatures_equal_describe_and_are_reused(dataset, tmp_path):
+    ids = [(s, i) for s in dataset.scene_ids() for i in dataset.image_ids(s)][:4]
+    cache = FeatureCache(tmp_path / "c", dataset, jobs=1)
+    settings = Settings()
+    X = cache.signatures(ids, settings)
+    direct = np.array([describe(dataset.read(s, i).capture, settings) for s, i in ids])
+    assert np.allclose(X, direct, atol=1e-12)
+    assert cache.computed == 2 * len(ids)  # texlets, then relations
+    again = FeatureCache(tmp_path / "c", dataset, jobs=1)
+    assert np.array_equal(again.signatures(ids, settings), X) and again.computed == 0
+    # σ comes from the counts: a new σ computes nothing
+    smoother = FeatureSpec(
+        "s", tuple(HistogramSpec(h.relations, h.bins, 2.0) for h in settings.spec.histograms)
+    )
+    again.signatures(ids, Settings(spec=smoother))
+    assert again.computed == 0
+    # new bins, views or calibration are new features
+    coarse = FeatureSpec("c", (HistogramSpec(("angle", "distance"), 6, 0.5),))
+    again.signatures(ids, Settings(spec=coarse))
+    assert again.computed == len(ids)
+    again.signatures(ids, Settings(views=("kinect1",)))
+    assert again.computed == 2 * len(ids)
+    again.signatures(ids, Settings(calibrate=False))
+    assert again.computed == 3 * len(ids)  # colour histograms only; texlets are kept
+    # a different dataset (manifest) never reuses them
+    other = FeatureCache(tmp_path / "c", dataset, jobs=1)
+    other.dataset_key = "another"
+    other.signatures(ids[:1], settings)
+    assert other.computed == 2
+
+
+def test_quick_experiment_writes_every_file_and_a_warm_rerun_computes_nothing(dataset, tmp_path):
+    results = run(dataset, tmp_path / "cache", Plan.quick(), jobs=2)
+    assert results["objects"] == 3 and results["samples"] == 18
+    assert results["features_computed"] > 0
+    report = write_report(results, dataset, tmp_path / "report")
+    for name in (*FIGURES, "report.md", "results.json"):
+        assert (tmp_path / "report" / name).stat().st_size > 0, name
+    text = report.read_text()
+    assert "| combined (§IV-B protocol) |" in text and "Kinect over stereo" in text
+    stored = json.loads((tmp_path / "report" / "results.json").read_text())
+    assert stored["combined_vs_single"] == results["combined_vs_single"]
+    assert len(stored["protocol"]["runs"]) == 3 * Plan.quick().seeds
+    assert set(stored["learning_curves"]) == {"1", "2", "3"}
+    warm = run(dataset, tmp_path / "cache", Plan.quick(), jobs=1)
+    assert warm["features_computed"] == 0
+    assert warm["combined_vs_single"] == results["combined_vs_single"]
+
+
+def test_index_lists_the_single_object_images(dataset):
+    index = _index(dataset, None)
+    assert len(index) == 18 and {r[2] for r in index} == {1, 4, 52}
+    assert {r[3] for r in index} == {"standard", "dark", "bright"}
