@@ -28,13 +28,12 @@ $(STAMP): pyproject.toml
 	$(PY) -m pip install -q -e '.[dev,ray]'
 	touch $@
 
-# The deepest slice that exists: check the default cell, then place five objects
-# and render every camera (BOP files and out/demo/preview.png).
+# The main job on the default cell: check it, generate 20 objects x 12 samples
+# and 5 tables, train, evaluate, pose, run the paper's experiments (--quick)
+# and write out/demo/report.md.
 demo: setup
 	$(VENV)/bin/texrel check-cell --scene scenes/workcell.toml
-	$(VENV)/bin/texrel render --scene scenes/workcell.toml --objects scenes/objects100.toml \
-	  --object 1 --object 52 --object 60 --object 70 --object 75 --lighting standard \
-	  --backend raycast --seed 0 --out out/demo
+	$(VENV)/bin/texrel demo --out out/demo
 
 # pytest exits 5 when it collects nothing: a pass only while no test file exists.
 test: setup

@@ -324,6 +324,89 @@ def _experiment(args) -> int:
     return 0
 
 
+def _demo(args) -> int:
+    """The main job on the default cell: generate, train, evaluate, pose, experiments."""
+    import time
+
+    from tqdm import tqdm
+
+    from sim.generate import GenerateConfig, generate
+    from texrel.dataset import BopDataset
+    from texrel.experiment import Plan, run
+    from texrel.pose_eval import run as pose_run
+    from texrel.recognize import Settings
+    from texrel.report import write_report
+    from texrel.training import evaluate, extract_features, train
+
+    out, t0 = args.out, time.perf_counter()
+    presets = ("standard", "dark", "bright")
+    subset = tuple(range(1, args.objects + 1))
+    quiet = lambda line: None  # noqa: E731
+    stages = tqdm(total=6, desc="demo", unit="stage", file=sys.stderr)
+
+    def stage(name, fn):
+        stages.set_postfix_str(name)
+        value = fn()
+        stages.update()
+        return value
+
+    scene, objects = str(args.scene), str(args.objects_file)
+    common = {"lighting": presets, "subset": subset, "seed": 0}
+    single = GenerateConfig(scene, objects, "objects", samples=args.samples, **common)
+    tables = GenerateConfig(scene, objects, "tables", tables=args.tables, **common)
+    stage("generate", lambda: generate(single, out / "data", args.workers, log=quiet))
+    stage("tables", lambda: generate(tables, out / "tables", args.workers, log=quiet))
+    data = BopDataset(out / "data", "train")
+    settings, held = Settings(), "bright"
+    trained_on = sorted(set(presets) - {held})
+
+    def fit():
+        feats = extract_features(data, settings, trained_on, keep_clouds=True, jobs=args.workers)
+        X, y = feats["X"], feats["y"]
+        return train(X, y, settings, 0, feats["clouds"], feats["poses"])
+
+    model = stage("train", fit)
+    model.save(out / "model.npz")
+
+    def test():
+        feats = extract_features(data, settings, {held}, jobs=args.workers)
+        return evaluate(model, feats["X"], feats["y"])
+
+    scores = stage("evaluate", test)
+    table_data = BopDataset(out / "tables", "test")
+    pose = stage("pose", lambda: pose_run(table_data, model, "training", out / "pose"))
+    results = stage("experiment", lambda: run(data, out / "cache", Plan.quick(), args.workers))
+    stages.close()
+    report = write_report(results, data, out)
+    p = pose["pose"]
+    lines = [
+        "",
+        "## The demo's own runs",
+        "",
+        f"Recognition, trained on {trained_on} and tested on {held}: "
+        f"{100 * scores['accuracy']:.1f} % ({scores['samples']} samples, top-k "
+        f"{100 * scores['top_k_accuracy']:.1f} %).",
+        "",
+        f"Pose on {pose['images']} tables ({pose['clusters']} clusters): recognition "
+        f"{100 * (pose['recognition_accuracy'] or 0):.1f} %, ADD(-S) recall at 0.1 d "
+        f"{100 * p.get('recall', 0):.1f} %, "
+        f"median rotation error {p.get('median_re_sym', 0):.2f}°, "
+        f"median translation error {p.get('median_te_sym', 0):.2f} mm "
+        "(symmetry-aware; all figures in `pose/metrics.json`).",
+        "",
+    ]
+    for png in sorted((out / "pose" / "overlays").glob("*.png")):
+        lines += [f"![{png.stem}](pose/overlays/{png.name})", ""]
+    with open(report, "a") as fh:
+        fh.write("\n".join(lines))
+    total = time.perf_counter() - t0
+    print(report)
+    print(f"recognition accuracy {100 * scores['accuracy']:.1f} % (held-out {held} light)")
+    print(f"pose recall {100 * p.get('recall', 0):.1f} % at 0.1 d ({pose['clusters']} clusters)")
+    print(f"time {total:.0f} s")
+    return 0
+
+
 def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="texrel",
@@ -519,6 +602,22 @@ def _parser() -> argparse.ArgumentParser:
     paper.add_argument("--cache", type=Path, help="feature cache (default REPORT/cache)")
     paper.add_argument("--split", default="train", help="dataset split (default train)")
     paper.set_defaults(run=_experiment)
+
+    demo = verbs.add_parser(
+        "demo",
+        help="the main job: generate, train, evaluate, pose, experiments, report",
+        description="Generate a small set on the default cell (objects x samples over the "
+        "three presets, plus multi-object tables), train, evaluate on held-out light, "
+        "pose the tables, run experiment paper --quick and write OUT/report.md.",
+    )
+    demo.add_argument("--scene", type=Path, default=Path("scenes/workcell.toml"))
+    demo.add_argument("--objects-file", type=Path, default=Path("scenes/objects100.toml"))
+    demo.add_argument("--objects", type=int, default=20, help="objects 1..N (default 20)")
+    demo.add_argument("--samples", type=int, default=12, help="samples per object (default 12)")
+    demo.add_argument("--tables", type=int, default=5, help="multi-object tables (default 5)")
+    demo.add_argument("--workers", type=int, default=2)
+    demo.add_argument("--out", type=Path, default=Path("out/demo"))
+    demo.set_defaults(run=_demo)
     return parser
 
 
