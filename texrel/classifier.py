@@ -45,6 +45,8 @@ class TexletForest(ClassifierMixin, BaseEstimator):
     min_samples_split : int
         Nodes with fewer samples become leaves.
     random_state : int, Generator-compatible seed, or None
+    n_jobs : int
+        Threads growing trees (the forest does not depend on it).
 
     Attributes
     ----------
@@ -60,12 +62,14 @@ class TexletForest(ClassifierMixin, BaseEstimator):
         max_depth: int = FOREST_MAX_DEPTH,
         min_samples_split: int = FOREST_MIN_SPLIT,
         random_state=None,
+        n_jobs: int = 1,
     ):
         self.n_estimators = n_estimators
         self.subsample = subsample
         self.max_depth = max_depth
         self.min_samples_split = min_samples_split
         self.random_state = random_state
+        self.n_jobs = n_jobs
 
     def fit(self, X, y):
         """Train the trees; returns self."""
@@ -78,17 +82,29 @@ class TexletForest(ClassifierMixin, BaseEstimator):
         n, f = X.shape
         size = max(1, round(self.subsample * n))
         self.max_features_ = min(f, math.floor(math.log2(f) + 1))
-        self.estimators_ = []
-        for _ in range(self.n_estimators):
-            rows = rng.choice(n, size=size, replace=False)
+        draws = [
+            (rng.choice(n, size=size, replace=False), rng.randint(np.iinfo(np.int32).max))
+            for _ in range(self.n_estimators)
+        ]
+
+        def grow(draw):
+            rows, seed = draw
             tree = DecisionTreeClassifier(
                 criterion="gini",
                 max_depth=self.max_depth,
                 min_samples_split=self.min_samples_split,
                 max_features=self.max_features_,
-                random_state=rng.randint(np.iinfo(np.int32).max),
+                random_state=seed,
             )
-            self.estimators_.append(tree.fit(X[rows], index[rows]))
+            return tree.fit(X[rows], index[rows])
+
+        if self.n_jobs > 1:  # tree fitting releases the GIL; the draws fix the result
+            from concurrent.futures import ThreadPoolExecutor
+
+            with ThreadPoolExecutor(self.n_jobs) as pool:
+                self.estimators_ = list(pool.map(grow, draws))
+        else:
+            self.estimators_ = [grow(d) for d in draws]
         return self
 
     def votes(self, X) -> np.ndarray:

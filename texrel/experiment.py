@@ -136,13 +136,15 @@ def learning_split(index, sizes, test_per_object: int, seed: int = 0):
 
 
 _VIEWS = (("kinect1",), ("kinect1", "kinect2"), ())  # 1, 2 and all 3 views
+_THREADS = 2  # tree-growing threads per forest
 
 
 def _fit_score(X, y, train, test, seed: int, settings: Settings) -> dict:
     ok_train = [k for k in train if not np.isnan(X[k]).any()]
     ok_test = [k for k in test if not np.isnan(X[k]).any()]
     split = 2 if len(ok_train) < 5 * len(set(y[ok_train])) else 5
-    forest = TexletForest(random_state=seed, min_samples_split=split).fit(X[ok_train], y[ok_train])
+    forest = TexletForest(random_state=seed, min_samples_split=split, n_jobs=_THREADS)
+    forest.fit(X[ok_train], y[ok_train])
     scores = evaluate(Model.from_forest(settings, forest), X[ok_test], y[ok_test])
     missed = len(test) - len(ok_test)
     return {**scores, "missed": missed}

@@ -52,3 +52,11 @@ def test_candidates_and_seeding(blobs):
         assert len(cands) <= 4 and all(c >= 0.25 for c in shares)
         assert shares == sorted(shares, reverse=True)
         assert len(cands) == int((row >= 0.25).sum())
+
+
+def test_threads_do_not_change_the_forest():
+    rng = np.random.default_rng(3)
+    X, y = rng.random((200, 20)), rng.integers(0, 5, 200)
+    one = TexletForest(n_estimators=20, random_state=1).fit(X, y)
+    two = TexletForest(n_estimators=20, random_state=1, n_jobs=2).fit(X, y)
+    assert np.array_equal(one.votes(X), two.votes(X))
