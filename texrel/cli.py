@@ -331,6 +331,7 @@ def _demo(args) -> int:
     from tqdm import tqdm
 
     from sim.generate import GenerateConfig, generate
+    from texrel.bop import _atomic_write
     from texrel.dataset import BopDataset
     from texrel.experiment import Plan, run
     from texrel.pose_eval import run as pose_run
@@ -397,8 +398,7 @@ def _demo(args) -> int:
     ]
     for png in sorted((out / "pose" / "overlays").glob("*.png")):
         lines += [f"![{png.stem}](pose/overlays/{png.name})", ""]
-    with open(report, "a") as fh:
-        fh.write("\n".join(lines))
+    _atomic_write(report, (report.read_text() + "\n".join(lines)).encode())
     total = time.perf_counter() - t0
     print(report)
     print(f"recognition accuracy {100 * scores['accuracy']:.1f} % (held-out {held} light)")

@@ -91,6 +91,11 @@ def _index(dataset: BopDataset, objects: int | None) -> list[tuple[int, int, int
             rows.append((scene_id, im_id, obj_ids[0], dataset.read_lighting(scene_id, im_id)))
     if not rows:
         raise TexrelError(f"{dataset.folder}: no samples")
+    presets = sorted({r[3] for r in rows})
+    if len(presets) < 2:
+        raise TexrelError(
+            f"{dataset.folder}: the protocol needs two lighting presets, got {presets}"
+        )
     return rows
 
 
@@ -142,6 +147,8 @@ _THREADS = 2  # tree-growing threads per forest
 def _fit_score(X, y, train, test, seed: int, settings: Settings) -> dict:
     ok_train = [k for k in train if not np.isnan(X[k]).any()]
     ok_test = [k for k in test if not np.isnan(X[k]).any()]
+    if not ok_train or not ok_test:
+        raise TexrelError(f"{settings.sensor}: no training or test sample with an object")
     split = 2 if len(ok_train) < 5 * len(set(y[ok_train])) else 5
     forest = TexletForest(random_state=seed, min_samples_split=split, n_jobs=_THREADS)
     forest.fit(X[ok_train], y[ok_train])
@@ -155,7 +162,7 @@ def _protocol(cache, index, settings: Settings, plan: Plan, seeds: int, bases=No
     ids = [(r[0], r[1]) for r in index]
     y = np.array([r[2] for r in index])
     X = cache.signatures(ids, settings, bases)
-    runs, confusion, labels, topk = [], None, None, []
+    runs, confusion, labels, topk, unpooled = [], None, None, [], 0
     for held, train, test in protocol_splits(index, plan.train_per_object, plan.test_per_object):
         for seed in range(seeds):
             s = _fit_score(X, y, train, test, seed, settings)
@@ -166,6 +173,8 @@ def _protocol(cache, index, settings: Settings, plan: Plan, seeds: int, bases=No
                 confusion, labels = c, s["labels"]
             elif s["labels"] == labels:
                 confusion = confusion + c
+            else:  # an object without a usable sample: this run is not pooled
+                unpooled += 1
     acc = np.array([r["accuracy"] for r in runs])
     return {
         "settings": settings.to_dict(),
@@ -175,6 +184,7 @@ def _protocol(cache, index, settings: Settings, plan: Plan, seeds: int, bases=No
         "top_k": float(np.mean(topk)),
         "labels": labels,
         "confusion": confusion.tolist(),
+        "unpooled_runs": unpooled,
     }
 
 
@@ -195,7 +205,7 @@ def _colour_specs(plan: Plan) -> dict:
     out = {}
     for name, rels in sets.items():
         for b in plan.bins:
-            bins = b if len(rels[0]) < 3 else max(3, b // 2)  # 3D histograms grow as bins^3
+            bins = b if len(rels[0]) < 3 else max(2, b // 2)  # 3D histograms grow as bins^3
             out[(name, "bins", b)] = _spec(name, [HistogramSpec(r, bins, 1.0) for r in rels])
         for s in plan.sigmas:
             bins = 10 if len(rels[0]) < 3 else 5
@@ -214,7 +224,7 @@ def _shape_specs(plan: Plan) -> dict:
     out = {}
     for name, rels in sets.items():
         for b in plan.shape_bins:
-            bins = b if len(rels[0]) < 3 else max(3, b // 2)
+            bins = b if len(rels[0]) < 3 else max(2, b // 2)
             out[(name, "bins", b)] = _spec(name, [HistogramSpec(r, bins, 0.5) for r in rels])
         for s in plan.sigmas:
             bins = 12 if len(rels[0]) < 3 else 6

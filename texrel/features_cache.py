@@ -58,6 +58,10 @@ _TEXLET_KEYS = (  # the defaults a texlet file depends on
     "SGBM_MIN_DISPARITY",
     "SGBM_NUM_DISPARITIES",
     "SGBM_BLOCK_SIZE",
+    "SGBM_UNIQUENESS",
+    "SGBM_SPECKLE_WINDOW",
+    "SGBM_SPECKLE_RANGE",
+    "SGBM_DISP12_MAX_DIFF",
 )
 
 
@@ -78,8 +82,11 @@ def _texlets_of(root: str, split: str, sensor: str, scene_id: int, im_id: int) -
         if clusters:
             tex = extract(view, clusters[0].masks[view.name], points=points[view.name])
             out[f"pts{k}"], out[f"normals{k}"], out[f"rgb{k}"] = tex.pts, tex.normals, tex.rgb
-        cal = fit_calibration(read_patches(view, sample.capture.checker))
-        out[f"cal{k}"] = np.concatenate([[cal.s, cal.t, cal.s_ref, cal.t_ref], cal.M.ravel()])
+        try:  # kept for the calibrated experiments; NaN when the checker cannot be read
+            cal = fit_calibration(read_patches(view, sample.capture.checker))
+            out[f"cal{k}"] = np.concatenate([[cal.s, cal.t, cal.s_ref, cal.t_ref], cal.M.ravel()])
+        except (TexrelError, AttributeError):
+            out[f"cal{k}"] = np.full(13, np.nan)
     return out
 
 
@@ -104,6 +111,8 @@ def _fused(data, views, calibrate: bool):
         rgb = data[f"rgb{k}"]
         if calibrate and len(rgb):
             c = data[f"cal{k}"]
+            if np.isnan(c).any():
+                raise TexrelError(f"{name}: the colour checker could not be read for calibration")
             cal = Calibration(c[0], c[1], c[4:].reshape(3, 3), c[2], c[3])
             rgb = np.clip(cal.correct(rgb * 255.0) / 255.0, 0, 1)
         parts.append((data[f"pts{k}"], data[f"normals{k}"], rgb))
@@ -155,19 +164,7 @@ class FeatureCache:
             {
                 "dataset": self.dataset_key,
                 "sensor": sensor,
-                "texlets": [
-                    defaults.TEXLET_STRIDE,
-                    defaults.TEXLET_RADIUS,
-                    defaults.TEXLET_MIN_POINTS,
-                    defaults.TEXLET_FLATNESS,
-                ],
-                "segment": [
-                    defaults.SEGMENT_STRIDE,
-                    defaults.PLANE_DISTANCE,
-                    defaults.TABLE_CLEARANCE,
-                    defaults.CLUSTER_EPS,
-                    defaults.CLUSTER_MIN_POINTS,
-                ],
+                "defaults": {k: getattr(defaults, k) for k in _TEXLET_KEYS},
             }
         )
         return self.folder / f"texlets-{sensor}-{key}"

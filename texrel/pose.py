@@ -72,7 +72,8 @@ class Detection:
     """One cluster of a table.
 
     ``obj_id`` None means unknown (vote share below the threshold); then
-    ``world_from_object`` is None too. ``fit`` is the fraction of the
+    ``world_from_object`` is None too, as it is when there was no model to
+    align. ``fit`` is the fraction of the
     cluster's points within ``POSE_INLIER`` of the aligned model, ``score``
     the fraction of the model's points within ``POSE_INLIER`` of the
     cluster. A pose is ``verified`` when what must match does: every
@@ -150,6 +151,8 @@ def _ransac(source, target, seed: int) -> np.ndarray:
     reg = o3d.pipelines.registration
     source = source.voxel_down_sample(POSE_RANSAC_VOXEL)
     target = target.voxel_down_sample(POSE_RANSAC_VOXEL)
+    source.normalize_normals()  # thinning averages normals
+    target.normalize_normals()
     checkers = [
         reg.CorrespondenceCheckerBasedOnEdgeLength(POSE_EDGE_LENGTH),
         reg.CorrespondenceCheckerBasedOnDistance(POSE_INLIER * 1.5),
@@ -318,11 +321,13 @@ def estimate(
     ----------
     capture : Capture
     model : Model
-        A recogniser; ``source="training"`` needs its references.
+        A recogniser trained with pose references (both sources use them:
+        the training samples' clouds, or how the objects rested).
     source : {"training", "mesh"}
         Align the nearest training sample, or the object's mesh.
     meshes : dict obj_id -> Texlets, optional
-        Object-frame models for ``source="mesh"`` (e.g. :func:`mesh_cloud`).
+        Object-frame models for ``source="mesh"`` (e.g. :func:`mesh_cloud`);
+        a recognised object without one gets no pose.
     threshold : float
         Vote share below which a cluster is unknown.
     seed : int
@@ -353,16 +358,30 @@ def estimate(
             )
             continue
         refs = model.references
-        if refs is None or not (refs.obj_ids == result.obj_id).any():
+        if not (refs.obj_ids == result.obj_id).any():
             raise TexrelError(f"the model holds no training sample of object {result.obj_id}")
         if source == "training":
             nearest = refs.nearest(result.obj_id, x, POSE_REFERENCES)
             candidates = [(int(k), refs.cloud(k), refs.poses[k][None, :3, :3]) for k in nearest]
-        else:
-            if meshes is None or result.obj_id not in meshes:
-                raise TexrelError(f"no mesh given for object {result.obj_id}")
+        elif meshes is not None and result.obj_id in meshes:
             rests = refs.poses[refs.obj_ids == result.obj_id][:, :3, :3]
             candidates = [(None, meshes[result.obj_id], rests)]
+        else:  # recognised, but there is no mesh to align: no pose
+            seconds["nearest"] = time.perf_counter() - t2
+            detections.append(
+                Detection(
+                    result.obj_id,
+                    result.confidence,
+                    None,
+                    0.0,
+                    0.0,
+                    found.cluster,
+                    None,
+                    seconds,
+                    False,
+                )
+            )
+            continue
         seconds["nearest"] = time.perf_counter() - t2
         best = None
         for k, (reference, target, rests) in enumerate(candidates):

@@ -1,11 +1,14 @@
 """Pose estimation on a dataset of tables, scored against its ground truth.
 
-Each detection is matched to the ground-truth instance that owns most of its
-cluster's pixels (the visible-instance masks of every view); a cluster on no
-instance is a false detection. Recognition accuracy is over matched
-clusters; pose errors (:mod:`texrel.metrics`) are over clusters recognised
-as the right object. Objects absent from the model's classes count towards
-the rejection rate: the share of them reported unknown.
+Each detection is matched, one to one, to the ground-truth instance that
+owns most of its cluster's pixels (the visible-instance masks of every
+view); a cluster on no instance is a false detection. Recognition accuracy
+is over matched clusters; pose errors (:mod:`texrel.metrics`) and the
+recall in ``pose`` are over clusters recognised as the right object;
+``recall_over_all_instances`` counts every ground-truth instance of a
+trained object, missed or misrecognised ones as failures. Objects absent
+from the model's classes count towards the rejection rate: the share of
+them reported unknown.
 
 Outputs: ``results.csv`` (BOP results: ``scene_id,im_id,obj_id,score,R,t,
 time``, pose in the frame of the sensor ``POSE_FRAME``, t in mm, R row-major,
@@ -38,21 +41,34 @@ _PURPLE, _GREEN, _RED = (170, 40, 200), (40, 220, 60), (230, 30, 30)
 
 
 def match(detections: list[Detection], masks: dict) -> list[int]:
-    """Ground-truth instance (1-based; 0 = none) of each detection.
+    """Ground-truth instance (1-based; 0 = none) of each detection, one to one.
+
+    A detection may take the instance owning most of its cluster's pixels
+    (over every view) when they outnumber its pixels on no instance; pairs
+    are assigned by overlap, largest first, each instance at most once.
 
     Parameters
     ----------
     detections : list of Detection
     masks : dict view name -> (H, W) int32 instance map (0 = no object)
     """
-    out = []
-    for det in detections:
-        labels = np.concatenate(
-            [masks[name][m] for name, m in det.cluster.masks.items() if name in masks]
-        )
-        counts = np.bincount(labels, minlength=1) if len(labels) else np.zeros(1, np.int64)
-        best = int(np.argmax(counts[1:]) + 1) if len(counts) > 1 else 0
-        out.append(best if best and counts[best] > counts[0] else 0)
+    size = 1 + max((int(m.max()) for m in masks.values() if m.size), default=0)
+    overlap = np.zeros((len(detections), size), np.int64)
+    for d, det in enumerate(detections):
+        for name, m in det.cluster.masks.items():
+            if name in masks:
+                overlap[d] += np.bincount(masks[name][m], minlength=size)[:size]
+    pairs = [
+        (overlap[d, k], d, k)
+        for d in range(len(detections))
+        for k in range(1, size)
+        if overlap[d, k] > overlap[d, 0]
+    ]
+    out, taken = [0] * len(detections), set()
+    for _, d, k in sorted(pairs, reverse=True):
+        if out[d] == 0 and k not in taken:
+            out[d] = k
+            taken.add(k)
     return out
 
 
@@ -122,7 +138,7 @@ def run(dataset: BopDataset, model: Model, source: str, out: Path, log=None) -> 
 
     known = {int(c) for c in model.classes}
     meshes = {o: cloud(o) for o in sorted(known & set(infos))} if source == "mesh" else None
-    records, rows, images, overlays = [], [], [], {}
+    records, rows, images, overlays, instances = [], [], [], {}, []
     for scene_id in dataset.scene_ids():
         for im_id in dataset.image_ids(scene_id):
             sample = dataset.read(scene_id, im_id)
@@ -146,12 +162,11 @@ def run(dataset: BopDataset, model: Model, source: str, out: Path, log=None) -> 
                     "verified": det.verified,
                     "seconds": det.seconds,
                 }
-                if det.obj_id is not None:
+                if det.world_from_object is not None:
                     rows.append((scene_id, im_id, det, seconds, camera))
-                    pts = cloud(det.obj_id).pts
-                    drawn.append(
-                        pts @ det.world_from_object[:3, :3].T + det.world_from_object[:3, 3]
-                    )
+                    T = det.world_from_object
+                    if det.obj_id in infos:  # the tables' models hold the objects on them
+                        drawn.append(cloud(det.obj_id).pts @ T[:3, :3].T + T[:3, 3])
                     if truth is not None and truth.obj_id == det.obj_id:
                         model_pts = dataset.model(det.obj_id)["pts"] / 1000.0
                         rec["errors"] = pose_errors(
@@ -160,17 +175,18 @@ def run(dataset: BopDataset, model: Model, source: str, out: Path, log=None) -> 
                             model_pts,
                             infos[det.obj_id],
                         )
-                elif POSE_FRAME in det.cluster.masks:
+                elif det.obj_id is None and POSE_FRAME in det.cluster.masks:
                     outlines.append((det.cluster.masks[POSE_FRAME], _RED))
                 records.append(rec)
-            instances = sample.truth.masks.get(POSE_FRAME)
-            if instances is not None:
-                outlines += [(instances == k + 1, _GREEN) for k in range(len(sample.truth.objects))]
+            instances += [o.obj_id for o in sample.truth.objects]
+            frame = sample.truth.masks.get(POSE_FRAME)
+            if frame is not None:
+                outlines += [(frame == k + 1, _GREEN) for k in range(len(sample.truth.objects))]
             overlays[f"{scene_id:06d}_{im_id:06d}.png"] = overlay(rgb, camera, drawn, outlines)
             if log:
                 found = len(detections)
                 log(f"pose: scene {scene_id} image {im_id}: {found} clusters, {seconds:.2f} s")
-    metrics = _metrics(records, known, images, source)
+    metrics = _metrics(records, known, images, source, instances)
     _write(out, rows, metrics, overlays)
     return metrics
 
@@ -190,16 +206,19 @@ def _stage_stats(records: list[dict]) -> dict:
     return out
 
 
-def _metrics(records: list[dict], known: set, images: list[float], source: str) -> dict:
+def _metrics(
+    records: list[dict], known: set, images: list[float], source: str, instances: list[int]
+) -> dict:
     matched = [r for r in records if r["gt_obj_id"] is not None]
     in_training = [r for r in matched if r["gt_obj_id"] in known]
     absent = [r for r in matched if r["gt_obj_id"] not in known]
     right = [r for r in in_training if r["obj_id"] == r["gt_obj_id"]]
-    errors = [r["errors"] for r in right]
+    errors = [r["errors"] for r in right if "errors" in r]
+    trained = [o for o in instances if o in known]
     per_object = {}
     for obj_id in sorted({r["gt_obj_id"] for r in in_training}):
         mine = [r for r in in_training if r["gt_obj_id"] == obj_id]
-        good = [r["errors"] for r in mine if r["obj_id"] == obj_id]
+        good = [r["errors"] for r in mine if r["obj_id"] == obj_id and "errors" in r]
         per_object[str(obj_id)] = {
             "clusters": len(mine),
             "recognised": len(good),
@@ -220,6 +239,10 @@ def _metrics(records: list[dict], known: set, images: list[float], source: str) 
         "false_flags": (float(np.mean([not r["verified"] for r in right])) if right else None),
         "absent_clusters": len(absent),
         "pose": summarise(errors),
+        "instances": len(instances),
+        "recall_over_all_instances": (
+            sum(e["correct"] for e in errors) / len(trained) if trained else None
+        ),
         "per_object": per_object,
         "seconds_per_object": _stage_stats(records),
         "seconds_per_image": {
@@ -232,6 +255,8 @@ def _metrics(records: list[dict], known: set, images: list[float], source: str) 
 def _write(out: Path, rows: list, metrics: dict, overlays: dict) -> None:
     out.mkdir(parents=True, exist_ok=True)
     (out / "overlays").mkdir(exist_ok=True)
+    for old in (out / "overlays").glob("*.png"):  # a run's overlays are its own
+        old.unlink()
     text = io.StringIO()
     writer = csv.writer(text, lineterminator="\n")
     writer.writerow(["scene_id", "im_id", "obj_id", "score", "R", "t", "time"])

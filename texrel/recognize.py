@@ -13,12 +13,14 @@ loading one never runs code.
 
 from __future__ import annotations
 
+import io
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
+from texrel.bop import _atomic_write
 from texrel.capture import Capture, View
 from texrel.classifier import TexletForest
 from texrel.clouds import References, fuse_clouds, view_cloud
@@ -271,8 +273,9 @@ class Model:
             arrays.update({f"ref_{k}": v for k, v in self.references.arrays().items()})
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
-        with open(path, "wb") as fh:
-            np.savez_compressed(fh, **arrays)
+        buffer = io.BytesIO()
+        np.savez_compressed(buffer, **arrays)
+        _atomic_write(path, buffer.getvalue())
 
 
 def load_model(path) -> Model:

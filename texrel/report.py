@@ -26,6 +26,18 @@ FIGURES = {
 }
 
 
+def _save(fig, path) -> None:
+    """Write a figure as PNG in one step, then close it."""
+    import io
+
+    import matplotlib.pyplot as plt
+
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format="png", dpi=100)
+    plt.close(fig)
+    _atomic_write(Path(path), buffer.getvalue())
+
+
 def _sweep_plot(path, rows, axis, title, xlabel):
     import matplotlib.pyplot as plt
 
@@ -48,8 +60,7 @@ def _sweep_plot(path, rows, axis, title, xlabel):
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7)
     fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
+    _save(fig, path)
 
 
 def _groups(rows, axis):
@@ -70,8 +81,7 @@ def _bars(path, labels, values, errors, title):
     ax.set_title(title)
     ax.grid(axis="y", alpha=0.3)
     fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
+    _save(fig, path)
 
 
 def _curves_plot(path, curves):
@@ -87,8 +97,7 @@ def _curves_plot(path, curves):
     ax.grid(alpha=0.3)
     ax.legend()
     fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
+    _save(fig, path)
 
 
 def _thumbnail(dataset: BopDataset, scene_id: int, im_id: int, size: int = 96) -> np.ndarray:
@@ -131,8 +140,7 @@ def _least_plot(path, dataset: BopDataset, least, index_of):
             axes[row, col].set_title(label, fontsize=8)
     fig.suptitle(FIGURES["fig16_least_recognised.png"], fontsize=9)
     fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
+    _save(fig, path)
 
 
 def _row(name, ours, paper, unit="%"):
@@ -237,7 +245,8 @@ def _markdown(results: dict, dataset: BopDataset) -> str:
         f"this run on Python {platform.python_version()}.",
         "",
         f"Wall time: {results['seconds']['total']:.0f} s "
-        f"({results['features_computed']} samples' features computed, the rest from the cache). "
+        f"({results['features_computed']} texlet files and histogram rows computed, "
+        "the rest read from the cache). "
         "Per stage (s): "
         + ", ".join(f"{k} {v:.0f}" for k, v in results["seconds"].items() if k != "total")
         + ".",

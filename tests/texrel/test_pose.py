@@ -97,8 +97,8 @@ def test_bad_requests_are_clear_errors(world):
     model, _, _, (capture, _), _ = world
     with pytest.raises(TexrelError, match="model source"):
         estimate(capture, model, "cad")
-    with pytest.raises(TexrelError, match="no mesh given"):
-        estimate(capture, model, "mesh", meshes={})
+    unposed = estimate(capture, model, "mesh", meshes={})  # recognised, nothing to align
+    assert unposed and all(d.world_from_object is None and not d.verified for d in unposed)
     bare = Model(model.settings, model.classes, model.trees)
     with pytest.raises(TexrelError, match="no training references"):
         estimate(capture, bare)
