@@ -15,6 +15,7 @@ __all__ = [
     "GRID_STEP",
     "PLANE_DISTANCE",
     "PLANE_ITERATIONS",
+    "PLANE_SCORE_POINTS",
     "POSE_COLOUR_WEIGHT",
     "POSE_EDGE_LENGTH",
     "POSE_FPFH_RADIUS",
@@ -95,6 +96,7 @@ CANDIDATE_THRESHOLD = 0.25  # vote share of a recognition candidate (§IV-F, §V
 SEGMENT_STRIDE = 16  # the table plane is fitted to every 16th point of the fused cloud
 PLANE_DISTANCE = 0.005  # m, RANSAC inlier distance of the table plane
 PLANE_ITERATIONS = 500
+PLANE_SCORE_POINTS = 4000  # points each plane hypothesis is scored on
 TABLE_CLEARANCE = 0.008  # m above the plane where objects begin (Kinect noise is ~2 mm here)
 CLUSTER_EPS = 0.01  # m, DBSCAN neighbourhood
 CLUSTER_MIN_POINTS = 200  # smaller clusters are noise

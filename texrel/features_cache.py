@@ -50,6 +50,7 @@ _TEXLET_KEYS = (  # the defaults a texlet file depends on
     "SEGMENT_STRIDE",
     "PLANE_DISTANCE",
     "PLANE_ITERATIONS",
+    "PLANE_SCORE_POINTS",
     "TABLE_CLEARANCE",
     "CLUSTER_EPS",
     "CLUSTER_MIN_POINTS",

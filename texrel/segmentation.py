@@ -1,7 +1,7 @@
 """Table removal and object clustering (paper §III-A).
 
 The views' depth is lifted to world points and fused; a RANSAC plane fit
-(Open3D) finds the table, and the points more than a few millimetres above
+finds the table, and the points more than a few millimetres above
 it, inside an optional crop box, are clustered by Euclidean distance
 (Open3D's DBSCAN). Clusters with too few points are noise. Each cluster is
 returned as one pixel mask per view, so texlets can be taken from the images.
@@ -19,12 +19,13 @@ from texrel.defaults import (
     CLUSTER_MIN_POINTS,
     PLANE_DISTANCE,
     PLANE_ITERATIONS,
+    PLANE_SCORE_POINTS,
     SEGMENT_STRIDE,
     TABLE_CLEARANCE,
 )
 from texrel.errors import TexrelError
 
-__all__ = ["Cluster", "segment"]
+__all__ = ["Cluster", "fit_plane", "segment"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -34,6 +35,39 @@ class Cluster:
     masks: dict
     centroid: np.ndarray
     size: int
+
+
+def fit_plane(pts: np.ndarray, rng: np.random.Generator) -> tuple[np.ndarray, float]:
+    """The dominant plane of a point set by RANSAC, refined by least squares.
+
+    ``PLANE_ITERATIONS`` triples are scored on a fixed subsample of at most
+    ``PLANE_SCORE_POINTS`` points; the best plane's inliers (within
+    ``PLANE_DISTANCE``) among all points are then fitted by SVD. The result
+    depends only on the points and ``rng`` (Open3D's multi-threaded RANSAC
+    does not repeat exactly).
+
+    Parameters
+    ----------
+    pts : (n, 3) float, n >= 3
+    rng : numpy Generator
+
+    Returns
+    -------
+    unit normal (3,) and offset d with normal · p + d = 0 on the plane.
+    """
+    probe = pts[rng.choice(len(pts), min(len(pts), PLANE_SCORE_POINTS), replace=False)]
+    a, b, c = (pts[rng.integers(0, len(pts), PLANE_ITERATIONS)] for _ in range(3))
+    normals = np.cross(b - a, c - a)
+    length = np.linalg.norm(normals, axis=1)
+    ok = length > 1e-12
+    normals, a = normals[ok] / length[ok, None], a[ok]
+    offsets = -np.einsum("ij,ij->i", normals, a)
+    inliers = (np.abs(probe @ normals.T + offsets) <= PLANE_DISTANCE).sum(axis=0)
+    best = int(np.argmax(inliers))
+    near = np.abs(pts @ normals[best] + offsets[best]) <= PLANE_DISTANCE
+    centre = pts[near].mean(axis=0)
+    normal = np.linalg.svd(pts[near] - centre, full_matrices=False)[2][2]
+    return normal, float(-normal @ centre)
 
 
 def segment(capture: Capture, views=None, crop=None, seed: int = 0, points=None) -> list[Cluster]:
@@ -66,12 +100,7 @@ def segment(capture: Capture, views=None, crop=None, seed: int = 0, points=None)
     sample = sample[np.isfinite(sample[:, 0])]
     if len(sample) < 3:
         return []
-    o3d.utility.random.seed(seed)
-    sampled = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(sample))
-    plane, _ = sampled.segment_plane(PLANE_DISTANCE, 3, PLANE_ITERATIONS)
-    normal, d = np.asarray(plane[:3]), plane[3]
-    scale = np.linalg.norm(normal)
-    normal, d = normal / scale, d / scale
+    normal, d = fit_plane(sample, np.random.default_rng(seed))
     if normal[2] < 0:  # the table's normal points up, towards the cameras
         normal, d = -normal, -d
     pts, owner, pixel = [], [], []
