@@ -51,6 +51,7 @@ __all__ = [
     "TABLE_SHININESS",
     "TABLE_SPECULAR",
     "TABLE_THICKNESS",
+    "TEXTURE_EDGE_MM",
     "TIME_STEP",
     "VIBRATION_RESIDUAL",
 ]
@@ -111,3 +112,4 @@ MITSUBA_NEAR, MITSUBA_FAR = 1e-3, 100.0  # m, Mitsuba's clip planes
 PYBULLET_DIFFUSE, PYBULLET_SPECULAR = 0.8, 0.1  # TinyRenderer's light coefficients
 GRAVITY = 9.81  # m/s²
 SETTLE_ATTEMPTS = 5  # drops tried before an object that never rests is an error
+TEXTURE_EDGE_MM = 4.0  # longest edge of a printed object's exported model

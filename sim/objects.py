@@ -25,6 +25,7 @@ from sim.defaults import (
     SYMMETRY_ANGLES,
     SYMMETRY_SAMPLES,
     SYMMETRY_TOL_MM,
+    TEXTURE_EDGE_MM,
 )
 from sim.schema import Section, read_toml
 from sim.shapes import FAMILIES, ShapeError, build_shape
@@ -230,14 +231,21 @@ def export_models(objects: ObjectSet, folder) -> None:
 
     Each face has its own three vertices carrying the face normal, so part
     colours follow the faces; vertex colours sample :func:`surface_colour` at
-    the vertices (textures show only as finely as the mesh is tessellated).
+    the vertices. A textured object's faces are first split to edges of at
+    most ``TEXTURE_EDGE_MM``, so its print shows in the vertex colours.
     """
+    import trimesh
+
     folder = Path(folder)
     infos = {}
     for spec in objects.objects:
         mesh = build_mesh(spec)
-        pts = mesh.vertices[mesh.faces].reshape(-1, 3)
-        normals = np.repeat(mesh.face_normals, 3, axis=0)
+        vertices, faces = mesh.vertices, mesh.faces
+        if spec.texture is not None:
+            vertices, faces = trimesh.remesh.subdivide_to_size(vertices, faces, TEXTURE_EDGE_MM)
+        split = trimesh.Trimesh(vertices, faces, process=False)
+        pts = split.vertices[split.faces].reshape(-1, 3)
+        normals = np.repeat(split.face_normals, 3, axis=0)
         faces = np.arange(len(pts)).reshape(-1, 3)
         rgb = np.round(surface_colour(spec, pts, normals) * 255).astype(np.uint8)
         write_model_ply(folder / f"obj_{spec.id:06d}.ply", pts, faces, normals, rgb)

@@ -17,7 +17,9 @@ __all__ = [
     "PLANE_ITERATIONS",
     "PLANE_SCORE_POINTS",
     "POSE_COLOUR_WEIGHT",
+    "POSE_DISTINCT",
     "POSE_EDGE_LENGTH",
+    "POSE_FIT_MARGIN",
     "POSE_FPFH_RADIUS",
     "POSE_ICP_ITERATIONS",
     "POSE_INLIER",
@@ -123,7 +125,9 @@ POSE_NORMAL_ANGLE = 30.0  # degrees, pre-rejection: matched normals agree after 
 POSE_REST_TOLERANCE = 10.0  # degrees between up directions of two distinct resting orientations
 POSE_TURN_STEP = 15.0  # degrees between turns about the vertical of a resting hypothesis
 POSE_SCORE_POINTS = 200  # cluster points a hypothesis is scored on
-POSE_TOP = 2  # best-scored hypotheses refined by ICP
+POSE_TOP = 6  # best-scored distinct hypotheses refined by ICP
+POSE_DISTINCT = 20.0  # degrees between two refined hypotheses
+POSE_FIT_MARGIN = 0.15  # refined hypotheses fit at most this much worse than the best
 POSE_TIE = 0.02  # refined fits this close to the best are told apart by colour
 POSE_ICP_ITERATIONS = 15  # per ICP round (10 mm, then 5 mm correspondences)
 POSE_MIN_FIT = 0.9  # a mesh pose fitting fewer cluster points within POSE_INLIER is unverified

@@ -13,8 +13,8 @@
    triple before it is scored) and, because objects rest on the table
    (world z up), from the resting orientations seen in training turned
    about the vertical in ``POSE_TURN_STEP`` steps. Each is scored on a
-   sample of the cluster's points; the best few are refined by
-   point-to-plane ICP, and the one that fits most cluster points wins (ties
+   sample of the cluster's points; the best few distinct ones are refined
+   by point-to-plane ICP, and the one that fits most cluster points wins (ties
    go to the best colour correlation, which tells the turns of a printed
    object apart). The cluster is aligned to the model, not the model to the
    cluster, so the model's unseen side cannot attract correspondences.
@@ -38,7 +38,9 @@ from texrel.colour import srgb_to_lab
 from texrel.defaults import (
     CANDIDATE_THRESHOLD,
     POSE_COLOUR_WEIGHT,
+    POSE_DISTINCT,
     POSE_EDGE_LENGTH,
+    POSE_FIT_MARGIN,
     POSE_FPFH_RADIUS,
     POSE_ICP_ITERATIONS,
     POSE_INLIER,
@@ -226,6 +228,23 @@ def _fits(tree: cKDTree, pts: np.ndarray, hypotheses: np.ndarray) -> np.ndarray:
     return (dist.reshape(len(hypotheses), -1) <= POSE_INLIER).mean(axis=1)
 
 
+def _distinct(hypotheses: np.ndarray, fits: np.ndarray) -> list[int]:
+    """Up to ``POSE_TOP`` best-fitting hypotheses, each turned at least
+    ``POSE_DISTINCT`` degrees from those taken, within ``POSE_FIT_MARGIN``
+    of the best fit: the poses a symmetric shape cannot tell apart all get
+    refined, so colour can choose among them."""
+    order = np.argsort(-fits, kind="stable")
+    cos = np.cos(np.radians(POSE_DISTINCT))
+    taken: list[int] = []
+    for k in order:
+        if len(taken) == POSE_TOP or fits[k] < fits[order[0]] - POSE_FIT_MARGIN:
+            break
+        R = hypotheses[k, :3, :3]
+        if all((np.trace(R @ hypotheses[j, :3, :3].T) - 1) / 2 < cos for j in taken):
+            taken.append(int(k))
+    return taken
+
+
 def _colour_match(scene: Texlets, model: Texlets, index: np.ndarray, near: np.ndarray) -> float:
     """Correlation of the CIELAB colours of matched scene and model points."""
     if near.sum() < 10:
@@ -273,7 +292,7 @@ def align(
     tree = cKDTree(model.pts)
     rng = np.random.default_rng(seed)
     probe = scene.pts[rng.choice(len(scene), min(POSE_SCORE_POINTS, len(scene)), replace=False)]
-    best = np.argsort(-_fits(tree, probe, hypotheses), kind="stable")[:POSE_TOP]
+    best = _distinct(hypotheses, _fits(tree, probe, hypotheses))
     t1 = time.perf_counter()
     refined = []
     for k in best:
