@@ -30,7 +30,8 @@ from texrel.training import extract_features, train
 
 
 def _small_set(folder: Path):
-    scene, objects = str(ROOT / "scenes" / "workcell.toml"), str(ROOT / "scenes" / "objects100.toml")
+    scene = str(ROOT / "scenes" / "workcell.toml")
+    objects = str(ROOT / "scenes" / "objects100.toml")
     presets = ("standard", "dark", "bright")
     subset = tuple(range(1, 21))
     single = GenerateConfig(scene, objects, "objects", 0, presets, samples=4, subset=subset)
@@ -62,7 +63,8 @@ def main():
         for s in samples:
             data.read(s.scene_id, s.im_id)
         read = (time.perf_counter() - t0) / len(samples)
-        meshes = {int(o): mesh_cloud(data.model(int(o))) for o in model.classes}
+        known = {int(o) for o in model.classes}
+        meshes = {o: mesh_cloud(data.model(o)) for o in data.models_info() if o in known}
         estimate(samples[0].capture, model)  # compile the relation kernels
         out = {"tables": len(samples), "read_seconds_per_table": read}
         for source in SOURCES:
