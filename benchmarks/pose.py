@@ -8,7 +8,7 @@ total. Target (issue: pose estimation): median <= 150 ms per object (the
 paper: < 500 ms). Reading the tables from disk is the baseline.
 
 Without ``--data`` and ``--model`` a small set is generated and trained on
-(objects 1-20, 4 samples each, and 4 tables of 3-6 of them).
+(objects 1-20, 3 samples each (one per preset), and 4 tables of 3-6 of them).
 
     python benchmarks/pose.py [--data TABLES --model MODEL]
 """
@@ -34,7 +34,7 @@ def _small_set(folder: Path):
     objects = str(ROOT / "scenes" / "objects100.toml")
     presets = ("standard", "dark", "bright")
     subset = tuple(range(1, 21))
-    single = GenerateConfig(scene, objects, "objects", 0, presets, samples=4, subset=subset)
+    single = GenerateConfig(scene, objects, "objects", 0, presets, samples=3, subset=subset)
     generate(single, folder / "d", log=lambda _: None)
     tables = GenerateConfig(scene, objects, "tables", 1, presets, tables=4, subset=subset)
     generate(tables, folder / "t", log=lambda _: None)
