@@ -71,14 +71,14 @@ def _digest(obj) -> str:
 
 
 def _texlets_of(root: str, split: str, sensor: str, scene_id: int, im_id: int) -> dict:
-    """Per view: raw texlets and calibration; ``found`` False when nothing is on the table."""
+    """Per view: raw texlets (absent when nothing is on the table) and calibration."""
     sample = BopDataset(root, split).read(scene_id, im_id)
     views = sensor_views(sample.capture, Settings(sensor=sensor))
     points = {v.name: v.points() for v in views}
     clusters = segment(
         Capture(tuple(views), sample.capture.lighting, sample.capture.checker), points=points
     )
-    out = {"found": np.array(bool(clusters)), "views": np.array([v.name for v in views])}
+    out = {"views": np.array([v.name for v in views])}
     for k, view in enumerate(views):
         if clusters:
             tex = extract(view, clusters[0].masks[view.name], points=points[view.name])

@@ -131,6 +131,13 @@ def run(dataset: BopDataset, model: Model, source: str, out: Path, log=None) -> 
     infos = dataset.models_info()
     clouds: dict = {}
 
+    vertices: dict = {}
+
+    def model_pts(obj_id):  # each model is read once
+        if obj_id not in vertices:
+            vertices[obj_id] = dataset.model(obj_id)["pts"] / 1000.0
+        return vertices[obj_id]
+
     def cloud(obj_id):
         if obj_id not in clouds:
             clouds[obj_id] = mesh_cloud(dataset.model(obj_id))
@@ -168,11 +175,10 @@ def run(dataset: BopDataset, model: Model, source: str, out: Path, log=None) -> 
                     if det.obj_id in infos:  # the tables' models hold the objects on them
                         drawn.append(cloud(det.obj_id).pts @ T[:3, :3].T + T[:3, 3])
                     if truth is not None and truth.obj_id == det.obj_id:
-                        model_pts = dataset.model(det.obj_id)["pts"] / 1000.0
                         rec["errors"] = pose_errors(
                             det.world_from_object,
                             truth.world_from_object,
-                            model_pts,
+                            model_pts(det.obj_id),
                             infos[det.obj_id],
                         )
                 elif det.obj_id is None and POSE_FRAME in det.cluster.masks:
