@@ -126,17 +126,30 @@ class BopDataset:
         sensor = self.sensors(scene_id)[0]
         return self._entry(scene_id, "scene_camera", sensor, im_id).get("lighting", "unknown")
 
-    def read(self, scene_id: int, im_id: int) -> Sample:
-        """Read image ``im_id`` of every sensor of scene ``scene_id``."""
+    def read(self, scene_id: int, im_id: int, kinds=None, masks: bool = True) -> Sample:
+        """Read image ``im_id`` of scene ``scene_id``.
+
+        Parameters
+        ----------
+        scene_id, im_id : int
+        kinds : collection of str, optional
+            Only the sensors of these view kinds (``rgbd``, ``stereo-left``,
+            ``stereo-right``); default every sensor.
+        masks : bool
+            Read the ground-truth instance masks (else ``truth.masks`` is empty).
+        """
         import cv2
 
         folder = self._scene(scene_id)
-        views, masks, objects = [], {}, None
+        views, instances, objects = [], {}, None
         lighting = "unknown"
         for sensor in self.sensors(scene_id):
             sub = f"_{sensor}" if sensor else ""
             cam_json = folder / f"scene_camera{sub}.json"
             entry = self._entry(scene_id, "scene_camera", sensor, im_id)
+            kind = entry.get("kind", "rgbd")
+            if kinds is not None and kind not in kinds:
+                continue
             try:
                 K = np.asarray(entry["cam_K"], np.float64).reshape(3, 3)
                 R = entry.get("cam_R_w2c", np.eye(3).ravel().tolist())
@@ -150,17 +163,17 @@ class BopDataset:
             h, w = rgb.shape[:2]
             camera = Camera(sensor or "camera", K, w, h, invert_pose(_pose(R, t)))
             depth_file = folder / f"depth{sub}" / f"{im_id:06d}.png"
-            kind = entry.get("kind", "rgbd")
             depth = read_depth(depth_file, scale) if kind == "rgbd" else None
             meta = {k: v for k, v in entry.items() if k in ("exposure",)}
             views.append(View(camera, np.ascontiguousarray(rgb), depth, kind, meta))
             lighting = entry.get("lighting", lighting)
             gts = self._entry(scene_id, "scene_gt", sensor, im_id)
-            instance = np.zeros((h, w), np.int32)
-            for k in range(len(gts)):
-                mask_file = folder / f"mask_visib{sub}" / f"{im_id:06d}_{k:06d}.png"
-                instance[_read_image(mask_file, cv2.IMREAD_GRAYSCALE) > 0] = k + 1
-            masks[camera.name] = instance
+            if masks:
+                instance = np.zeros((h, w), np.int32)
+                for k in range(len(gts)):
+                    mask_file = folder / f"mask_visib{sub}" / f"{im_id:06d}_{k:06d}.png"
+                    instance[_read_image(mask_file, cv2.IMREAD_GRAYSCALE) > 0] = k + 1
+                instances[camera.name] = instance
             if objects is None:
                 objects = tuple(
                     ObjectPose(
@@ -175,4 +188,4 @@ class BopDataset:
             c = read_json(checker_file)
             checker = CheckerGeometry(np.asarray(c["world_from_checker"]).reshape(4, 4), c["scale"])
         capture = Capture(tuple(views), lighting, checker)
-        return Sample(scene_id, im_id, capture, GroundTruth(objects or (), masks))
+        return Sample(scene_id, im_id, capture, GroundTruth(objects or (), instances))

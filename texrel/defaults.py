@@ -4,8 +4,10 @@ __all__ = [
     "CALIBRATION_MARGIN",
     "CALIBRATION_WINDOW",
     "CANDIDATE_THRESHOLD",
+    "CLUSTER_CORE_POINTS",
     "CLUSTER_EPS",
     "CLUSTER_MIN_POINTS",
+    "CLUSTER_STRIDE",
     "DISC_ANGLES",
     "DISC_TOL",
     "FOREST_MAX_DEPTH",
@@ -102,6 +104,8 @@ PLANE_SCORE_POINTS = 4000  # points each plane hypothesis is scored on
 TABLE_CLEARANCE = 0.008  # m above the plane where objects begin (Kinect noise is ~2 mm here)
 CLUSTER_EPS = 0.01  # m, DBSCAN neighbourhood
 CLUSTER_MIN_POINTS = 200  # smaller clusters are noise
+CLUSTER_STRIDE = 4  # DBSCAN runs on every 4th point (an object has hundreds within eps)
+CLUSTER_CORE_POINTS = 3  # neighbours within eps of a DBSCAN core point, among those
 
 # Texlets (§III-D)
 TEXLET_STRIDE = 3  # px between sampled image positions

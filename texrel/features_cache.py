@@ -54,6 +54,8 @@ _TEXLET_KEYS = (  # the defaults a texlet file depends on
     "TABLE_CLEARANCE",
     "CLUSTER_EPS",
     "CLUSTER_MIN_POINTS",
+    "CLUSTER_STRIDE",
+    "CLUSTER_CORE_POINTS",
     "CALIBRATION_MARGIN",
     "CALIBRATION_WINDOW",
     "SGBM_MIN_DISPARITY",
@@ -72,8 +74,9 @@ def _digest(obj) -> str:
 
 def _texlets_of(root: str, split: str, sensor: str, scene_id: int, im_id: int) -> dict:
     """Per view: raw texlets (absent when nothing is on the table) and calibration."""
-    sample = BopDataset(root, split).read(scene_id, im_id)
-    views = sensor_views(sample.capture, Settings(sensor=sensor))
+    settings = Settings(sensor=sensor)
+    sample = BopDataset(root, split).read(scene_id, im_id, settings.kinds, masks=False)
+    views = sensor_views(sample.capture, settings)
     points = {v.name: v.points() for v in views}
     clusters = segment(
         Capture(tuple(views), sample.capture.lighting, sample.capture.checker), points=points

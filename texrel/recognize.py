@@ -33,6 +33,7 @@ from texrel.stereo import sgbm_depth
 from texrel.texlets import Texlets, extract, fuse
 
 __all__ = [
+    "SENSOR_KINDS",
     "Model",
     "Recognition",
     "Settings",
@@ -46,6 +47,9 @@ __all__ = [
 ]
 
 
+SENSOR_KINDS = {"kinect": ("rgbd",), "stereo": ("stereo-left", "stereo-right")}
+
+
 @dataclass(frozen=True)
 class Settings:
     """How objects are described: ``sensor`` (``kinect`` or ``stereo``), the
@@ -56,6 +60,13 @@ class Settings:
     views: tuple[str, ...] = ()
     calibrate: bool = True
     spec: FeatureSpec = field(default=DEFAULT)
+
+    @property
+    def kinds(self) -> tuple[str, ...]:
+        """The view kinds the sensor's depth comes from (what a dataset read needs)."""
+        if self.sensor not in SENSOR_KINDS:
+            raise TexrelError(f"sensor must be kinect or stereo, got {self.sensor!r}")
+        return SENSOR_KINDS[self.sensor]
 
     def to_dict(self) -> dict:
         return {

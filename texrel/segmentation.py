@@ -3,7 +3,9 @@
 The views' depth is lifted to world points and fused; a RANSAC plane fit
 finds the table, and the points more than a few millimetres above
 it, inside an optional crop box, are clustered by Euclidean distance
-(Open3D's DBSCAN). Clusters with too few points are noise. Each cluster is
+(Open3D's DBSCAN on every few points of the dense cloud, the rest taking the
+label of their nearest clustered neighbour). Clusters with too few points
+are noise. Each cluster is
 returned as one pixel mask per view, so texlets can be taken from the images.
 """
 
@@ -15,8 +17,10 @@ import numpy as np
 
 from texrel.capture import Capture
 from texrel.defaults import (
+    CLUSTER_CORE_POINTS,
     CLUSTER_EPS,
     CLUSTER_MIN_POINTS,
+    CLUSTER_STRIDE,
     PLANE_DISTANCE,
     PLANE_ITERATIONS,
     PLANE_SCORE_POINTS,
@@ -25,7 +29,7 @@ from texrel.defaults import (
 )
 from texrel.errors import TexrelError
 
-__all__ = ["Cluster", "fit_plane", "segment"]
+__all__ = ["Cluster", "cluster_labels", "fit_plane", "segment"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -70,6 +74,35 @@ def fit_plane(pts: np.ndarray, rng: np.random.Generator) -> tuple[np.ndarray, fl
     return normal, float(-normal @ centre)
 
 
+def cluster_labels(pts: np.ndarray) -> np.ndarray:
+    """Euclidean clusters of a dense cloud.
+
+    DBSCAN (ε = ``CLUSTER_EPS``) runs on every ``CLUSTER_STRIDE``-th point;
+    every point then takes the label of its nearest clustered point within ε.
+
+    Parameters
+    ----------
+    pts : (n, 3) float
+
+    Returns
+    -------
+    (n,) int labels, -1 for noise.
+    """
+    import open3d as o3d
+    from scipy.spatial import cKDTree
+
+    sub = pts[::CLUSTER_STRIDE]
+    cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(sub))
+    sub_labels = np.asarray(cloud.cluster_dbscan(CLUSTER_EPS, CLUSTER_CORE_POINTS))
+    labels = np.full(len(pts), -1)
+    core = sub_labels >= 0
+    if core.any():
+        dist, nearest = cKDTree(sub[core]).query(pts, distance_upper_bound=CLUSTER_EPS)
+        near = np.isfinite(dist)
+        labels[near] = sub_labels[core][nearest[near]]
+    return labels
+
+
 def segment(capture: Capture, views=None, crop=None, seed: int = 0, points=None) -> list[Cluster]:
     """Find the objects standing on the table.
 
@@ -89,8 +122,6 @@ def segment(capture: Capture, views=None, crop=None, seed: int = 0, points=None)
     -------
     list of Cluster, largest first; empty when nothing stands on the table.
     """
-    import open3d as o3d
-
     chosen = [v for v in capture.rgbd_views if views is None or v.name in views]
     if not chosen:
         raise TexrelError(f"capture has no RGBD views named {list(views or [])}")
@@ -119,8 +150,7 @@ def segment(capture: Capture, views=None, crop=None, seed: int = 0, points=None)
     pts, owner, pixel = np.vstack(pts), np.concatenate(owner), np.concatenate(pixel)
     if len(pts) < CLUSTER_MIN_POINTS:
         return []
-    objects = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(pts))
-    labels = np.asarray(objects.cluster_dbscan(CLUSTER_EPS, 10))
+    labels = cluster_labels(pts)
     clusters = []
     for label in range(labels.max() + 1):
         members = np.flatnonzero(labels == label)

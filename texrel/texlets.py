@@ -65,17 +65,20 @@ def extract(
     """
     pts = view.points() if points is None else points
     valid = mask & np.isfinite(pts[..., 0])
-    colour = (view.rgb if rgb is None else rgb).astype(np.float64) / 255.0
     h, w = mask.shape
     rows, cols = np.nonzero(valid[radius : h - radius : stride, radius : w - radius : stride])
     rows, cols = rows * stride + radius, cols * stride + radius
     if len(rows) == 0:  # the object is not seen in this view
         return Texlets(np.empty((0, 3)), np.empty((0, 3)), np.empty((0, 3)))
+    # the windows lie in the object's bounding box: only it is read
+    top, left = rows.min() - radius, cols.min() - radius
+    box = np.s_[top : rows.max() + radius + 1, left : cols.max() + radius + 1]
+    colour = (view.rgb if rgb is None else rgb)[box].astype(np.float64) / 255.0
     size = 2 * radius + 1
     win = lambda a: sliding_window_view(a, (size, size), axis=(0, 1))  # noqa: E731
-    r0, c0 = rows - radius, cols - radius
-    ok = win(valid)[r0, c0].reshape(len(rows), -1)
-    p = np.moveaxis(win(np.nan_to_num(pts)), 2, -1)[r0, c0].reshape(len(rows), -1, 3)
+    r0, c0 = rows - radius - top, cols - radius - left
+    ok = win(valid[box])[r0, c0].reshape(len(rows), -1)
+    p = np.moveaxis(win(np.nan_to_num(pts[box])), 2, -1)[r0, c0].reshape(len(rows), -1, 3)
     c = np.moveaxis(win(colour), 2, -1)[r0, c0].reshape(len(rows), -1, 3)
     count = ok.sum(axis=1)
     enough = count >= TEXLET_MIN_POINTS

@@ -114,6 +114,11 @@ def test_write_then_read_round_trips(tmp_path):
         assert a.obj_id == b.obj_id
         assert np.abs(a.world_from_object - b.world_from_object).max() < 1e-6
     assert np.allclose(sample.capture.checker.centres, capture.checker.centres)
+    stereo = BopDataset(tmp_path, "train").read(7, 5, ("stereo-left", "stereo-right"), False)
+    assert {v.name for v in stereo.capture.views} == {
+        v.name for v in capture.views if v.kind != "rgbd"
+    }
+    assert stereo.truth.masks == {} and len(stereo.truth.objects) == len(truth.objects)
 
 
 def test_files_do_not_depend_on_the_number_of_workers(reference, tmp_path):

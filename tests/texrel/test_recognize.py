@@ -13,7 +13,7 @@ from texrel.capture import Capture, View
 from texrel.classifier import TexletForest
 from texrel.errors import TexrelError
 from texrel.recognize import Model, Recognition, Settings, describe, load_model, texlets_of
-from texrel.segmentation import segment
+from texrel.segmentation import cluster_labels, segment
 from texrel.training import evaluate
 
 ROOT = Path(__file__).parents[2]
@@ -43,6 +43,17 @@ def captures():
         renders = {c.name: renderer.render(empty, c) for c in cell.cameras()}
         out.append((None, "standard", *sense(empty, renders, renderer, 99)))
     return out
+
+
+def test_clusters_are_dbscan_components():
+    rng = np.random.default_rng(0)
+    # two dense 4 cm cubes 10 cm apart, and a point 5 cm from both
+    cubes = [rng.uniform(0, 0.04, (3000, 3)) + np.array([x, 0, 0]) for x in (0.0, 0.14)]
+    pts = np.vstack([cubes[0], cubes[1], [[0.09, 0.02, 0.02]]])
+    labels = cluster_labels(pts)
+    first, second = labels[:3000], labels[3000:6000]
+    assert len(set(first)) == 1 and len(set(second)) == 1 and first[0] != second[0]
+    assert first[0] >= 0 and second[0] >= 0 and labels[-1] == -1
 
 
 def test_segmentation_finds_the_object_in_every_view(captures):
