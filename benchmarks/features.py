@@ -20,7 +20,7 @@ import numpy as np
 from common import ROOT, median_time
 
 from sim.generate import GenerateConfig, generate
-from texrel.colour import fit_calibration, read_patches
+from texrel.colour import calibrate, read_patches
 from texrel.dataset import BopDataset
 from texrel.features import DEFAULT
 from texrel.recognize import Settings
@@ -39,7 +39,7 @@ def stages(sample):
     parts = [extract(v, cluster.masks[v.name], points=points[v.name]) for v in views]
     t1 = time.perf_counter()
     for v, tex in zip(views, parts, strict=True):
-        cal = fit_calibration(read_patches(v, capture.checker))
+        cal = calibrate(read_patches(v, capture.checker))
         tex.rgb[:] = np.clip(cal.correct(tex.rgb * 255.0) / 255.0, 0, 1)
     tex = fuse(parts)
     t2 = time.perf_counter()

@@ -12,6 +12,7 @@ import argparse
 import sys
 from pathlib import Path
 
+from texrel.defaults import CALIBRATION
 from texrel.errors import TexrelError
 
 __all__ = ["main"]
@@ -199,7 +200,8 @@ def _settings(args):
     if args.features not in PRESETS:
         raise TexrelError(f"unknown --features {args.features!r}; choose from {list(PRESETS)}")
     views = tuple(v.strip() for v in (args.views or "").split(",") if v.strip())
-    return Settings(args.sensor, views, not args.no_calibration, PRESETS[args.features])
+    spec = PRESETS[args.features]
+    return Settings(args.sensor, views, not args.no_calibration, spec, args.calibration)
 
 
 def _names(text):
@@ -543,6 +545,12 @@ def _parser() -> argparse.ArgumentParser:
     tr.add_argument("--views", help="comma-separated views (default all), e.g. kinect1,kinect2")
     tr.add_argument("--features", default="paper", help="feature preset: paper, colour, shape")
     tr.add_argument("--no-calibration", action="store_true", help="skip colour calibration")
+    tr.add_argument(
+        "--calibration",
+        choices=("linear", "paper"),
+        default=CALIBRATION,
+        help=f"colour calibration method (default {CALIBRATION})",
+    )
     tr.add_argument("--lighting", help="train on these presets only, e.g. standard,dark")
     tr.add_argument("--samples-per-object", type=int, help="images per object (default all)")
     tr.add_argument("--seed", type=int, default=0)

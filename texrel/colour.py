@@ -3,9 +3,16 @@
 sRGB transfer functions (IEC 61966-2-1); CIELAB (D65 white, as the paper
 prescribes for sRGB sensors) and HSV; the ColorChecker Classic 24 reference
 colours, from colour-science's published xyY values under D50 adapted to
-sRGB's D65 white with the Bradford transform; and the paper's calibration:
-a normalisation that maps the observed black and white patches to m and
-255 − m (eq. 1), then a 3×3 least-squares colour matrix (eq. 2).
+sRGB's D65 white with the Bradford transform; and two calibrations:
+
+- ``paper``: a normalisation that maps the observed black and white patches
+  to m and 255 − m (eq. 1), then a 3×3 least-squares colour matrix (eq. 2),
+  both on the 8-bit sRGB values;
+- ``linear`` (the default): an affine map of linear RGB (3×3 matrix and
+  offset), fitted by least squares weighted by 1/√(reference luminance).
+  Exposure, the light's colour and the sensor's colour mixing are linear in
+  linear RGB, so this undoes them on dark colours too, where an 8-bit-space
+  fit leaves a cast of the light's colour.
 """
 
 from __future__ import annotations
@@ -15,16 +22,21 @@ from functools import lru_cache
 
 import numpy as np
 
-from texrel.defaults import CALIBRATION_MARGIN, CALIBRATION_WINDOW
+from texrel.defaults import CALIBRATION, CALIBRATION_MARGIN, CALIBRATION_WINDOW
 from texrel.errors import TexrelError
 
 __all__ = [
+    "CALIBRATIONS",
     "CHECKER_BLACK",
     "CHECKER_NAME",
     "CHECKER_WHITE",
     "Calibration",
+    "LinearCalibration",
+    "calibrate",
+    "calibration_from_params",
     "checker_reference",
     "fit_calibration",
+    "fit_linear_calibration",
     "linear_to_srgb",
     "read_patches",
     "reference_srgb8",
@@ -175,6 +187,39 @@ class Calibration:
         """Correct an (H, W, 3) uint8 sRGB image; returns uint8."""
         return np.clip(np.rint(self.correct(rgb)), 0, 255).astype(np.uint8)
 
+    @property
+    def params(self) -> np.ndarray:
+        """(13,) float64: s, t, s_ref, t_ref and M row by row."""
+        return np.concatenate([[self.s, self.t, self.s_ref, self.t_ref], self.M.ravel()])
+
+
+@dataclass(frozen=True)
+class LinearCalibration:
+    """Affine colour correction in linear RGB: ``x' = [x, 1] W`` with ``x``
+    the linearised sRGB value; the result is encoded back to sRGB.
+
+    Attributes
+    ----------
+    W : (4, 3) float64
+    """
+
+    W: np.ndarray
+
+    def correct(self, rgb: np.ndarray) -> np.ndarray:
+        """Corrected sRGB values (0-255, float) of (..., 3) observed values."""
+        x = srgb_to_linear(np.clip(np.asarray(rgb, np.float64) / 255.0, 0.0, 1.0))
+        out = x @ self.W[:3] + self.W[3]
+        return linear_to_srgb(np.clip(out, 0.0, 1.0)) * 255.0
+
+    def apply(self, rgb: np.ndarray) -> np.ndarray:
+        """Correct an (H, W, 3) uint8 sRGB image; returns uint8."""
+        return np.clip(np.rint(self.correct(rgb)), 0, 255).astype(np.uint8)
+
+    @property
+    def params(self) -> np.ndarray:
+        """(12,) float64: W row by row."""
+        return self.W.ravel().copy()
+
 
 def reference_srgb8() -> np.ndarray:
     """(24, 3) float64 sRGB values (0-255) of the chart's patches."""
@@ -195,6 +240,41 @@ def _normalisation(patches: np.ndarray, margin: float) -> tuple[float, float]:
     return float(s), float(margin - s * black)
 
 
+def _patches(observed) -> np.ndarray:
+    observed = np.asarray(observed, np.float64)
+    if observed.shape != (24, 3) or not np.all(np.isfinite(observed)):
+        raise TexrelError(f"calibration needs 24 finite patch colours, got {observed.shape}")
+    return observed
+
+
+def fit_linear_calibration(observed: np.ndarray) -> LinearCalibration:
+    """Fit the linear-RGB affine map to the 24 observed patch colours.
+
+    Each patch's residual is weighted by 1/√(its reference luminance), so
+    that dark patches count in proportion to how visible their errors are.
+
+    Parameters
+    ----------
+    observed : (24, 3) float, mean sRGB (0-255) of each patch in the image.
+
+    Returns
+    -------
+    LinearCalibration
+    """
+    observed = _patches(observed)
+    white, black = observed[CHECKER_WHITE].mean(), observed[CHECKER_BLACK].mean()
+    if white - black < 1.0:
+        raise TexrelError(
+            f"calibration: white patch ({white:.1f}) is not brighter than black ({black:.1f})"
+        )
+    reference = checker_reference()[1]
+    x = srgb_to_linear(np.clip(observed / 255.0, 0.0, 1.0))
+    A = np.hstack([x, np.ones((24, 1))])
+    w = 1.0 / np.sqrt(np.maximum(reference @ _SRGB_TO_XYZ[1], 1e-3))
+    W, *_ = np.linalg.lstsq(A * w[:, None], reference * w[:, None], rcond=None)
+    return LinearCalibration(W)
+
+
 def fit_calibration(observed: np.ndarray, margin: float = CALIBRATION_MARGIN) -> Calibration:
     """Fit eqs. (1) and (2) to the 24 observed patch colours.
 
@@ -208,14 +288,32 @@ def fit_calibration(observed: np.ndarray, margin: float = CALIBRATION_MARGIN) ->
     -------
     Calibration
     """
-    observed = np.asarray(observed, np.float64)
-    if observed.shape != (24, 3) or not np.all(np.isfinite(observed)):
-        raise TexrelError(f"calibration needs 24 finite patch colours, got {observed.shape}")
+    observed = _patches(observed)
     reference = reference_srgb8()
     s, t = _normalisation(observed, margin)
     s_ref, t_ref = _normalisation(reference, margin)
     M, *_ = np.linalg.lstsq(s * observed + t, s_ref * reference + t_ref, rcond=None)
     return Calibration(s, t, M.T, s_ref, t_ref)
+
+
+CALIBRATIONS = {"paper": fit_calibration, "linear": fit_linear_calibration}
+
+
+def calibrate(observed: np.ndarray, method: str = CALIBRATION):
+    """The ``method`` calibration (a key of :data:`CALIBRATIONS`) fitted to the patches."""
+    if method not in CALIBRATIONS:
+        raise TexrelError(f"calibration must be one of {list(CALIBRATIONS)}, got {method!r}")
+    return CALIBRATIONS[method](observed)
+
+
+def calibration_from_params(method: str, params: np.ndarray):
+    """The calibration whose :attr:`params` are ``params``."""
+    c = np.asarray(params, np.float64)
+    if method == "paper" and c.shape == (13,):
+        return Calibration(c[0], c[1], c[4:].reshape(3, 3), c[2], c[3])
+    if method == "linear" and c.shape == (12,):
+        return LinearCalibration(c.reshape(4, 3))
+    raise TexrelError(f"bad {method!r} calibration parameters of shape {c.shape}")
 
 
 def read_patches(view, checker) -> np.ndarray:

@@ -1,6 +1,7 @@
 """Tolerances and defaults of the texrel package, in one place."""
 
 __all__ = [
+    "CALIBRATION",
     "CALIBRATION_MARGIN",
     "CALIBRATION_WINDOW",
     "CANDIDATE_THRESHOLD",
@@ -73,6 +74,7 @@ SGBM_SPECKLE_RANGE = 2  # disparity levels within a speckle blob
 SGBM_DISP12_MAX_DIFF = 1  # px, left-right consistency
 
 # Colour calibration (§III-C)
+CALIBRATION = "linear"  # texrel.colour.CALIBRATIONS: "paper" (eqs. 1, 2 on 8-bit sRGB) or "linear"
 CALIBRATION_MARGIN = 10.0  # m of eq. (1): normalised values span [m, 255 - m]
 CALIBRATION_WINDOW = 0.5  # half-width of the averaged window, in projected half-patches
 

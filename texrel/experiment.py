@@ -4,7 +4,8 @@
   test on the third (10), each preset held out in turn, several seeded
   forests each; accuracy is the trace mean of the row-normalised confusion.
 - §IV-C: colour relations (L, a, b; H, S, V; 1D, 2D, 3D) over bins and σ,
-  with and without calibration; shape relations (angle, distance, normal
+  with and without calibration (and colour with the paper's eqs. 1, 2 next
+  to the default linear-RGB calibration); shape relations (angle, distance, normal
   distance; 1D, 2D, 3D) over bins and σ; combined vs shape vs colour.
 - §IV-D: learning curves, 1…20 training samples per object drawn across
   all presets (10 test), with 1, 2 and 3 views.
@@ -26,6 +27,7 @@ import numpy as np
 
 from texrel.classifier import TexletForest
 from texrel.dataset import BopDataset
+from texrel.defaults import CALIBRATION
 from texrel.errors import TexrelError
 from texrel.features import PRESETS, FeatureSpec, HistogramSpec
 from texrel.features_cache import FeatureCache
@@ -322,6 +324,9 @@ def run(dataset: BopDataset, cache_folder, plan: Plan, jobs: int = 1, log=None) 
     shape = timed("shape", lambda: protocol(spec=PRESETS["shape"]))
     colour = timed("colour", lambda: protocol(spec=PRESETS["colour"]))
     colour_raw = timed("colour_raw", lambda: protocol(calibrate=False, spec=PRESETS["colour"]))
+    colour_paper = timed(
+        "colour_paper", lambda: protocol(calibration="paper", spec=PRESETS["colour"])
+    )
     colour_rows = timed(
         "colour_sweep", lambda: _sweep(cache, index, plan, cspecs, (True, False), bases)
     )
@@ -342,17 +347,20 @@ def run(dataset: BopDataset, cache_folder, plan: Plan, jobs: int = 1, log=None) 
             "shape": shape["mean"],
             "colour": colour["mean"],
             "colour_uncalibrated": colour_raw["mean"],
+            "colour_paper_calibration": colour_paper["mean"],
             "best_combined": best_combined["mean"],
             "std": {
                 "combined": combined["std"],
                 "shape": shape["std"],
                 "colour": colour["std"],
                 "colour_uncalibrated": colour_raw["std"],
+                "colour_paper_calibration": colour_paper["std"],
                 "best_combined": best_combined["std"],
             },
         },
         "calibration_by_held_out": {
             "calibrated": _by_preset(colour),
+            "paper_calibration": _by_preset(colour_paper),
             "uncalibrated": _by_preset(colour_raw),
         },
         "colour_sweep": colour_rows,
@@ -391,11 +399,13 @@ def _prefetch(cache: FeatureCache, index, bases: dict) -> None:
     ids = [(r[0], r[1]) for r in index]
     groups = list(bases.items())
     default = [(h.relations, bases[h.relations]) for h in PRESETS["paper"].histograms]
-    cache.counts(ids, "kinect", (), True, groups)
-    cache.counts(ids, "kinect", (), False, groups)
+    colour = [(h.relations, bases[h.relations]) for h in PRESETS["colour"].histograms]
+    cache.counts(ids, "kinect", (), CALIBRATION, groups)
+    cache.counts(ids, "kinect", (), None, groups)
+    cache.counts(ids, "kinect", (), "paper", colour)
     for views in _VIEWS[:2]:
-        cache.counts(ids, "kinect", views, True, default)
-    cache.counts(ids, "stereo", (), True, default)
+        cache.counts(ids, "kinect", views, CALIBRATION, default)
+    cache.counts(ids, "stereo", (), CALIBRATION, default)
 
 
 def _by_preset(protocol: dict) -> dict:

@@ -3,10 +3,10 @@
 Two levels, each keyed by a hash of what decides it:
 
 - texlets: per (sample, sensor), every view's raw texlets (segmentation on
-  all the sensor's views) and its colour calibration, one ``.npz`` per
-  sample. Calibration is applied to texlet colours (the correction is
-  affine, so this equals correcting the pixels), so one extraction serves
-  both the calibrated and the raw experiments.
+  all the sensor's views) and its colour calibrations (every method of
+  :data:`texrel.colour.CALIBRATIONS`), one ``.npz`` per sample. Calibration
+  is applied to texlet colours, as recognition does, so one extraction
+  serves the raw and every calibrated experiment.
 - counts: per (sensor, views, calibration, histogram group), the pair counts
   of every sample, one ``.npz`` per key. Shape groups do not depend on
   calibration and share one key. The σ of a spec is applied to the counts
@@ -29,7 +29,7 @@ import numpy as np
 
 from texrel import defaults
 from texrel.capture import Capture
-from texrel.colour import Calibration, fit_calibration, read_patches
+from texrel.colour import CALIBRATIONS, calibration_from_params, read_patches
 from texrel.dataset import BopDataset
 from texrel.errors import TexrelError
 from texrel.features import FeatureSpec
@@ -42,6 +42,7 @@ from texrel.texlets import extract
 __all__ = ["COLOUR_RELATIONS", "FeatureCache", "rebin"]
 
 COLOUR_RELATIONS = frozenset("LabHSV")
+_TEXLET_FORMAT = 2  # the arrays a texlet file holds (2: one calibration per method)
 _TEXLET_KEYS = (  # the defaults a texlet file depends on
     "TEXLET_STRIDE",
     "TEXLET_RADIUS",
@@ -86,11 +87,12 @@ def _texlets_of(root: str, split: str, sensor: str, scene_id: int, im_id: int) -
         if clusters:
             tex = extract(view, clusters[0].masks[view.name], points=points[view.name])
             out[f"pts{k}"], out[f"normals{k}"], out[f"rgb{k}"] = tex.pts, tex.normals, tex.rgb
-        try:  # kept for the calibrated experiments; NaN when the checker cannot be read
-            cal = fit_calibration(read_patches(view, sample.capture.checker))
-            out[f"cal{k}"] = np.concatenate([[cal.s, cal.t, cal.s_ref, cal.t_ref], cal.M.ravel()])
+        try:  # kept for the calibrated experiments; absent when the checker cannot be read
+            patches = read_patches(view, sample.capture.checker)
+            for method, fit in CALIBRATIONS.items():
+                out[f"cal_{method}{k}"] = fit(patches).params
         except (TexrelError, AttributeError):
-            out[f"cal{k}"] = np.full(13, np.nan)
+            pass
     return out
 
 
@@ -102,8 +104,9 @@ def _texlet_job(job):
     tmp.replace(path)
 
 
-def _fused(data, views, calibrate: bool):
-    """Fused texlets of the chosen views from a texlet file's arrays; None if none."""
+def _fused(data, views, calibration: str | None):
+    """Fused texlets of the chosen views from a texlet file's arrays, colours
+    corrected by the ``calibration`` method (None: raw); None if none."""
     names = list(data["views"])
     parts = []
     for name in views or names:
@@ -113,11 +116,10 @@ def _fused(data, views, calibrate: bool):
         if f"pts{k}" not in data:
             return None
         rgb = data[f"rgb{k}"]
-        if calibrate and len(rgb):
-            c = data[f"cal{k}"]
-            if np.isnan(c).any():
+        if calibration is not None and len(rgb):
+            if f"cal_{calibration}{k}" not in data:
                 raise TexrelError(f"{name}: the colour checker could not be read for calibration")
-            cal = Calibration(c[0], c[1], c[4:].reshape(3, 3), c[2], c[3])
+            cal = calibration_from_params(calibration, data[f"cal_{calibration}{k}"])
             rgb = np.clip(cal.correct(rgb * 255.0) / 255.0, 0, 1)
         parts.append((data[f"pts{k}"], data[f"normals{k}"], rgb))
     pts = np.vstack([p for p, _, _ in parts])
@@ -127,9 +129,9 @@ def _fused(data, views, calibrate: bool):
 
 
 def _count_job(job):
-    path, views, calibrate, groups = job
+    path, views, calibration, groups = job
     with np.load(path) as data:
-        fused = _fused(data, views, calibrate)
+        fused = _fused(data, views, calibration)
     if fused is None:
         return None
     return relation_histograms(*fused, groups)
@@ -166,6 +168,7 @@ class FeatureCache:
     def _texlet_folder(self, sensor: str) -> Path:
         key = _digest(
             {
+                "format": _TEXLET_FORMAT,
                 "dataset": self.dataset_key,
                 "sensor": sensor,
                 "defaults": {k: getattr(defaults, k) for k in _TEXLET_KEYS},
@@ -191,22 +194,23 @@ class FeatureCache:
             self.computed += len(missing)
         return paths
 
-    def _count_path(self, sensor, views, calibrate, group) -> Path:
+    def _count_path(self, sensor, views, calibration, group) -> Path:
         relations, bins = group
         colour = bool(COLOUR_RELATIONS & set(relations))
         key = _digest(
             {
                 "texlets": self._texlet_folder(sensor).name,
                 "views": sorted(views),
-                "calibrate": bool(calibrate and colour),
+                "calibration": calibration if colour else None,
                 "group": [list(relations), bins],
                 "ranges": {r: defaults.RELATION_RANGES[r] for r in relations},
             }
         )
         return self.folder / f"counts-{'-'.join(relations)}-{bins}-{key}.npz"
 
-    def counts(self, ids, sensor: str, views, calibrate: bool, groups) -> dict:
-        """Pair counts per group for samples ``ids``.
+    def counts(self, ids, sensor: str, views, calibration: str | None, groups) -> dict:
+        """Pair counts per group for samples ``ids``, colours corrected by the
+        ``calibration`` method (None: raw).
 
         Returns
         -------
@@ -217,7 +221,7 @@ class FeatureCache:
         groups = list(dict.fromkeys((tuple(r), int(b)) for r, b in groups))
         stored, wanted = {}, {}
         for g in groups:
-            path = self._count_path(sensor, views, calibrate, g)
+            path = self._count_path(sensor, views, calibration, g)
             table = {}
             if path.exists():
                 with np.load(path) as data:
@@ -230,12 +234,12 @@ class FeatureCache:
         todo = sorted({i for g in groups for i in wanted[g]})
         if todo:
             if self.log:
-                what = f"{sensor}, views {list(views) or 'all'}, calibrate {calibrate}"
+                what = f"{sensor}, views {list(views) or 'all'}, calibration {calibration}"
                 self.log(f"relations ({what}): {len(todo)} samples, {len(groups)} histograms")
             paths = dict(zip(todo, self.texlets(todo, sensor), strict=True))
             need = {g: set(wanted[g]) for g in groups}
             jobs = [
-                (paths[i], tuple(views), calibrate, [g for g in groups if i in need[g]])
+                (paths[i], tuple(views), calibration, [g for g in groups if i in need[g]])
                 for i in todo
             ]
             results = self._map(_count_job, jobs)
@@ -270,9 +274,8 @@ class FeatureCache:
         for h, (_, base) in source.items():
             if base % h.bins:
                 raise TexrelError(f"histogram {h.name}: {h.bins} bins do not divide {base}")
-        counts = self.counts(
-            ids, settings.sensor, settings.views, settings.calibrate, source.values()
-        )
+        calibration = settings.calibration if settings.calibrate else None
+        counts = self.counts(ids, settings.sensor, settings.views, calibration, source.values())
         parts = []
         for h in spec.histograms:
             rows = []

@@ -24,8 +24,8 @@ from texrel.bop import _atomic_write
 from texrel.capture import Capture, View
 from texrel.classifier import TexletForest
 from texrel.clouds import References, fuse_clouds, view_cloud
-from texrel.colour import fit_calibration, read_patches
-from texrel.defaults import CANDIDATE_THRESHOLD
+from texrel.colour import CALIBRATIONS, calibrate, read_patches
+from texrel.defaults import CALIBRATION, CANDIDATE_THRESHOLD
 from texrel.errors import TexrelError
 from texrel.features import DEFAULT, FeatureSpec
 from texrel.segmentation import Cluster, segment
@@ -54,12 +54,20 @@ SENSOR_KINDS = {"kinect": ("rgbd",), "stereo": ("stereo-left", "stereo-right")}
 class Settings:
     """How objects are described: ``sensor`` (``kinect`` or ``stereo``), the
     ``views`` to use (RGBD view or stereo pair names; empty = all), whether to
-    ``calibrate`` colours, and the feature ``spec``."""
+    ``calibrate`` colours, the feature ``spec`` and the ``calibration`` method
+    (see :mod:`texrel.colour`)."""
 
     sensor: str = "kinect"
     views: tuple[str, ...] = ()
     calibrate: bool = True
     spec: FeatureSpec = field(default=DEFAULT)
+    calibration: str = CALIBRATION
+
+    def __post_init__(self):
+        if self.calibration not in CALIBRATIONS:
+            raise TexrelError(
+                f"calibration must be one of {list(CALIBRATIONS)}, got {self.calibration!r}"
+            )
 
     @property
     def kinds(self) -> tuple[str, ...]:
@@ -74,12 +82,17 @@ class Settings:
             "views": list(self.views),
             "calibrate": self.calibrate,
             "spec": self.spec.to_dict(),
+            "calibration": self.calibration,
         }
 
     @staticmethod
     def from_dict(d: dict) -> Settings:
         return Settings(
-            d["sensor"], tuple(d["views"]), bool(d["calibrate"]), FeatureSpec.from_dict(d["spec"])
+            d["sensor"],
+            tuple(d["views"]),
+            bool(d["calibrate"]),
+            FeatureSpec.from_dict(d["spec"]),
+            d.get("calibration", "paper"),  # files written before the linear method
         )
 
 
@@ -145,7 +158,8 @@ def table_objects(
         if capture.checker is None:
             raise TexrelError("colour calibration needs the checker's geometry")
         if view.name not in calibrations:
-            calibrations[view.name] = fit_calibration(read_patches(view, capture.checker))
+            patches = read_patches(view, capture.checker)
+            calibrations[view.name] = calibrate(patches, settings.calibration)
         return calibrations[view.name]
 
     out = []
@@ -155,8 +169,8 @@ def table_objects(
             mask = cl.masks[view.name]
             tex = extract(view, mask, points=points[view.name])
             if len(tex) and (cal := calibration(view)) is not None:
-                # eqs. (1, 2) are affine: correcting a texlet's mean colour equals
-                # averaging the corrected pixels (up to clipping)
+                # the texlet's mean colour is corrected: for the paper's affine map this
+                # equals averaging the corrected pixels, for the linear one on a uniform patch
                 corrected = cal.correct(tex.rgb * 255.0) / 255.0
                 tex = Texlets(tex.pts, tex.normals, np.clip(corrected, 0, 1))
             parts.append(tex)

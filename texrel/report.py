@@ -184,12 +184,9 @@ def write_report(results: dict, dataset: BopDataset, out: Path) -> Path:
     )
     _bars(
         out / "fig13_combined.png",
-        ["combined", "best combined", "shape", "colour", "colour raw"],
-        [cs["combined"], cs["best_combined"], cs["shape"], cs["colour"], cs["colour_uncalibrated"]],
-        [
-            cs["std"][k]
-            for k in ("combined", "best_combined", "shape", "colour", "colour_uncalibrated")
-        ],
+        ["combined", "best combined", "shape", "colour", "colour (eqs. 1-2)", "colour raw"],
+        [cs[k] for k in _BARS],
+        [cs["std"][k] for k in _BARS],
         FIGURES["fig13_combined.png"],
     )
     _curves_plot(out / "fig14_learning_curves.png", results["learning_curves"])
@@ -282,8 +279,9 @@ def _markdown(results: dict, dataset: BopDataset) -> str:
         ),
         _row("top-k at 0.25", pct(results["top_k"]), PAPER["top_k"]),
         "",
-        f"Calibration, colour only: {pct(cs['colour']):.1f} % calibrated vs "
-        f"{pct(cs['colour_uncalibrated']):.1f} % raw; per held-out preset "
+        f"Calibration, colour only: {pct(cs['colour']):.1f} % with the linear-RGB "
+        f"calibration, {pct(cs['colour_paper_calibration']):.1f} % with the paper's "
+        f"eqs. (1, 2), {pct(cs['colour_uncalibrated']):.1f} % raw; per held-out preset "
         f"`{json.dumps(results['calibration_by_held_out'])}`.",
         "",
         "## Reading",
@@ -316,6 +314,16 @@ def _markdown(results: dict, dataset: BopDataset) -> str:
     return "\n".join(lines)
 
 
+_BARS = (
+    "combined",
+    "best_combined",
+    "shape",
+    "colour",
+    "colour_paper_calibration",
+    "colour_uncalibrated",
+)
+
+
 def _reading(results, v1, v2, v3) -> list[str]:
     """Each of the paper's effects: holds with the paper's sign or not."""
     cs, sensors = results["combined_vs_single"], results["sensors"]
@@ -323,6 +331,10 @@ def _reading(results, v1, v2, v3) -> list[str]:
         ("three views beat two, two beat one", None if None in (v1, v2, v3) else v3 > v2 > v1),
         ("Kinect beats stereo", sensors["kinect"] > sensors["stereo"]),
         ("calibration helps colour under held-out light", cs["colour"] > cs["colour_uncalibrated"]),
+        (
+            "the paper's calibration (eqs. 1, 2) helps colour under held-out light",
+            cs["colour_paper_calibration"] > cs["colour_uncalibrated"],
+        ),
         (
             "combined beats shape only and colour only",
             cs["combined"] > max(cs["shape"], cs["colour"]),

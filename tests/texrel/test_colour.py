@@ -6,7 +6,12 @@ import pytest
 from texrel.camera import Camera, look_at
 from texrel.capture import CheckerGeometry, View
 from texrel.colour import (
+    CALIBRATIONS,
+    calibrate,
+    calibration_from_params,
+    checker_reference,
     fit_calibration,
+    fit_linear_calibration,
     linear_to_srgb,
     read_patches,
     reference_srgb8,
@@ -60,11 +65,41 @@ def test_calibration_recovers_a_distortion_and_offset():
     assert np.array_equal(cal.apply(image)[:, 0], expected)
 
 
+def test_linear_calibration_undoes_a_warm_light_and_exposure_on_dark_colours():
+    """A 2900 K-like cast, a camera mixing matrix and under-exposure, all linear in
+    linear RGB and encoded to sRGB: the linear fit recovers every patch (colour-science
+    ΔE00), the paper's 8-bit fit leaves the cast on the dark ones."""
+    ref = reference_srgb8()
+    gains = np.array([1.0, 0.62, 0.31]) * 0.55
+    mix = np.array([[0.9, 0.08, 0.02], [0.05, 0.9, 0.05], [0.02, 0.1, 0.88]])
+    linear = np.clip(checker_reference()[1] @ (mix * gains[:, None]).T + 0.004, 0, 1)
+    observed = linear_to_srgb(linear) * 255.0
+    dark = ref.mean(axis=1) < 90
+    lin = fit_linear_calibration(observed).correct(observed)
+    paper = fit_calibration(observed).correct(observed)
+    assert delta_e(lin, ref).max() < 0.5
+    assert delta_e(paper, ref)[dark].mean() > 4 * delta_e(lin, ref)[dark].mean()
+
+
+@pytest.mark.parametrize("method", sorted(CALIBRATIONS))
+def test_calibration_parameters_round_trip(method):
+    ref = reference_srgb8()
+    observed = np.clip(ref * 0.8 + np.array([9.0, 7.0, 11.0]), 0, 255)
+    cal = calibrate(observed, method)
+    back = calibration_from_params(method, cal.params)
+    assert np.allclose(back.correct(observed), cal.correct(observed))
+    with pytest.raises(TexrelError, match="parameters"):
+        calibration_from_params(method, cal.params[:-1])
+
+
 def test_calibration_rejects_bad_patches():
-    with pytest.raises(TexrelError, match="24 finite"):
-        fit_calibration(np.zeros((23, 3)))
-    with pytest.raises(TexrelError, match="not brighter"):
-        fit_calibration(np.full((24, 3), 80.0))
+    for fit in CALIBRATIONS.values():
+        with pytest.raises(TexrelError, match="24 finite"):
+            fit(np.zeros((23, 3)))
+        with pytest.raises(TexrelError, match="not brighter"):
+            fit(np.full((24, 3), 80.0))
+    with pytest.raises(TexrelError, match="calibration must be one of"):
+        calibrate(reference_srgb8(), "gamma")
 
 
 def test_read_patches_averages_each_patch_and_refuses_an_unseen_checker():
@@ -85,7 +120,8 @@ def test_read_patches_averages_each_patch_and_refuses_an_unseen_checker():
         read_patches(View(away, rgb, np.ones((480, 640), np.float32)), checker)
 
 
-def test_calibration_makes_a_surface_look_alike_across_lighting():
+@pytest.mark.parametrize("method", sorted(CALIBRATIONS))
+def test_calibration_makes_a_surface_look_alike_across_lighting(method):
     """§III-C on simulated captures: the table's colour under the three presets,
     raw and calibrated with each capture's own checker."""
     from pathlib import Path
@@ -104,7 +140,7 @@ def test_calibration_makes_a_surface_look_alike_across_lighting():
         view = capture.view("kinect1")
         table = view.rgb[300:400, 250:390].reshape(-1, 3).astype(float).mean(axis=0)
         raw.append(table)
-        calibrated.append(fit_calibration(read_patches(view, capture.checker)).correct(table))
+        calibrated.append(calibrate(read_patches(view, capture.checker), method).correct(table))
     spread_raw = max(delta_e(a, b) for a in raw for b in raw)
     spread_cal = max(delta_e(a, b) for a in calibrated for b in calibrated)
     assert spread_cal < 0.5 * spread_raw, (spread_raw, spread_cal)  # 19 -> 8 here
