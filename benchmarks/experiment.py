@@ -11,7 +11,7 @@ experiments): <= 20 minutes from cold features on the full benchmark
 Without ``--data`` a small set is generated (objects 1-6, 12 samples over the
 three presets) and the experiments run with ``--quick``.
 
-    python benchmarks/experiment.py [--data DATA [--out REPORT]] [--jobs N]
+    python benchmarks/experiment.py [--data DATA [--quick]] [--out REPORT] [--jobs N]
 """
 
 import argparse
@@ -70,15 +70,17 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--data", type=Path, help="dataset from texrel generate")
     parser.add_argument("--out", type=Path, help="new report folder (default: temporary)")
+    parser.add_argument("--quick", action="store_true", help="the --quick experiments")
     parser.add_argument("--jobs", type=int, default=2)
     args = parser.parse_args()
+    quick = args.quick or not args.data
     with tempfile.TemporaryDirectory() as tmp:
         data = args.data or _small_set(Path(tmp) / "data")
         out = args.out or Path(tmp) / "report"
         if out.exists():
             raise SystemExit(f"{out}: exists; a cold run needs a new report folder")
         argv = ["experiment", "paper", "--data", str(data), "--out", str(out)]
-        argv += ["--jobs", str(args.jobs)] + ([] if args.data else ["--quick"])
+        argv += ["--jobs", str(args.jobs)] + (["--quick"] if quick else [])
         cold, cold_results = _timed_run(argv)
         warm, warm_results = _timed_run(argv)
         read = _read_all(data)
@@ -87,7 +89,7 @@ def main():
             {
                 "samples": cold_results["samples"],
                 "jobs": args.jobs,
-                "quick": not args.data,
+                "quick": quick,
                 "cold_s": round(cold, 1),
                 "warm_s": round(warm, 1),
                 "cold_stages_s": {k: round(v, 1) for k, v in cold_results["seconds"].items()},
