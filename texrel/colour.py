@@ -34,6 +34,7 @@ __all__ = [
     "LinearCalibration",
     "calibrate",
     "calibration_from_params",
+    "check_method",
     "checker_reference",
     "fit_calibration",
     "fit_linear_calibration",
@@ -232,10 +233,6 @@ def _normalisation(patches: np.ndarray, margin: float) -> tuple[float, float]:
     (The paper prints t = m - b_o; mapping b_o to m needs t = m - s·b_o.)
     """
     white, black = patches[CHECKER_WHITE].mean(), patches[CHECKER_BLACK].mean()
-    if white - black < 1.0:
-        raise TexrelError(
-            f"calibration: white patch ({white:.1f}) is not brighter than black ({black:.1f})"
-        )
     s = (255.0 - 2 * margin) / (white - black)
     return float(s), float(margin - s * black)
 
@@ -244,6 +241,11 @@ def _patches(observed) -> np.ndarray:
     observed = np.asarray(observed, np.float64)
     if observed.shape != (24, 3) or not np.all(np.isfinite(observed)):
         raise TexrelError(f"calibration needs 24 finite patch colours, got {observed.shape}")
+    white, black = observed[CHECKER_WHITE].mean(), observed[CHECKER_BLACK].mean()
+    if white - black < 1.0:
+        raise TexrelError(
+            f"calibration: white patch ({white:.1f}) is not brighter than black ({black:.1f})"
+        )
     return observed
 
 
@@ -262,11 +264,6 @@ def fit_linear_calibration(observed: np.ndarray) -> LinearCalibration:
     LinearCalibration
     """
     observed = _patches(observed)
-    white, black = observed[CHECKER_WHITE].mean(), observed[CHECKER_BLACK].mean()
-    if white - black < 1.0:
-        raise TexrelError(
-            f"calibration: white patch ({white:.1f}) is not brighter than black ({black:.1f})"
-        )
     reference = checker_reference()[1]
     x = srgb_to_linear(np.clip(observed / 255.0, 0.0, 1.0))
     A = np.hstack([x, np.ones((24, 1))])
@@ -301,9 +298,14 @@ CALIBRATIONS = {"paper": fit_calibration, "linear": fit_linear_calibration}
 
 def calibrate(observed: np.ndarray, method: str = CALIBRATION):
     """The ``method`` calibration (a key of :data:`CALIBRATIONS`) fitted to the patches."""
+    check_method(method)
+    return CALIBRATIONS[method](observed)
+
+
+def check_method(method: str) -> None:
+    """Raise TexrelError unless ``method`` is a key of :data:`CALIBRATIONS`."""
     if method not in CALIBRATIONS:
         raise TexrelError(f"calibration must be one of {list(CALIBRATIONS)}, got {method!r}")
-    return CALIBRATIONS[method](observed)
 
 
 def calibration_from_params(method: str, params: np.ndarray):

@@ -24,7 +24,7 @@ from texrel.bop import _atomic_write
 from texrel.capture import Capture, View
 from texrel.classifier import TexletForest
 from texrel.clouds import References, fuse_clouds, view_cloud
-from texrel.colour import CALIBRATIONS, calibrate, read_patches
+from texrel.colour import calibrate, check_method, read_patches
 from texrel.defaults import CALIBRATION, CANDIDATE_THRESHOLD
 from texrel.errors import TexrelError
 from texrel.features import DEFAULT, FeatureSpec
@@ -64,10 +64,7 @@ class Settings:
     calibration: str = CALIBRATION
 
     def __post_init__(self):
-        if self.calibration not in CALIBRATIONS:
-            raise TexrelError(
-                f"calibration must be one of {list(CALIBRATIONS)}, got {self.calibration!r}"
-            )
+        check_method(self.calibration)
 
     @property
     def kinds(self) -> tuple[str, ...]:
