@@ -1,11 +1,13 @@
 """The recogniser's Random Forest (paper §III-H) as a scikit-learn estimator.
 
 M = 100 randomised classification trees, each trained on a random half of
-the training set drawn without replacement (γ = 0.5), Gini impurity, depth at
-most 10, nodes with fewer than 5 samples not split, and ⌊log2|f| + 1⌋
-features tried per split. The prediction is the class with most tree votes;
-its confidence is the share of trees that voted for it (eq. 9), not
-scikit-learn's mean of leaf class fractions. The candidates of §IV-F are the
+the training set drawn without replacement (γ = 0.5), Gini impurity, nodes
+with fewer than 5 samples not split, and ⌊log2|f| + 1⌋ features tried per
+split. Trees grow to depth 20, not the paper's 10: with 100 objects, 10
+levels leave many leaves mixed (the experiments measure both). The
+prediction is the class with most tree votes; its confidence is the share of
+trees that voted for it (eq. 9), not scikit-learn's mean of leaf class
+fractions. The candidates of §IV-F are the
 classes whose vote share reaches a threshold (0.25: at most 4).
 """
 

@@ -13,6 +13,7 @@ __all__ = [
     "DISC_TOL",
     "FOREST_MAX_DEPTH",
     "FOREST_MIN_SPLIT",
+    "FOREST_PAPER_DEPTH",
     "FOREST_SUBSAMPLE",
     "FOREST_TREES",
     "GRID_STEP",
@@ -94,7 +95,8 @@ RELATION_RANGES = {
 # Random Forest (§III-H)
 FOREST_TREES = 100  # M
 FOREST_SUBSAMPLE = 0.5  # gamma: each tree sees half the training set, without replacement
-FOREST_MAX_DEPTH = 10
+FOREST_MAX_DEPTH = 20  # the paper's 10 leaves 100 classes impure (88 against 94 % combined)
+FOREST_PAPER_DEPTH = 10  # the paper's depth, measured next to the default
 FOREST_MIN_SPLIT = 5  # nodes with fewer samples are leaves
 CANDIDATE_THRESHOLD = 0.25  # vote share of a recognition candidate (§IV-F, §V: unknown below)
 

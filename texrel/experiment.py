@@ -27,7 +27,7 @@ import numpy as np
 
 from texrel.classifier import TexletForest
 from texrel.dataset import BopDataset
-from texrel.defaults import CALIBRATION
+from texrel.defaults import CALIBRATION, FOREST_MAX_DEPTH, FOREST_PAPER_DEPTH
 from texrel.errors import TexrelError
 from texrel.features import PRESETS, FeatureSpec, HistogramSpec
 from texrel.features_cache import FeatureCache
@@ -146,28 +146,41 @@ _VIEWS = (("kinect1",), ("kinect1", "kinect2"), ())  # 1, 2 and all 3 views
 _THREADS = 2  # tree-growing threads per forest
 
 
-def _fit_score(X, y, train, test, seed: int, settings: Settings) -> dict:
+def _fit_score(
+    X, y, train, test, seed: int, settings: Settings, depth: int = FOREST_MAX_DEPTH
+) -> dict:
     ok_train = [k for k in train if not np.isnan(X[k]).any()]
     ok_test = [k for k in test if not np.isnan(X[k]).any()]
     if not ok_train or not ok_test:
         raise TexrelError(f"{settings.sensor}: no training or test sample with an object")
     split = 2 if len(ok_train) < 5 * len(set(y[ok_train])) else 5
-    forest = TexletForest(random_state=seed, min_samples_split=split, n_jobs=_THREADS)
+    forest = TexletForest(
+        random_state=seed, max_depth=depth, min_samples_split=split, n_jobs=_THREADS
+    )
     forest.fit(X[ok_train], y[ok_train])
     scores = evaluate(Model.from_forest(settings, forest), X[ok_test], y[ok_test])
     missed = len(test) - len(ok_test)
     return {**scores, "missed": missed}
 
 
-def _protocol(cache, index, settings: Settings, plan: Plan, seeds: int, bases=None) -> dict:
-    """Mean ± std accuracy over held-out presets × seeds, and the pooled confusion."""
+def _protocol(
+    cache,
+    index,
+    settings: Settings,
+    plan: Plan,
+    seeds: int,
+    bases=None,
+    depth: int = FOREST_MAX_DEPTH,
+) -> dict:
+    """Mean ± std accuracy over held-out presets × seeds (forests of ``depth``),
+    and the pooled confusion."""
     ids = [(r[0], r[1]) for r in index]
     y = np.array([r[2] for r in index])
     X = cache.signatures(ids, settings, bases)
     runs, confusion, labels, topk, unpooled = [], None, None, [], 0
     for held, train, test in protocol_splits(index, plan.train_per_object, plan.test_per_object):
         for seed in range(seeds):
-            s = _fit_score(X, y, train, test, seed, settings)
+            s = _fit_score(X, y, train, test, seed, settings, depth)
             runs.append({"held_out": held, "seed": seed, "accuracy": s["accuracy"]})
             topk.append(s["top_k_accuracy"])
             c = np.array(s["confusion"])
@@ -180,6 +193,7 @@ def _protocol(cache, index, settings: Settings, plan: Plan, seeds: int, bases=No
     acc = np.array([r["accuracy"] for r in runs])
     return {
         "settings": settings.to_dict(),
+        "forest_depth": depth,
         "mean": float(acc.mean()),
         "std": float(acc.std()),
         "runs": runs,
@@ -235,11 +249,16 @@ def _shape_specs(plan: Plan) -> dict:
 
 
 def _sweep(cache, index, plan, specs: dict, calibrations, bases) -> list[dict]:
-    rows = []
+    """One row per (calibration, spec); a spec met twice (a bin sweep's point
+    on the σ sweep) is run once."""
+    rows, done = [], {}
     for calibrate in calibrations:
         for (name, axis, value), spec in specs.items():
             settings = Settings(calibrate=calibrate, spec=spec)
-            r = _protocol(cache, index, settings, plan, plan.sweep_seeds, bases)
+            key = (calibrate, spec.histograms)
+            if key not in done:
+                done[key] = _protocol(cache, index, settings, plan, plan.sweep_seeds, bases)
+            r = done[key]
             rows.append(
                 {
                     "set": name,
@@ -321,6 +340,12 @@ def run(dataset: BopDataset, cache_folder, plan: Plan, jobs: int = 1, log=None) 
         return _protocol(cache, index, Settings(**kw), plan, plan.seeds, bases)
 
     combined = timed("protocol", protocol)
+    paper_forest = timed(
+        "paper_forest",
+        lambda: _protocol(
+            cache, index, Settings(), plan, plan.seeds, bases, depth=FOREST_PAPER_DEPTH
+        ),
+    )
     shape = timed("shape", lambda: protocol(spec=PRESETS["shape"]))
     colour = timed("colour", lambda: protocol(spec=PRESETS["colour"]))
     colour_raw = timed("colour_raw", lambda: protocol(calibrate=False, spec=PRESETS["colour"]))
@@ -344,6 +369,7 @@ def run(dataset: BopDataset, cache_folder, plan: Plan, jobs: int = 1, log=None) 
         "protocol": combined,
         "combined_vs_single": {
             "combined": combined["mean"],
+            "combined_paper_forest": paper_forest["mean"],
             "shape": shape["mean"],
             "colour": colour["mean"],
             "colour_uncalibrated": colour_raw["mean"],
@@ -351,6 +377,7 @@ def run(dataset: BopDataset, cache_folder, plan: Plan, jobs: int = 1, log=None) 
             "best_combined": best_combined["mean"],
             "std": {
                 "combined": combined["std"],
+                "combined_paper_forest": paper_forest["std"],
                 "shape": shape["std"],
                 "colour": colour["std"],
                 "colour_uncalibrated": colour_raw["std"],

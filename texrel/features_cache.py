@@ -33,7 +33,7 @@ from texrel.colour import CALIBRATIONS, calibration_from_params, read_patches
 from texrel.dataset import BopDataset
 from texrel.errors import TexrelError
 from texrel.features import FeatureSpec
-from texrel.histograms import normalise, smooth
+from texrel.histograms import smooth
 from texrel.recognize import Settings, sensor_views
 from texrel.relations import relation_histograms
 from texrel.segmentation import segment
@@ -278,21 +278,22 @@ class FeatureCache:
         counts = self.counts(ids, settings.sensor, settings.views, calibration, source.values())
         parts = []
         for h in spec.histograms:
-            rows = []
-            for row in counts[source[h]]:
-                if np.isnan(row).any():
-                    rows.append(np.full(h.size, np.nan))
-                    continue
-                hist = rebin(row.reshape((source[h][1],) * len(h.relations)), h.bins)
-                rows.append(smooth(normalise(hist), h.sigma).ravel())
-            parts.append(np.array(rows).reshape(len(ids), h.size))
+            base, d = source[h][1], len(h.relations)
+            rows = counts[source[h]].reshape((len(ids),) + (base,) * d)
+            hist = rebin(rows, h.bins, batch=True)
+            totals = hist.reshape(len(ids), -1).sum(axis=1).reshape((-1,) + (1,) * d)
+            with np.errstate(invalid="ignore", divide="ignore"):
+                hist = np.where(totals > 0, hist / totals, 0.0)
+            hist[np.isnan(totals).ravel()] = np.nan  # no object: the row stays NaN
+            parts.append(smooth(hist, h.sigma, batch=True).reshape(len(ids), h.size))
         return np.hstack(parts)
 
 
-def rebin(counts: np.ndarray, bins: int) -> np.ndarray:
-    """(B,) * D counts summed down to (bins,) * D (B a multiple of bins)."""
-    base, d = counts.shape[0], counts.ndim
+def rebin(counts: np.ndarray, bins: int, batch: bool = False) -> np.ndarray:
+    """(B,) * D counts summed down to (bins,) * D (B a multiple of bins); with
+    ``batch``, the first axis indexes histograms."""
+    lead = counts.shape[:1] if batch else ()
+    base, d = counts.shape[len(lead)], counts.ndim - len(lead)
     f = base // bins
-    return counts.reshape(sum(((bins, f) for _ in range(d)), ())).sum(
-        axis=tuple(range(1, 2 * d, 2))
-    )
+    axes = tuple(range(len(lead) + 1, len(lead) + 2 * d, 2))
+    return counts.reshape(lead + sum(((bins, f) for _ in range(d)), ())).sum(axis=axes)

@@ -31,22 +31,24 @@ def gaussian_kernel(sigma: float) -> np.ndarray:
     return k / k.sum()
 
 
-def smooth(hist: np.ndarray, sigma: float) -> np.ndarray:
+def smooth(hist: np.ndarray, sigma: float, batch: bool = False) -> np.ndarray:
     """Gaussian smoothing of a D-dimensional histogram.
 
     Parameters
     ----------
-    hist : (b,) * D float
+    hist : (b,) * D float, or (n,) + (b,) * D if ``batch``
     sigma : float
         Standard deviation in bins; 0 leaves the histogram as it is.
+    batch : bool
+        The first axis indexes histograms, each smoothed on its own.
 
     Returns
     -------
-    (b,) * D float64
+    float64 array shaped like ``hist``
     """
     out = np.asarray(hist, dtype=np.float64)
     if sigma <= 0:
         return out.copy()
-    for axis in range(out.ndim):
+    for axis in range(int(batch), out.ndim):
         out = gaussian_filter1d(out, sigma, axis=axis, mode="constant", truncate=TRUNCATE)
     return out

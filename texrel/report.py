@@ -184,7 +184,15 @@ def write_report(results: dict, dataset: BopDataset, out: Path) -> Path:
     )
     _bars(
         out / "fig13_combined.png",
-        ["combined", "best combined", "shape", "colour", "colour (eqs. 1-2)", "colour raw"],
+        [
+            "combined",
+            "combined, depth 10",
+            "best combined",
+            "shape",
+            "colour",
+            "colour (eqs. 1-2)",
+            "colour raw",
+        ],
         [cs[k] for k in _BARS],
         [cs["std"][k] for k in _BARS],
         FIGURES["fig13_combined.png"],
@@ -253,6 +261,11 @@ def _markdown(results: dict, dataset: BopDataset) -> str:
         "| figure | ours | paper | difference |",
         "|---|---|---|---|",
         _row("combined (§IV-B protocol)", pct(cs["combined"]), PAPER["combined"]),
+        _row(
+            "combined, the paper's forest (depth 10)",
+            pct(cs["combined_paper_forest"]),
+            PAPER["combined"],
+        ),
         _row("best combined of the sweeps", pct(cs["best_combined"]), PAPER["combined"]),
         _row("shape only", pct(cs["shape"]), PAPER["shape"]),
         _row("colour only (calibrated)", pct(cs["colour"]), PAPER["colour"]),
@@ -316,6 +329,7 @@ def _markdown(results: dict, dataset: BopDataset) -> str:
 
 _BARS = (
     "combined",
+    "combined_paper_forest",
     "best_combined",
     "shape",
     "colour",
@@ -340,6 +354,10 @@ def _reading(results, v1, v2, v3) -> list[str]:
             cs["combined"] > max(cs["shape"], cs["colour"]),
         ),
         ("combined reaches the paper's 94 %", cs["combined"] >= 0.94),
+        (
+            "combined with the paper's forest (depth 10) reaches 94 %",
+            cs["combined_paper_forest"] >= 0.94,
+        ),
     ]
     return [
         f"- {name}: {'yes' if ok else 'no' if ok is not None else 'not measured'}"
