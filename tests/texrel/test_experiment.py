@@ -6,6 +6,7 @@ import pytest
 
 from sim.generate import GenerateConfig, generate
 from texrel.dataset import BopDataset
+from texrel.defaults import FOREST_MAX_DEPTH, FOREST_PAPER_DEPTH
 from texrel.experiment import Plan, _index, learning_split, protocol_splits, run
 from texrel.features import FeatureSpec, HistogramSpec
 from texrel.features_cache import FeatureCache, rebin
@@ -85,6 +86,8 @@ def test_rebinning_equals_counting_at_the_coarser_bins():
         (f,) = relation_histograms(pts, normals, rgb, [(rel, fine)])
         (c,) = relation_histograms(pts, normals, rgb, [(rel, coarse)])
         assert np.array_equal(rebin(f, coarse), c), rel
+        stack = rebin(np.stack([f, 3 * f]), coarse, batch=True)
+        assert np.array_equal(stack, [c, 3 * c]), rel
 
 
 def test_cached_signatures_equal_describe_and_are_reused(dataset, tmp_path):
@@ -127,6 +130,9 @@ def test_quick_experiment_writes_every_file_and_a_warm_rerun_computes_nothing(da
         assert (tmp_path / "report" / name).stat().st_size > 0, name
     text = report.read_text()
     assert "| combined (§IV-B protocol) |" in text and "Kinect over stereo" in text
+    assert "| combined, the paper's forest (depth 10) |" in text
+    assert results["protocol"]["forest_depth"] == FOREST_MAX_DEPTH != FOREST_PAPER_DEPTH
+    assert 0 < results["combined_vs_single"]["combined_paper_forest"] <= 1
     stored = json.loads((tmp_path / "report" / "results.json").read_text())
     assert stored["combined_vs_single"] == results["combined_vs_single"]
     assert len(stored["protocol"]["runs"]) == 3 * Plan.quick().seeds

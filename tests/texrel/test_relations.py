@@ -102,6 +102,8 @@ def test_smoothing_equals_an_explicit_nd_convolution():
             kernel = np.multiply.outer(kernel, k)
         ref = convolve(hist, kernel, mode="constant", cval=0.0)
         assert np.allclose(smooth(hist, sigma), ref, atol=1e-12)
+        stack = np.stack([hist, 2 * hist, np.zeros_like(hist)])  # each smoothed on its own
+        assert np.allclose(smooth(stack, sigma, batch=True), [ref, 2 * ref, 0 * ref], atol=1e-12)
     assert np.array_equal(smooth(hist, 0.0), hist)
 
 
