@@ -7,8 +7,8 @@ split. Trees grow to depth 20, not the paper's 10: with 100 objects, 10
 levels leave many leaves mixed (the experiments measure both). The
 prediction is the class with most tree votes; its confidence is the share of
 trees that voted for it (eq. 9), not scikit-learn's mean of leaf class
-fractions. The candidates of §IV-F are the
-classes whose vote share reaches a threshold (0.25: at most 4).
+fractions. The candidates of §IV-F are the classes whose vote share reaches
+a threshold (0.25: at most 4).
 """
 
 from __future__ import annotations

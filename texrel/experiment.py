@@ -3,6 +3,7 @@
 - §IV-B protocol: train on two lighting presets (20 samples per object),
   test on the third (10), each preset held out in turn, several seeded
   forests each; accuracy is the trace mean of the row-normalised confusion.
+  The combined signature is also run with the paper's forest depth (10).
 - §IV-C: colour relations (L, a, b; H, S, V; 1D, 2D, 3D) over bins and σ,
   with and without calibration (and colour with the paper's eqs. 1, 2 next
   to the default linear-RGB calibration); shape relations (angle, distance, normal
