@@ -14,6 +14,7 @@ a threshold (0.25: at most 4).
 from __future__ import annotations
 
 import math
+import warnings
 
 import numpy as np
 from sklearn.base import BaseEstimator, ClassifierMixin
@@ -100,13 +101,15 @@ class TexletForest(ClassifierMixin, BaseEstimator):
             )
             return tree.fit(X[rows], index[rows])
 
-        if self.n_jobs > 1:  # tree fitting releases the GIL; the draws fix the result
-            from concurrent.futures import ThreadPoolExecutor
+        with warnings.catch_warnings():  # a half-sample may hold one row per class
+            warnings.filterwarnings("ignore", "The number of unique classes", UserWarning)
+            if self.n_jobs > 1:  # tree fitting releases the GIL; the draws fix the result
+                from concurrent.futures import ThreadPoolExecutor
 
-            with ThreadPoolExecutor(self.n_jobs) as pool:
-                self.estimators_ = list(pool.map(grow, draws))
-        else:
-            self.estimators_ = [grow(d) for d in draws]
+                with ThreadPoolExecutor(self.n_jobs) as pool:
+                    self.estimators_ = list(pool.map(grow, draws))
+            else:
+                self.estimators_ = [grow(d) for d in draws]
         return self
 
     def votes(self, X) -> np.ndarray:
@@ -115,8 +118,8 @@ class TexletForest(ClassifierMixin, BaseEstimator):
         X = validate_data(self, X, reset=False)
         out = np.zeros((len(X), len(self.classes_)), np.int64)
         rows = np.arange(len(X))
-        for tree in self.estimators_:
-            out[rows, tree.classes_[tree.predict(X)].astype(np.int64)] += 1
+        for tree in self.estimators_:  # a tree predicts class indices (its labels)
+            out[rows, tree.predict(X).astype(np.int64)] += 1
         return out
 
     def predict_proba(self, X) -> np.ndarray:

@@ -3,6 +3,8 @@ import pytest
 from sklearn.utils.estimator_checks import parametrize_with_checks
 
 from texrel.classifier import TexletForest
+from texrel.defaults import FOREST_MAX_DEPTH
+from texrel.recognize import Model, Settings
 
 
 @parametrize_with_checks([TexletForest(n_estimators=10, random_state=0)])
@@ -24,7 +26,9 @@ def test_confidence_is_the_share_of_tree_votes(blobs):
     forest = TexletForest(random_state=1).fit(X, y)
     manual = np.zeros((len(X), 6))
     for tree in forest.estimators_:
-        manual[np.arange(len(X)), tree.classes_[tree.predict(X)].astype(int)] += 1
+        leaf = tree.apply(X)  # the leaf's majority among the tree's own classes
+        index = tree.classes_[tree.tree_.value[leaf, 0].argmax(axis=1)].astype(int)
+        manual[np.arange(len(X)), index] += 1
     assert np.array_equal(forest.predict_proba(X), manual / 100)
     assert np.array_equal(forest.predict(X), forest.classes_[manual.argmax(axis=1)])
     assert (forest.predict(X) == y).mean() > 0.95
@@ -37,7 +41,7 @@ def test_trees_follow_the_paper(blobs):
     assert forest.max_features_ == 7  # floor(log2 64 + 1); scikit-learn's "log2" gives 6
     for tree in forest.estimators_:
         assert tree.tree_.n_node_samples[0] == 60  # half of 120, drawn without replacement
-        assert tree.get_depth() <= 10 and tree.min_samples_split == 5
+        assert tree.max_depth == FOREST_MAX_DEPTH and tree.min_samples_split == 5
         assert tree.criterion == "gini"
 
 
@@ -60,3 +64,15 @@ def test_threads_do_not_change_the_forest():
     one = TexletForest(n_estimators=20, random_state=1).fit(X, y)
     two = TexletForest(n_estimators=20, random_state=1, n_jobs=2).fit(X, y)
     assert np.array_equal(one.votes(X), two.votes(X))
+
+
+def test_votes_count_every_tree_when_trees_miss_classes():
+    rng = np.random.default_rng(5)
+    y = np.repeat(np.arange(20) * 3 + 7, 2)  # two rows per class: a half-sample misses some
+    X = rng.normal(size=(len(y), 8)) + y[:, None]
+    forest = TexletForest(n_estimators=30, random_state=0).fit(X, y)
+    assert any(len(t.classes_) < 20 for t in forest.estimators_)
+    votes = forest.votes(X)
+    assert (votes.sum(axis=1) == 30).all()
+    assert np.array_equal(votes, Model.from_forest(Settings(), forest).votes(X))
+    assert (forest.predict(X) == y).mean() > 0.5  # chance is 0.05
