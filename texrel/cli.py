@@ -543,7 +543,9 @@ def _parser() -> argparse.ArgumentParser:
     tr.add_argument("--out", type=Path, required=True, help="model file (.npz)")
     tr.add_argument("--sensor", choices=("kinect", "stereo"), default="kinect")
     tr.add_argument("--views", help="comma-separated views (default all), e.g. kinect1,kinect2")
-    tr.add_argument("--features", default="paper", help="feature preset: paper, colour, shape")
+    tr.add_argument(
+        "--features", default="texrel", help="feature preset: texrel, paper, colour, shape"
+    )
     tr.add_argument("--no-calibration", action="store_true", help="skip colour calibration")
     tr.add_argument(
         "--calibration",

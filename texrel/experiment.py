@@ -3,7 +3,8 @@
 - §IV-B protocol: train on two lighting presets (20 samples per object),
   test on the third (10), each preset held out in turn, several seeded
   forests each; accuracy is the trace mean of the row-normalised confusion.
-  The combined signature is also run with the paper's forest depth (10).
+  The combined signature is also run as the paper's (L, a, b without H, S,
+  V), with our forest and with the paper's (depth 10).
 - §IV-C: colour relations (L, a, b; H, S, V; 1D, 2D, 3D) over bins and σ,
   with and without calibration (and colour with the paper's eqs. 1, 2 next
   to the default linear-RGB calibration); shape relations (angle, distance, normal
@@ -30,7 +31,7 @@ from texrel.classifier import TexletForest
 from texrel.dataset import BopDataset
 from texrel.defaults import CALIBRATION, FOREST_MAX_DEPTH, FOREST_PAPER_DEPTH
 from texrel.errors import TexrelError
-from texrel.features import PRESETS, FeatureSpec, HistogramSpec
+from texrel.features import DEFAULT, PRESETS, FeatureSpec, HistogramSpec
 from texrel.features_cache import FeatureCache
 from texrel.recognize import Model, Settings
 from texrel.training import evaluate
@@ -341,10 +342,17 @@ def run(dataset: BopDataset, cache_folder, plan: Plan, jobs: int = 1, log=None) 
         return _protocol(cache, index, Settings(**kw), plan, plan.seeds, bases)
 
     combined = timed("protocol", protocol)
-    paper_forest = timed(
-        "paper_forest",
+    paper_signature = timed("paper_signature", lambda: protocol(spec=PRESETS["paper"]))
+    paper = timed(
+        "paper",
         lambda: _protocol(
-            cache, index, Settings(), plan, plan.seeds, bases, depth=FOREST_PAPER_DEPTH
+            cache,
+            index,
+            Settings(spec=PRESETS["paper"]),
+            plan,
+            plan.seeds,
+            bases,
+            depth=FOREST_PAPER_DEPTH,
         ),
     )
     shape = timed("shape", lambda: protocol(spec=PRESETS["shape"]))
@@ -370,7 +378,8 @@ def run(dataset: BopDataset, cache_folder, plan: Plan, jobs: int = 1, log=None) 
         "protocol": combined,
         "combined_vs_single": {
             "combined": combined["mean"],
-            "combined_paper_forest": paper_forest["mean"],
+            "combined_paper_signature": paper_signature["mean"],
+            "combined_paper": paper["mean"],
             "shape": shape["mean"],
             "colour": colour["mean"],
             "colour_uncalibrated": colour_raw["mean"],
@@ -378,7 +387,8 @@ def run(dataset: BopDataset, cache_folder, plan: Plan, jobs: int = 1, log=None) 
             "best_combined": best_combined["mean"],
             "std": {
                 "combined": combined["std"],
-                "combined_paper_forest": paper_forest["std"],
+                "combined_paper_signature": paper_signature["std"],
+                "combined_paper": paper["std"],
                 "shape": shape["std"],
                 "colour": colour["std"],
                 "colour_uncalibrated": colour_raw["std"],
@@ -426,7 +436,7 @@ def _prefetch(cache: FeatureCache, index, bases: dict) -> None:
     (sensor, views, calibration) over the samples."""
     ids = [(r[0], r[1]) for r in index]
     groups = list(bases.items())
-    default = [(h.relations, bases[h.relations]) for h in PRESETS["paper"].histograms]
+    default = [(h.relations, bases[h.relations]) for h in DEFAULT.histograms]
     colour = [(h.relations, bases[h.relations]) for h in PRESETS["colour"].histograms]
     cache.counts(ids, "kinect", (), CALIBRATION, groups)
     cache.counts(ids, "kinect", (), None, groups)

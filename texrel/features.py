@@ -3,10 +3,14 @@
 A :class:`FeatureSpec` is a named list of :class:`HistogramSpec` (1 to 3
 relations, bins per dimension, σ in bins); the signature of an object is the
 concatenation of its normalised, smoothed histograms. :data:`PRESETS` holds
-the paper's optimum (§IV-C): colour as three 1D histograms of L, a and b with
-10 bins and σ = 1, shape as the 2D angle–distance histogram with 12 bins (σ =
-0.5, which the paper found best though not significantly), and both
-combined. Every combination the paper sweeps can be written as a spec.
+the paper's optimum (§IV-C), ``paper``: colour as three 1D histograms of L, a
+and b with 10 bins and σ = 1, shape as the 2D angle–distance histogram with
+12 bins (σ = 0.5, which the paper found best though not significantly); its
+colour and shape halves alone; and the default, ``texrel``, which adds the 1D
+histograms of H, S and V (10 bins, σ = 1) to the paper's: on the simulated
+benchmark it is more robust to a held-out light (95.1 against 93.9 % over
+six runs of the §IV-B protocol). Every combination the paper sweeps can be
+written as a spec.
 """
 
 from __future__ import annotations
@@ -120,10 +124,12 @@ class FeatureSpec:
 
 
 _COLOUR = tuple(HistogramSpec((c,), 10, 1.0) for c in ("L", "a", "b"))
+_HSV = tuple(HistogramSpec((c,), 10, 1.0) for c in ("H", "S", "V"))
 _SHAPE = (HistogramSpec(("angle", "distance"), 12, 0.5),)
 PRESETS = {
     "paper": FeatureSpec("paper", _COLOUR + _SHAPE),
     "colour": FeatureSpec("colour", _COLOUR),
     "shape": FeatureSpec("shape", _SHAPE),
+    "texrel": FeatureSpec("texrel", _COLOUR + _HSV + _SHAPE),
 }
-DEFAULT = PRESETS["paper"]
+DEFAULT = PRESETS["texrel"]

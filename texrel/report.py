@@ -74,8 +74,11 @@ def _groups(rows, axis):
 def _bars(path, labels, values, errors, title):
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(6, 4))
+    fig, ax = plt.subplots(figsize=(6, 4.5))
     ax.bar(labels, [100 * v for v in values], yerr=[100 * e for e in errors], capsize=4)
+    ax.tick_params(axis="x", labelrotation=30)
+    for label in ax.get_xticklabels():
+        label.set_horizontalalignment("right")
     ax.set_ylabel("accuracy (%)")
     ax.set_ylim(0, 100)
     ax.set_title(title)
@@ -186,7 +189,8 @@ def write_report(results: dict, dataset: BopDataset, out: Path) -> Path:
         out / "fig13_combined.png",
         [
             "combined",
-            "combined, depth 10",
+            "paper's signature",
+            "paper's signature, depth 10",
             "best combined",
             "shape",
             "colour",
@@ -262,8 +266,13 @@ def _markdown(results: dict, dataset: BopDataset) -> str:
         "|---|---|---|---|",
         _row("combined (§IV-B protocol)", pct(cs["combined"]), PAPER["combined"]),
         _row(
-            "combined, the paper's forest (depth 10)",
-            pct(cs["combined_paper_forest"]),
+            "combined, the paper's signature (no H, S, V)",
+            pct(cs["combined_paper_signature"]),
+            PAPER["combined"],
+        ),
+        _row(
+            "combined, the paper's signature and forest (depth 10)",
+            pct(cs["combined_paper"]),
             PAPER["combined"],
         ),
         _row("best combined of the sweeps", pct(cs["best_combined"]), PAPER["combined"]),
@@ -329,7 +338,8 @@ def _markdown(results: dict, dataset: BopDataset) -> str:
 
 _BARS = (
     "combined",
-    "combined_paper_forest",
+    "combined_paper_signature",
+    "combined_paper",
     "best_combined",
     "shape",
     "colour",
@@ -355,8 +365,8 @@ def _reading(results, v1, v2, v3) -> list[str]:
         ),
         ("combined reaches the paper's 94 %", cs["combined"] >= 0.94),
         (
-            "combined with the paper's forest (depth 10) reaches 94 %",
-            cs["combined_paper_forest"] >= 0.94,
+            "combined with the paper's signature and forest reaches 94 %",
+            cs["combined_paper"] >= 0.94,
         ),
     ]
     return [

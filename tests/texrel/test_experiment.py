@@ -130,9 +130,10 @@ def test_quick_experiment_writes_every_file_and_a_warm_rerun_computes_nothing(da
         assert (tmp_path / "report" / name).stat().st_size > 0, name
     text = report.read_text()
     assert "| combined (§IV-B protocol) |" in text and "Kinect over stereo" in text
-    assert "| combined, the paper's forest (depth 10) |" in text
+    assert "| combined, the paper's signature and forest (depth 10) |" in text
     assert results["protocol"]["forest_depth"] == FOREST_MAX_DEPTH != FOREST_PAPER_DEPTH
-    assert 0 < results["combined_vs_single"]["combined_paper_forest"] <= 1
+    for key in ("combined_paper_signature", "combined_paper"):
+        assert 0 < results["combined_vs_single"][key] <= 1
     stored = json.loads((tmp_path / "report" / "results.json").read_text())
     assert stored["combined_vs_single"] == results["combined_vs_single"]
     assert len(stored["protocol"]["runs"]) == 3 * Plan.quick().seeds

@@ -120,7 +120,7 @@ def test_normalised_histograms_do_not_depend_on_the_texlet_count():
 def test_feature_specs_round_trip_and_validate():
     for spec in PRESETS.values():
         assert FeatureSpec.from_dict(spec.to_dict()) == spec
-    assert DEFAULT.size == 3 * 10 + 12 * 12
+    assert DEFAULT.size == 6 * 10 + 12 * 12 and PRESETS["paper"].size == 3 * 10 + 12 * 12
     assert len(DEFAULT.signature(*plates())) == DEFAULT.size
     with pytest.raises(TexrelError, match="relations must be"):
         HistogramSpec(("colourfulness",), 10)
