@@ -95,7 +95,7 @@ RELATION_RANGES = {
 # Random Forest (§III-H)
 FOREST_TREES = 100  # M
 FOREST_SUBSAMPLE = 0.5  # gamma: each tree sees half the training set, without replacement
-FOREST_MAX_DEPTH = 20  # the paper's 10 leaves 100 objects mixed: 88.7 against 93.9 % (§IV-B)
+FOREST_MAX_DEPTH = 20  # the paper's 10 leaves 100 objects mixed (§IV-B: 88.7 against 93.9 %)
 FOREST_PAPER_DEPTH = 10  # the paper's depth, measured next to the default
 FOREST_MIN_SPLIT = 5  # nodes with fewer samples are leaves
 CANDIDATE_THRESHOLD = 0.25  # vote share of a recognition candidate (§IV-F, §V: unknown below)

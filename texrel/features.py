@@ -8,9 +8,9 @@ and b with 10 bins and σ = 1, shape as the 2D angle–distance histogram with
 12 bins (σ = 0.5, which the paper found best though not significantly); its
 colour and shape halves alone; and the default, ``texrel``, which adds the 1D
 histograms of H, S and V (10 bins, σ = 1) to the paper's: on the simulated
-benchmark it is more robust to a held-out light (95.1 against 93.9 % over
-six runs of the §IV-B protocol). Every combination the paper sweeps can be
-written as a spec.
+benchmark it is more robust to a held-out light (95.0 against 93.9 % over
+the 15 runs of the §IV-B protocol). Every combination the paper sweeps can
+be written as a spec.
 """
 
 from __future__ import annotations
