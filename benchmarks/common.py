@@ -1,4 +1,5 @@
-"""What the benchmarks share: the default scene of five placed objects and a timer."""
+"""What the benchmarks share: the default scene of five placed objects, a
+small generation config and a timer."""
 
 import time
 from pathlib import Path
@@ -7,6 +8,7 @@ import numpy as np
 
 from sim.cell import workspace
 from sim.config import load_cell
+from sim.generate import GenerateConfig
 from sim.objects import load_objects
 from sim.placement import Placer, place_table
 from sim.render import RenderScene, SceneObject
@@ -34,3 +36,17 @@ def default_scene(lighting: str = "standard") -> RenderScene:
         poses, _ = place_table(placer, specs, workspace(cell), np.random.default_rng(0))
     placed = tuple(SceneObject(s, p) for s, p in zip(specs, poses, strict=True))
     return RenderScene(cell, cell.lighting[lighting], placed)
+
+
+def objects_config(subset: tuple[int, ...], samples: int) -> GenerateConfig:
+    """Single-object samples of ``subset`` from the default cell and object
+    set over the three lighting presets (seed 0)."""
+    return GenerateConfig(
+        str(ROOT / "scenes" / "workcell.toml"),
+        str(ROOT / "scenes" / "objects100.toml"),
+        "objects",
+        0,
+        ("standard", "dark", "bright"),
+        samples=samples,
+        subset=subset,
+    )

@@ -22,24 +22,16 @@ import tempfile
 import time
 from pathlib import Path
 
-from common import ROOT
+from common import objects_config
 
-from sim.generate import GenerateConfig, generate
+from sim.generate import generate
 from texrel.cli import main as texrel
 from texrel.dataset import BopDataset
 from texrel.recognize import SENSOR_KINDS
 
 
 def _small_set(folder: Path) -> Path:
-    config = GenerateConfig(
-        str(ROOT / "scenes" / "workcell.toml"),
-        str(ROOT / "scenes" / "objects100.toml"),
-        "objects",
-        0,
-        ("standard", "dark", "bright"),
-        samples=12,
-        subset=tuple(range(1, 7)),
-    )
+    config = objects_config(tuple(range(1, 7)), 12)
     generate(config, folder, log=lambda _: None)
     return folder
 

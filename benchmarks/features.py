@@ -17,9 +17,9 @@ from pathlib import Path
 
 import numba
 import numpy as np
-from common import ROOT, median_time
+from common import median_time, objects_config
 
-from sim.generate import GenerateConfig, generate
+from sim.generate import generate
 from texrel.colour import calibrate, read_patches
 from texrel.dataset import BopDataset
 from texrel.features import DEFAULT
@@ -49,15 +49,7 @@ def stages(sample):
 
 
 def main():
-    config = GenerateConfig(
-        str(ROOT / "scenes" / "workcell.toml"),
-        str(ROOT / "scenes" / "objects100.toml"),
-        "objects",
-        0,
-        ("standard", "dark", "bright"),
-        samples=3,
-        subset=(1, 4, 52, 60, 70, 75),
-    )
+    config = objects_config((1, 4, 52, 60, 70, 75), 3)
     with tempfile.TemporaryDirectory() as tmp:
         generate(config, Path(tmp) / "d", log=lambda _: None)
         data = BopDataset(Path(tmp) / "d", "train")

@@ -151,8 +151,16 @@ def srgb_to_hsv(rgb) -> np.ndarray:
 # ---------------------------------------------------------------- calibration (§III-C)
 
 
+class _Correction:
+    """What both calibrations share: an image corrected by their ``correct``."""
+
+    def apply(self, rgb: np.ndarray) -> np.ndarray:
+        """Correct an (H, W, 3) uint8 sRGB image; returns uint8."""
+        return np.clip(np.rint(self.correct(rgb)), 0, 255).astype(np.uint8)
+
+
 @dataclass(frozen=True)
-class Calibration:
+class Calibration(_Correction):
     """Colour correction of one sensor after the paper's eqs. (1) and (2).
 
     Eq. (1) normalises the image so that the observed black patch's grey is
@@ -184,10 +192,6 @@ class Calibration:
         normalised = self.s * np.asarray(rgb, np.float64) + self.t
         return (normalised @ self.M.T - self.t_ref) / self.s_ref
 
-    def apply(self, rgb: np.ndarray) -> np.ndarray:
-        """Correct an (H, W, 3) uint8 sRGB image; returns uint8."""
-        return np.clip(np.rint(self.correct(rgb)), 0, 255).astype(np.uint8)
-
     @property
     def params(self) -> np.ndarray:
         """(13,) float64: s, t, s_ref, t_ref and M row by row."""
@@ -195,7 +199,7 @@ class Calibration:
 
 
 @dataclass(frozen=True)
-class LinearCalibration:
+class LinearCalibration(_Correction):
     """Affine colour correction in linear RGB: ``x' = [x, 1] W`` with ``x``
     the linearised sRGB value; the result is encoded back to sRGB.
 
@@ -211,10 +215,6 @@ class LinearCalibration:
         x = srgb_to_linear(np.clip(np.asarray(rgb, np.float64) / 255.0, 0.0, 1.0))
         out = x @ self.W[:3] + self.W[3]
         return linear_to_srgb(np.clip(out, 0.0, 1.0)) * 255.0
-
-    def apply(self, rgb: np.ndarray) -> np.ndarray:
-        """Correct an (H, W, 3) uint8 sRGB image; returns uint8."""
-        return np.clip(np.rint(self.correct(rgb)), 0, 255).astype(np.uint8)
 
     @property
     def params(self) -> np.ndarray:
