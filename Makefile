@@ -28,7 +28,7 @@ $(STAMP): pyproject.toml
 	$(PY) -m pip install -q -e '.[dev,ray]'
 	touch $@
 
-# The main job on the default cell: check it, generate 20 objects x 12 samples
+# The main job on the default cell: check it, generate 20 objects x 9 samples
 # and 5 tables, train, evaluate, pose, run the paper's experiments (--quick)
 # and write out/demo/report.md.
 demo: setup

@@ -17,6 +17,7 @@ import math
 import warnings
 
 import numpy as np
+import sklearn
 from sklearn.base import BaseEstimator, ClassifierMixin
 from sklearn.tree import DecisionTreeClassifier
 from sklearn.utils import check_random_state
@@ -77,6 +78,7 @@ class TexletForest(ClassifierMixin, BaseEstimator):
     def fit(self, X, y):
         """Train the trees; returns self."""
         X, y = validate_data(self, X, y)
+        X32 = np.asarray(X, dtype=np.float32)  # the trees' dtype, converted once for all
         check_classification_targets(y)
         self.classes_, index = np.unique(y, return_inverse=True)
         if not 0 < self.subsample <= 1:
@@ -99,7 +101,8 @@ class TexletForest(ClassifierMixin, BaseEstimator):
                 max_features=self.max_features_,
                 random_state=seed,
             )
-            return tree.fit(X[rows], index[rows])
+            with sklearn.config_context(skip_parameter_validation=True):  # set per thread
+                return tree.fit(X32[rows], index[rows], check_input=False)
 
         with warnings.catch_warnings():  # a half-sample may hold one row per class
             warnings.filterwarnings("ignore", "The number of unique classes", UserWarning)

@@ -623,7 +623,7 @@ def _parser() -> argparse.ArgumentParser:
     demo.add_argument("--scene", type=Path, default=Path("scenes/workcell.toml"))
     demo.add_argument("--objects-file", type=Path, default=Path("scenes/objects100.toml"))
     demo.add_argument("--objects", type=int, default=20, help="objects 1..N (default 20)")
-    demo.add_argument("--samples", type=int, default=12, help="samples per object (default 12)")
+    demo.add_argument("--samples", type=int, default=9, help="samples per object (default 9)")
     demo.add_argument("--tables", type=int, default=5, help="multi-object tables (default 5)")
     demo.add_argument("--workers", type=int, default=2)
     demo.add_argument("--out", type=Path, default=Path("out/demo"))

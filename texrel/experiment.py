@@ -321,8 +321,12 @@ def _least(protocol: dict, index, count: int = 3) -> list[dict]:
 
 def run(dataset: BopDataset, cache_folder, plan: Plan, jobs: int = 1, log=None) -> dict:
     """Every experiment of §IV; returns the results (see the module docstring)."""
+    with FeatureCache(cache_folder, dataset, jobs, log) as cache:
+        return _run(dataset, cache, plan, log)
+
+
+def _run(dataset: BopDataset, cache: FeatureCache, plan: Plan, log) -> dict:
     t0 = time.perf_counter()
-    cache = FeatureCache(cache_folder, dataset, jobs, log)
     index = _index(dataset, plan.objects)
     timings = {}
 

@@ -148,6 +148,8 @@ class FeatureCache:
     jobs : int
         Worker processes for missing features.
     log : callable, optional
+
+    Use it in a ``with`` block (or call :meth:`close`) to stop the workers.
     """
 
     def __init__(self, folder, dataset: BopDataset, jobs: int = 1, log=None):
@@ -157,13 +159,27 @@ class FeatureCache:
         ident = manifest.read_bytes() if manifest.exists() else str(dataset.root).encode()
         self.dataset_key = hashlib.sha256(ident + dataset.split.encode()).hexdigest()[:16]
         self.computed = 0
+        self._pool = None
 
     def _map(self, fn, jobs: list) -> list:
         if self.jobs > 1 and len(jobs) > 1:
-            context = multiprocessing.get_context("spawn")
-            with ProcessPoolExecutor(self.jobs, mp_context=context) as pool:
-                return list(pool.map(fn, jobs, chunksize=4))
+            if self._pool is None:  # one pool for every pass: workers import once
+                context = multiprocessing.get_context("spawn")
+                self._pool = ProcessPoolExecutor(self.jobs, mp_context=context)
+            return list(self._pool.map(fn, jobs, chunksize=4))
         return [fn(j) for j in jobs]
+
+    def close(self) -> None:
+        """Stop the worker processes (the cache stays usable)."""
+        if self._pool is not None:
+            self._pool.shutdown()
+            self._pool = None
+
+    def __enter__(self) -> FeatureCache:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
 
     def _texlet_folder(self, sensor: str) -> Path:
         key = _digest(

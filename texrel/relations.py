@@ -59,10 +59,8 @@ def _relation(code, pi, ni, ci, pj, nj, cj):
         a = dx * ni[0] + dy * ni[1] + dz * ni[2]
         b = -(dx * nj[0] + dy * nj[1] + dz * nj[2])
         return 1000.0 * min(a, b)
-    if code == _H:  # circular mean of two hues (degrees)
-        hx = np.cos(np.radians(ci[3])) + np.cos(np.radians(cj[3]))
-        hy = np.sin(np.radians(ci[3])) + np.sin(np.radians(cj[3]))
-        return np.degrees(np.arctan2(hy, hx)) % 360.0
+    if code == _H:  # circular mean of two hues (degrees) from their unit vectors
+        return np.degrees(np.arctan2(ci[7] + cj[7], ci[6] + cj[6])) % 360.0
     k = code - _L
     return 0.5 * (ci[k] + cj[k])
 
@@ -134,7 +132,9 @@ def relation_histograms(pts, normals, rgb, groups, threads: int | None = None) -
 
     pts = np.ascontiguousarray(pts, np.float64)
     normals = np.ascontiguousarray(normals, np.float64)
-    colours = np.ascontiguousarray(_colours(np.asarray(rgb, np.float64)))
+    colours = _colours(np.asarray(rgb, np.float64))
+    hue = np.radians(colours[:, 3])
+    colours = np.ascontiguousarray(np.column_stack([colours, np.cos(hue), np.sin(hue)]))
     dims = np.array([len(rel) for rel, _ in groups], np.int64)
     codes = np.zeros((len(groups), 3), np.int64)
     for h, (rel, _) in enumerate(groups):

@@ -66,7 +66,11 @@ def fit_plane(pts: np.ndarray, rng: np.random.Generator) -> tuple[np.ndarray, fl
     ok = length > 1e-12
     normals, a = normals[ok] / length[ok, None], a[ok]
     offsets = -np.einsum("ij,ij->i", normals, a)
-    inliers = (np.abs(probe @ normals.T + offsets) <= PLANE_DISTANCE).sum(axis=0)
+    # distances in float32 (sub-micrometre at table range), in place: the
+    # (probe points, hypotheses) table is the bulk of the cost
+    dist = probe.astype(np.float32) @ normals.T.astype(np.float32)
+    dist += offsets.astype(np.float32)
+    inliers = (np.abs(dist, out=dist) <= PLANE_DISTANCE).sum(axis=0)
     best = int(np.argmax(inliers))
     near = np.abs(pts @ normals[best] + offsets[best]) <= PLANE_DISTANCE
     centre = pts[near].mean(axis=0)

@@ -98,6 +98,9 @@ def test_cached_signatures_equal_describe_and_are_reused(dataset, tmp_path):
     direct = np.array([describe(dataset.read(s, i).capture, settings) for s, i in ids])
     assert np.allclose(X, direct, atol=1e-12)
     assert cache.computed == 2 * len(ids)  # texlets, then relations
+    with FeatureCache(tmp_path / "pooled", dataset, jobs=2) as pooled:  # one pool, two passes
+        assert np.array_equal(pooled.signatures(ids, settings), X)
+    assert pooled.computed == 2 * len(ids) and pooled._pool is None
     again = FeatureCache(tmp_path / "c", dataset, jobs=1)
     assert np.array_equal(again.signatures(ids, settings), X) and again.computed == 0
     # σ comes from the counts: a new σ computes nothing
