@@ -66,19 +66,22 @@ def _relation(code, pi, ni, ci, pj, nj, cj):
 
 
 @njit(parallel=True, cache=True, fastmath=True)
-def _histograms(pts, normals, colours, codes, dims, bins, lows, highs, offsets, total, chunks):
-    n, m = len(pts), len(dims)
+def _histograms(
+    pts, normals, colours, axis_codes, axis_bins, axes, dims, lows, highs, offsets, total, chunks
+):
+    """Pair counts of every histogram; an axis is a (relation, bins) pair that
+    is binned once per pair and shared by the histograms using it."""
+    n, m, count = len(pts), len(dims), len(axis_codes)
     needed = np.zeros(9, np.bool_)
-    for h in range(m):
-        for d in range(dims[h]):
-            needed[codes[h, d]] = True
-    factor = np.zeros((m, 3))  # bins per unit of each histogram dimension
-    for h in range(m):
-        for d in range(dims[h]):
-            factor[h, d] = bins[h] / (highs[codes[h, d]] - lows[codes[h, d]])
+    factor = np.zeros(count)  # bins per unit of each axis
+    for a in range(count):
+        r = axis_codes[a]
+        needed[r] = True
+        factor[a] = axis_bins[a] / (highs[r] - lows[r])
     out = np.zeros((chunks, total), np.float64)
     for chunk in prange(chunks):
         vals = np.empty(9)
+        cell = np.empty(count, np.int64)
         for i in range(chunk, n, chunks):
             pi, ni, ci = pts[i], normals[i], colours[i]
             for j in range(i + 1, n):
@@ -86,17 +89,20 @@ def _histograms(pts, normals, colours, codes, dims, bins, lows, highs, offsets, 
                 for r in range(9):
                     if needed[r]:
                         vals[r] = _relation(r, pi, ni, ci, pj, nj, cj)
+                for a in range(count):
+                    r, b = axis_codes[a], axis_bins[a]
+                    k = int(np.floor((vals[r] - lows[r]) * factor[a]))
+                    if k == b and vals[r] == highs[r]:
+                        k -= 1  # the top edge belongs to the last bin
+                    cell[a] = k if 0 <= k < b else -1
                 for h in range(m):
                     index, inside = 0, True
                     for d in range(dims[h]):
-                        r = codes[h, d]
-                        k = int((vals[r] - lows[r]) * factor[h, d])
-                        if k == bins[h] and vals[r] == highs[r]:
-                            k -= 1  # the top edge belongs to the last bin
-                        if k < 0 or k >= bins[h]:
+                        k = cell[axes[h, d]]
+                        if k < 0:
                             inside = False
                             break
-                        index = index * bins[h] + k
+                        index = index * axis_bins[axes[h, d]] + k
                     if inside:
                         out[chunk, offsets[h] + index] += 1.0
     return out.sum(axis=0)
@@ -136,9 +142,10 @@ def relation_histograms(pts, normals, rgb, groups, threads: int | None = None) -
     hue = np.radians(colours[:, 3])
     colours = np.ascontiguousarray(np.column_stack([colours, np.cos(hue), np.sin(hue)]))
     dims = np.array([len(rel) for rel, _ in groups], np.int64)
-    codes = np.zeros((len(groups), 3), np.int64)
-    for h, (rel, _) in enumerate(groups):
-        codes[h, : len(rel)] = [RELATIONS.index(r) for r in rel]
+    axis_list = list(dict.fromkeys((RELATIONS.index(r), b) for rel, b in groups for r in rel))
+    axes = np.zeros((len(groups), 3), np.int64)
+    for h, (rel, b) in enumerate(groups):
+        axes[h, : len(rel)] = [axis_list.index((RELATIONS.index(r), b)) for r in rel]
     bins = np.array([b for _, b in groups], np.int64)
     sizes = bins**dims
     offsets = np.concatenate([[0], np.cumsum(sizes)[:-1]]).astype(np.int64)
@@ -149,9 +156,10 @@ def relation_histograms(pts, normals, rgb, groups, threads: int | None = None) -
         pts,
         normals,
         colours,
-        codes,
+        np.array([c for c, _ in axis_list], np.int64),
+        np.array([b for _, b in axis_list], np.int64),
+        axes,
         dims,
-        bins,
         lows,
         highs,
         offsets,
