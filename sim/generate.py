@@ -113,6 +113,10 @@ class Worker:
             self.renderer if config.backend == "raycast" else create_renderer("raycast")
         )
         self.placer = Placer()
+        if threads:  # OpenMP and BLAS, loaded by now, get the worker's share of the cores too
+            from threadpoolctl import threadpool_limits
+
+            threadpool_limits(threads)
 
     def specs(self, task: Task, rng: np.random.Generator):
         if task.obj_ids:

@@ -21,8 +21,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import multiprocessing
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -38,6 +36,7 @@ from texrel.recognize import Settings, sensor_views
 from texrel.relations import relation_histograms
 from texrel.segmentation import segment
 from texrel.texlets import extract
+from texrel.workers import process_pool
 
 __all__ = ["COLOUR_RELATIONS", "FeatureCache", "rebin"]
 
@@ -164,8 +163,7 @@ class FeatureCache:
     def _map(self, fn, jobs: list) -> list:
         if self.jobs > 1 and len(jobs) > 1:
             if self._pool is None:  # one pool for every pass: workers import once
-                context = multiprocessing.get_context("spawn")
-                self._pool = ProcessPoolExecutor(self.jobs, mp_context=context)
+                self._pool = process_pool(self.jobs)
             return list(self._pool.map(fn, jobs, chunksize=4))
         return [fn(j) for j in jobs]
 

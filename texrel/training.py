@@ -21,6 +21,7 @@ from texrel.defaults import CANDIDATE_THRESHOLD
 from texrel.errors import TexrelError
 from texrel.recognize import Model, Settings, signature, table_objects
 from texrel.texlets import Texlets
+from texrel.workers import process_pool
 
 __all__ = ["evaluate", "extract_features", "sample_features", "select", "train"]
 
@@ -97,11 +98,7 @@ def extract_features(
     t0 = time.perf_counter()
     jobs_ = [(dataset.root, dataset.split, settings, s, i, keep_clouds) for s, i in chosen]
     if jobs > 1:
-        import multiprocessing
-        from concurrent.futures import ProcessPoolExecutor
-
-        pool = ProcessPoolExecutor(jobs, mp_context=multiprocessing.get_context("spawn"))
-        with pool:
+        with process_pool(jobs) as pool:
             results = pool.map(_work, jobs_, chunksize=4)
             results = list(_logged(results, log))
     else:
