@@ -79,7 +79,9 @@ class TexletForest(ClassifierMixin, BaseEstimator):
         """Train the trees; returns self."""
         X, y = validate_data(self, X, y)
         X32 = np.asarray(X, dtype=np.float32)  # the trees' dtype, converted once for all
-        check_classification_targets(y)
+        with warnings.catch_warnings():  # one sample per object is still classification
+            warnings.filterwarnings("ignore", "The number of unique classes", UserWarning)
+            check_classification_targets(y)
         self.classes_, index = np.unique(y, return_inverse=True)
         if not 0 < self.subsample <= 1:
             raise ValueError(f"subsample must be in (0, 1], got {self.subsample}")

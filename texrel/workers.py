@@ -9,18 +9,24 @@ and starve the other workers (two Kinect texlet workers on two cores were
 from __future__ import annotations
 
 import multiprocessing
+import os
 from concurrent.futures import ProcessPoolExecutor
 
 __all__ = ["process_pool"]
 
 
+_ONE_THREAD = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+
+
 def _one_thread() -> None:
+    os.environ.update(_ONE_THREAD)  # for the runtimes the worker loads from now on
     import numba
-    import open3d  # noqa: F401  (loads its OpenMP runtime before the limit)
     from threadpoolctl import threadpool_limits
 
-    threadpool_limits(1)
-    numba.set_num_threads(1)
+    import texrel.jit  # noqa: F401  (numba's threading layer, before the first use)
+
+    numba.set_num_threads(1)  # starts numba's OpenMP runtime
+    threadpool_limits(1)  # and the limit for the runtimes loaded already
 
 
 def process_pool(jobs: int) -> ProcessPoolExecutor:
