@@ -66,6 +66,16 @@ def test_histograms_equal_numpy_on_all_pair_values(names):
     assert np.array_equal(hist, ref)
 
 
+def test_values_just_outside_a_range_are_not_counted():
+    # two texlets facing away along z: normal distance = -1000 * gap mm
+    normals = np.array([[0.0, 0.0, -1.0], [0.0, 0.0, 1.0]])
+    rgb = np.full((2, 3), 0.5)
+    for gap, counted in ((0.3005, 0), (0.2995, 1)):
+        pts = np.array([[0.0, 0.0, 0.0], [0.0, 0.0, gap]])
+        (h,) = relation_histograms(pts, normals, rgb, [(("normal_distance",), 12)])
+        assert h.sum() == counted and (counted == 0 or h[0] == 1), gap
+
+
 def test_hue_is_averaged_on_the_circle():
     rgb = np.array([[1.0, 0.0, 0.17], [1.0, 0.17, 0.0]])  # hues near 350 and 10 degrees
     (h,) = relation_values("H", np.zeros((2, 3)), np.tile([0, 0, 1.0], (2, 1)), rgb)
