@@ -13,6 +13,7 @@ a threshold (0.25: at most 4).
 
 from __future__ import annotations
 
+import contextlib
 import math
 import warnings
 
@@ -33,6 +34,15 @@ from texrel.defaults import (
 )
 
 __all__ = ["TexletForest"]
+
+
+@contextlib.contextmanager
+def _one_row_per_class_allowed():
+    """Silence scikit-learn's "unique classes > 50 %" warning: one sample per
+    object is still classification."""
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", "The number of unique classes", UserWarning)
+        yield
 
 
 class TexletForest(ClassifierMixin, BaseEstimator):
@@ -79,8 +89,7 @@ class TexletForest(ClassifierMixin, BaseEstimator):
         """Train the trees; returns self."""
         X, y = validate_data(self, X, y)
         X32 = np.asarray(X, dtype=np.float32)  # the trees' dtype, converted once for all
-        with warnings.catch_warnings():  # one sample per object is still classification
-            warnings.filterwarnings("ignore", "The number of unique classes", UserWarning)
+        with _one_row_per_class_allowed():
             check_classification_targets(y)
         self.classes_, index = np.unique(y, return_inverse=True)
         if not 0 < self.subsample <= 1:
@@ -106,8 +115,7 @@ class TexletForest(ClassifierMixin, BaseEstimator):
             with sklearn.config_context(skip_parameter_validation=True):  # set per thread
                 return tree.fit(X32[rows], index[rows], check_input=False)
 
-        with warnings.catch_warnings():  # a half-sample may hold one row per class
-            warnings.filterwarnings("ignore", "The number of unique classes", UserWarning)
+        with _one_row_per_class_allowed():  # a half-sample may too
             if self.n_jobs > 1:  # tree fitting releases the GIL; the draws fix the result
                 from concurrent.futures import ThreadPoolExecutor
 
