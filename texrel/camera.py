@@ -12,7 +12,9 @@ from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
+from numba import njit
 
+import texrel.jit  # noqa: F401  (numba's threading layer)
 from texrel.defaults import ROTATION_TOL
 from texrel.errors import TexrelError
 
@@ -122,6 +124,20 @@ def _world_rays(K: bytes, R: bytes, width: int, height: int) -> np.ndarray:
     rays = cam.lift(grid, np.ones(len(grid))).reshape(height, width, 3)
     rays.setflags(write=False)
     return rays
+
+
+@njit(cache=True, nogil=True)
+def _lift_rays(origin, rays, depth):
+    """(H, W, 3) points origin + rays · depth: one pass, none of numpy's
+    (H, W, 3) temporaries (the same float64 operations, so the same values)."""
+    h, w = depth.shape
+    out = np.empty((h, w, 3))
+    for i in range(h):
+        for j in range(w):
+            z = np.float64(depth[i, j])
+            for k in range(3):
+                out[i, j, k] = origin[k] + rays[i, j, k] * z
+    return out
 
 
 @dataclass(frozen=True, eq=False)
@@ -253,7 +269,9 @@ class Camera:
         (H, W, 3) float64
             World coordinates of every pixel centre, NaN where depth is NaN.
         """
-        depth = np.asarray(depth, dtype=np.float64)
+        depth = np.asarray(depth)
+        if depth.dtype not in (np.float32, np.float64):
+            depth = depth.astype(np.float64)
         if depth.shape != (self.height, self.width):
             raise TexrelError(
                 f"camera {self.name!r}: depth shape {depth.shape} does not match "
@@ -261,4 +279,4 @@ class Camera:
             )
         R = self.world_from_camera[:3, :3]
         rays = _world_rays(self.K.tobytes(), R.tobytes(), self.width, self.height)
-        return self.world_from_camera[:3, 3] + rays * depth[..., None]
+        return _lift_rays(self.world_from_camera[:3, 3], rays, depth)

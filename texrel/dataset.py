@@ -157,15 +157,14 @@ class BopDataset:
                 scale = float(entry.get("depth_scale", 1.0))
             except (KeyError, ValueError) as exc:
                 raise TexrelError(f"{cam_json}: image {im_id}: bad camera entry ({exc})") from None
-            rgb = _read_image(folder / f"rgb{sub}" / f"{im_id:06d}.png", cv2.IMREAD_COLOR)[
-                ..., ::-1
-            ]
+            bgr = _read_image(folder / f"rgb{sub}" / f"{im_id:06d}.png", cv2.IMREAD_COLOR)
+            rgb = cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
             h, w = rgb.shape[:2]
             camera = Camera(sensor or "camera", K, w, h, invert_pose(_pose(R, t)))
             depth_file = folder / f"depth{sub}" / f"{im_id:06d}.png"
             depth = read_depth(depth_file, scale) if kind == "rgbd" else None
             meta = {k: v for k, v in entry.items() if k in ("exposure",)}
-            views.append(View(camera, np.ascontiguousarray(rgb), depth, kind, meta))
+            views.append(View(camera, rgb, depth, kind, meta))
             lighting = entry.get("lighting", lighting)
             gts = self._entry(scene_id, "scene_gt", sensor, im_id)
             if masks:

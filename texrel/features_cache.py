@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
@@ -72,10 +73,17 @@ def _digest(obj) -> str:
     return hashlib.sha256(json.dumps(obj, sort_keys=True).encode()).hexdigest()[:16]
 
 
-def _texlets_of(root: str, split: str, sensor: str, scene_id: int, im_id: int) -> dict:
+@lru_cache(maxsize=2)
+def _dataset(root: str, split: str, key: str) -> BopDataset:
+    """One dataset object per process and dataset version (``key``, the
+    manifest's hash), so its scene tables are parsed once, not per sample."""
+    return BopDataset(root, split)
+
+
+def _texlets_of(root: str, split: str, key: str, sensor: str, scene_id: int, im_id: int) -> dict:
     """Per view: raw texlets (absent when nothing is on the table) and calibration."""
     settings = Settings(sensor=sensor)
-    sample = BopDataset(root, split).read(scene_id, im_id, settings.kinds, masks=False)
+    sample = _dataset(root, split, key).read(scene_id, im_id, settings.kinds, masks=False)
     views = sensor_views(sample.capture, settings)
     points = {v.name: v.points() for v in views}
     clusters = segment(
@@ -96,8 +104,8 @@ def _texlets_of(root: str, split: str, sensor: str, scene_id: int, im_id: int) -
 
 
 def _texlet_job(job):
-    root, split, sensor, scene_id, im_id, path = job
-    data = _texlets_of(root, split, sensor, scene_id, im_id)
+    root, split, key, sensor, scene_id, im_id, path = job
+    data = _texlets_of(root, split, key, sensor, scene_id, im_id)
     tmp = path.with_suffix(".tmp.npz")
     np.savez(tmp, **data)
     tmp.replace(path)
@@ -195,9 +203,9 @@ class FeatureCache:
         folder = self._texlet_folder(sensor)
         folder.mkdir(exist_ok=True)
         paths = [folder / f"{s:06d}_{i:06d}.npz" for s, i in ids]
-        root, split = str(self.dataset.root), self.dataset.split
+        root, split, key = str(self.dataset.root), self.dataset.split, self.dataset_key
         missing = [
-            (root, split, sensor, s, i, p)
+            (root, split, key, sensor, s, i, p)
             for (s, i), p in zip(ids, paths, strict=True)
             if not p.exists()
         ]

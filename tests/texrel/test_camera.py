@@ -42,6 +42,18 @@ def test_backproject_then_project_round_trips(camera):
     assert np.allclose(uv, camera.pixel_grid()[ok], atol=1e-7, rtol=0)
 
 
+@pytest.mark.parametrize("dtype", [np.float32, np.float64, np.uint16])
+def test_backproject_matches_lifting_every_pixel(camera, dtype):
+    rng = np.random.default_rng(3)
+    depth = rng.uniform(0.5, 4.0, (480, 640)).astype(dtype)
+    if dtype != np.uint16:
+        depth[rng.random(depth.shape) < 0.1] = np.nan
+    pts = camera.backproject(depth)
+    lifted = camera.lift(camera.pixel_grid().reshape(-1, 2), depth.astype(np.float64).ravel())
+    assert pts.dtype == np.float64
+    assert np.allclose(pts.reshape(-1, 3), lifted, atol=1e-12, rtol=0, equal_nan=True)
+
+
 def test_project_then_lift_round_trips_to_a_nanometre(camera):
     rng = np.random.default_rng(3)
     pts_cam = np.column_stack([rng.uniform(-1, 1, (500, 2)), rng.uniform(0.3, 5, 500)])
