@@ -12,14 +12,25 @@ floor: segmentation, texlets, calibration and relation counts come on top.
 The baseline is the issue's target for the cold experiment (1200 s); the
 ratio says how far the floor alone is from it.
 
-    python benchmarks/cold_floor.py --data DATA --report REPORT [--samples N] [--jobs N]
+Without ``--data`` a small set is generated (objects 1-6, 12 samples over the
+three presets); without ``--report`` the experiment is run on the data first
+(``--quick`` on the small set) and its forest seconds are taken.
+
+    python benchmarks/cold_floor.py [--data DATA] [--report REPORT] [--samples N] [--jobs N]
 """
 
 import argparse
+import contextlib
+import io
 import json
+import tempfile
 import time
 from pathlib import Path
 
+from common import objects_config
+
+from sim.generate import generate
+from texrel.cli import main as texrel
 from texrel.dataset import BopDataset
 from texrel.recognize import SENSOR_KINDS
 from texrel.stereo import sgbm_depth
@@ -41,26 +52,32 @@ def _costs(job) -> tuple[float, float]:
     return t1 - t0, time.perf_counter() - t1
 
 
-def main():
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--data", type=Path, required=True, help="the full benchmark")
-    parser.add_argument("--report", type=Path, required=True, help="a finished experiment")
-    parser.add_argument("--samples", type=int, default=120, help="samples timed")
-    parser.add_argument("--jobs", type=int, default=2)
-    args = parser.parse_args()
-    seconds = json.loads((args.report / "results.json").read_text())["seconds"]
-    dataset = BopDataset(args.data, "train")
+def _stage_seconds(data: Path, report: Path, jobs: int, quick: bool) -> dict:
+    """The experiment's stage seconds, from a finished report or a new run."""
+    if not (report / "results.json").exists():
+        argv = ["experiment", "paper", "--data", str(data), "--out", str(report)]
+        argv += ["--jobs", str(jobs)] + (["--quick"] if quick else [])
+        progress = io.StringIO()
+        with contextlib.redirect_stderr(progress), contextlib.redirect_stdout(io.StringIO()):
+            if texrel(argv) != 0:
+                raise SystemExit(f"texrel {' '.join(argv)}: {progress.getvalue()[-500:]}")
+    return json.loads((report / "results.json").read_text())["seconds"]
+
+
+def _floor(data: Path, seconds: dict, samples: int, jobs: int) -> None:
+    """Time ``samples`` of ``data`` in ``jobs`` workers; print the floor as JSON."""
+    dataset = BopDataset(data, "train")
     ids = [(s, i) for s in dataset.scene_ids() for i in dataset.image_ids(s)]
-    step = max(1, len(ids) // args.samples)
-    jobs = [(str(args.data), s, i) for s, i in ids[::step][: args.samples]]
-    with process_pool(args.jobs) as pool:
-        list(pool.map(_costs, jobs[: 2 * args.jobs]))  # workers started and warm
+    step = max(1, len(ids) // samples)
+    tasks = [(str(data), s, i) for s, i in ids[::step][:samples]]
+    with process_pool(jobs) as pool:
+        list(pool.map(_costs, tasks[: 2 * jobs]))  # workers started and warm
         t0 = time.perf_counter()
-        costs = list(pool.map(_costs, jobs))
+        costs = list(pool.map(_costs, tasks))
         wall = time.perf_counter() - t0
     read = sum(c[0] for c in costs)
     sgbm = sum(c[1] for c in costs)
-    scale = len(ids) / len(jobs)
+    scale = len(ids) / len(tasks)
     # the pool's wall time shared between the two in proportion to their work
     read_s, sgbm_s = (wall * scale * part / (read + sgbm) for part in (read, sgbm))
     forests_s = sum(v for k, v in seconds.items() if k not in ("features", "total"))
@@ -69,10 +86,10 @@ def main():
         json.dumps(
             {
                 "samples": len(ids),
-                "samples_timed": len(jobs),
-                "jobs": args.jobs,
-                "read_per_sample_s": round(read / len(jobs), 4),
-                "sgbm_per_sample_s": round(sgbm / len(jobs), 4),
+                "samples_timed": len(tasks),
+                "jobs": jobs,
+                "read_per_sample_s": round(read / len(tasks), 4),
+                "sgbm_per_sample_s": round(sgbm / len(tasks), 4),
                 "read_all_s": round(read_s, 1),
                 "sgbm_all_s": round(sgbm_s, 1),
                 "forests_s": round(forests_s, 1),
@@ -83,6 +100,23 @@ def main():
             }
         )
     )
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--data", type=Path, help="dataset from texrel generate")
+    parser.add_argument("--report", type=Path, help="a finished experiment on it")
+    parser.add_argument("--samples", type=int, default=120, help="samples timed")
+    parser.add_argument("--jobs", type=int, default=2)
+    args = parser.parse_args()
+    with tempfile.TemporaryDirectory() as tmp:
+        data = args.data
+        if data is None:
+            data = Path(tmp) / "data"
+            generate(objects_config(tuple(range(1, 7)), 12), data, log=lambda _: None)
+        report = args.report or Path(tmp) / "report"
+        seconds = _stage_seconds(data, report, args.jobs, quick=args.data is None)
+        _floor(data, seconds, args.samples, args.jobs)
 
 
 if __name__ == "__main__":
