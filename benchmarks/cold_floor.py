@@ -20,17 +20,14 @@ three presets); without ``--report`` the experiment is run on the data first
 """
 
 import argparse
-import contextlib
-import io
 import json
 import tempfile
 import time
+from functools import lru_cache
 from pathlib import Path
 
-from common import objects_config
+from common import run_experiment, small_set
 
-from sim.generate import generate
-from texrel.cli import main as texrel
 from texrel.dataset import BopDataset
 from texrel.recognize import SENSOR_KINDS
 from texrel.stereo import sgbm_depth
@@ -39,29 +36,23 @@ from texrel.workers import process_pool
 TARGET_S = 1200.0
 
 
+@lru_cache(maxsize=1)
+def _dataset(root: str) -> BopDataset:
+    """One dataset object per worker, as the feature cache keeps."""
+    return BopDataset(root, "train")
+
+
 def _costs(job) -> tuple[float, float]:
     """Seconds to read one sample's Kinect and stereo images, and its SGBM."""
     root, scene_id, im_id = job
     t0 = time.perf_counter()
-    sample = BopDataset(root, "train").read(
+    sample = _dataset(root).read(
         scene_id, im_id, SENSOR_KINDS["kinect"] + SENSOR_KINDS["stereo"], masks=False
     )
     t1 = time.perf_counter()
     for left, right in sample.capture.stereo_pairs().values():
         sgbm_depth(left, right)
     return t1 - t0, time.perf_counter() - t1
-
-
-def _stage_seconds(data: Path, report: Path, jobs: int, quick: bool) -> dict:
-    """The experiment's stage seconds, from a finished report or a new run."""
-    if not (report / "results.json").exists():
-        argv = ["experiment", "paper", "--data", str(data), "--out", str(report)]
-        argv += ["--jobs", str(jobs)] + (["--quick"] if quick else [])
-        progress = io.StringIO()
-        with contextlib.redirect_stderr(progress), contextlib.redirect_stdout(io.StringIO()):
-            if texrel(argv) != 0:
-                raise SystemExit(f"texrel {' '.join(argv)}: {progress.getvalue()[-500:]}")
-    return json.loads((report / "results.json").read_text())["seconds"]
 
 
 def _floor(data: Path, seconds: dict, samples: int, jobs: int) -> None:
@@ -110,12 +101,11 @@ def main():
     parser.add_argument("--jobs", type=int, default=2)
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
-        data = args.data
-        if data is None:
-            data = Path(tmp) / "data"
-            generate(objects_config(tuple(range(1, 7)), 12), data, log=lambda _: None)
+        data = args.data or small_set(Path(tmp) / "data")
         report = args.report or Path(tmp) / "report"
-        seconds = _stage_seconds(data, report, args.jobs, quick=args.data is None)
+        if not (report / "results.json").exists():
+            run_experiment(data, report, args.jobs, quick=args.data is None)
+        seconds = json.loads((report / "results.json").read_text())["seconds"]
         _floor(data, seconds, args.samples, args.jobs)
 
 

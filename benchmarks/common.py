@@ -1,6 +1,9 @@
 """What the benchmarks share: the default scene of five placed objects, a
-small generation config and a timer."""
+small generation config and set, an experiment runner and a timer."""
 
+import contextlib
+import io
+import json
 import time
 from pathlib import Path
 
@@ -8,10 +11,11 @@ import numpy as np
 
 from sim.cell import workspace
 from sim.config import load_cell
-from sim.generate import GenerateConfig
+from sim.generate import GenerateConfig, generate
 from sim.objects import load_objects
 from sim.placement import Placer, place_table
 from sim.render import RenderScene, SceneObject
+from texrel.cli import main as texrel
 
 ROOT = Path(__file__).parents[1]
 IDS = (1, 52, 60, 70, 75)  # block, striped can, printed tray, duck, lego brick
@@ -50,3 +54,23 @@ def objects_config(subset: tuple[int, ...], samples: int) -> GenerateConfig:
         samples=samples,
         subset=subset,
     )
+
+
+def small_set(folder: Path) -> Path:
+    """Objects 1-6, 12 samples each over the three presets, generated into ``folder``."""
+    generate(objects_config(tuple(range(1, 7)), 12), folder, log=lambda _: None)
+    return folder
+
+
+def run_experiment(data: Path, out: Path, jobs: int, quick: bool) -> tuple[float, dict]:
+    """Wall seconds and ``results.json`` of ``texrel experiment paper`` into ``out``."""
+    argv = ["experiment", "paper", "--data", str(data), "--out", str(out)]
+    argv += ["--jobs", str(jobs)] + (["--quick"] if quick else [])
+    t0 = time.perf_counter()
+    progress = io.StringIO()
+    with contextlib.redirect_stderr(progress), contextlib.redirect_stdout(io.StringIO()):
+        code = texrel(argv)
+    if code != 0:
+        raise SystemExit(f"texrel {' '.join(argv)} exited {code}: {progress.getvalue()[-500:]}")
+    seconds = time.perf_counter() - t0
+    return seconds, json.loads((out / "results.json").read_text())

@@ -15,25 +15,15 @@ three presets) and the experiments run with ``--quick``.
 """
 
 import argparse
-import contextlib
-import io
 import json
 import tempfile
 import time
 from pathlib import Path
 
-from common import objects_config
+from common import run_experiment, small_set
 
-from sim.generate import generate
-from texrel.cli import main as texrel
 from texrel.dataset import BopDataset
 from texrel.recognize import SENSOR_KINDS
-
-
-def _small_set(folder: Path) -> Path:
-    config = objects_config(tuple(range(1, 7)), 12)
-    generate(config, folder, log=lambda _: None)
-    return folder
 
 
 def _read_all(data: Path) -> float:
@@ -46,18 +36,6 @@ def _read_all(data: Path) -> float:
     return time.perf_counter() - t0
 
 
-def _timed_run(argv) -> tuple[float, dict]:
-    t0 = time.perf_counter()
-    progress = io.StringIO()
-    with contextlib.redirect_stderr(progress), contextlib.redirect_stdout(io.StringIO()):
-        code = texrel(argv)
-    if code != 0:
-        raise SystemExit(f"texrel {' '.join(argv)} exited {code}: {progress.getvalue()[-500:]}")
-    seconds = time.perf_counter() - t0
-    out = Path(argv[argv.index("--out") + 1])
-    return seconds, json.loads((out / "results.json").read_text())
-
-
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--data", type=Path, help="dataset from texrel generate")
@@ -67,14 +45,12 @@ def main():
     args = parser.parse_args()
     quick = args.quick or not args.data
     with tempfile.TemporaryDirectory() as tmp:
-        data = args.data or _small_set(Path(tmp) / "data")
+        data = args.data or small_set(Path(tmp) / "data")
         out = args.out or Path(tmp) / "report"
         if out.exists():
             raise SystemExit(f"{out}: exists; a cold run needs a new report folder")
-        argv = ["experiment", "paper", "--data", str(data), "--out", str(out)]
-        argv += ["--jobs", str(args.jobs)] + (["--quick"] if quick else [])
-        cold, cold_results = _timed_run(argv)
-        warm, warm_results = _timed_run(argv)
+        cold, cold_results = run_experiment(data, out, args.jobs, quick)
+        warm, warm_results = run_experiment(data, out, args.jobs, quick)
         read = _read_all(data)
     print(
         json.dumps(
