@@ -39,6 +39,7 @@ __all__ = [
     "fit_calibration",
     "fit_linear_calibration",
     "linear_to_srgb",
+    "patches_in_frame",
     "read_patches",
     "reference_srgb8",
     "srgb_to_hsv",
@@ -318,6 +319,13 @@ def calibration_from_params(method: str, params: np.ndarray):
     raise TexrelError(f"bad {method!r} calibration parameters of shape {c.shape}")
 
 
+def patches_in_frame(view, checker) -> np.ndarray:
+    """(24,) bool: which checker patch centres lie in front of the view's
+    camera and inside its image."""
+    uv, z = view.camera.project(checker.centres)
+    return (z > 0) & view.camera.in_image(uv)
+
+
 def read_patches(view, checker) -> np.ndarray:
     """Mean sRGB (0-255) of each checker patch in a view.
 
@@ -339,10 +347,11 @@ def read_patches(view, checker) -> np.ndarray:
         When a patch lies out of the frame or behind the camera.
     """
     cam = view.camera
-    uv, z = cam.project(checker.centres)
-    for k in range(24):
-        if not (z[k] > 0 and cam.in_image(uv[k : k + 1])[0]):
-            raise TexrelError(f"view {cam.name!r}: colour checker patch {k} is out of frame")
+    uv, _ = cam.project(checker.centres)
+    seen = patches_in_frame(view, checker)
+    if not seen.all():
+        k = int(np.argmin(seen))
+        raise TexrelError(f"view {cam.name!r}: colour checker patch {k} is out of frame")
     edge = cam.project(
         checker.centres + checker.patch_size / 2 * checker.world_from_checker[:3, 0]
     )[0]

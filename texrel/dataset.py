@@ -75,6 +75,27 @@ class BopDataset:
             return [""]
         raise TexrelError(f"{folder / 'scene_camera.json'}: missing (no camera file in the scene)")
 
+    def view_kinds(self, scene_id: int) -> dict[str, str]:
+        """Each sensor's view kind (``rgbd``, ``stereo-left``, ``stereo-right``),
+        in name order: the camera entries' ``kind``, ``rgbd`` when absent."""
+        out = {}
+        for sensor in self.sensors(scene_id):
+            table = self._json(scene_id, "scene_camera", sensor)
+            first = table[min(table, key=int)] if table else {}
+            out[sensor or "camera"] = first.get("kind", "rgbd")
+        return out
+
+    def rgbd_sensors(self) -> list[str]:
+        """The RGBD sensors of the split's first scene, in name order (the
+        frame of pose results is the first)."""
+        scenes = self.scene_ids()
+        if not scenes:
+            raise TexrelError(f"{self.folder}: no scenes")
+        names = [n for n, k in self.view_kinds(scenes[0]).items() if k == "rgbd"]
+        if not names:
+            raise TexrelError(f"{self.folder / f'{scenes[0]:06d}'}: no RGBD sensor")
+        return names
+
     def image_ids(self, scene_id: int) -> list[int]:
         """Image ids of a scene, ascending (from its first sensor's camera file)."""
         return sorted(

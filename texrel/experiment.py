@@ -144,7 +144,6 @@ def learning_split(index, sizes, test_per_object: int, seed: int = 0):
     return sorted(test), {n: sorted(v) for n, v in train.items()}
 
 
-_VIEWS = (("kinect1",), ("kinect1", "kinect2"), ())  # 1, 2 and all 3 views
 _THREADS = 2  # tree-growing threads per forest
 
 
@@ -280,13 +279,20 @@ def _best(rows, specs, calibrate=True) -> tuple[FeatureSpec, dict]:
     return specs[(top["set"], top["axis"], top["value"])], top
 
 
-def _curves(cache, index, plan: Plan, bases) -> dict:
-    """Fig. 14: accuracy against training samples per object for 1, 2, 3 views."""
+def view_subsets(dataset: BopDataset) -> list[tuple[str, ...]]:
+    """The views of the §IV-D ablation: the first 1, 2, ... RGBD sensors in
+    name order, the last entry (all of them) written as ``()``."""
+    names = dataset.rgbd_sensors()
+    return [tuple(names[:n]) for n in range(1, len(names))] + [()]
+
+
+def _curves(cache, index, plan: Plan, bases, subsets) -> dict:
+    """Fig. 14: accuracy against training samples per object for 1, 2, ... views."""
     test, train = learning_split(index, plan.curve, plan.test_per_object)
     ids = [(r[0], r[1]) for r in index]
     y = np.array([r[2] for r in index])
     out = {}
-    for count, views in enumerate(_VIEWS, 1):
+    for count, views in enumerate(subsets, 1):
         settings = Settings(views=views)
         X = cache.signatures(ids, settings, bases)
         out[str(count)] = {
@@ -340,7 +346,8 @@ def _run(dataset: BopDataset, cache: FeatureCache, plan: Plan, log) -> dict:
 
     cspecs, sspecs = _colour_specs(plan), _shape_specs(plan)
     bases = _bases([*cspecs.values(), *sspecs.values()])
-    timed("features", lambda: _prefetch(cache, index, bases))
+    subsets = view_subsets(dataset)
+    timed("features", lambda: _prefetch(cache, index, bases, subsets))
 
     def protocol(**kw):
         return _protocol(cache, index, Settings(**kw), plan, plan.seeds, bases)
@@ -373,7 +380,7 @@ def _run(dataset: BopDataset, cache: FeatureCache, plan: Plan, log) -> dict:
     best_shape, best_shape_row = _best(shape_rows, sspecs)
     best = FeatureSpec("best", best_colour.histograms + best_shape.histograms)
     best_combined = timed("best", lambda: protocol(spec=best))
-    curves = timed("curves", lambda: _curves(cache, index, plan, bases))
+    curves = timed("curves", lambda: _curves(cache, index, plan, bases, subsets))
     stereo = timed("stereo", lambda: protocol(sensor="stereo"))
     results = {
         "plan": plan.__dict__,
@@ -435,7 +442,7 @@ def _bases(specs) -> dict:
     return out
 
 
-def _prefetch(cache: FeatureCache, index, bases: dict) -> None:
+def _prefetch(cache: FeatureCache, index, bases: dict, subsets) -> None:
     """Every histogram the experiments need at its base bins, one pass per
     (sensor, views, calibration) over the samples."""
     ids = [(r[0], r[1]) for r in index]
@@ -445,7 +452,7 @@ def _prefetch(cache: FeatureCache, index, bases: dict) -> None:
     cache.counts(ids, "kinect", (), CALIBRATION, groups)
     cache.counts(ids, "kinect", (), None, groups)
     cache.counts(ids, "kinect", (), "paper", colour)
-    for views in _VIEWS[:2]:
+    for views in subsets[:-1]:
         cache.counts(ids, "kinect", views, CALIBRATION, default)
     cache.counts(ids, "stereo", (), CALIBRATION, default)
 

@@ -20,7 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from texrel.errors import TexrelError
-from texrel.histograms import normalise, smooth
+from texrel.histograms import normalise, rebin, smooth
 from texrel.relations import RELATIONS, relation_histograms
 
 __all__ = ["DEFAULT", "PRESETS", "FeatureSpec", "HistogramSpec"]
@@ -98,6 +98,43 @@ class FeatureSpec:
         except (KeyError, TypeError) as exc:
             raise TexrelError(f"bad feature spec {data!r} ({exc})") from None
 
+    def groups(self, bases: dict | None = None) -> list[tuple[tuple[str, ...], int]]:
+        """The (relations, bins) pair counts the signature is made from: each
+        histogram's own bins, or the finer count in ``bases`` (relation tuple
+        -> bins, a multiple of the histogram's) that they are summed down from."""
+        bases = bases or {}
+        out = []
+        for h in self.histograms:
+            base = bases.get(h.relations, h.bins)
+            if base % h.bins:
+                raise TexrelError(f"histogram {h.name}: {h.bins} bins do not divide {base}")
+            out.append((h.relations, base))
+        return out
+
+    def from_counts(self, counts: dict, bases: dict | None = None) -> np.ndarray:
+        """Signatures of many objects from their pair counts: each histogram
+        rebinned, normalised and smoothed (§III-F, G).
+
+        Parameters
+        ----------
+        counts : dict (relations, bins) -> (n, bins**d) float
+            Pair counts for every group of :meth:`groups` (with ``bases``);
+            a row of NaN (no object) gives a row of NaN.
+        bases : dict, optional
+            As for :meth:`groups`.
+
+        Returns
+        -------
+        (n, size) float64
+        """
+        parts = []
+        for h, group in zip(self.histograms, self.groups(bases), strict=True):
+            rows = np.asarray(counts[group], np.float64)
+            n, d = len(rows), len(h.relations)
+            hist = rebin(rows.reshape((n,) + (group[1],) * d), h.bins, batch=True)
+            parts.append(smooth(normalise(hist, batch=True), h.sigma, batch=True).reshape(n, -1))
+        return np.hstack(parts)
+
     def signature(self, pts, normals, rgb) -> np.ndarray:
         """The object's feature vector.
 
@@ -113,14 +150,10 @@ class FeatureSpec:
         """
         if len(pts) < 2:
             raise TexrelError(f"a signature needs at least 2 texlets, got {len(pts)}")
-        counts = relation_histograms(
-            pts, normals, rgb, [(h.relations, h.bins) for h in self.histograms]
-        )
-        parts = [
-            smooth(normalise(c), h.sigma).ravel()
-            for c, h in zip(counts, self.histograms, strict=True)
-        ]
-        return np.concatenate(parts)
+        groups = self.groups()
+        counts = relation_histograms(pts, normals, rgb, groups)
+        rows = {g: c.reshape(1, -1) for g, c in zip(groups, counts, strict=True)}
+        return self.from_counts(rows)[0]
 
 
 _COLOUR = tuple(HistogramSpec((c,), 10, 1.0) for c in ("L", "a", "b"))

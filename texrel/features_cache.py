@@ -1,72 +1,90 @@
 """Features of a dataset's samples, computed once and kept on disk (paper §IV).
 
-Two levels, each keyed by a hash of what decides it:
+A pure store of the recognition front end's output
+(:func:`texrel.recognize.table_objects`), at two levels, each keyed by a
+hash of everything it depends on:
 
-- texlets: per (sample, sensor), every view's raw texlets (segmentation on
-  all the sensor's views) and its colour calibrations (every method of
-  :data:`texrel.colour.CALIBRATIONS`), one ``.npz`` per sample. Calibration
-  is applied to texlet colours, as recognition does, so one extraction
-  serves the raw and every calibrated experiment.
+- texlets: per (sample, sensor, views), the largest object's raw texlets
+  per view and each view's colour calibration by every method of
+  :data:`texrel.colour.CALIBRATIONS`, one ``.npz`` per sample. A stored
+  object is read back as the front end's :class:`~texrel.recognize.TableObject`
+  with the calibration asked for, so one extraction serves the raw and
+  every calibrated experiment.
 - counts: per (sensor, views, calibration, histogram group), the pair counts
-  of every sample, one ``.npz`` per key. Shape groups do not depend on
-  calibration and share one key. The σ of a spec is applied to the counts
-  when a signature is asked for, so σ sweeps cost nothing.
+  of every sample, one ``.npz`` per key; shape groups do not depend on
+  calibration and share one key. Signatures are made from counts by
+  :meth:`texrel.features.FeatureSpec.from_counts`, so σ and bin sweeps cost
+  no features.
 
-The dataset is identified by its manifest's hash; the texlet and relation
-tolerances by :mod:`texrel.defaults`. ``computed`` counts the samples whose
-texlets or counts were made in this process (a warm run makes none).
+Keys hold the dataset (its manifest's hash), the sensor and views, every
+default of :mod:`texrel.defaults` that a signature depends on, and
+:func:`code_version`, a hash of the feature code's source: a changed
+default or algorithm never serves stale features. ``computed`` counts the
+samples whose texlets or counts were made in this process.
 """
 
 from __future__ import annotations
 
 import hashlib
+import importlib
 import json
 from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
 
+import texrel
 from texrel import defaults
-from texrel.capture import Capture
-from texrel.colour import CALIBRATIONS, calibration_from_params, read_patches
+from texrel.colour import CALIBRATIONS, calibration_from_params
 from texrel.dataset import BopDataset
 from texrel.errors import TexrelError
 from texrel.features import FeatureSpec
-from texrel.histograms import smooth
-from texrel.recognize import Settings, sensor_views
+from texrel.recognize import Settings, TableObject, ViewTexlets, table_objects, view_calibration
 from texrel.relations import relation_histograms
-from texrel.segmentation import segment
-from texrel.texlets import extract
+from texrel.texlets import Texlets
 from texrel.workers import process_pool
 
-__all__ = ["COLOUR_RELATIONS", "FeatureCache", "rebin"]
+__all__ = ["COLOUR_RELATIONS", "FEATURE_MODULES", "FeatureCache", "code_version"]
 
 COLOUR_RELATIONS = frozenset("LabHSV")
-_TEXLET_FORMAT = 2  # the arrays a texlet file holds (2: one calibration per method)
-_TEXLET_KEYS = (  # the defaults a texlet file depends on
-    "TEXLET_STRIDE",
-    "TEXLET_RADIUS",
-    "TEXLET_MIN_POINTS",
-    "TEXLET_FLATNESS",
-    "SEGMENT_STRIDE",
-    "PLANE_DISTANCE",
-    "PLANE_ITERATIONS",
-    "PLANE_SCORE_POINTS",
-    "TABLE_CLEARANCE",
-    "CLUSTER_EPS",
-    "CLUSTER_MIN_POINTS",
-    "CLUSTER_STRIDE",
-    "CLUSTER_CORE_POINTS",
-    "CALIBRATION_MARGIN",
-    "CALIBRATION_WINDOW",
-    "SGBM_MIN_DISPARITY",
-    "SGBM_NUM_DISPARITIES",
-    "SGBM_BLOCK_SIZE",
-    "SGBM_UNIQUENESS",
-    "SGBM_SPECKLE_WINDOW",
-    "SGBM_SPECKLE_RANGE",
-    "SGBM_DISP12_MAX_DIFF",
+# the modules a signature's value depends on, from image decoding to histograms
+FEATURE_MODULES = (
+    "texrel.bop",
+    "texrel.camera",
+    "texrel.capture",
+    "texrel.colour",
+    "texrel.dataset",
+    "texrel.features",
+    "texrel.histograms",
+    "texrel.jit",
+    "texrel.recognize",
+    "texrel.relations",
+    "texrel.segmentation",
+    "texrel.stereo",
+    "texrel.texlets",
 )
+# defaults read only after the signature is made (forest, pose, metrics), and the
+# default calibration method (texlet files hold every method's calibration)
+_NOT_FEATURES = ("FOREST_", "POSE_", "CANDIDATE_", "RECALL_", "ROTATION_", "SYMMETRY_")
+_NOT_FEATURES_EXACT = ("CALIBRATION",)
+
+
+@lru_cache(maxsize=1)
+def code_version() -> str:
+    """A hash of the package version and the source of :data:`FEATURE_MODULES`."""
+    digest = hashlib.sha256(texrel.__version__.encode())
+    for name in FEATURE_MODULES:
+        digest.update(Path(importlib.import_module(name).__file__).read_bytes())
+    return digest.hexdigest()[:16]
+
+
+def feature_defaults() -> dict:
+    """The defaults of :mod:`texrel.defaults` that a signature depends on."""
+    return {
+        k: getattr(defaults, k)
+        for k in defaults.__all__
+        if not k.startswith(_NOT_FEATURES) and k not in _NOT_FEATURES_EXACT
+    }
 
 
 def _digest(obj) -> str:
@@ -80,68 +98,58 @@ def _dataset(root: str, split: str, key: str) -> BopDataset:
     return BopDataset(root, split)
 
 
-def _texlets_of(root: str, split: str, key: str, sensor: str, scene_id: int, im_id: int) -> dict:
-    """Per view: raw texlets (absent when nothing is on the table) and calibration."""
-    settings = Settings(sensor=sensor)
+def _texlet_job(job) -> None:
+    """Store the front end's largest object of one sample, raw, with every
+    view's calibrations (absent where the checker is not in frame)."""
+    root, split, key, sensor, views, scene_id, im_id, path = job
+    settings = Settings(sensor=sensor, views=views, calibrate=False)
     sample = _dataset(root, split, key).read(scene_id, im_id, settings.kinds, masks=False)
-    views = sensor_views(sample.capture, settings)
-    points = {v.name: v.points() for v in views}
-    clusters = segment(
-        Capture(tuple(views), sample.capture.lighting, sample.capture.checker), points=points
-    )
-    out = {"views": np.array([v.name for v in views])}
-    for k, view in enumerate(views):
-        if clusters:
-            tex = extract(view, clusters[0].masks[view.name], points=points[view.name])
-            out[f"pts{k}"], out[f"normals{k}"], out[f"rgb{k}"] = tex.pts, tex.normals, tex.rgb
-        try:  # kept for the calibrated experiments; absent when the checker cannot be read
-            patches = read_patches(view, sample.capture.checker)
-            for method, fit in CALIBRATIONS.items():
-                out[f"cal_{method}{k}"] = fit(patches).params
-        except (TexrelError, AttributeError):
-            pass
-    return out
-
-
-def _texlet_job(job):
-    root, split, key, sensor, scene_id, im_id, path = job
-    data = _texlets_of(root, split, key, sensor, scene_id, im_id)
+    found = table_objects(sample.capture, settings, limit=1)
+    names = [v.name for v in found[0].views] if found else []
+    out = {"views": np.array(names, dtype=str)}
+    for k, part in enumerate(found[0].views if found else ()):
+        out[f"pts{k}"], out[f"normals{k}"], out[f"rgb{k}"] = (
+            part.raw.pts,
+            part.raw.normals,
+            part.raw.rgb,
+        )
+        view = sample.capture.view(part.name)
+        for method in CALIBRATIONS:
+            cal = view_calibration(view, sample.capture.checker, method)
+            if cal is not None:
+                out[f"cal_{method}{k}"] = cal.params
     tmp = path.with_suffix(".tmp.npz")
-    np.savez(tmp, **data)
+    np.savez(tmp, **out)
     tmp.replace(path)
 
 
-def _fused(data, views, calibration: str | None):
-    """Fused texlets of the chosen views from a texlet file's arrays, colours
-    corrected by the ``calibration`` method (None: raw); None if none."""
-    names = list(data["views"])
+def stored_object(data, calibration: str | None) -> TableObject | None:
+    """The object of a texlet file (its arrays ``data``) with the views'
+    ``calibration`` method (None: raw colours); None when nothing was found.
+
+    Raises TexrelError when a view's checker could not be read for it.
+    """
     parts = []
-    for name in views or names:
-        if name not in names:
-            raise TexrelError(f"no view {name!r} in the cached texlets (views: {names})")
-        k = names.index(name)
-        if f"pts{k}" not in data:
-            return None
-        rgb = data[f"rgb{k}"]
-        if calibration is not None and len(rgb):
-            if f"cal_{calibration}{k}" not in data:
+    for k, name in enumerate(data["views"].tolist()):
+        cal = None
+        if calibration is not None:
+            key = f"cal_{calibration}{k}"
+            if key not in data:
                 raise TexrelError(f"{name}: the colour checker could not be read for calibration")
-            cal = calibration_from_params(calibration, data[f"cal_{calibration}{k}"])
-            rgb = np.clip(cal.correct(rgb * 255.0) / 255.0, 0, 1)
-        parts.append((data[f"pts{k}"], data[f"normals{k}"], rgb))
-    pts = np.vstack([p for p, _, _ in parts])
-    if len(pts) < 2:
-        return None
-    return pts, np.vstack([n for _, n, _ in parts]), np.vstack([c for _, _, c in parts])
+            cal = calibration_from_params(calibration, data[key])
+        raw = Texlets(data[f"pts{k}"], data[f"normals{k}"], data[f"rgb{k}"])
+        parts.append(ViewTexlets(name, raw, cal))
+    return TableObject(None, tuple(parts)) if parts else None
 
 
 def _count_job(job):
-    path, views, calibration, groups = job
+    path, calibration, groups = job
     with np.load(path) as data:
-        fused = _fused(data, views, calibration)
-    if fused is None:
+        found = stored_object(data, calibration)
+    if found is None or len(found.texlets) < 2:
         return None
-    return relation_histograms(*fused, groups)
+    t = found.texlets
+    return relation_histograms(t.pts, t.normals, t.rgb, groups)
 
 
 class FeatureCache:
@@ -187,31 +195,34 @@ class FeatureCache:
     def __exit__(self, *exc) -> None:
         self.close()
 
-    def _texlet_folder(self, sensor: str) -> Path:
+    def _texlet_folder(self, sensor: str, views) -> Path:
         key = _digest(
             {
-                "format": _TEXLET_FORMAT,
                 "dataset": self.dataset_key,
                 "sensor": sensor,
-                "defaults": {k: getattr(defaults, k) for k in _TEXLET_KEYS},
+                "views": sorted(views),
+                "defaults": feature_defaults(),
+                "code": code_version(),
             }
         )
         return self.folder / f"texlets-{sensor}-{key}"
 
-    def texlets(self, ids, sensor: str) -> list[Path]:
-        """The texlet files of samples ``ids`` ((scene, image) pairs), made if missing."""
-        folder = self._texlet_folder(sensor)
+    def texlets(self, ids, sensor: str, views=()) -> list[Path]:
+        """The texlet files of samples ``ids`` ((scene, image) pairs) for the
+        sensor's ``views`` (empty: all), made if missing."""
+        folder = self._texlet_folder(sensor, views)
         folder.mkdir(exist_ok=True)
         paths = [folder / f"{s:06d}_{i:06d}.npz" for s, i in ids]
         root, split, key = str(self.dataset.root), self.dataset.split, self.dataset_key
         missing = [
-            (root, split, key, sensor, s, i, p)
+            (root, split, key, sensor, tuple(views), s, i, p)
             for (s, i), p in zip(ids, paths, strict=True)
             if not p.exists()
         ]
         if missing:
             if self.log:
-                self.log(f"texlets ({sensor}): {len(missing)} samples")
+                what = f"{sensor}, views {list(views) or 'all'}"
+                self.log(f"texlets ({what}): {len(missing)} samples")
             self._map(_texlet_job, missing)
             self.computed += len(missing)
         return paths
@@ -221,11 +232,9 @@ class FeatureCache:
         colour = bool(COLOUR_RELATIONS & set(relations))
         key = _digest(
             {
-                "texlets": self._texlet_folder(sensor).name,
-                "views": sorted(views),
+                "texlets": self._texlet_folder(sensor, views).name,
                 "calibration": calibration if colour else None,
                 "group": [list(relations), bins],
-                "ranges": {r: defaults.RELATION_RANGES[r] for r in relations},
             }
         )
         return self.folder / f"counts-{'-'.join(relations)}-{bins}-{key}.npz"
@@ -258,16 +267,13 @@ class FeatureCache:
             if self.log:
                 what = f"{sensor}, views {list(views) or 'all'}, calibration {calibration}"
                 self.log(f"relations ({what}): {len(todo)} samples, {len(groups)} histograms")
-            paths = dict(zip(todo, self.texlets(todo, sensor), strict=True))
+            paths = dict(zip(todo, self.texlets(todo, sensor, views), strict=True))
             need = {g: set(wanted[g]) for g in groups}
-            jobs = [
-                (paths[i], tuple(views), calibration, [g for g in groups if i in need[g]])
-                for i in todo
-            ]
+            jobs = [(paths[i], calibration, [g for g in groups if i in need[g]]) for i in todo]
             results = self._map(_count_job, jobs)
             self.computed += len(todo)
             for i, job, result in zip(todo, jobs, results, strict=True):
-                for k, g in enumerate(job[3]):
+                for k, g in enumerate(job[2]):
                     size = g[1] ** len(g[0])
                     stored[g][1][i] = np.full(size, np.nan) if result is None else result[k].ravel()
             for g in groups:
@@ -291,31 +297,7 @@ class FeatureCache:
         base is a multiple), so one pass serves a whole bin sweep.
         """
         spec: FeatureSpec = settings.spec
-        bases = bases or {}
-        source = {h: (h.relations, bases.get(h.relations, h.bins)) for h in spec.histograms}
-        for h, (_, base) in source.items():
-            if base % h.bins:
-                raise TexrelError(f"histogram {h.name}: {h.bins} bins do not divide {base}")
         calibration = settings.calibration if settings.calibrate else None
-        counts = self.counts(ids, settings.sensor, settings.views, calibration, source.values())
-        parts = []
-        for h in spec.histograms:
-            base, d = source[h][1], len(h.relations)
-            rows = counts[source[h]].reshape((len(ids),) + (base,) * d)
-            hist = rebin(rows, h.bins, batch=True)
-            totals = hist.reshape(len(ids), -1).sum(axis=1).reshape((-1,) + (1,) * d)
-            with np.errstate(invalid="ignore", divide="ignore"):
-                hist = np.where(totals > 0, hist / totals, 0.0)
-            hist[np.isnan(totals).ravel()] = np.nan  # no object: the row stays NaN
-            parts.append(smooth(hist, h.sigma, batch=True).reshape(len(ids), h.size))
-        return np.hstack(parts)
-
-
-def rebin(counts: np.ndarray, bins: int, batch: bool = False) -> np.ndarray:
-    """(B,) * D counts summed down to (bins,) * D (B a multiple of bins); with
-    ``batch``, the first axis indexes histograms."""
-    lead = counts.shape[:1] if batch else ()
-    base, d = counts.shape[len(lead)], counts.ndim - len(lead)
-    f = base // bins
-    axes = tuple(range(len(lead) + 1, len(lead) + 2 * d, 2))
-    return counts.reshape(lead + sum(((bins, f) for _ in range(d)), ())).sum(axis=axes)
+        groups = spec.groups(bases)
+        counts = self.counts(ids, settings.sensor, settings.views, calibration, groups)
+        return spec.from_counts(counts, bases)

@@ -12,15 +12,59 @@ from __future__ import annotations
 import numpy as np
 from scipy.ndimage import gaussian_filter1d
 
-__all__ = ["gaussian_kernel", "normalise", "smooth"]
+from texrel.errors import TexrelError
+
+__all__ = ["gaussian_kernel", "normalise", "rebin", "smooth"]
 
 TRUNCATE = 3.0  # kernel half-width in σ
 
 
-def normalise(hist: np.ndarray) -> np.ndarray:
-    """``hist`` divided by its sum (zeros stay zeros)."""
-    total = float(hist.sum())
-    return hist / total if total > 0 else np.zeros_like(hist, dtype=np.float64)
+def normalise(hist: np.ndarray, batch: bool = False) -> np.ndarray:
+    """``hist`` divided by its sum (an empty histogram stays zero).
+
+    Parameters
+    ----------
+    hist : (b,) * D float, or (n,) + (b,) * D if ``batch``
+    batch : bool
+        The first axis indexes histograms, each divided by its own sum; a
+        row of NaN (no object) stays NaN.
+
+    Returns
+    -------
+    float64 array shaped like ``hist``
+    """
+    hist = np.asarray(hist, dtype=np.float64)
+    rows = hist.reshape(len(hist), -1) if batch else hist.reshape(1, -1)
+    totals = rows.sum(axis=1, keepdims=True)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        out = np.where(totals > 0, rows / totals, 0.0)
+    out[np.isnan(totals[:, 0])] = np.nan
+    return out.reshape(hist.shape)
+
+
+def rebin(counts: np.ndarray, bins: int, batch: bool = False) -> np.ndarray:
+    """Counts on (B,) * D bins summed down to (bins,) * D, B a multiple of
+    ``bins`` (the coarse bin edges are a subset of the fine ones).
+
+    Parameters
+    ----------
+    counts : (B,) * D float, or (n,) + (B,) * D if ``batch``
+    bins : int
+    batch : bool
+        The first axis indexes histograms.
+
+    Returns
+    -------
+    (bins,) * D, or (n,) + (bins,) * D, float64
+    """
+    counts = np.asarray(counts, dtype=np.float64)
+    lead = counts.shape[:1] if batch else ()
+    base, d = counts.shape[len(lead)], counts.ndim - len(lead)
+    if base % bins:
+        raise TexrelError(f"{bins} bins do not divide {base}")
+    f = base // bins
+    axes = tuple(range(len(lead) + 1, len(lead) + 2 * d, 2))
+    return counts.reshape(lead + sum(((bins, f) for _ in range(d)), ())).sum(axis=axes)
 
 
 def gaussian_kernel(sigma: float) -> np.ndarray:

@@ -16,6 +16,7 @@ from __future__ import annotations
 import io
 import json
 from dataclasses import dataclass, field
+from functools import cached_property
 from pathlib import Path
 
 import numpy as np
@@ -24,7 +25,7 @@ from texrel.bop import _atomic_write
 from texrel.capture import Capture, View
 from texrel.classifier import TexletForest
 from texrel.clouds import References, fuse_clouds, view_cloud
-from texrel.colour import calibrate, check_method, read_patches
+from texrel.colour import calibrate, check_method, patches_in_frame, read_patches
 from texrel.defaults import CALIBRATION, CANDIDATE_THRESHOLD
 from texrel.errors import TexrelError
 from texrel.features import DEFAULT, FeatureSpec
@@ -38,12 +39,15 @@ __all__ = [
     "Recognition",
     "Settings",
     "TableObject",
+    "ViewTexlets",
+    "corrected",
     "describe",
     "load_model",
     "sensor_views",
     "signature",
     "table_objects",
     "texlets_of",
+    "view_calibration",
 ]
 
 
@@ -94,46 +98,89 @@ class Settings:
 
 
 def sensor_views(capture: Capture, settings: Settings) -> list[View]:
-    """The depth-carrying views of the chosen sensor (stereo depth by SGBM)."""
-    if settings.sensor == "kinect":
-        views = list(capture.rgbd_views)
-    elif settings.sensor == "stereo":
-        views = [
-            View(left.camera, left.rgb, sgbm_depth(left, right), "rgbd")
-            for left, right in capture.stereo_pairs().values()
-        ]
-    else:
-        raise TexrelError(f"sensor must be kinect or stereo, got {settings.sensor!r}")
+    """The depth-carrying views of the chosen sensor and views (stereo depth by SGBM).
+
+    ``settings.views`` names RGBD views, stereo pairs or their left cameras.
+    """
+    pairs = capture.stereo_pairs()
     if settings.views:
-        names = {v.name for v in views} | set(capture.stereo_pairs())
+        names = {v.name for v in capture.rgbd_views} | set(pairs)
+        names |= {left.name for left, _ in pairs.values()}
         unknown = sorted(set(settings.views) - names)
         if unknown:
             raise TexrelError(f"capture has no views {unknown}; it has {sorted(names)}")
-        pairs = capture.stereo_pairs()
-        keep = {pairs[n][0].name if n in pairs else n for n in settings.views}
-        views = [v for v in views if v.name in keep]
-    return views
+    wanted = lambda *names: not settings.views or bool(set(names) & set(settings.views))  # noqa: E731
+    if settings.kinds == SENSOR_KINDS["kinect"]:
+        return [v for v in capture.rgbd_views if wanted(v.name)]
+    return [
+        View(left.camera, left.rgb, sgbm_depth(left, right), "rgbd")
+        for pair, (left, right) in pairs.items()
+        if wanted(pair, left.name)
+    ]
+
+
+def view_calibration(view: View, checker, method: str):
+    """The ``method`` colour calibration of a view on the checker (§III-C);
+    None when the checker is not fully in the view's frame."""
+    if checker is None or not patches_in_frame(view, checker).all():
+        return None
+    return calibrate(read_patches(view, checker), method)
+
+
+def corrected(texlets: Texlets, calibration) -> Texlets:
+    """Texlets with their mean colours corrected by a calibration (None: as they are).
+
+    The texlet's mean colour is corrected: for the paper's affine map this
+    equals averaging the corrected pixels, for the linear one on a uniform patch.
+    """
+    if calibration is None or not len(texlets):
+        return texlets
+    rgb = np.clip(calibration.correct(texlets.rgb * 255.0) / 255.0, 0, 1)
+    return Texlets(texlets.pts, texlets.normals, rgb)
+
+
+@dataclass(frozen=True, eq=False)
+class ViewTexlets:
+    """One view's texlets of an object: ``raw`` (the camera's colours) and
+    the ``calibration`` that corrects them (None: uncorrected)."""
+
+    name: str
+    raw: Texlets
+    calibration: object | None = None
+
+    @property
+    def texlets(self) -> Texlets:
+        """The texlets with corrected colours."""
+        return corrected(self.raw, self.calibration)
 
 
 @dataclass(frozen=True, eq=False)
 class TableObject:
-    """One cluster of a table: its masks, fused ``texlets`` and, when asked
-    for, its fused ``cloud`` (see :mod:`texrel.clouds`)."""
+    """One cluster of a table: its masks (None when read back from a store),
+    each view's texlets with its calibration and, when asked for, its fused
+    ``cloud`` (see :mod:`texrel.clouds`)."""
 
-    cluster: Cluster
-    texlets: Texlets
-    cloud: Texlets | None
+    cluster: Cluster | None
+    views: tuple[ViewTexlets, ...]
+    cloud: Texlets | None = None
+
+    @cached_property
+    def texlets(self) -> Texlets:
+        """The views' calibrated texlets fused (§III-D)."""
+        return fuse(v.texlets for v in self.views)
 
 
 def table_objects(
     capture: Capture, settings: Settings, limit: int | None = None, clouds: bool = False
 ) -> list[TableObject]:
-    """Every object on the table with its fused, colour-corrected texlets.
+    """Every object on the table with its calibrated, fused texlets: the
+    recognition front end (§III-A, C, D), from a capture to texlets.
 
     Parameters
     ----------
     capture : Capture
     settings : Settings
+        Only the chosen sensor's chosen views are segmented, calibrated and fused.
     limit : int, optional
         Keep only this many clusters, largest first.
     clouds : bool
@@ -147,33 +194,40 @@ def table_objects(
     only = Capture(tuple(views), capture.lighting, capture.checker)
     points = {v.name: v.points() for v in views}
     clusters = segment(only, points=points)[:limit]
-    calibrations: dict = {}
-
-    def calibration(view):
-        if not settings.calibrate:
-            return None
+    calibrations = dict.fromkeys((v.name for v in views), None)
+    if settings.calibrate and clusters:
         if capture.checker is None:
-            raise TexrelError("colour calibration needs the checker's geometry")
-        if view.name not in calibrations:
-            patches = read_patches(view, capture.checker)
-            calibrations[view.name] = calibrate(patches, settings.calibration)
-        return calibrations[view.name]
-
+            raise TexrelError(
+                "colour calibration needs the checker's geometry (scene_checker.json); "
+                "the capture has none (use no calibration)"
+            )
+        for view in views:
+            calibrations[view.name] = view_calibration(view, capture.checker, settings.calibration)
+            if calibrations[view.name] is None:
+                raise TexrelError(
+                    f"view {view.name!r}: the colour checker is out of frame, "
+                    "so its colours cannot be calibrated"
+                )
     out = []
     for cl in clusters:
-        parts, cloud_parts = [], []
-        for view in views:
-            mask = cl.masks[view.name]
-            tex = extract(view, mask, points=points[view.name])
-            if len(tex) and (cal := calibration(view)) is not None:
-                # the texlet's mean colour is corrected: for the paper's affine map this
-                # equals averaging the corrected pixels, for the linear one on a uniform patch
-                corrected = cal.correct(tex.rgb * 255.0) / 255.0
-                tex = Texlets(tex.pts, tex.normals, np.clip(corrected, 0, 1))
-            parts.append(tex)
-            if clouds and mask.any():
-                cloud_parts.append(view_cloud(view, mask, points[view.name], calibration(view)))
-        out.append(TableObject(cl, fuse(parts), fuse_clouds(cloud_parts) if clouds else None))
+        parts = tuple(
+            ViewTexlets(
+                v.name,
+                extract(v, cl.masks[v.name], points=points[v.name]),
+                calibrations[v.name],
+            )
+            for v in views
+        )
+        cloud = None
+        if clouds:
+            cloud = fuse_clouds(
+                [
+                    view_cloud(v, cl.masks[v.name], points[v.name], calibrations[v.name])
+                    for v in views
+                    if cl.masks[v.name].any()
+                ]
+            )
+        out.append(TableObject(cl, parts, cloud))
     return out
 
 

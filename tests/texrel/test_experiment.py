@@ -9,7 +9,9 @@ from texrel.dataset import BopDataset
 from texrel.defaults import FOREST_MAX_DEPTH, FOREST_PAPER_DEPTH
 from texrel.experiment import Plan, _index, learning_split, protocol_splits, run
 from texrel.features import FeatureSpec, HistogramSpec
-from texrel.features_cache import FeatureCache, rebin
+from texrel import defaults, features_cache
+from texrel.features_cache import FeatureCache, feature_defaults
+from texrel.histograms import rebin
 from texrel.recognize import Settings, describe
 from texrel.relations import relation_histograms
 from texrel.report import FIGURES, write_report
@@ -90,13 +92,22 @@ def test_rebinning_equals_counting_at_the_coarser_bins():
         assert np.array_equal(stack, [c, 3 * c]), rel
 
 
-def test_cached_signatures_equal_describe_and_are_reused(dataset, tmp_path):
+@pytest.mark.parametrize("views", [("kinect1",), ("kinect1", "kinect2"), ()])
+def test_cached_signatures_equal_the_live_front_end(dataset, tmp_path, views):
+    ids = [(s, i) for s in dataset.scene_ids() for i in dataset.image_ids(s)][::4]
+    settings = Settings(views=views)
+    X = FeatureCache(tmp_path / "c", dataset, jobs=1).signatures(ids, settings)
+    live = np.array([describe(dataset.read(s, i).capture, settings) for s, i in ids])
+    assert np.array_equal(X, live)
+
+
+def test_cached_features_are_reused_and_recomputed_when_a_setting_changes(
+    dataset, tmp_path, monkeypatch
+):
     ids = [(s, i) for s in dataset.scene_ids() for i in dataset.image_ids(s)][:4]
     cache = FeatureCache(tmp_path / "c", dataset, jobs=1)
     settings = Settings()
     X = cache.signatures(ids, settings)
-    direct = np.array([describe(dataset.read(s, i).capture, settings) for s, i in ids])
-    assert np.allclose(X, direct, atol=1e-12)
     assert cache.computed == 2 * len(ids)  # texlets, then relations
     with FeatureCache(tmp_path / "pooled", dataset, jobs=2) as pooled:  # one pool, two passes
         assert np.array_equal(pooled.signatures(ids, settings), X)
@@ -109,19 +120,35 @@ def test_cached_signatures_equal_describe_and_are_reused(dataset, tmp_path):
     )
     again.signatures(ids, Settings(spec=smoother))
     assert again.computed == 0
-    # new bins, views or calibration are new features
+    # new bins are new counts; new views are new texlets and counts
     coarse = FeatureSpec("c", (HistogramSpec(("angle", "distance"), 6, 0.5),))
     again.signatures(ids, Settings(spec=coarse))
     assert again.computed == len(ids)
     again.signatures(ids, Settings(views=("kinect1",)))
-    assert again.computed == 2 * len(ids)
+    assert again.computed == 3 * len(ids)
     again.signatures(ids, Settings(calibrate=False))
-    assert again.computed == 3 * len(ids)  # colour histograms only; texlets are kept
+    assert again.computed == 4 * len(ids)  # colour histograms only; texlets are kept
+    again.signatures(ids, Settings(calibration="paper"))
+    assert again.computed == 5 * len(ids)
     # a different dataset (manifest) never reuses them
     other = FeatureCache(tmp_path / "c", dataset, jobs=1)
     other.dataset_key = "another"
     other.signatures(ids[:1], settings)
     assert other.computed == 2
+    # nor does another value of any default a signature depends on, or other feature code
+    assert {"TEXLET_STRIDE", "CLUSTER_EPS", "SGBM_BLOCK_SIZE", "RELATION_RANGES"} <= set(
+        feature_defaults()
+    )
+    folder = cache._texlet_folder("kinect", ())
+    for name, value in feature_defaults().items():
+        with monkeypatch.context() as m:
+            m.setattr(defaults, name, [value, "changed"])
+            assert cache._texlet_folder("kinect", ()) != folder, name
+    with monkeypatch.context() as m:
+        m.setattr(features_cache, "code_version", lambda: "other code")
+        fresh = FeatureCache(tmp_path / "c", dataset, jobs=1)
+        fresh.signatures(ids[:1], settings)
+        assert fresh.computed == 2
 
 
 def test_quick_experiment_writes_every_file_and_a_warm_rerun_computes_nothing(dataset, tmp_path):
