@@ -5,11 +5,11 @@ import numpy as np
 import pytest
 
 from sim.generate import GenerateConfig, generate
+from texrel import defaults, features_cache
 from texrel.dataset import BopDataset
 from texrel.defaults import FOREST_MAX_DEPTH, FOREST_PAPER_DEPTH
 from texrel.experiment import Plan, _index, learning_split, protocol_splits, run
 from texrel.features import FeatureSpec, HistogramSpec
-from texrel import defaults, features_cache
 from texrel.features_cache import FeatureCache, feature_defaults
 from texrel.histograms import rebin
 from texrel.recognize import Settings, describe
