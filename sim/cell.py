@@ -5,24 +5,40 @@ sensor's distance and viewing angle, the workspace the three RGBD cameras
 share within the robot's reach, and whether the colour checker is usable:
 fully in view of every camera, facing it, and off the workspace.
 :func:`sense` turns clean renderings into the :class:`~texrel.capture.Capture`
-the cell's sensors would deliver, with its :class:`~texrel.capture.GroundTruth`.
+the cell's sensors would deliver, with its :class:`~texrel.capture.GroundTruth`;
+:func:`capture` is the one path from objects to that capture: it places
+(physics), renders every camera and senses, and every caller (the CLI, the
+dataset workers, the tests) goes through it.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
 from sim.config import CellSpec
 from sim.defaults import CHECKER_SAMPLES
+from sim.placement import Placer, place_table
+from sim.render import Renderer, RenderOutput, RenderScene, SceneObject, create_renderer
 from sim.sensors.kinect import kinect_depth, projector_centre, projector_reach
 from sim.sensors.response import camera_response, expose
 from texrel.camera import Camera, transform_points
 from texrel.capture import VIEW_KINDS, Capture, GroundTruth, ObjectPose, View
+from texrel.errors import TexrelError
 from texrel.workspace import Workspace, compute_workspace
 
-__all__ = ["CellReport", "SensorReport", "check_cell", "sense", "workspace"]
+__all__ = [
+    "CellReport",
+    "SensorReport",
+    "Shot",
+    "capture",
+    "check_cell",
+    "check_lighting",
+    "sense",
+    "workspace",
+]
 
 
 @dataclass(frozen=True)
@@ -55,6 +71,7 @@ class CellReport:
         return not self.problems
 
 
+@lru_cache(maxsize=4)
 def workspace(spec: CellSpec) -> Workspace:
     """The cell's workspace: seen by every Kinect within its range and in reach."""
     return compute_workspace(
@@ -195,3 +212,80 @@ def _projector(camera: Camera, baseline: float) -> Camera:
     T = camera.world_from_camera.copy()
     T[:3, 3] = projector_centre(camera, baseline)
     return Camera(f"{camera.name}_projector", camera.K, camera.width, camera.height, T)
+
+
+@dataclass(frozen=True, eq=False)
+class Shot:
+    """One capture with what made it: the placed ``scene``, each camera's
+    clean ``renders``, what the sensors delivered (``capture``) and its ``truth``."""
+
+    scene: RenderScene
+    renders: dict[str, RenderOutput]
+    capture: Capture
+    truth: GroundTruth
+
+
+def check_lighting(cell: CellSpec, names) -> tuple[str, ...]:
+    """``names`` as a tuple, each a lighting preset of the cell (else TexrelError)."""
+    names = tuple(names)
+    unknown = [n for n in names if n not in cell.lighting]
+    if not names or unknown:
+        raise TexrelError(
+            f"unknown lighting {unknown or list(names)}; the cell has {list(cell.lighting)}"
+        )
+    return names
+
+
+@lru_cache(maxsize=1)
+def _raycaster() -> Renderer:
+    return create_renderer("raycast")
+
+
+def projector_renderer(renderer: Renderer) -> Renderer:
+    """The renderer that answers the projectors' line-of-sight queries: the
+    raycast backend itself, else one raycast renderer per process (only it
+    traces rays from arbitrary points)."""
+    return renderer if hasattr(renderer, "visible_from") else _raycaster()
+
+
+def capture(
+    cell: CellSpec,
+    objects,
+    lighting: str,
+    renderer: Renderer,
+    rng: np.random.Generator,
+    placer: Placer | None = None,
+) -> Shot:
+    """Place objects on the cell's table, render every camera and sense.
+
+    Parameters
+    ----------
+    cell : CellSpec
+    objects : sequence of ObjectSpec
+        The objects to drop on the table (may be empty).
+    lighting : str
+        A lighting preset of the cell.
+    renderer : Renderer
+        From :func:`sim.render.create_renderer`.
+    rng : numpy.random.Generator
+        Drives the placement, then seeds the sensors' noise.
+    placer : Placer, optional
+        A physics session to reuse (one is opened and closed otherwise).
+
+    Returns
+    -------
+    Shot
+    """
+    (preset,) = check_lighting(cell, [lighting])
+    if placer is None:
+        with Placer() as own:
+            return capture(cell, objects, lighting, renderer, rng, own)
+    objects = tuple(objects)
+    poses, _ = place_table(placer, objects, workspace(cell), rng)
+    placed = tuple(SceneObject(s, p) for s, p in zip(objects, poses, strict=True))
+    scene = RenderScene(cell, cell.lighting[preset], placed)
+    renders = {c.name: renderer.render(scene, c) for c in cell.cameras()}
+    visibility = projector_renderer(renderer)
+    visibility.prepare(scene)
+    sensed, truth = sense(scene, renders, visibility, int(rng.integers(2**32)))
+    return Shot(scene, renders, sensed, truth)

@@ -27,7 +27,7 @@ from sim.output import SAMPLES, assemble_scene, write_sample
 from texrel.bop import read_json, write_json
 from texrel.errors import TexrelError
 
-__all__ = ["GenerateConfig", "Task", "Worker", "generate", "plan"]
+__all__ = ["EXECUTORS", "GenerateConfig", "Task", "Worker", "check_run", "generate", "plan"]
 
 MANIFEST = "manifest.json"
 
@@ -63,9 +63,41 @@ class Task:
     obj_ids: tuple[int, ...] = ()  # objects of a single-object scene, else drawn per table
 
 
+EXECUTORS = ("local", "ray")
+
+
+def check_run(config: GenerateConfig, workers: int = 1, executor: str = "local") -> None:
+    """Raise TexrelError, naming the bad value, unless the run can be made:
+    known kind, backend, executor and lighting presets of the cell, counts >= 1."""
+    from sim.cell import check_lighting
+    from sim.config import load_cell
+    from sim.render import BACKENDS
+
+    if config.kind not in ("objects", "tables"):
+        raise TexrelError(f"kind must be objects or tables, got {config.kind!r}")
+    if config.backend not in BACKENDS:
+        raise TexrelError(f"unknown backend {config.backend!r}; choose from {list(BACKENDS)}")
+    if executor not in EXECUTORS:
+        raise TexrelError(f"executor must be one of {list(EXECUTORS)}, got {executor!r}")
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise TexrelError(f"workers must be an integer >= 1, got {workers!r}")
+    check_lighting(load_cell(config.scene), config.lighting)
+    if config.kind == "objects" and config.samples < 1:
+        raise TexrelError(f"samples must be >= 1, got {config.samples}")
+    lo, hi = config.per_table
+    if config.kind == "tables" and (config.tables < 1 or not 1 <= lo <= hi):
+        raise TexrelError(
+            f"tables must be >= 1 and objects per table 1 <= lo <= hi, "
+            f"got {config.tables} tables of {lo}-{hi}"
+        )
+
+
 def plan(config: GenerateConfig, ids: list[int]) -> list[Task]:
     """The samples of a dataset, in a fixed order; ``ids`` are the set's object ids."""
     presets = config.lighting
+    missing = sorted(set(config.subset) - set(ids))
+    if missing:
+        raise TexrelError(f"{config.objects}: no objects with ids {missing}")
     if config.kind == "objects":
         if config.samples % len(presets):
             raise TexrelError(
@@ -73,9 +105,6 @@ def plan(config: GenerateConfig, ids: list[int]) -> list[Task]:
             )
         per = config.samples // len(presets)
         chosen = [i for i in ids if not config.subset or i in config.subset]
-        missing = sorted(set(config.subset) - set(ids))
-        if missing:
-            raise TexrelError(f"{config.objects}: no objects with ids {missing}")
         return [
             Task(obj, k * per + j, preset, (obj,))
             for obj in chosen
@@ -93,7 +122,6 @@ class Worker:
     """Makes samples in one process: the cell, the objects, a renderer and physics."""
 
     def __init__(self, config: GenerateConfig, threads: int | None = None):
-        from sim.cell import workspace
         from sim.config import load_cell
         from sim.objects import load_objects
         from sim.placement import Placer
@@ -106,12 +134,8 @@ class Worker:
         self.config = config
         self.cell = load_cell(config.scene)
         self.objects = load_objects(config.objects)
-        self.workspace = workspace(self.cell)
         options = {"threads": threads} if threads and config.backend == "raycast" else {}
         self.renderer = create_renderer(config.backend, **options)
-        self.visibility = (
-            self.renderer if config.backend == "raycast" else create_renderer("raycast")
-        )
         self.placer = Placer()
         if threads:  # OpenMP and BLAS, loaded by now, get the worker's share of the cores too
             from threadpoolctl import threadpool_limits
@@ -130,21 +154,12 @@ class Worker:
 
     def run(self, task: Task, folder: Path) -> None:
         """Make one sample and write it into ``folder`` (its scene folder)."""
-        from sim.cell import sense
-        from sim.placement import place_table
-        from sim.render import RenderScene, SceneObject
+        from sim.cell import capture
 
-        place_seq, sense_seq = _seeds(self.config, task).spawn(2)
-        rng = np.random.default_rng(place_seq)
+        rng = np.random.default_rng(_seeds(self.config, task))
         specs = self.specs(task, rng)
-        poses, _ = place_table(self.placer, specs, self.workspace, rng)
-        placed = tuple(SceneObject(s, p) for s, p in zip(specs, poses, strict=True))
-        scene = RenderScene(self.cell, self.cell.lighting[task.lighting], placed)
-        renders = {c.name: self.renderer.render(scene, c) for c in self.cell.cameras()}
-        self.visibility.prepare(scene)
-        seed = int(np.random.default_rng(sense_seq).integers(2**32))
-        capture, _ = sense(scene, renders, self.visibility, seed)
-        write_sample(folder, task.im_id, scene, renders, capture)
+        shot = capture(self.cell, specs, task.lighting, self.renderer, rng, self.placer)
+        write_sample(folder, task.im_id, shot)
 
 
 def _sha256(path) -> str:
@@ -318,6 +333,7 @@ def generate(
 
     out = Path(out)
     objects = load_objects(config.objects)
+    check_run(config, workers, executor)
     tasks = plan(config, [o.id for o in objects.objects])
     wanted = manifest(config, tasks)
     target = out / MANIFEST

@@ -14,23 +14,27 @@ moves themselves are one rename per top-level entry).
 from __future__ import annotations
 
 import json
+import os
 import shutil
 import tempfile
 from pathlib import Path
 
 import numpy as np
 
+from sim.cell import Shot
 from sim.defaults import PREVIEW_WIDTH
 from sim.objects import ObjectSet, export_models
-from sim.render import RenderOutput, RenderScene
+from sim.render import RenderOutput
 from sim.render.scene import silhouettes
 from texrel.bop import camera_entry, gt_entries, gt_info_entries, write_depth, write_json, write_png
 from texrel.capture import Capture
+from texrel.errors import TexrelError
 from texrel.stereo import sgbm_depth
 
 __all__ = [
     "SAMPLES",
     "assemble_scene",
+    "check_writable",
     "contact_sheet",
     "preview_rows",
     "write_sample",
@@ -95,19 +99,14 @@ def contact_sheet(rows) -> np.ndarray:
     return np.vstack(out)
 
 
-def write_sample(
-    folder: Path,
-    im_id: int,
-    scene: RenderScene,
-    renders: dict[str, RenderOutput],
-    capture: Capture,
-) -> None:
+def write_sample(folder: Path, im_id: int, shot: Shot) -> None:
     """Write one sample (image ``im_id`` of every sensor) into a BOP scene folder.
 
     Images go in first, each renamed into place when complete; the sample's
     JSON entries go last, to ``.samples/<im_id:06d>.json``, which marks it
     complete (see :func:`assemble_scene`).
     """
+    scene, renders, capture = shot.scene, shot.renders, shot.capture
     placed = [(o.spec.id, o.world_from_object) for o in scene.objects]
     entries = {}
     for view in capture.views:
@@ -174,13 +173,16 @@ def preview_rows(capture: Capture, renders: dict[str, RenderOutput]) -> list:
     return rows
 
 
-def write_scene(
-    root,
-    objects: ObjectSet,
-    scene: RenderScene,
-    renders: dict[str, RenderOutput],
-    capture: Capture,
-) -> Path:
+def check_writable(root) -> None:
+    """Raise TexrelError unless ``root`` is, or can be made as, a writable folder
+    (nothing is created: a bad output is refused before any work is done)."""
+    root = Path(root)
+    existing = next(p for p in (root, *root.parents) if p.exists())
+    if not existing.is_dir() or not os.access(existing, os.W_OK | os.X_OK):
+        raise TexrelError(f"{root}: cannot be written ({existing} is not a writable folder)")
+
+
+def write_scene(root, objects: ObjectSet, shot: Shot) -> Path:
     """Write one sensed scene in BOP's multi-sensor layout under ``root``.
 
     Parameters
@@ -189,10 +191,8 @@ def write_scene(
         Dataset folder; created if missing.
     objects : ObjectSet
         The set the scene's objects come from (their models are written).
-    scene : RenderScene
-    renders : dict camera name -> RenderOutput, the clean renderings.
-    capture : Capture
-        What the sensors delivered (colour, Kinect depth).
+    shot : Shot
+        The placed scene, its clean renderings and what the sensors delivered.
 
     Returns
     -------
@@ -200,15 +200,15 @@ def write_scene(
     """
     root = Path(root)
     root.mkdir(parents=True, exist_ok=True)
-    unique = {o.spec.id: o.spec for o in scene.objects}
+    unique = {o.spec.id: o.spec for o in shot.scene.objects}
     used = ObjectSet(objects.name, objects.file, tuple(unique.values()))
     with tempfile.TemporaryDirectory(dir=root, prefix=".staging-") as tmp:
         stage = Path(tmp)
         folder = stage / "test" / "000000"
-        write_sample(folder, 0, scene, renders, capture)
+        write_sample(folder, 0, shot)
         assemble_scene(folder)
         export_models(used, stage / "models")
-        write_png(stage / "preview.png", contact_sheet(preview_rows(capture, renders)))
+        write_png(stage / "preview.png", contact_sheet(preview_rows(shot.capture, shot.renders)))
         for item in stage.iterdir():
             target = root / item.name
             if target.is_dir():

@@ -163,7 +163,7 @@ def test_render_writes_bop_files_and_a_preview(tmp_path, capsys):
     [
         (["--object", "999"], "no object with id 999"),
         (["--object", "1", "--backend", "povray"], "unknown render backend 'povray'"),
-        (["--object", "1", "--lighting", "disco"], "unknown lighting 'disco'"),
+        (["--object", "1", "--lighting", "disco"], "unknown lighting ['disco']"),
     ],
 )
 def test_render_bad_arguments_exit_2(tmp_path, extra, words):
@@ -187,7 +187,7 @@ def test_render_to_an_unwritable_folder_exits_2(tmp_path):
         (["--lighting", "standard,disco"], "unknown lighting ['disco']"),
         (["--objects-subset", "999"], "no objects with ids [999]"),
         (["--samples", "4"], "not a multiple of the 3 presets"),
-        (["--workers", "0"], "--workers must be >= 1"),
+        (["--workers", "0"], "workers must be an integer >= 1, got 0"),
     ],
 )
 def test_generate_bad_arguments_exit_2(tmp_path, extra, words):

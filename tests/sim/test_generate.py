@@ -1,3 +1,4 @@
+import dataclasses
 import hashlib
 import json
 import signal
@@ -10,13 +11,12 @@ import cv2
 import numpy as np
 import pytest
 
-from sim.cell import sense, workspace
+from sim.cell import capture
 from sim.config import load_cell
 from sim.generate import GenerateConfig, generate, plan
 from sim.objects import load_objects
 from sim.output import assemble_scene, write_sample
-from sim.placement import Placer, place_table
-from sim.render import RenderScene, SceneObject, create_renderer
+from sim.render import create_renderer
 from texrel.bop import DEPTH_SCALE, write_depth, write_json, write_png
 from texrel.dataset import BopDataset
 from texrel.errors import TexrelError
@@ -82,23 +82,16 @@ def test_write_then_read_round_trips(tmp_path):
     cell = load_cell(SCENE)
     objects = load_objects(OBJECTS)
     specs = [objects.get(1), objects.get(52)]
-    with Placer() as placer:
-        poses, _ = place_table(placer, specs, workspace(cell), np.random.default_rng(0))
-    scene = RenderScene(
-        cell,
-        cell.lighting["dark"],
-        tuple(SceneObject(s, p) for s, p in zip(specs, poses, strict=True)),
-    )
     renderer = create_renderer("raycast")
-    renders = {c.name: renderer.render(scene, c) for c in cell.cameras()}
-    capture, truth = sense(scene, renders, renderer, 0)
+    shot = capture(cell, specs, "dark", renderer, np.random.default_rng(0))
+    truth = shot.truth
     folder = tmp_path / "train" / "000007"
-    write_sample(folder, 5, scene, renders, capture)
+    write_sample(folder, 5, shot)
     assemble_scene(folder)
     sample = BopDataset(tmp_path, "train").read(7, 5)
     assert sample.capture.lighting == "dark"
     back = {v.name: v for v in sample.capture.views}
-    for view in capture.views:
+    for view in shot.capture.views:
         got = back[view.name]
         assert got.kind == view.kind and np.array_equal(got.rgb, view.rgb)
         assert np.allclose(got.camera.K, view.camera.K)
@@ -113,10 +106,10 @@ def test_write_then_read_round_trips(tmp_path):
     for a, b in zip(sample.truth.objects, truth.objects, strict=True):
         assert a.obj_id == b.obj_id
         assert np.abs(a.world_from_object - b.world_from_object).max() < 1e-6
-    assert np.allclose(sample.capture.checker.centres, capture.checker.centres)
+    assert np.allclose(sample.capture.checker.centres, shot.capture.checker.centres)
     stereo = BopDataset(tmp_path, "train").read(7, 5, ("stereo-left", "stereo-right"), False)
     assert {v.name for v in stereo.capture.views} == {
-        v.name for v in capture.views if v.kind != "rgbd"
+        v.name for v in shot.capture.views if v.kind != "rgbd"
     }
     assert stereo.truth.masks == {} and len(stereo.truth.objects) == len(truth.objects)
 
@@ -254,3 +247,22 @@ def test_tables_hold_separated_objects(tmp_path):
         xy = np.array([o.world_from_object[:2, 3] for o in sample.truth.objects])
         gaps = np.linalg.norm(xy[:, None] - xy[None], axis=2)[np.triu_indices(len(xy), 1)]
         assert gaps.min() > 0.03  # separated clusters (§V)
+
+
+@pytest.mark.parametrize(
+    "change, run, words",
+    [
+        ({"lighting": ("standard", "disco")}, {}, "unknown lighting ['disco']"),
+        ({"subset": (1, 999)}, {}, "no objects with ids [999]"),
+        ({"backend": "povray"}, {}, "unknown backend 'povray'"),
+        ({"samples": 0}, {}, "samples must be >= 1, got 0"),
+        ({}, {"workers": 0}, "workers must be an integer >= 1, got 0"),
+        ({}, {"executor": "slurm"}, "executor must be one of ['local', 'ray']"),
+    ],
+)
+def test_generate_from_python_checks_its_inputs(tmp_path, change, run, words):
+    config = dataclasses.replace(TINY, **change)
+    with pytest.raises(TexrelError) as err:
+        generate(config, tmp_path / "d", log=lambda _: None, **run)
+    assert words in str(err.value) and "\n" not in str(err.value)
+    assert not (tmp_path / "d").exists()

@@ -126,17 +126,15 @@ def test_calibration_makes_a_surface_look_alike_across_lighting(method):
     raw and calibrated with each capture's own checker."""
     from pathlib import Path
 
-    from sim.cell import sense
+    from sim.cell import capture as shoot
     from sim.config import load_cell
-    from sim.render import RenderScene, create_renderer
+    from sim.render import create_renderer
 
     cell = load_cell(Path(__file__).parents[2] / "scenes" / "workcell.toml")
     renderer = create_renderer("raycast")
     raw, calibrated = [], []
-    for k, preset in enumerate(cell.lighting.values()):
-        scene = RenderScene(cell, preset)
-        renders = {c.name: renderer.render(scene, c) for c in cell.cameras()}
-        capture, _ = sense(scene, renders, renderer, k)
+    for k, preset in enumerate(cell.lighting):
+        capture = shoot(cell, [], preset, renderer, np.random.default_rng(k)).capture
         view = capture.view("kinect1")
         table = view.rgb[300:400, 250:390].reshape(-1, 3).astype(float).mean(axis=0)
         raw.append(table)

@@ -3,11 +3,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from sim.cell import sense, workspace
+from sim.cell import capture as shoot
 from sim.config import load_cell
 from sim.objects import ObjectSet, export_models, load_objects
-from sim.placement import Placer, place_table
-from sim.render import RenderScene, SceneObject, create_renderer
+from sim.placement import Placer
+from sim.render import create_renderer
 from texrel.bop import read_json, read_model_ply
 from texrel.classifier import TexletForest
 from texrel.errors import TexrelError
@@ -23,16 +23,9 @@ ABSENT = 13  # red ball: not in training
 
 
 def _capture(cell, objects, renderer, placer, ids, seed):
-    rng = np.random.default_rng(seed)
     specs = [objects.get(i) for i in ids]
-    poses, _ = place_table(placer, specs, workspace(cell), rng)
-    scene = RenderScene(
-        cell,
-        cell.lighting["standard"],
-        tuple(SceneObject(s, p) for s, p in zip(specs, poses, strict=True)),
-    )
-    renders = {c.name: renderer.render(scene, c) for c in cell.cameras()}
-    return sense(scene, renders, renderer, seed)
+    shot = shoot(cell, specs, "standard", renderer, np.random.default_rng(seed), placer)
+    return shot.capture, shot.truth
 
 
 @pytest.fixture(scope="module")

@@ -4,11 +4,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from sim.cell import sense, workspace
+from sim.cell import capture as shoot
 from sim.config import load_cell
 from sim.objects import load_objects
-from sim.placement import Placer, place_table
-from sim.render import RenderScene, SceneObject, create_renderer
+from sim.placement import Placer
+from sim.render import create_renderer
 from texrel.capture import Capture, View
 from texrel.classifier import TexletForest
 from texrel.errors import TexrelError
@@ -32,16 +32,10 @@ def captures():
         for k, obj_id in enumerate(IDS):
             for j, lighting in enumerate(("standard", "standard", "bright")):
                 rng = np.random.default_rng(10 * k + j)
-                (pose,), _ = place_table(placer, [objects.get(obj_id)], workspace(cell), rng)
-                scene = RenderScene(
-                    cell, cell.lighting[lighting], (SceneObject(objects.get(obj_id), pose),)
-                )
-                renders = {c.name: renderer.render(scene, c) for c in cell.cameras()}
-                capture, truth = sense(scene, renders, renderer, 10 * k + j)
-                out.append((obj_id, lighting, capture, truth))
-        empty = RenderScene(cell, cell.lighting["standard"])
-        renders = {c.name: renderer.render(empty, c) for c in cell.cameras()}
-        out.append((None, "standard", *sense(empty, renders, renderer, 99)))
+                shot = shoot(cell, [objects.get(obj_id)], lighting, renderer, rng, placer)
+                out.append((obj_id, lighting, shot.capture, shot.truth))
+        shot = shoot(cell, [], "standard", renderer, np.random.default_rng(99), placer)
+        out.append((None, "standard", shot.capture, shot.truth))
     return out
 
 
@@ -166,12 +160,9 @@ def test_ten_poses_of_an_object_stay_closer_than_other_objects(captures):
     poses = []
     with Placer() as placer:
         for k in range(10):
-            (pose,), _ = place_table(
-                placer, [block], workspace(cell), np.random.default_rng(100 + k)
-            )
-            scene = RenderScene(cell, cell.lighting["standard"], (SceneObject(block, pose),))
-            renders = {c.name: renderer.render(scene, c) for c in cell.cameras()}
-            poses.append(describe(sense(scene, renders, renderer, 100 + k)[0], Settings()))
+            rng = np.random.default_rng(100 + k)
+            shot = shoot(cell, [block], "standard", renderer, rng, placer)
+            poses.append(describe(shot.capture, Settings()))
     others = [describe(c, Settings()) for obj_id, _, c, _ in captures if obj_id not in (None, 1)]
     within = max(np.abs(a - b).sum() for a in poses for b in poses)
     between = min(np.abs(a - b).sum() for a in poses for b in others)

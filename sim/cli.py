@@ -1,0 +1,335 @@
+"""The simulator's verbs of the ``texrel`` command line.
+
+texrel's CLI finds them through the ``texrel.verbs`` entry point and calls
+:func:`register`, so the user types ``texrel VERB`` while ``texrel`` itself
+never imports ``sim``. Each verb parses its arguments and calls the library
+(imported when the verb runs, so ``texrel --help`` stays quick); errors are
+:class:`~texrel.errors.TexrelError`, which the CLI prints on one line with
+exit status 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+__all__ = ["DEFAULT_OBJECTS", "DEFAULT_SCENE", "register"]
+
+DEFAULT_SCENE = "scenes/workcell.toml"
+DEFAULT_OBJECTS = "scenes/objects100.toml"
+
+
+def _add_inputs(parser: argparse.ArgumentParser, scene: bool = True) -> None:
+    if scene:
+        parser.add_argument(
+            "--scene", default=DEFAULT_SCENE, help=f"cell TOML (default {DEFAULT_SCENE})"
+        )
+    parser.add_argument(
+        "--objects", default=DEFAULT_OBJECTS, help=f"object-set TOML (default {DEFAULT_OBJECTS})"
+    )
+
+
+def _check_cell(args) -> int:
+    from sim.cell import check_cell
+    from sim.config import load_cell
+
+    report = check_cell(load_cell(args.scene))
+    spec, ws = report.spec, report.workspace
+    print(f"cell {spec.name!r} from {spec.file}: {len(spec.heads)} sensor heads")
+    print(
+        f"{'sensor':<16}{'kind':<14}{'position (m)':<26}{'dist (m)':>9}{'down (deg)':>11}"
+        f"{'checker':>9}"
+    )
+    for s in report.sensors:
+        pos = "(" + ", ".join(f"{v:+.3f}" for v in s.position) + ")"
+        seen = "-" if s.sees_checker is None else ("full" if s.sees_checker else "NO")
+        print(f"{s.name:<16}{s.kind:<14}{pos:<26}{s.distance:>9.3f}{s.down_angle:>11.1f}{seen:>9}")
+    cx, cy = ws.centroid
+    print(
+        f"workspace: {ws.area:.3f} m² (seen by all {len(spec.heads)} RGBD cameras, within "
+        f"{spec.reach_radius:.2f} m reach), centroid ({cx:+.3f}, {cy:+.3f}) m"
+    )
+    print(f"largest disc centred at the origin inside it: radius {report.disc_radius:.3f} m")
+    if report.checker_off_workspace is not None:
+        state = "off" if report.checker_off_workspace else "ON"
+        print(f"colour checker: {state} the workspace")
+    if report.usable:
+        print("cell usable: yes")
+        return 0
+    print("cell usable: no")
+    for problem in report.problems:
+        print(f"  - {problem}")
+    return 1
+
+
+def _objects_list(args) -> int:
+    import json
+
+    from sim.objects import load_objects, object_info
+
+    rows = [object_info(obj) for obj in load_objects(args.objects).objects]
+    if args.json:
+        print(json.dumps(rows, indent=1))
+        return 0
+    print(
+        f"{'id':>4}  {'name':<28}{'family / mesh':<42}{'size (mm)':<22}{'diam':>7}  "
+        f"{'colour':<9}{'tex':<5}symmetry"
+    )
+    for r in rows:
+        size = " x ".join(f"{v:.0f}" for v in r["size_mm"])
+        print(
+            f"{r['id']:>4}  {r['name']:<28}{r['source']:<42}{size:<22}{r['diameter_mm']:>7.1f}  "
+            f"{r['colour']:<9}{'yes' if r['textured'] else 'no':<5}{r['symmetry']}"
+        )
+    print(f"{len(rows)} objects")
+    return 0
+
+
+def _objects_export(args) -> int:
+    from sim.objects import export_models, load_objects
+
+    objects = load_objects(args.objects)
+    export_models(objects, args.out / "models")
+    print(f"wrote {len(objects.objects)} models and models_info.json to {args.out / 'models'}")
+    return 0
+
+
+def _ids(text: str) -> tuple[int, ...]:
+    """``1-20,25`` -> (1, ..., 20, 25)."""
+    out = []
+    for part in text.split(","):
+        lo, _, hi = part.strip().partition("-")
+        try:
+            a, b = int(lo), int(hi or lo)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"bad id range {part!r} (use e.g. 1-20,25)") from None
+        if a < 1 or b < a:
+            raise argparse.ArgumentTypeError(f"bad id range {part!r}")
+        out += range(a, b + 1)
+    return tuple(out)
+
+
+def _range(text: str) -> tuple[int, int]:
+    """``3-6`` -> (3, 6)."""
+    ids = _ids(text)
+    return ids[0], ids[-1]
+
+
+def _render(args) -> int:
+    import numpy as np
+
+    from sim.cell import capture
+    from sim.config import load_cell
+    from sim.objects import load_objects
+    from sim.output import check_writable, write_scene
+    from sim.render import create_renderer
+
+    cell = load_cell(args.scene)
+    objects = load_objects(args.objects)
+    specs = [objects.get(i) for i in args.object]
+    renderer = create_renderer(args.backend)
+    check_writable(args.out)
+    shot = capture(cell, specs, args.lighting, renderer, np.random.default_rng(args.seed))
+    folder = write_scene(args.out, objects, shot)
+    print(
+        f"rendered and sensed {len(cell.cameras())} cameras of {len(specs)} objects with "
+        f"{args.backend} under {args.lighting!r}: {folder} and {args.out / 'preview.png'}"
+    )
+    return 0
+
+
+def _generate(args) -> int:
+    from sim.generate import GenerateConfig, generate
+
+    tables = args.verb == "generate-tables"
+    config = GenerateConfig(
+        scene=str(args.scene),
+        objects=str(args.objects),
+        kind="tables" if tables else "objects",
+        seed=args.seed,
+        lighting=tuple(p.strip() for p in args.lighting.split(",") if p.strip()),
+        backend=args.backend,
+        samples=0 if tables else args.samples,
+        subset=args.objects_subset or (),
+        tables=args.tables if tables else 0,
+        per_table=args.per_table if tables else (3, 6),
+    )
+    counts = generate(
+        config,
+        args.out,
+        args.workers,
+        args.executor,
+        args.ray_address,
+        args.overwrite,
+        log=lambda line: print(line, file=sys.stderr),
+    )
+    print(
+        f"{counts['samples']} samples in {counts['scenes']} scenes in {args.out} "
+        f"({counts['made']} made now)"
+    )
+    return 0
+
+
+def _demo(args) -> int:
+    from sim.demo import run_demo
+
+    result = run_demo(
+        args.scene,
+        args.objects_file,
+        args.objects,
+        args.samples,
+        args.tables,
+        args.workers,
+        args.out,
+    )
+    print(result.report)
+    for line in result.summary():
+        print(line)
+    return 0
+
+
+def register(verbs) -> None:
+    """Add the simulator's verbs to the ``texrel`` parser's sub-parsers ``verbs``."""
+    check = verbs.add_parser(
+        "check-cell",
+        help="check a cell's geometry: sensors, workspace, colour checker",
+        description="Print each sensor's distance and viewing angle, the workspace all RGBD "
+        "cameras see within the robot's reach, and whether the colour checker is fully "
+        "visible. Exit 0 when the cell is usable, 1 when it is not, 2 on a bad file.",
+    )
+    check.add_argument(
+        "--scene", default=DEFAULT_SCENE, help=f"cell TOML (default {DEFAULT_SCENE})"
+    )
+    check.set_defaults(run=_check_cell)
+
+    objects = verbs.add_parser("objects", help="inspect an object set")
+    object_verbs = objects.add_subparsers(dest="object_verb", metavar="ACTION", required=True)
+    listing = object_verbs.add_parser(
+        "list",
+        help="one row per object",
+        description="One row per object: id, name, family or mesh, size and diameter (mm), "
+        "colour, whether it is textured, symmetry. Exit 2 on a bad file.",
+    )
+    _add_inputs(listing, scene=False)
+    listing.add_argument("--json", action="store_true", help="print a JSON list instead")
+    listing.set_defaults(run=_objects_list)
+    export = object_verbs.add_parser(
+        "export",
+        help="write the set as BOP models",
+        description="Write OUT/models/obj_<id:06d>.ply (mm, vertex normals and colours) and "
+        "OUT/models/models_info.json (diameter, bounding box, symmetries).",
+    )
+    _add_inputs(export, scene=False)
+    export.add_argument("--out", type=Path, required=True, help="dataset folder")
+    export.set_defaults(run=_objects_export)
+
+    render = verbs.add_parser(
+        "render",
+        help="place objects and render every camera of the cell",
+        description="Drop the objects on the table (physics), render every camera, apply the "
+        "sensor models and write what the sensors deliver (colour; Kinect depth) next to "
+        "the clean depth (depth_gt_<sensor>) and visible masks in BOP's multi-sensor "
+        "layout (OUT/test/000000/), the objects' models (OUT/models/) and a contact sheet "
+        "(OUT/preview.png). A previous render in OUT is replaced.",
+    )
+    _add_inputs(render)
+    render.add_argument(
+        "--object",
+        type=int,
+        action="append",
+        required=True,
+        metavar="ID",
+        help="object id to place (repeat for several)",
+    )
+    render.add_argument("--lighting", default="standard", help="lighting preset (default standard)")
+    render.add_argument("--backend", default="raycast", help="raycast | pybullet | mitsuba")
+    render.add_argument("--seed", type=int, default=0, help="placement and noise seed (default 0)")
+    render.add_argument("--out", type=Path, required=True, help="output folder")
+    render.set_defaults(run=_render)
+
+    for verb in ("generate", "generate-tables"):
+        tables = verb == "generate-tables"
+        gen = verbs.add_parser(
+            verb,
+            help="make a multi-object pose dataset (BOP)"
+            if tables
+            else "make a single-object recognition dataset (BOP)",
+            description=(
+                "Separated multi-object tables, one BOP scene each (paper §V)."
+                if tables
+                else "One BOP scene per object with SAMPLES resting poses spread evenly over the "
+                "lighting presets (paper §IV-A)."
+            )
+            + " Every sensor is written; re-running the same command finishes an "
+            "interrupted run; the files do not depend on --workers.",
+        )
+        _add_inputs(gen)
+        if tables:
+            gen.add_argument("--tables", type=int, required=True, help="number of tables")
+            gen.add_argument(
+                "--per-table",
+                type=_range,
+                default=(3, 6),
+                metavar="LO-HI",
+                help="objects per table (default 3-6)",
+            )
+        else:
+            gen.add_argument(
+                "--samples",
+                type=int,
+                default=30,
+                help="samples per object over all presets (default 30)",
+            )
+        gen.add_argument(
+            "--lighting",
+            default="standard,dark,bright",
+            help="comma-separated presets (default standard,dark,bright)",
+        )
+        gen.add_argument("--seed", type=int, default=0, help="dataset seed (default 0)")
+        gen.add_argument("--out", type=Path, required=True, help="dataset folder")
+        gen.add_argument(
+            "--objects-subset",
+            type=_ids,
+            metavar="IDS",
+            help="object ids to use, e.g. 1-20,25 (default all)",
+        )
+        gen.add_argument("--backend", default="raycast", help="raycast | pybullet | mitsuba")
+        gen.add_argument("--workers", type=int, default=1, help="parallel workers (default 1)")
+        gen.add_argument(
+            "--executor",
+            choices=("local", "ray"),
+            default="local",
+            help="local process pool (default) or Ray tasks",
+        )
+        gen.add_argument("--ray-address", help="address of a running Ray cluster")
+        gen.add_argument(
+            "--overwrite", action="store_true", help="replace a dataset made with other arguments"
+        )
+        gen.set_defaults(run=_generate)
+
+    demo = verbs.add_parser(
+        "demo",
+        help="the main job: generate, train, evaluate, pose, experiments, report",
+        description="Generate a small set on the default cell (objects x samples over the "
+        "three presets, plus multi-object tables), train, evaluate on held-out light, "
+        "pose the tables, run experiment paper --quick and write OUT/report.md.",
+    )
+    demo.add_argument(
+        "--scene",
+        type=Path,
+        default=Path(DEFAULT_SCENE),
+        help=f"cell TOML (default {DEFAULT_SCENE})",
+    )
+    demo.add_argument(
+        "--objects-file",
+        type=Path,
+        default=Path(DEFAULT_OBJECTS),
+        help=f"object-set TOML (default {DEFAULT_OBJECTS})",
+    )
+    demo.add_argument("--objects", type=int, default=20, help="objects 1..N (default 20)")
+    demo.add_argument("--samples", type=int, default=9, help="samples per object (default 9)")
+    demo.add_argument("--tables", type=int, default=5, help="multi-object tables (default 5)")
+    demo.add_argument("--workers", type=int, default=2)
+    demo.add_argument("--out", type=Path, default=Path("out/demo"))
+    demo.set_defaults(run=_demo)

@@ -1,0 +1,145 @@
+"""The main job on a cell: generate, train, evaluate, pose, experiments, report.
+
+:func:`run_demo` generates a single-object set (objects 1..N, samples
+spread over the cell's lighting presets) and a few multi-object tables,
+trains on every preset but the cell's last, evaluates on the last, poses
+the tables (§V), runs ``experiment paper --quick`` (§IV) and writes
+``report.md`` with the demo's own runs appended.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from sim.config import load_cell
+from sim.generate import GenerateConfig, generate
+from texrel.bop import _atomic_write
+from texrel.dataset import BopDataset
+from texrel.errors import TexrelError
+from texrel.experiment import Plan, run
+from texrel.pose_eval import run as pose_run
+from texrel.recognize import Settings
+from texrel.report import write_report
+from texrel.training import evaluate, extract_features, train
+
+__all__ = ["DemoResult", "run_demo"]
+
+STAGES = ("generate", "tables", "train", "evaluate", "pose", "experiment")
+
+
+@dataclass(frozen=True)
+class DemoResult:
+    """What the demo wrote (``report``) and its headline figures."""
+
+    report: Path
+    trained_on: tuple[str, ...]
+    held_out: str
+    scores: dict
+    pose: dict
+    seconds: float
+
+    def summary(self) -> list[str]:
+        """Three lines: held-out recognition, pose recall, time."""
+        recall = self.pose["pose"].get("recall", 0)
+        return [
+            f"recognition accuracy {100 * self.scores['accuracy']:.1f} % "
+            f"(held-out {self.held_out} light)",
+            f"pose recall {100 * recall:.1f} % at 0.1 d ({self.pose['clusters']} clusters)",
+            f"time {self.seconds:.0f} s",
+        ]
+
+
+def _own_runs(result: DemoResult, out: Path) -> list[str]:
+    """The report's section on the demo's own runs."""
+    scores, pose, p = result.scores, result.pose, result.pose["pose"]
+    lines = [
+        "",
+        "## The demo's own runs",
+        "",
+        f"Recognition, trained on {list(result.trained_on)} and tested on {result.held_out}: "
+        f"{100 * scores['accuracy']:.1f} % ({scores['samples']} samples, top-k "
+        f"{100 * scores['top_k_accuracy']:.1f} %).",
+        "",
+        f"Pose on {pose['images']} tables ({pose['clusters']} clusters): recognition "
+        f"{100 * (pose['recognition_accuracy'] or 0):.1f} %, ADD(-S) recall at 0.1 d "
+        f"{100 * p.get('recall', 0):.1f} %, "
+        f"median rotation error {p.get('median_re_sym', 0):.2f}°, "
+        f"median translation error {p.get('median_te_sym', 0):.2f} mm "
+        "(symmetry-aware; all figures in `pose/metrics.json`).",
+        "",
+    ]
+    for png in sorted((out / "pose" / "overlays").glob("*.png")):
+        lines += [f"![{png.stem}](pose/overlays/{png.name})", ""]
+    return lines
+
+
+def run_demo(
+    scene, objects_file, objects: int, samples: int, tables: int, workers: int, out
+) -> DemoResult:
+    """Run the demo's stages with a progress bar; see the module docstring.
+
+    Parameters
+    ----------
+    scene, objects_file : str or Path
+        The cell and object-set TOML files.
+    objects : int
+        Objects 1..``objects`` of the set.
+    samples : int
+        Samples per object, spread over the cell's lighting presets.
+    tables : int
+        Multi-object tables to pose.
+    workers : int
+        Processes for generation and features.
+    out : str or Path
+        Output folder.
+    """
+    from tqdm import tqdm
+
+    out, t0 = Path(out), time.perf_counter()
+    for name, value in (("objects", objects), ("samples", samples), ("tables", tables)):
+        if value < 1:
+            raise TexrelError(f"demo: {name} must be >= 1, got {value}")
+    presets = tuple(load_cell(scene).lighting)
+    if len(presets) < 2:
+        raise TexrelError(f"{scene}: the demo holds out one of two or more presets, got {presets}")
+    held, trained_on = presets[-1], presets[:-1]
+    common = {"lighting": presets, "subset": tuple(range(1, objects + 1)), "seed": 0}
+    single = GenerateConfig(str(scene), str(objects_file), "objects", samples=samples, **common)
+    table_set = GenerateConfig(str(scene), str(objects_file), "tables", tables=tables, **common)
+    bar = tqdm(total=len(STAGES), desc="demo", unit="stage", file=sys.stderr)
+
+    def stage(name, fn):
+        bar.set_postfix_str(name)
+        value = fn()
+        bar.update()
+        return value
+
+    quiet = lambda line: None  # noqa: E731
+    stage("generate", lambda: generate(single, out / "data", workers, log=quiet))
+    stage("tables", lambda: generate(table_set, out / "tables", workers, log=quiet))
+    data, settings = BopDataset(out / "data", "train"), Settings()
+
+    def fit():
+        feats = extract_features(data, settings, trained_on, keep_clouds=True, jobs=workers)
+        return train(feats["X"], feats["y"], settings, 0, feats["clouds"], feats["poses"])
+
+    model = stage("train", fit)
+    model.save(out / "model.npz")
+
+    def test():
+        feats = extract_features(data, settings, {held}, jobs=workers)
+        return evaluate(model, feats["X"], feats["y"])
+
+    scores = stage("evaluate", test)
+    tables_data = BopDataset(out / "tables", "test")
+    pose = stage("pose", lambda: pose_run(tables_data, model, "training", out / "pose"))
+    results = stage("experiment", lambda: run(data, out / "cache", Plan.quick(), workers))
+    bar.close()
+    report = write_report(results, data, out)
+    result = DemoResult(report, trained_on, held, scores, pose, time.perf_counter() - t0)
+    text = report.read_text() + "\n".join(_own_runs(result, out))
+    _atomic_write(report, text.encode())
+    return result
