@@ -16,7 +16,7 @@ from pathlib import Path
 
 from sim.config import load_cell
 from sim.generate import GenerateConfig, generate
-from texrel.bop import _atomic_write
+from texrel.bop import write_bytes
 from texrel.dataset import BopDataset
 from texrel.errors import TexrelError
 from texrel.experiment import Plan, run
@@ -141,5 +141,5 @@ def run_demo(
     report = write_report(results, data, out)
     result = DemoResult(report, trained_on, held, scores, pose, time.perf_counter() - t0)
     text = report.read_text() + "\n".join(_own_runs(result, out))
-    _atomic_write(report, text.encode())
+    write_bytes(report, text.encode())
     return result

@@ -26,7 +26,18 @@ from sim.defaults import PREVIEW_WIDTH
 from sim.objects import ObjectSet, export_models
 from sim.render import RenderOutput
 from sim.render.scene import silhouettes
-from texrel.bop import camera_entry, gt_entries, gt_info_entries, write_depth, write_json, write_png
+from texrel.bop import (
+    camera_entry,
+    gt_entries,
+    gt_info_entries,
+    image_path,
+    mask_path,
+    scene_json_path,
+    write_checker,
+    write_depth,
+    write_json,
+    write_png,
+)
 from texrel.capture import Capture
 from texrel.errors import TexrelError
 from texrel.stereo import sgbm_depth
@@ -111,31 +122,24 @@ def write_sample(folder: Path, im_id: int, shot: Shot) -> None:
     entries = {}
     for view in capture.views:
         s, cam, render = view.name, view.camera, renders[view.name]
-        write_png(folder / f"rgb_{s}" / f"{im_id:06d}.png", view.rgb)
+        write_png(image_path(folder, "rgb", s, im_id), view.rgb)
         if view.depth is not None:
-            write_depth(folder / f"depth_{s}" / f"{im_id:06d}.png", view.depth)
-        write_depth(folder / f"depth_gt_{s}" / f"{im_id:06d}.png", render.depth)
+            write_depth(image_path(folder, "depth", s, im_id), view.depth)
+        write_depth(image_path(folder, "depth_gt", s, im_id), render.depth)
         for k in range(len(placed)):
             mask = (render.instances == k + 1).astype(np.uint8) * 255
-            write_png(folder / f"mask_visib_{s}" / f"{im_id:06d}_{k:06d}.png", mask)
+            write_png(mask_path(folder, s, im_id, k), mask)
         depth = view.depth if view.depth is not None else render.depth
         full = silhouettes(scene, cam)
         entries[s] = {
-            "camera": {
-                **camera_entry(cam),
-                "kind": view.kind,
-                "lighting": capture.lighting,
-                **dict(view.metadata),
-            },
+            "camera": camera_entry(
+                cam, kind=view.kind, lighting=capture.lighting, **dict(view.metadata)
+            ),
             "gt": gt_entries(cam, placed),
             "gt_info": gt_info_entries(full, render.instances, depth),
         }
     if capture.checker is not None:
-        g = capture.checker
-        write_json(
-            folder / "scene_checker.json",
-            {"world_from_checker": g.world_from_checker.ravel().tolist(), "scale": g.scale},
-        )
+        write_checker(folder, capture.checker)
     write_json(folder / SAMPLES / f"{im_id:06d}.json", entries)
 
 
@@ -152,7 +156,7 @@ def assemble_scene(folder: Path) -> None:
             ("gt_info", "scene_gt_info"),
         ):
             table = {str(i): samples[i][s][key] for i in sorted(samples) if s in samples[i]}
-            write_json(folder / f"{name}_{s}.json", table)
+            write_json(scene_json_path(folder, name, s), table)
 
 
 def preview_rows(capture: Capture, renders: dict[str, RenderOutput]) -> list:

@@ -147,7 +147,7 @@ class Camera:
     Attributes
     ----------
     name : str
-        Sensor name, unique in a cell (e.g. ``kinect1``, ``stereo1_left``).
+        Sensor name, unique in a cell (e.g. ``cam_a``, ``front_left``).
     K : (3, 3) float64
         Intrinsics ``[[fx, 0, cx], [0, fy, cy], [0, 0, 1]]`` in pixels.
     width, height : int

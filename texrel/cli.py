@@ -124,7 +124,12 @@ def _pose(args) -> int:
     model = load_model(args.model)
     data = BopDataset(args.data, args.split)
     metrics = run(
-        data, model, args.model_source, args.out, log=lambda line: print(line, file=sys.stderr)
+        data,
+        model,
+        args.model_source,
+        args.out,
+        log=lambda line: print(line, file=sys.stderr),
+        frame=args.frame,
     )
     pose = metrics["pose"]
     summary = {
@@ -218,14 +223,17 @@ def _parser() -> argparse.ArgumentParser:
         help="recognise and pose every object of a dataset's tables",
         description="Recognise each cluster of each table, align the nearest training "
         "sample (or the mesh) and score the poses against the ground truth (paper §V). "
-        "Writes OUT/results.csv (BOP results, kinect1 frame), OUT/metrics.json and "
-        "OUT/overlays/.",
+        "Writes OUT/results.csv (BOP results in the --frame sensor's camera frame), "
+        "OUT/metrics.json and OUT/overlays/.",
     )
     po.add_argument("--data", type=Path, required=True, help="dataset of tables")
     po.add_argument("--model", type=Path, required=True, help="model from texrel train")
     po.add_argument("--out", type=Path, required=True, help="output folder")
     po.add_argument("--model-source", choices=("training", "mesh"), default="training")
     po.add_argument("--split", default="test", help="dataset split (default test)")
+    po.add_argument(
+        "--frame", help="sensor whose camera frame the results use (default: first RGBD sensor)"
+    )
     po.set_defaults(run=_pose)
 
     ex = verbs.add_parser("experiment", help="run the paper's experiments")

@@ -1,11 +1,12 @@
 """BOP datasets read back into captures (the BOP toolkit's layouts).
 
-Two layouts are read: the multi-sensor one that the simulator writes
-(``rgb_<sensor>/``, ``scene_camera_<sensor>.json``, ...; the camera entries
-carry each view's ``kind`` and the image's ``lighting``), and the classic
-single-sensor one (``rgb/``, ``depth/``, ``scene_camera.json``), read as one
-RGBD view. Samples are read lazily, one at a time; a missing or corrupt file
-raises a :class:`~texrel.errors.TexrelError` naming it.
+Two layouts are read (see :mod:`texrel.bop` for the files and texrel's
+optional extension of them): the multi-sensor one (``rgb_<sensor>/``,
+``scene_camera_<sensor>.json``, ...), each sensor a view of the kind its
+camera entries give (``rgbd`` by default), and the classic single-sensor
+one (``rgb/``, ``depth/``, ``scene_camera.json``), read as one RGBD view
+named ``camera``. Samples are read lazily, one at a time; a missing or
+corrupt file raises a :class:`~texrel.errors.TexrelError` naming it.
 """
 
 from __future__ import annotations
@@ -17,12 +18,28 @@ from pathlib import Path
 
 import numpy as np
 
-from texrel.bop import _read_image, read_depth, read_json, read_model_ply
-from texrel.camera import Camera, invert_pose
-from texrel.capture import Capture, CheckerGeometry, GroundTruth, ObjectPose, View
+from texrel.bop import (
+    MeshModel,
+    camera_from_entry,
+    image_path,
+    mask_path,
+    model_path,
+    models_info_path,
+    pose_from_gt,
+    read_checker,
+    read_depth,
+    read_image,
+    read_json,
+    read_model_ply,
+    scene_json_path,
+    scene_sensors,
+)
+from texrel.capture import Capture, GroundTruth, ObjectPose, View
 from texrel.errors import TexrelError
 
-__all__ = ["BopDataset", "Sample"]
+__all__ = ["CLASSIC_SENSOR", "BopDataset", "Sample"]
+
+CLASSIC_SENSOR = "camera"  # the view name of a classic single-sensor dataset's camera
 
 
 @dataclass(frozen=True)
@@ -33,13 +50,6 @@ class Sample:
     im_id: int
     capture: Capture
     truth: GroundTruth
-
-
-def _pose(R, t_mm) -> np.ndarray:
-    T = np.eye(4)
-    T[:3, :3] = np.asarray(R, np.float64).reshape(3, 3)
-    T[:3, 3] = np.asarray(t_mm, np.float64) / 1000.0
-    return T
 
 
 class BopDataset:
@@ -64,36 +74,29 @@ class BopDataset:
         return sorted(int(p.name) for p in self.folder.iterdir() if p.name.isdigit())
 
     def sensors(self, scene_id: int) -> list[str]:
-        """Sensor names of a scene; ``[""]`` for the classic single-sensor layout."""
-        folder = self._scene(scene_id)
-        names = sorted(
-            p.name[len("scene_camera_") : -5] for p in folder.glob("scene_camera_*.json")
-        )
-        if names:
-            return names
-        if (folder / "scene_camera.json").exists():
-            return [""]
-        raise TexrelError(f"{folder / 'scene_camera.json'}: missing (no camera file in the scene)")
+        """Sensor names of a scene, in name order; ``[""]`` for the classic layout."""
+        return scene_sensors(self._scene(scene_id))
 
     def view_kinds(self, scene_id: int) -> dict[str, str]:
-        """Each sensor's view kind (``rgbd``, ``stereo-left``, ``stereo-right``),
-        in name order: the camera entries' ``kind``, ``rgbd`` when absent."""
+        """Each sensor's view name and kind (``rgbd``, ``stereo-left``,
+        ``stereo-right``), in name order: the camera entries' ``kind``,
+        ``rgbd`` when absent."""
         out = {}
         for sensor in self.sensors(scene_id):
             table = self._json(scene_id, "scene_camera", sensor)
             first = table[min(table, key=int)] if table else {}
-            out[sensor or "camera"] = first.get("kind", "rgbd")
+            out[sensor or CLASSIC_SENSOR] = first.get("kind", "rgbd")
         return out
 
     def rgbd_sensors(self) -> list[str]:
-        """The RGBD sensors of the split's first scene, in name order (the
-        frame of pose results is the first)."""
+        """The RGBD views of the split's first scene, in name order; the first
+        is the frame of pose results."""
         scenes = self.scene_ids()
         if not scenes:
             raise TexrelError(f"{self.folder}: no scenes")
         names = [n for n, k in self.view_kinds(scenes[0]).items() if k == "rgbd"]
         if not names:
-            raise TexrelError(f"{self.folder / f'{scenes[0]:06d}'}: no RGBD sensor")
+            raise TexrelError(f"{self._scene(scenes[0])}: no RGBD sensor")
         return names
 
     def image_ids(self, scene_id: int) -> list[int]:
@@ -115,27 +118,23 @@ class BopDataset:
 
     @lru_cache(maxsize=64)  # noqa: B019  (one dataset object lives as long as its reads)
     def _json(self, scene_id: int, name: str, sensor: str) -> dict:
-        suffix = f"_{sensor}" if sensor else ""
-        return read_json(self._scene(scene_id) / f"{name}{suffix}.json")
+        return read_json(scene_json_path(self._scene(scene_id), name, sensor))
 
     def _entry(self, scene_id, name, sensor, im_id):
         table = self._json(scene_id, name, sensor)
         if str(im_id) not in table:
-            suffix = f"_{sensor}" if sensor else ""
-            raise TexrelError(f"{self._scene(scene_id) / f'{name}{suffix}.json'}: no image {im_id}")
+            path = scene_json_path(self._scene(scene_id), name, sensor)
+            raise TexrelError(f"{path}: no image {im_id}")
         return table[str(im_id)]
 
     @lru_cache(maxsize=1)  # noqa: B019
     def models_info(self) -> dict[int, dict]:
         """``models/models_info.json`` keyed by obj_id."""
-        return {int(k): v for k, v in read_json(self.root / "models" / "models_info.json").items()}
+        return {int(k): v for k, v in read_json(models_info_path(self.root)).items()}
 
-    def model(self, obj_id: int) -> dict[str, np.ndarray]:
+    def model(self, obj_id: int) -> MeshModel:
         """An object's ``models/obj_XXXXXX.ply`` (see :func:`texrel.bop.read_model_ply`)."""
-        path = self.root / "models" / f"obj_{obj_id:06d}.ply"
-        if not path.exists():
-            raise TexrelError(f"{path}: missing model")
-        return read_model_ply(path)
+        return read_model_ply(model_path(self.root, obj_id))
 
     def obj_ids(self, scene_id: int, im_id: int) -> list[int]:
         """The obj_ids of an image's ground-truth instances (from its first sensor)."""
@@ -159,31 +158,24 @@ class BopDataset:
         masks : bool
             Read the ground-truth instance masks (else ``truth.masks`` is empty).
         """
-        import cv2
-
         folder = self._scene(scene_id)
         views, instances, objects = [], {}, None
         lighting = "unknown"
         for sensor in self.sensors(scene_id):
-            sub = f"_{sensor}" if sensor else ""
-            cam_json = folder / f"scene_camera{sub}.json"
             entry = self._entry(scene_id, "scene_camera", sensor, im_id)
             kind = entry.get("kind", "rgbd")
             if kinds is not None and kind not in kinds:
                 continue
-            try:
-                K = np.asarray(entry["cam_K"], np.float64).reshape(3, 3)
-                R = entry.get("cam_R_w2c", np.eye(3).ravel().tolist())
-                t = entry.get("cam_t_w2c", [0.0, 0.0, 0.0])
-                scale = float(entry.get("depth_scale", 1.0))
-            except (KeyError, ValueError) as exc:
-                raise TexrelError(f"{cam_json}: image {im_id}: bad camera entry ({exc})") from None
-            bgr = _read_image(folder / f"rgb{sub}" / f"{im_id:06d}.png", cv2.IMREAD_COLOR)
-            rgb = cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
+            rgb = read_image(image_path(folder, "rgb", sensor, im_id))
             h, w = rgb.shape[:2]
-            camera = Camera(sensor or "camera", K, w, h, invert_pose(_pose(R, t)))
-            depth_file = folder / f"depth{sub}" / f"{im_id:06d}.png"
-            depth = read_depth(depth_file, scale) if kind == "rgbd" else None
+            try:
+                camera, scale = camera_from_entry(entry, sensor or CLASSIC_SENSOR, w, h)
+            except (KeyError, ValueError) as exc:
+                path = scene_json_path(folder, "scene_camera", sensor)
+                raise TexrelError(f"{path}: image {im_id}: bad camera entry ({exc})") from None
+            depth = None
+            if kind == "rgbd":
+                depth = read_depth(image_path(folder, "depth", sensor, im_id), scale)
             meta = {k: v for k, v in entry.items() if k in ("exposure",)}
             views.append(View(camera, rgb, depth, kind, meta))
             lighting = entry.get("lighting", lighting)
@@ -191,21 +183,11 @@ class BopDataset:
             if masks:
                 instance = np.zeros((h, w), np.int32)
                 for k in range(len(gts)):
-                    mask_file = folder / f"mask_visib{sub}" / f"{im_id:06d}_{k:06d}.png"
-                    instance[_read_image(mask_file, cv2.IMREAD_GRAYSCALE) > 0] = k + 1
+                    instance[read_image(mask_path(folder, sensor, im_id, k), False) > 0] = k + 1
                 instances[camera.name] = instance
             if objects is None:
                 objects = tuple(
-                    ObjectPose(
-                        g["obj_id"],
-                        camera.world_from_camera @ _pose(g["cam_R_m2c"], g["cam_t_m2c"]),
-                    )
-                    for g in gts
+                    ObjectPose(g["obj_id"], camera.world_from_camera @ pose_from_gt(g)) for g in gts
                 )
-        checker_file = folder / "scene_checker.json"
-        checker = None
-        if checker_file.exists():
-            c = read_json(checker_file)
-            checker = CheckerGeometry(np.asarray(c["world_from_checker"]).reshape(4, 4), c["scale"])
-        capture = Capture(tuple(views), lighting, checker)
+        capture = Capture(tuple(views), lighting, read_checker(folder))
         return Sample(scene_id, im_id, capture, GroundTruth(objects or (), instances))

@@ -31,6 +31,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
+from texrel.bop import MeshModel
 from texrel.camera import invert_pose
 from texrel.capture import Capture
 from texrel.clouds import fuse_clouds, to_open3d
@@ -99,38 +100,37 @@ class Detection:
     verified: bool
 
 
-def mesh_cloud(model: dict, count: int = POSE_MESH_POINTS, seed: int = 0) -> Texlets:
+def mesh_cloud(model: MeshModel, count: int = POSE_MESH_POINTS, seed: int = 0) -> Texlets:
     """Points sampled evenly over a mesh's surface, thinned like a sensed cloud.
 
     Parameters
     ----------
-    model : dict
-        A model from :func:`texrel.bop.read_model_ply` (mm, vertex colours).
+    model : MeshModel
+        A model from :func:`texrel.bop.read_model_ply` (mm).
     count : int
-        Number of surface samples (area-weighted) before thinning.
+        Number of surface samples (area-weighted, trimesh's
+        ``sample_surface``) before thinning.
     seed : int
 
     Returns
     -------
     Texlets in the object's frame: pts in metres, the faces' normals and the
-    interpolated vertex colours.
+    vertex colours interpolated at each sample (mid-grey for a model without
+    colours).
     """
-    v, f = model["pts"] / 1000.0, model["faces"]
-    a, b, c = v[f[:, 0]], v[f[:, 1]], v[f[:, 2]]
-    cross = np.cross(b - a, c - a)
-    area = np.linalg.norm(cross, axis=1)
-    if not area.sum() > 0:
+    import trimesh
+
+    mesh = model.trimesh()
+    if not mesh.area > 0:
         raise TexrelError("mesh has no surface to sample")
-    rng = np.random.default_rng(seed)
-    face = rng.choice(len(f), count, p=area / area.sum())
-    u, w = rng.random(count), rng.random(count)
-    flip = u + w > 1
-    u[flip], w[flip] = 1 - u[flip], 1 - w[flip]
-    bary = np.column_stack([1 - u - w, u, w])
-    pts = np.einsum("nk,nkd->nd", bary, v[f[face]])
-    colour = np.einsum("nk,nkd->nd", bary, model["colors"][f[face]].astype(np.float64)) / 255.0
-    normals = cross[face] / np.maximum(area[face], 1e-30)[:, None]
-    return fuse_clouds([Texlets(pts, normals, colour)])
+    pts, face, bary = trimesh.sample.sample_surface(mesh, count, seed=seed, return_barycentric=True)
+    if model.colors is None:
+        colour = np.full((count, 3), 0.5)
+    else:
+        corners = model.colors[model.faces[face]].astype(np.float64)
+        colour = np.einsum("nk,nkd->nd", bary, corners) / 255.0
+    normals = np.asarray(mesh.face_normals)[face]
+    return fuse_clouds([Texlets(np.asarray(pts) / 1000.0, normals, colour)])
 
 
 def _features(cloud):

@@ -11,32 +11,28 @@ from the model's classes count towards the rejection rate: the share of
 them reported unknown.
 
 Outputs: ``results.csv`` (BOP results: ``scene_id,im_id,obj_id,score,R,t,
-time``, pose in the frame of the sensor ``POSE_FRAME``, t in mm, R row-major,
-time in seconds per image), ``metrics.json`` and ``overlays/*.png`` (the
+time``, pose in the frame of one sensor, by default the dataset's first RGBD
+sensor in name order (:meth:`~texrel.dataset.BopDataset.rgbd_sensors`), t in
+mm, R row-major, time in seconds per image), ``metrics.json`` and ``overlays/*.png`` (the
 sensor's colour image, the aligned models in purple, the ground truth
 outlined in green, unknown clusters outlined in red).
 """
 
 from __future__ import annotations
 
-import csv
-import io
 import time
 from pathlib import Path
 
 import numpy as np
 
-from texrel.bop import _atomic_write, write_json, write_png
+from texrel.bop import PoseRow, write_json, write_png, write_results
 from texrel.camera import invert_pose
 from texrel.dataset import BopDataset
-from texrel.errors import TexrelError
 from texrel.metrics import pose_errors, summarise
 from texrel.pose import STAGES, Detection, estimate, mesh_cloud
 from texrel.recognize import Model
 
-__all__ = ["POSE_FRAME", "match", "overlay", "run"]
-
-POSE_FRAME = "kinect1"
+__all__ = ["match", "overlay", "run"]
 _PURPLE, _GREEN, _RED = (170, 40, 200), (40, 220, 60), (230, 30, 30)
 
 
@@ -102,14 +98,9 @@ def overlay(image: np.ndarray, camera, drawn: list, outlines: list) -> np.ndarra
     return out
 
 
-def _frame_camera(capture):
-    for view in capture.rgbd_views:
-        if view.name == POSE_FRAME:
-            return view.camera, view.rgb
-    raise TexrelError(f"the tables have no sensor {POSE_FRAME!r}")
-
-
-def run(dataset: BopDataset, model: Model, source: str, out: Path, log=None) -> dict:
+def run(
+    dataset: BopDataset, model: Model, source: str, out: Path, log=None, frame: str | None = None
+) -> dict:
     """Estimate and score the poses of every table of a dataset.
 
     Parameters
@@ -123,11 +114,15 @@ def run(dataset: BopDataset, model: Model, source: str, out: Path, log=None) -> 
         Folder for ``results.csv``, ``metrics.json`` and ``overlays/``.
     log : callable, optional
         Gets a line per table.
+    frame : str, optional
+        The sensor whose camera frame the results use and whose image the
+        overlays show; default the dataset's first RGBD sensor.
 
     Returns
     -------
     The metrics written to ``metrics.json``.
     """
+    frame = frame or dataset.rgbd_sensors()[0]
     infos = dataset.models_info()
     clouds: dict = {}
 
@@ -135,7 +130,7 @@ def run(dataset: BopDataset, model: Model, source: str, out: Path, log=None) -> 
 
     def model_pts(obj_id):  # each model is read once
         if obj_id not in vertices:
-            vertices[obj_id] = dataset.model(obj_id)["pts"] / 1000.0
+            vertices[obj_id] = dataset.model(obj_id).pts / 1000.0
         return vertices[obj_id]
 
     def cloud(obj_id):
@@ -154,7 +149,8 @@ def run(dataset: BopDataset, model: Model, source: str, out: Path, log=None) -> 
             seconds = time.perf_counter() - t0
             images.append(seconds)
             owners = match(detections, sample.truth.masks)
-            camera, rgb = _frame_camera(sample.capture)
+            view = sample.capture.view(frame)
+            camera, rgb = view.camera, view.rgb
             drawn, outlines = [], []
             for det, owner in zip(detections, owners, strict=True):
                 truth = sample.truth.objects[owner - 1] if owner else None
@@ -170,7 +166,18 @@ def run(dataset: BopDataset, model: Model, source: str, out: Path, log=None) -> 
                     "seconds": det.seconds,
                 }
                 if det.world_from_object is not None:
-                    rows.append((scene_id, im_id, det, seconds, camera))
+                    T = invert_pose(camera.world_from_camera) @ det.world_from_object
+                    rows.append(
+                        PoseRow(
+                            scene_id,
+                            im_id,
+                            det.obj_id,
+                            det.score,
+                            T[:3, :3],
+                            T[:3, 3] * 1000.0,
+                            seconds,
+                        )
+                    )
                     T = det.world_from_object
                     if det.obj_id in infos:  # the tables' models hold the objects on them
                         drawn.append(cloud(det.obj_id).pts @ T[:3, :3].T + T[:3, 3])
@@ -181,18 +188,18 @@ def run(dataset: BopDataset, model: Model, source: str, out: Path, log=None) -> 
                             model_pts(det.obj_id),
                             infos[det.obj_id],
                         )
-                elif det.obj_id is None and POSE_FRAME in det.cluster.masks:
-                    outlines.append((det.cluster.masks[POSE_FRAME], _RED))
+                elif det.obj_id is None and frame in det.cluster.masks:
+                    outlines.append((det.cluster.masks[frame], _RED))
                 records.append(rec)
             instances += [o.obj_id for o in sample.truth.objects]
-            frame = sample.truth.masks.get(POSE_FRAME)
-            if frame is not None:
-                outlines += [(frame == k + 1, _GREEN) for k in range(len(sample.truth.objects))]
+            truth_map = sample.truth.masks.get(frame)
+            if truth_map is not None:
+                outlines += [(truth_map == k + 1, _GREEN) for k in range(len(sample.truth.objects))]
             overlays[f"{scene_id:06d}_{im_id:06d}.png"] = overlay(rgb, camera, drawn, outlines)
             if log:
                 found = len(detections)
                 log(f"pose: scene {scene_id} image {im_id}: {found} clusters, {seconds:.2f} s")
-    metrics = _metrics(records, known, images, source, instances)
+    metrics = {"frame": frame, **_metrics(records, known, images, source, instances)}
     _write(out, rows, metrics, overlays)
     return metrics
 
@@ -263,15 +270,7 @@ def _write(out: Path, rows: list, metrics: dict, overlays: dict) -> None:
     (out / "overlays").mkdir(exist_ok=True)
     for old in (out / "overlays").glob("*.png"):  # a run's overlays are its own
         old.unlink()
-    text = io.StringIO()
-    writer = csv.writer(text, lineterminator="\n")
-    writer.writerow(["scene_id", "im_id", "obj_id", "score", "R", "t", "time"])
-    for scene_id, im_id, det, seconds, camera in rows:
-        T = invert_pose(camera.world_from_camera) @ det.world_from_object
-        R = " ".join(f"{v:.8f}" for v in T[:3, :3].ravel())
-        t = " ".join(f"{v * 1000.0:.4f}" for v in T[:3, 3])
-        writer.writerow([scene_id, im_id, det.obj_id, f"{det.score:.4f}", R, t, f"{seconds:.4f}"])
-    _atomic_write(out / "results.csv", text.getvalue().encode())
+    write_results(out / "results.csv", rows)
     for name, image in overlays.items():
         write_png(out / "overlays" / name, image)
     write_json(out / "metrics.json", metrics)

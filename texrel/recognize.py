@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from texrel.bop import _atomic_write
+from texrel.bop import write_bytes
 from texrel.capture import Capture, View
 from texrel.classifier import TexletForest
 from texrel.clouds import References, fuse_clouds, view_cloud
@@ -351,7 +351,7 @@ class Model:
         path.parent.mkdir(parents=True, exist_ok=True)
         buffer = io.BytesIO()
         np.savez_compressed(buffer, **arrays)
-        _atomic_write(path, buffer.getvalue())
+        write_bytes(path, buffer.getvalue())
 
 
 def load_model(path) -> Model:

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from texrel.bop import _atomic_write, write_json
+from texrel.bop import write_bytes, write_json
 from texrel.dataset import BopDataset
 from texrel.experiment import PAPER
 
@@ -35,7 +35,7 @@ def _save(fig, path) -> None:
     buffer = io.BytesIO()
     fig.savefig(buffer, format="png", dpi=100)
     plt.close(fig)
-    _atomic_write(Path(path), buffer.getvalue())
+    write_bytes(Path(path), buffer.getvalue())
 
 
 def _sweep_plot(path, rows, axis, title, xlabel):
@@ -229,7 +229,7 @@ def write_report(results: dict, dataset: BopDataset, out: Path) -> Path:
                     index_of[obj] = (scene, dataset.image_ids(scene)[0])
     _least_plot(out / "fig16_least_recognised.png", dataset, results["least_recognised"], index_of)
     text = _markdown(results, dataset)
-    _atomic_write(out / "report.md", text.encode())
+    write_bytes(out / "report.md", text.encode())
     return out / "report.md"
 
 

@@ -370,6 +370,6 @@ def test_exported_models_keep_part_colours(tmp_path):
     objs = load_objects(write_set(tmp_path, f'{H}{BOX}colours = {{ top = "#00ff00" }}\n'))
     export_models(objs, tmp_path / "models")
     ply = read_model_ply(tmp_path / "models" / "obj_000001.ply")
-    up = ply["normals"][:, 2] > 0.99
+    up = ply.normals[:, 2] > 0.99
     assert up.sum() == 6  # two triangles, three vertices each
-    assert np.all(ply["colors"][up] == [0, 255, 0]) and np.all(ply["colors"][~up] == [255, 0, 0])
+    assert np.all(ply.colors[up] == [0, 255, 0]) and np.all(ply.colors[~up] == [255, 0, 0])

@@ -21,10 +21,10 @@ def test_ply_round_trip(tmp_path, model):
     path = tmp_path / "models" / "obj_000001.ply"
     write_model_ply(path, mesh.vertices, mesh.faces, mesh.vertex_normals, colours)
     back = read_model_ply(path)
-    assert np.allclose(back["pts"], mesh.vertices, atol=1e-5)
-    assert np.allclose(back["normals"], mesh.vertex_normals, atol=1e-6)
-    assert np.array_equal(back["colors"], colours)
-    assert np.array_equal(back["faces"], mesh.faces)
+    assert np.allclose(back.pts, mesh.vertices, atol=1e-5)
+    assert np.allclose(back.normals, mesh.vertex_normals, atol=1e-6)
+    assert np.array_equal(back.colors, colours)
+    assert np.array_equal(back.faces, mesh.faces)
     assert [p.name for p in path.parent.iterdir()] == ["obj_000001.ply"]  # no temp files left
 
 
@@ -52,11 +52,66 @@ def test_bad_models_are_rejected(tmp_path, model):
     path = tmp_path / "cut.ply"
     write_model_ply(path, mesh.vertices, mesh.faces, mesh.vertex_normals, colours)
     path.write_bytes(path.read_bytes()[:-7])
-    with pytest.raises(TexrelError, match="truncated"):
+    with pytest.raises(TexrelError, match=r"cut\.ply: not a readable PLY mesh"):
         read_model_ply(path)
     (tmp_path / "text.ply").write_text("hello")
-    with pytest.raises(TexrelError, match="not a PLY"):
+    with pytest.raises(TexrelError, match=r"text\.ply: not a readable PLY mesh"):
         read_model_ply(tmp_path / "text.ply")
+    with pytest.raises(TexrelError, match=r"none\.ply: missing"):
+        read_model_ply(tmp_path / "none.ply")
+
+
+def test_reads_an_ascii_ply_without_normals_or_colours(tmp_path):
+    """A hand-written ASCII PLY, as some BOP datasets ship: a unit square in mm."""
+    path = tmp_path / "obj_000003.ply"
+    path.write_text(
+        "ply\nformat ascii 1.0\nelement vertex 4\n"
+        "property float x\nproperty float y\nproperty float z\n"
+        "element face 2\nproperty list uchar int vertex_indices\nend_header\n"
+        "0 0 0\n10 0 0\n10 10 0\n0 10 0\n3 0 1 2\n3 0 2 3\n"
+    )
+    model = read_model_ply(path)
+    assert model.colors is None
+    assert np.array_equal(model.pts, [[0, 0, 0], [10, 0, 0], [10, 10, 0], [0, 10, 0]])
+    assert np.array_equal(model.faces, [[0, 1, 2], [0, 2, 3]])
+    assert np.allclose(model.normals, [0, 0, 1])  # from the faces' winding
+
+
+def test_a_textured_ply_gets_its_texture_as_vertex_colours(tmp_path):
+    """BOP's textured models (e.g. YCB-V) carry texture_u / texture_v and name
+    their image in a TextureFile comment."""
+    import cv2
+
+    image = np.zeros((2, 2, 3), np.uint8)
+    image[:, 0] = (0, 0, 255)  # left column red (OpenCV writes BGR)
+    image[:, 1] = (255, 0, 0)  # right column blue
+    cv2.imwrite(str(tmp_path / "obj_000004.png"), image)
+    path = tmp_path / "obj_000004.ply"
+    path.write_text(
+        "ply\nformat ascii 1.0\ncomment TextureFile obj_000004.png\nelement vertex 3\n"
+        "property float x\nproperty float y\nproperty float z\n"
+        "property float texture_u\nproperty float texture_v\n"
+        "element face 1\nproperty list uchar int vertex_indices\nend_header\n"
+        "0 0 0 0.1 0.5\n10 0 0 0.9 0.5\n0 10 0 0.1 0.6\n3 0 1 2\n"
+    )
+    model = read_model_ply(path)
+    assert np.array_equal(model.colors, [[255, 0, 0], [0, 0, 255], [255, 0, 0]])
+
+
+def test_results_csv_round_trip_and_bad_rows(tmp_path):
+    from texrel.bop import PoseRow, read_results, write_results
+
+    R = trimesh.transformations.rotation_matrix(0.3, [0.2, 0.5, 1.0])[:3, :3]
+    rows = [PoseRow(1, 2, 7, 0.5, R, np.array([10.0, -20.5, 900.25]), 0.125)]
+    write_results(tmp_path / "r.csv", rows)
+    lines = (tmp_path / "r.csv").read_text().splitlines()
+    assert lines[0] == "scene_id,im_id,obj_id,score,R,t,time"  # bop_toolkit's header
+    (back,) = read_results(tmp_path / "r.csv")
+    assert (back.scene_id, back.im_id, back.obj_id, back.score, back.time) == (1, 2, 7, 0.5, 0.125)
+    assert np.allclose(back.R, R, atol=1e-8) and np.allclose(back.t, rows[0].t)
+    (tmp_path / "bad.csv").write_text(lines[0] + "\n1,2,7,0.5,1 0 0,1 2 3,0.1\n")
+    with pytest.raises(TexrelError, match=r"bad\.csv: line 2: bad result row"):
+        read_results(tmp_path / "bad.csv")
 
 
 def test_model_info_follows_bop(tmp_path):

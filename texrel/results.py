@@ -1,0 +1,185 @@
+"""Typed results of the paper's experiments (§IV) and the paper's own figures.
+
+:func:`texrel.experiment.run` returns an :class:`ExperimentResults`;
+:mod:`texrel.report` reads it by attribute and writes it as
+``results.json`` (:meth:`ExperimentResults.to_json`). :data:`PAPER` holds
+the figures the paper reports, which the report sets beside ours.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+__all__ = [
+    "PAPER",
+    "Best",
+    "CombinedVsSingle",
+    "ExperimentResults",
+    "LeastRecognised",
+    "Plan",
+    "ProtocolResult",
+    "ProtocolRun",
+    "Sensors",
+    "SweepRow",
+]
+
+# the paper's figures (§IV), in percent or points
+PAPER = {
+    "combined": 94.0,
+    "shape": 81.0,
+    "colour": 74.0,
+    "random_light_20": 96.0,
+    "one_sample": 60.0,
+    "five_samples": 90.0,
+    "three_vs_one_views": 17.0,
+    "three_vs_two_views": 5.0,
+    "kinect_vs_stereo": 26.0,
+    "top_k": 99.76,
+}
+
+
+@dataclass(frozen=True)
+class Plan:
+    """How much to run: objects (None = all), samples per object for
+    training and testing, seeds per held-out preset for headline figures
+    and for sweeps, the sweep points and the learning-curve sizes."""
+
+    objects: int | None = None
+    train_per_object: int = 20
+    test_per_object: int = 10
+    seeds: int = 5
+    sweep_seeds: int = 1
+    bins: tuple[int, ...] = (5, 10, 20)  # nested: one pass at the finest serves all
+    shape_bins: tuple[int, ...] = (6, 12, 24)
+    sigmas: tuple[float, ...] = (0.0, 0.5, 1.0, 2.0)
+    curve: tuple[int, ...] = tuple(range(1, 21))
+
+    @staticmethod
+    def quick() -> Plan:
+        """A small plan for tests and the demo."""
+        return Plan(
+            objects=6,
+            train_per_object=4,
+            test_per_object=2,
+            seeds=2,
+            sweep_seeds=1,
+            bins=(5, 10),
+            shape_bins=(6, 12),
+            sigmas=(0.0, 1.0),
+            curve=(1, 2, 4),
+        )
+
+
+@dataclass(frozen=True)
+class ProtocolRun:
+    """One forest of the §IV-B protocol: the held-out preset, its seed, its accuracy."""
+
+    held_out: str
+    seed: int
+    accuracy: float
+
+
+@dataclass(frozen=True)
+class ProtocolResult:
+    """The §IV-B protocol for one configuration: mean ± std accuracy over
+    held-out presets × seeds, each run, the mean top-k accuracy and the
+    pooled confusion (rows: true ``labels``)."""
+
+    settings: dict
+    forest_depth: int
+    mean: float
+    std: float
+    runs: list[ProtocolRun]
+    top_k: float
+    labels: list[int]
+    confusion: list[list[int]]
+    unpooled_runs: int
+
+    def by_preset(self) -> dict[str, float]:
+        """Mean accuracy per held-out preset."""
+        out: dict[str, list[float]] = {}
+        for r in self.runs:
+            out.setdefault(r.held_out, []).append(r.accuracy)
+        return {k: sum(v) / len(v) for k, v in out.items()}
+
+
+@dataclass(frozen=True)
+class CombinedVsSingle:
+    """Fig. 13: mean accuracies of each configuration and their ``std``."""
+
+    combined: float
+    combined_paper_signature: float
+    combined_paper: float
+    shape: float
+    colour: float
+    colour_uncalibrated: float
+    colour_paper_calibration: float
+    best_combined: float
+    std: dict[str, float]
+
+
+@dataclass(frozen=True)
+class SweepRow:
+    """One point of a Fig. 9–12 sweep."""
+
+    set: str
+    axis: str
+    value: float
+    calibrate: bool
+    mean: float
+    std: float
+
+
+@dataclass(frozen=True)
+class Best:
+    """The best colour and shape sweep points and the combined spec built from them."""
+
+    colour: SweepRow
+    shape: SweepRow
+    combined_spec: dict
+
+
+@dataclass(frozen=True)
+class Sensors:
+    """Fig. 15: Kinect against stereo depth."""
+
+    kinect: float
+    stereo: float
+    stereo_std: float
+
+
+@dataclass(frozen=True)
+class LeastRecognised:
+    """§IV-F: an object's accuracy, what it is taken for (obj_id, share) and
+    one of its samples (scene, image)."""
+
+    obj_id: int
+    accuracy: float
+    confused_with: list[tuple[int, float]]
+    sample: tuple[int, int] | None
+
+
+@dataclass(frozen=True)
+class ExperimentResults:
+    """Every figure of §IV. ``learning_curves`` maps the number of views to
+    {training samples per object: accuracy}; ``seconds`` each stage's wall time."""
+
+    plan: Plan
+    samples: int
+    objects: int
+    protocol: ProtocolResult
+    combined_vs_single: CombinedVsSingle
+    calibration_by_held_out: dict[str, dict[str, float]]
+    colour_sweep: list[SweepRow]
+    shape_sweep: list[SweepRow]
+    best: Best
+    learning_curves: dict[str, dict[str, float]]
+    sensors: Sensors
+    least_recognised: list[LeastRecognised]
+    top_k: float
+    features_computed: int
+    seconds: dict[str, float]
+
+    def to_json(self) -> dict:
+        """The results as JSON-ready nested dicts and lists (``results.json``)."""
+        return asdict(self)
