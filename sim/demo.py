@@ -19,10 +19,11 @@ from sim.generate import GenerateConfig, generate
 from texrel.bop import write_bytes
 from texrel.dataset import BopDataset
 from texrel.errors import TexrelError
-from texrel.experiment import Plan, run
+from texrel.experiment import run
 from texrel.pose_eval import run as pose_run
 from texrel.recognize import Settings
 from texrel.report import write_report
+from texrel.results import Plan
 from texrel.training import evaluate, extract_features, train
 
 __all__ = ["DemoResult", "run_demo"]

@@ -145,8 +145,9 @@ def _pose(args) -> int:
 
 def _experiment(args) -> int:
     from texrel.dataset import BopDataset
-    from texrel.experiment import Plan, run
+    from texrel.experiment import run
     from texrel.report import write_report
+    from texrel.results import Plan
 
     data = BopDataset(args.data, args.split)
     plan = Plan.quick() if args.quick else Plan()
@@ -154,10 +155,10 @@ def _experiment(args) -> int:
     cache = args.cache or args.out / "cache"
     results = run(data, cache, plan, args.jobs, log)
     report = write_report(results, data, args.out)
-    cs = results["combined_vs_single"]
+    cs = results.combined_vs_single
     print(
-        f"combined {100 * cs['combined']:.1f} %, shape {100 * cs['shape']:.1f} %, "
-        f"colour {100 * cs['colour']:.1f} % ({results['seconds']['total']:.0f} s): {report}"
+        f"combined {100 * cs.combined:.1f} %, shape {100 * cs.shape:.1f} %, "
+        f"colour {100 * cs.colour:.1f} % ({results.seconds['total']:.0f} s): {report}"
     )
     return 0
 

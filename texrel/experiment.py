@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
 
 import numpy as np
 
@@ -34,54 +33,20 @@ from texrel.errors import TexrelError
 from texrel.features import DEFAULT, PRESETS, FeatureSpec, HistogramSpec
 from texrel.features_cache import FeatureCache
 from texrel.recognize import Model, Settings
+from texrel.results import (
+    Best,
+    CombinedVsSingle,
+    ExperimentResults,
+    LeastRecognised,
+    Plan,
+    ProtocolResult,
+    ProtocolRun,
+    Sensors,
+    SweepRow,
+)
 from texrel.training import evaluate
 
-__all__ = ["PAPER", "Plan", "learning_split", "protocol_splits", "run"]
-
-# the paper's figures (§IV), in percent or points
-PAPER = {
-    "combined": 94.0,
-    "shape": 81.0,
-    "colour": 74.0,
-    "random_light_20": 96.0,
-    "one_sample": 60.0,
-    "five_samples": 90.0,
-    "three_vs_one_views": 17.0,
-    "three_vs_two_views": 5.0,
-    "kinect_vs_stereo": 26.0,
-    "top_k": 99.76,
-}
-
-
-@dataclass(frozen=True)
-class Plan:
-    """How much to run: objects (None = all), samples per object for
-    training and testing, seeds per held-out preset for headline figures
-    and for sweeps, the sweep points and the learning-curve sizes."""
-
-    objects: int | None = None
-    train_per_object: int = 20
-    test_per_object: int = 10
-    seeds: int = 5
-    sweep_seeds: int = 1
-    bins: tuple[int, ...] = (5, 10, 20)  # nested: one pass at the finest serves all
-    shape_bins: tuple[int, ...] = (6, 12, 24)
-    sigmas: tuple[float, ...] = (0.0, 0.5, 1.0, 2.0)
-    curve: tuple[int, ...] = tuple(range(1, 21))
-
-    @staticmethod
-    def quick() -> Plan:
-        return Plan(
-            objects=6,
-            train_per_object=4,
-            test_per_object=2,
-            seeds=2,
-            sweep_seeds=1,
-            bins=(5, 10),
-            shape_bins=(6, 12),
-            sigmas=(0.0, 1.0),
-            curve=(1, 2, 4),
-        )
+__all__ = ["learning_split", "protocol_splits", "run", "view_subsets"]
 
 
 def _index(dataset: BopDataset, objects: int | None) -> list[tuple[int, int, int, str]]:
@@ -172,7 +137,7 @@ def _protocol(
     seeds: int,
     bases=None,
     depth: int = FOREST_MAX_DEPTH,
-) -> dict:
+) -> ProtocolResult:
     """Mean ± std accuracy over held-out presets × seeds (forests of ``depth``),
     and the pooled confusion."""
     ids = [(r[0], r[1]) for r in index]
@@ -182,7 +147,7 @@ def _protocol(
     for held, train, test in protocol_splits(index, plan.train_per_object, plan.test_per_object):
         for seed in range(seeds):
             s = _fit_score(X, y, train, test, seed, settings, depth)
-            runs.append({"held_out": held, "seed": seed, "accuracy": s["accuracy"]})
+            runs.append(ProtocolRun(held, seed, s["accuracy"]))
             topk.append(s["top_k_accuracy"])
             c = np.array(s["confusion"])
             if confusion is None:
@@ -191,18 +156,18 @@ def _protocol(
                 confusion = confusion + c
             else:  # an object without a usable sample: this run is not pooled
                 unpooled += 1
-    acc = np.array([r["accuracy"] for r in runs])
-    return {
-        "settings": settings.to_dict(),
-        "forest_depth": depth,
-        "mean": float(acc.mean()),
-        "std": float(acc.std()),
-        "runs": runs,
-        "top_k": float(np.mean(topk)),
-        "labels": labels,
-        "confusion": confusion.tolist(),
-        "unpooled_runs": unpooled,
-    }
+    acc = np.array([r.accuracy for r in runs])
+    return ProtocolResult(
+        settings=settings.to_dict(),
+        forest_depth=depth,
+        mean=float(acc.mean()),
+        std=float(acc.std()),
+        runs=runs,
+        top_k=float(np.mean(topk)),
+        labels=labels,
+        confusion=confusion.tolist(),
+        unpooled_runs=unpooled,
+    )
 
 
 def _spec(name: str, histograms) -> FeatureSpec:
@@ -249,7 +214,7 @@ def _shape_specs(plan: Plan) -> dict:
     return out
 
 
-def _sweep(cache, index, plan, specs: dict, calibrations, bases) -> list[dict]:
+def _sweep(cache, index, plan, specs: dict, calibrations, bases) -> list[SweepRow]:
     """One row per (calibration, spec); a spec met twice (a bin sweep's point
     on the σ sweep) is run once."""
     rows, done = [], {}
@@ -260,23 +225,14 @@ def _sweep(cache, index, plan, specs: dict, calibrations, bases) -> list[dict]:
             if key not in done:
                 done[key] = _protocol(cache, index, settings, plan, plan.sweep_seeds, bases)
             r = done[key]
-            rows.append(
-                {
-                    "set": name,
-                    "axis": axis,
-                    "value": value,
-                    "calibrate": calibrate,
-                    "mean": r["mean"],
-                    "std": r["std"],
-                }
-            )
+            rows.append(SweepRow(name, axis, value, calibrate, r.mean, r.std))
     return rows
 
 
-def _best(rows, specs, calibrate=True) -> tuple[FeatureSpec, dict]:
-    pool = [r for r in rows if r["calibrate"] == calibrate]
-    top = max(pool, key=lambda r: r["mean"])
-    return specs[(top["set"], top["axis"], top["value"])], top
+def _best(rows, specs, calibrate=True) -> tuple[FeatureSpec, SweepRow]:
+    pool = [r for r in rows if r.calibrate == calibrate]
+    top = max(pool, key=lambda r: r.mean)
+    return specs[(top.set, top.axis, top.value)], top
 
 
 def view_subsets(dataset: BopDataset) -> list[tuple[str, ...]]:
@@ -301,9 +257,9 @@ def _curves(cache, index, plan: Plan, bases, subsets) -> dict:
     return out
 
 
-def _least(protocol: dict, index, count: int = 3) -> list[dict]:
+def _least(protocol: ProtocolResult, index, count: int = 3) -> list[LeastRecognised]:
     """§IV-F: the least recognised objects and what they are taken for."""
-    labels, confusion = protocol["labels"], np.array(protocol["confusion"], float)
+    labels, confusion = protocol.labels, np.array(protocol.confusion, float)
     totals = confusion.sum(axis=1)
     recall = np.where(totals > 0, np.diag(confusion) / np.maximum(totals, 1), np.inf)
     out = []
@@ -315,23 +271,20 @@ def _least(protocol: dict, index, count: int = 3) -> list[dict]:
         ]
         sample = next((r for r in index if r[2] == labels[k]), None)
         out.append(
-            {
-                "obj_id": int(labels[k]),
-                "accuracy": float(recall[k]),
-                "confused_with": taken,
-                "sample": sample[:2] if sample else None,
-            }
+            LeastRecognised(int(labels[k]), float(recall[k]), taken, sample[:2] if sample else None)
         )
     return out
 
 
-def run(dataset: BopDataset, cache_folder, plan: Plan, jobs: int = 1, log=None) -> dict:
+def run(
+    dataset: BopDataset, cache_folder, plan: Plan, jobs: int = 1, log=None
+) -> ExperimentResults:
     """Every experiment of §IV; returns the results (see the module docstring)."""
     with FeatureCache(cache_folder, dataset, jobs, log) as cache:
         return _run(dataset, cache, plan, log)
 
 
-def _run(dataset: BopDataset, cache: FeatureCache, plan: Plan, log) -> dict:
+def _run(dataset: BopDataset, cache: FeatureCache, plan: Plan, log) -> ExperimentResults:
     t0 = time.perf_counter()
     index = _index(dataset, plan.objects)
     timings = {}
@@ -382,55 +335,39 @@ def _run(dataset: BopDataset, cache: FeatureCache, plan: Plan, log) -> dict:
     best_combined = timed("best", lambda: protocol(spec=best))
     curves = timed("curves", lambda: _curves(cache, index, plan, bases, subsets))
     stereo = timed("stereo", lambda: protocol(sensor="stereo"))
-    results = {
-        "plan": plan.__dict__,
-        "samples": len(index),
-        "objects": len({r[2] for r in index}),
-        "protocol": combined,
-        "combined_vs_single": {
-            "combined": combined["mean"],
-            "combined_paper_signature": paper_signature["mean"],
-            "combined_paper": paper["mean"],
-            "shape": shape["mean"],
-            "colour": colour["mean"],
-            "colour_uncalibrated": colour_raw["mean"],
-            "colour_paper_calibration": colour_paper["mean"],
-            "best_combined": best_combined["mean"],
-            "std": {
-                "combined": combined["std"],
-                "combined_paper_signature": paper_signature["std"],
-                "combined_paper": paper["std"],
-                "shape": shape["std"],
-                "colour": colour["std"],
-                "colour_uncalibrated": colour_raw["std"],
-                "colour_paper_calibration": colour_paper["std"],
-                "best_combined": best_combined["std"],
-            },
-        },
-        "calibration_by_held_out": {
-            "calibrated": _by_preset(colour),
-            "paper_calibration": _by_preset(colour_paper),
-            "uncalibrated": _by_preset(colour_raw),
-        },
-        "colour_sweep": colour_rows,
-        "shape_sweep": shape_rows,
-        "best": {
-            "colour": best_colour_row,
-            "shape": best_shape_row,
-            "combined_spec": best.to_dict(),
-        },
-        "learning_curves": curves,
-        "sensors": {
-            "kinect": combined["mean"],
-            "stereo": stereo["mean"],
-            "stereo_std": stereo["std"],
-        },
-        "least_recognised": _least(combined, index),
-        "top_k": combined["top_k"],
-        "features_computed": cache.computed,
-        "seconds": {**timings, "total": time.perf_counter() - t0},
+    means = {
+        "combined": combined,
+        "combined_paper_signature": paper_signature,
+        "combined_paper": paper,
+        "shape": shape,
+        "colour": colour,
+        "colour_uncalibrated": colour_raw,
+        "colour_paper_calibration": colour_paper,
+        "best_combined": best_combined,
     }
-    return results
+    return ExperimentResults(
+        plan=plan,
+        samples=len(index),
+        objects=len({r[2] for r in index}),
+        protocol=combined,
+        combined_vs_single=CombinedVsSingle(
+            **{k: r.mean for k, r in means.items()}, std={k: r.std for k, r in means.items()}
+        ),
+        calibration_by_held_out={
+            "calibrated": colour.by_preset(),
+            "paper_calibration": colour_paper.by_preset(),
+            "uncalibrated": colour_raw.by_preset(),
+        },
+        colour_sweep=colour_rows,
+        shape_sweep=shape_rows,
+        best=Best(best_colour_row, best_shape_row, best.to_dict()),
+        learning_curves=curves,
+        sensors=Sensors(combined.mean, stereo.mean, stereo.std),
+        least_recognised=_least(combined, index),
+        top_k=combined.top_k,
+        features_computed=cache.computed,
+        seconds={**timings, "total": time.perf_counter() - t0},
+    )
 
 
 def _bases(specs) -> dict:
@@ -455,10 +392,3 @@ def _prefetch(cache: FeatureCache, index, bases: dict, subsets) -> None:
     for views in subsets[:-1]:
         cache.counts(ids, "kinect", views, CALIBRATION, default)
     cache.counts(ids, "stereo", (), CALIBRATION, default)
-
-
-def _by_preset(protocol: dict) -> dict:
-    out = {}
-    for r in protocol["runs"]:
-        out.setdefault(r["held_out"], []).append(r["accuracy"])
-    return {k: float(np.mean(v)) for k, v in out.items()}

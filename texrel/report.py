@@ -4,13 +4,14 @@ from __future__ import annotations
 
 import json
 import platform
+from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
 
 from texrel.bop import write_bytes, write_json
 from texrel.dataset import BopDataset
-from texrel.experiment import PAPER
+from texrel.results import PAPER, ExperimentResults
 
 __all__ = ["FIGURES", "write_report"]
 
@@ -20,7 +21,7 @@ FIGURES = {
     "fig11_shape_bins.png": "Shape relations against bins per dimension (σ = 0.5)",
     "fig12_shape_sigma.png": "Shape relations against smoothing σ",
     "fig13_combined.png": "Combined vs shape only vs colour only",
-    "fig14_learning_curves.png": "Accuracy against training samples per object, 1–3 views",
+    "fig14_learning_curves.png": "Accuracy against training samples per object, 1 view to all",
     "fig15_sensors.png": "Kinect vs stereo",
     "fig16_least_recognised.png": "The least recognised objects and what they are taken for",
 }
@@ -43,12 +44,12 @@ def _sweep_plot(path, rows, axis, title, xlabel):
 
     fig, ax = plt.subplots(figsize=(6, 4))
     for (name, calibrate), group in _groups(rows, axis).items():
-        group.sort(key=lambda r: r["value"])
+        group.sort(key=lambda r: r.value)
         label = name if calibrate else f"{name} (uncalibrated)"
         ax.errorbar(
-            [r["value"] for r in group],
-            [100 * r["mean"] for r in group],
-            yerr=[100 * r["std"] for r in group],
+            [r.value for r in group],
+            [100 * r.mean for r in group],
+            yerr=[100 * r.std for r in group],
             marker="o",
             capsize=3,
             linestyle="-" if calibrate else "--",
@@ -66,8 +67,8 @@ def _sweep_plot(path, rows, axis, title, xlabel):
 def _groups(rows, axis):
     out: dict = {}
     for r in rows:
-        if r["axis"] == axis:
-            out.setdefault((r["set"], r["calibrate"]), []).append(r)
+        if r.axis == axis:
+            out.setdefault((r.set, r.calibrate), []).append(r)
     return out
 
 
@@ -128,9 +129,7 @@ def _least_plot(path, dataset: BopDataset, least, index_of):
     for ax in axes.ravel():
         ax.axis("off")
     for row, item in enumerate(least):
-        objs = [(item["obj_id"], item["accuracy"])] + [
-            (o, share) for o, share in item["confused_with"]
-        ]
+        objs = [(item.obj_id, item.accuracy)] + [(o, share) for o, share in item.confused_with]
         for col, (obj, share) in enumerate(objs[:4]):
             where = index_of.get(obj)
             if where is not None:
@@ -152,35 +151,35 @@ def _row(name, ours, paper, unit="%"):
     return f"| {name} | {ours:.1f}{unit} | {paper}{unit} | {ours - paper:+.1f} |"
 
 
-def write_report(results: dict, dataset: BopDataset, out: Path) -> Path:
+def write_report(results: ExperimentResults, dataset: BopDataset, out: Path) -> Path:
     """Write ``results.json``, the figures and ``report.md`` into ``out``."""
     out.mkdir(parents=True, exist_ok=True)
-    write_json(out / "results.json", results)
-    cs = results["combined_vs_single"]
+    write_json(out / "results.json", results.to_json())
+    cs = results.combined_vs_single
     _sweep_plot(
         out / "fig09_colour_bins.png",
-        results["colour_sweep"],
+        results.colour_sweep,
         "bins",
         FIGURES["fig09_colour_bins.png"],
         "bins per dimension",
     )
     _sweep_plot(
         out / "fig10_colour_sigma.png",
-        results["colour_sweep"],
+        results.colour_sweep,
         "sigma",
         FIGURES["fig10_colour_sigma.png"],
         "σ (bins)",
     )
     _sweep_plot(
         out / "fig11_shape_bins.png",
-        results["shape_sweep"],
+        results.shape_sweep,
         "bins",
         FIGURES["fig11_shape_bins.png"],
         "bins per dimension",
     )
     _sweep_plot(
         out / "fig12_shape_sigma.png",
-        results["shape_sweep"],
+        results.shape_sweep,
         "sigma",
         FIGURES["fig12_shape_sigma.png"],
         "σ (bins)",
@@ -197,25 +196,25 @@ def write_report(results: dict, dataset: BopDataset, out: Path) -> Path:
             "colour (eqs. 1-2)",
             "colour raw",
         ],
-        [cs[k] for k in _BARS],
-        [cs["std"][k] for k in _BARS],
+        [getattr(cs, k) for k in _BARS],
+        [cs.std[k] for k in _BARS],
         FIGURES["fig13_combined.png"],
     )
-    _curves_plot(out / "fig14_learning_curves.png", results["learning_curves"])
-    sensors = results["sensors"]
+    _curves_plot(out / "fig14_learning_curves.png", results.learning_curves)
+    sensors = results.sensors
     _bars(
         out / "fig15_sensors.png",
         ["Kinect", "stereo"],
-        [sensors["kinect"], sensors["stereo"]],
-        [results["protocol"]["std"], sensors["stereo_std"]],
+        [sensors.kinect, sensors.stereo],
+        [results.protocol.std, sensors.stereo_std],
         FIGURES["fig15_sensors.png"],
     )
     index_of = {}
-    for item in results["least_recognised"]:
-        if item["sample"]:
-            index_of[item["obj_id"]] = tuple(item["sample"])
-    for item in results["least_recognised"]:
-        for obj, _ in item["confused_with"]:
+    for item in results.least_recognised:
+        if item.sample:
+            index_of[item.obj_id] = tuple(item.sample)
+    for item in results.least_recognised:
+        for obj, _ in item.confused_with:
             if obj not in index_of:
                 scene = next(
                     (
@@ -227,84 +226,85 @@ def write_report(results: dict, dataset: BopDataset, out: Path) -> Path:
                 )
                 if scene is not None:
                     index_of[obj] = (scene, dataset.image_ids(scene)[0])
-    _least_plot(out / "fig16_least_recognised.png", dataset, results["least_recognised"], index_of)
+    _least_plot(out / "fig16_least_recognised.png", dataset, results.least_recognised, index_of)
     text = _markdown(results, dataset)
     write_bytes(out / "report.md", text.encode())
     return out / "report.md"
 
 
-def _markdown(results: dict, dataset: BopDataset) -> str:
-    cs, curves = results["combined_vs_single"], results["learning_curves"]
+def _markdown(results: ExperimentResults, dataset: BopDataset) -> str:
+    cs, curves = results.combined_vs_single, results.learning_curves
     manifest_path = dataset.root / "manifest.json"
     manifest = json.loads(manifest_path.read_text()) if manifest_path.exists() else {}
     pct = lambda v: None if v is None else 100.0 * v  # noqa: E731
-    three = curves.get("3", {})
-    largest = max((int(k) for k in three), default=None)
-    at = lambda views, n: pct(curves.get(views, {}).get(str(n)))  # noqa: E731
-    one, five = at("3", 1), at("3", 5)
-    v3, v2, v1 = at("3", largest), at("2", largest), at("1", largest)
+    views = len(curves)  # the last curve uses every RGBD sensor (3 in the paper's cell)
+    every = curves.get(str(views), {})
+    largest = max((int(k) for k in every), default=None)
+    at = lambda v, n: pct(curves.get(str(v), {}).get(str(n)))  # noqa: E731
+    one, five = at(views, 1), at(views, 5)
+    v3, v2, v1 = at(views, largest), at(views - 1, largest), at(1, largest)
     lines = [
         "# texrel: the paper's experiments on the simulated benchmark",
         "",
-        f"Dataset: `{dataset.root}` ({results['objects']} objects, {results['samples']} samples). "
-        f"Plan: `{json.dumps(results['plan'])}`.",
+        f"Dataset: `{dataset.root}` ({results.objects} objects, {results.samples} samples). "
+        f"Plan: `{json.dumps(asdict(results.plan))}`.",
         "",
         f"Generation: `{json.dumps(manifest.get('config', {}))}`; versions "
         f"`{json.dumps(manifest.get('versions', {}))}`; "
         f"this run on Python {platform.python_version()}.",
         "",
-        f"Wall time: {results['seconds']['total']:.0f} s "
-        f"({results['features_computed']} texlet files and histogram rows computed, "
+        f"Wall time: {results.seconds['total']:.0f} s "
+        f"({results.features_computed} texlet files and histogram rows computed, "
         "the rest read from the cache). "
         "Per stage (s): "
-        + ", ".join(f"{k} {v:.0f}" for k, v in results["seconds"].items() if k != "total")
+        + ", ".join(f"{k} {v:.0f}" for k, v in results.seconds.items() if k != "total")
         + ".",
         "",
         "## Our numbers next to the paper's",
         "",
         "| figure | ours | paper | difference |",
         "|---|---|---|---|",
-        _row("combined (§IV-B protocol)", pct(cs["combined"]), PAPER["combined"]),
+        _row("combined (§IV-B protocol)", pct(cs.combined), PAPER["combined"]),
         _row(
             "combined, the paper's signature (no H, S, V)",
-            pct(cs["combined_paper_signature"]),
+            pct(cs.combined_paper_signature),
             PAPER["combined"],
         ),
         _row(
             "combined, the paper's signature and forest (depth 10)",
-            pct(cs["combined_paper"]),
+            pct(cs.combined_paper),
             PAPER["combined"],
         ),
-        _row("best combined of the sweeps", pct(cs["best_combined"]), PAPER["combined"]),
-        _row("shape only", pct(cs["shape"]), PAPER["shape"]),
-        _row("colour only (calibrated)", pct(cs["colour"]), PAPER["colour"]),
-        _row(f"{largest} samples across presets, 3 views", v3, PAPER["random_light_20"]),
+        _row("best combined of the sweeps", pct(cs.best_combined), PAPER["combined"]),
+        _row("shape only", pct(cs.shape), PAPER["shape"]),
+        _row("colour only (calibrated)", pct(cs.colour), PAPER["colour"]),
+        _row(f"{largest} samples across presets, {views} views", v3, PAPER["random_light_20"]),
         _row("1 sample per object", one, PAPER["one_sample"]),
         _row("5 samples per object", five, PAPER["five_samples"]),
         _row(
-            "3 views over 1 (points)",
+            f"{views} views over 1 (points)",
             None if v3 is None or v1 is None else v3 - v1,
             PAPER["three_vs_one_views"],
             " pt",
         ),
         _row(
-            "3 views over 2 (points)",
+            f"{views} views over {views - 1} (points)",
             None if v3 is None or v2 is None else v3 - v2,
             PAPER["three_vs_two_views"],
             " pt",
         ),
         _row(
             "Kinect over stereo (points)",
-            pct(results["sensors"]["kinect"] - results["sensors"]["stereo"]),
+            pct(results.sensors.kinect - results.sensors.stereo),
             PAPER["kinect_vs_stereo"],
             " pt",
         ),
-        _row("top-k at 0.25", pct(results["top_k"]), PAPER["top_k"]),
+        _row("top-k at 0.25", pct(results.top_k), PAPER["top_k"]),
         "",
-        f"Calibration, colour only: {pct(cs['colour']):.1f} % with the linear-RGB "
-        f"calibration, {pct(cs['colour_paper_calibration']):.1f} % with the paper's "
-        f"eqs. (1, 2), {pct(cs['colour_uncalibrated']):.1f} % raw; per held-out preset "
-        f"`{json.dumps(results['calibration_by_held_out'])}`.",
+        f"Calibration, colour only: {pct(cs.colour):.1f} % with the linear-RGB "
+        f"calibration, {pct(cs.colour_paper_calibration):.1f} % with the paper's "
+        f"eqs. (1, 2), {pct(cs.colour_uncalibrated):.1f} % raw; per held-out preset "
+        f"`{json.dumps(results.calibration_by_held_out)}`.",
         "",
         "## Reading",
         "",
@@ -315,22 +315,18 @@ def _markdown(results: dict, dataset: BopDataset) -> str:
     ]
     for name, title in FIGURES.items():
         lines += [f"### {title}", "", f"![{title}]({name})", ""]
-    least = results["least_recognised"]
+    least = results.least_recognised
     lines += ["Least recognised (§IV-F):", ""]
     for item in least:
-        taken = (
-            ", ".join(f"obj {o} ({100 * s:.0f} %)" for o, s in item["confused_with"]) or "nothing"
-        )
-        lines.append(
-            f"- obj {item['obj_id']}: {100 * item['accuracy']:.0f} % right; taken for {taken}"
-        )
-    best = results["best"]
+        taken = ", ".join(f"obj {o} ({100 * s:.0f} %)" for o, s in item.confused_with) or "nothing"
+        lines.append(f"- obj {item.obj_id}: {100 * item.accuracy:.0f} % right; taken for {taken}")
+    best = results.best
     lines += [
         "",
-        f"Best colour set: {best['colour']['set']} "
-        f"({best['colour']['axis']} {best['colour']['value']}, "
-        f"{100 * best['colour']['mean']:.1f} %); best shape set: {best['shape']['set']} "
-        f"({best['shape']['axis']} {best['shape']['value']}, {100 * best['shape']['mean']:.1f} %).",
+        f"Best colour set: {best.colour.set} "
+        f"({best.colour.axis} {best.colour.value}, "
+        f"{100 * best.colour.mean:.1f} %); best shape set: {best.shape.set} "
+        f"({best.shape.axis} {best.shape.value}, {100 * best.shape.mean:.1f} %).",
         "",
     ]
     return "\n".join(lines)
@@ -350,23 +346,23 @@ _BARS = (
 
 def _reading(results, v1, v2, v3) -> list[str]:
     """Each of the paper's effects: holds with the paper's sign or not."""
-    cs, sensors = results["combined_vs_single"], results["sensors"]
+    cs, sensors = results.combined_vs_single, results.sensors
     checks = [
         ("three views beat two, two beat one", None if None in (v1, v2, v3) else v3 > v2 > v1),
-        ("Kinect beats stereo", sensors["kinect"] > sensors["stereo"]),
-        ("calibration helps colour under held-out light", cs["colour"] > cs["colour_uncalibrated"]),
+        ("Kinect beats stereo", sensors.kinect > sensors.stereo),
+        ("calibration helps colour under held-out light", cs.colour > cs.colour_uncalibrated),
         (
             "the paper's calibration (eqs. 1, 2) helps colour under held-out light",
-            cs["colour_paper_calibration"] > cs["colour_uncalibrated"],
+            cs.colour_paper_calibration > cs.colour_uncalibrated,
         ),
         (
             "combined beats shape only and colour only",
-            cs["combined"] > max(cs["shape"], cs["colour"]),
+            cs.combined > max(cs.shape, cs.colour),
         ),
-        ("combined reaches the paper's 94 %", cs["combined"] >= 0.94),
+        ("combined reaches the paper's 94 %", cs.combined >= 0.94),
         (
             "combined with the paper's signature and forest reaches 94 %",
-            cs["combined_paper"] >= 0.94,
+            cs.combined_paper >= 0.94,
         ),
     ]
     return [

@@ -10,6 +10,8 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass
 
+import numpy as np
+
 __all__ = [
     "PAPER",
     "Best",
@@ -100,7 +102,7 @@ class ProtocolResult:
         out: dict[str, list[float]] = {}
         for r in self.runs:
             out.setdefault(r.held_out, []).append(r.accuracy)
-        return {k: sum(v) / len(v) for k, v in out.items()}
+        return {k: float(np.mean(v)) for k, v in out.items()}
 
 
 @dataclass(frozen=True)

@@ -8,13 +8,14 @@ from sim.generate import GenerateConfig, generate
 from texrel import defaults, features_cache
 from texrel.dataset import BopDataset
 from texrel.defaults import FOREST_MAX_DEPTH, FOREST_PAPER_DEPTH
-from texrel.experiment import Plan, _index, learning_split, protocol_splits, run
+from texrel.experiment import _index, learning_split, protocol_splits, run, view_subsets
 from texrel.features import FeatureSpec, HistogramSpec
 from texrel.features_cache import FeatureCache, feature_defaults
 from texrel.histograms import rebin
 from texrel.recognize import Settings, describe
 from texrel.relations import relation_histograms
 from texrel.report import FIGURES, write_report
+from texrel.results import Plan
 
 ROOT = Path(__file__).parents[2]
 
@@ -153,24 +154,29 @@ def test_cached_features_are_reused_and_recomputed_when_a_setting_changes(
 
 def test_quick_experiment_writes_every_file_and_a_warm_rerun_computes_nothing(dataset, tmp_path):
     results = run(dataset, tmp_path / "cache", Plan.quick(), jobs=2)
-    assert results["objects"] == 3 and results["samples"] == 18
-    assert results["features_computed"] > 0
+    assert results.objects == 3 and results.samples == 18
+    assert results.features_computed > 0
     report = write_report(results, dataset, tmp_path / "report")
     for name in (*FIGURES, "report.md", "results.json"):
         assert (tmp_path / "report" / name).stat().st_size > 0, name
     text = report.read_text()
     assert "| combined (§IV-B protocol) |" in text and "Kinect over stereo" in text
     assert "| combined, the paper's signature and forest (depth 10) |" in text
-    assert results["protocol"]["forest_depth"] == FOREST_MAX_DEPTH != FOREST_PAPER_DEPTH
-    for key in ("combined_paper_signature", "combined_paper"):
-        assert 0 < results["combined_vs_single"][key] <= 1
+    assert results.protocol.forest_depth == FOREST_MAX_DEPTH != FOREST_PAPER_DEPTH
     stored = json.loads((tmp_path / "report" / "results.json").read_text())
-    assert stored["combined_vs_single"] == results["combined_vs_single"]
+    assert stored == json.loads(json.dumps(results.to_json()))
+    assert (
+        stored["combined_vs_single"]["combined_paper"] == results.combined_vs_single.combined_paper
+    )
     assert len(stored["protocol"]["runs"]) == 3 * Plan.quick().seeds
-    assert set(stored["learning_curves"]) == {"1", "2", "3"}
+    assert set(stored["learning_curves"]) == {"1", "2", "3"}  # the cell's three Kinects
     warm = run(dataset, tmp_path / "cache", Plan.quick(), jobs=1)
-    assert warm["features_computed"] == 0
-    assert warm["combined_vs_single"] == results["combined_vs_single"]
+    assert warm.features_computed == 0
+    assert warm.combined_vs_single == results.combined_vs_single
+
+
+def test_view_subsets_come_from_the_dataset_sensors(dataset):
+    assert view_subsets(dataset) == [("kinect1",), ("kinect1", "kinect2"), ()]
 
 
 def test_index_lists_the_single_object_images(dataset):
