@@ -14,6 +14,8 @@ import argparse
 import sys
 from pathlib import Path
 
+from texrel.cli import add_verb
+
 __all__ = ["DEFAULT_OBJECTS", "DEFAULT_SCENE", "register"]
 
 DEFAULT_SCENE = "scenes/workcell.toml"
@@ -31,6 +33,10 @@ def _add_inputs(parser: argparse.ArgumentParser, scene: bool = True) -> None:
 
 
 def _check_cell(args) -> int:
+    """check a cell's geometry: sensors, workspace, colour checker
+    (each sensor's distance and viewing angle, the workspace all RGBD cameras
+    see within the robot's reach, whether the colour checker is fully visible;
+    exit 0 when the cell is usable, 1 when it is not, 2 on a bad file)"""
     from sim.cell import check_cell
     from sim.config import load_cell
 
@@ -64,6 +70,8 @@ def _check_cell(args) -> int:
 
 
 def _objects_list(args) -> int:
+    """one row per object
+    (id, name, family or mesh, size and diameter in mm, colour, textured, symmetry)"""
     import json
 
     from sim.objects import load_objects, object_info
@@ -87,6 +95,9 @@ def _objects_list(args) -> int:
 
 
 def _objects_export(args) -> int:
+    """write the set as BOP models
+    (OUT/models/obj_<id:06d>.ply in mm with vertex normals and colours, and
+    OUT/models/models_info.json with diameters, boxes and symmetries)"""
     from sim.objects import export_models, load_objects
 
     objects = load_objects(args.objects)
@@ -117,6 +128,12 @@ def _range(text: str) -> tuple[int, int]:
 
 
 def _render(args) -> int:
+    """place objects and render every camera of the cell
+    (physics placement, rendering and the sensor models; writes what the
+    sensors deliver next to the clean depth (depth_gt_<sensor>) and visible
+    masks in BOP's multi-sensor layout under OUT/test/000000/, the models
+    under OUT/models/ and a contact sheet OUT/preview.png, replacing a
+    previous render in OUT)"""
     import numpy as np
 
     from sim.cell import capture
@@ -140,6 +157,11 @@ def _render(args) -> int:
 
 
 def _generate(args) -> int:
+    """make a single-object recognition dataset (BOP)
+    (one scene per object, SAMPLES resting poses spread evenly over the
+    lighting presets, paper §IV-A; every sensor is written, re-running the
+    same command finishes an interrupted run, the files do not depend on
+    --workers or the executor)"""
     from sim.generate import GenerateConfig, generate
 
     tables = args.verb == "generate-tables"
@@ -171,7 +193,18 @@ def _generate(args) -> int:
     return 0
 
 
+def _generate_tables(args) -> int:
+    """make a multi-object pose dataset (BOP)
+    (one scene per table of separated objects, paper §V; every sensor is
+    written, re-running the same command finishes an interrupted run)"""
+    return _generate(args)
+
+
 def _demo(args) -> int:
+    """the main job: generate, train, evaluate, pose, experiments, report
+    (a small set on the cell over its lighting presets plus multi-object
+    tables; trains on all presets but the last, evaluates on the last, poses
+    the tables, runs experiment paper --quick and writes OUT/report.md)"""
     from sim.demo import run_demo
 
     result = run_demo(
@@ -191,48 +224,21 @@ def _demo(args) -> int:
 
 def register(verbs) -> None:
     """Add the simulator's verbs to the ``texrel`` parser's sub-parsers ``verbs``."""
-    check = verbs.add_parser(
-        "check-cell",
-        help="check a cell's geometry: sensors, workspace, colour checker",
-        description="Print each sensor's distance and viewing angle, the workspace all RGBD "
-        "cameras see within the robot's reach, and whether the colour checker is fully "
-        "visible. Exit 0 when the cell is usable, 1 when it is not, 2 on a bad file.",
-    )
+    check = add_verb(verbs, "check-cell", _check_cell)
     check.add_argument(
         "--scene", default=DEFAULT_SCENE, help=f"cell TOML (default {DEFAULT_SCENE})"
     )
-    check.set_defaults(run=_check_cell)
 
     objects = verbs.add_parser("objects", help="inspect an object set")
-    object_verbs = objects.add_subparsers(dest="object_verb", metavar="ACTION", required=True)
-    listing = object_verbs.add_parser(
-        "list",
-        help="one row per object",
-        description="One row per object: id, name, family or mesh, size and diameter (mm), "
-        "colour, whether it is textured, symmetry. Exit 2 on a bad file.",
-    )
+    actions = objects.add_subparsers(dest="object_verb", metavar="ACTION", required=True)
+    listing = add_verb(actions, "list", _objects_list)
     _add_inputs(listing, scene=False)
     listing.add_argument("--json", action="store_true", help="print a JSON list instead")
-    listing.set_defaults(run=_objects_list)
-    export = object_verbs.add_parser(
-        "export",
-        help="write the set as BOP models",
-        description="Write OUT/models/obj_<id:06d>.ply (mm, vertex normals and colours) and "
-        "OUT/models/models_info.json (diameter, bounding box, symmetries).",
-    )
+    export = add_verb(actions, "export", _objects_export)
     _add_inputs(export, scene=False)
     export.add_argument("--out", type=Path, required=True, help="dataset folder")
-    export.set_defaults(run=_objects_export)
 
-    render = verbs.add_parser(
-        "render",
-        help="place objects and render every camera of the cell",
-        description="Drop the objects on the table (physics), render every camera, apply the "
-        "sensor models and write what the sensors deliver (colour; Kinect depth) next to "
-        "the clean depth (depth_gt_<sensor>) and visible masks in BOP's multi-sensor "
-        "layout (OUT/test/000000/), the objects' models (OUT/models/) and a contact sheet "
-        "(OUT/preview.png). A previous render in OUT is replaced.",
-    )
+    render = add_verb(verbs, "render", _render)
     _add_inputs(render)
     render.add_argument(
         "--object",
@@ -240,96 +246,36 @@ def register(verbs) -> None:
         action="append",
         required=True,
         metavar="ID",
-        help="object id to place (repeat for several)",
+        help="object id to place",
     )
     render.add_argument("--lighting", default="standard", help="lighting preset (default standard)")
     render.add_argument("--backend", default="raycast", help="raycast | pybullet | mitsuba")
     render.add_argument("--seed", type=int, default=0, help="placement and noise seed (default 0)")
     render.add_argument("--out", type=Path, required=True, help="output folder")
-    render.set_defaults(run=_render)
 
-    for verb in ("generate", "generate-tables"):
-        tables = verb == "generate-tables"
-        gen = verbs.add_parser(
-            verb,
-            help="make a multi-object pose dataset (BOP)"
-            if tables
-            else "make a single-object recognition dataset (BOP)",
-            description=(
-                "Separated multi-object tables, one BOP scene each (paper §V)."
-                if tables
-                else "One BOP scene per object with SAMPLES resting poses spread evenly over the "
-                "lighting presets (paper §IV-A)."
-            )
-            + " Every sensor is written; re-running the same command finishes an "
-            "interrupted run; the files do not depend on --workers.",
-        )
+    for verb, run in (("generate", _generate), ("generate-tables", _generate_tables)):
+        gen = add_verb(verbs, verb, run)
         _add_inputs(gen)
-        if tables:
+        if run is _generate_tables:
             gen.add_argument("--tables", type=int, required=True, help="number of tables")
-            gen.add_argument(
-                "--per-table",
-                type=_range,
-                default=(3, 6),
-                metavar="LO-HI",
-                help="objects per table (default 3-6)",
-            )
+            gen.add_argument("--per-table", type=_range, default=(3, 6), metavar="LO-HI")
         else:
-            gen.add_argument(
-                "--samples",
-                type=int,
-                default=30,
-                help="samples per object over all presets (default 30)",
-            )
-        gen.add_argument(
-            "--lighting",
-            default="standard,dark,bright",
-            help="comma-separated presets (default standard,dark,bright)",
-        )
+            gen.add_argument("--samples", type=int, default=30, help="per object (default 30)")
+        gen.add_argument("--lighting", default="standard,dark,bright", help="comma-separated")
         gen.add_argument("--seed", type=int, default=0, help="dataset seed (default 0)")
         gen.add_argument("--out", type=Path, required=True, help="dataset folder")
-        gen.add_argument(
-            "--objects-subset",
-            type=_ids,
-            metavar="IDS",
-            help="object ids to use, e.g. 1-20,25 (default all)",
-        )
+        gen.add_argument("--objects-subset", type=_ids, metavar="IDS", help="e.g. 1-20,25")
         gen.add_argument("--backend", default="raycast", help="raycast | pybullet | mitsuba")
         gen.add_argument("--workers", type=int, default=1, help="parallel workers (default 1)")
-        gen.add_argument(
-            "--executor",
-            choices=("local", "ray"),
-            default="local",
-            help="local process pool (default) or Ray tasks",
-        )
+        gen.add_argument("--executor", default="local", help="local (processes) or ray")
         gen.add_argument("--ray-address", help="address of a running Ray cluster")
-        gen.add_argument(
-            "--overwrite", action="store_true", help="replace a dataset made with other arguments"
-        )
-        gen.set_defaults(run=_generate)
+        gen.add_argument("--overwrite", action="store_true", help="replace another dataset")
 
-    demo = verbs.add_parser(
-        "demo",
-        help="the main job: generate, train, evaluate, pose, experiments, report",
-        description="Generate a small set on the default cell (objects x samples over the "
-        "three presets, plus multi-object tables), train, evaluate on held-out light, "
-        "pose the tables, run experiment paper --quick and write OUT/report.md.",
-    )
-    demo.add_argument(
-        "--scene",
-        type=Path,
-        default=Path(DEFAULT_SCENE),
-        help=f"cell TOML (default {DEFAULT_SCENE})",
-    )
-    demo.add_argument(
-        "--objects-file",
-        type=Path,
-        default=Path(DEFAULT_OBJECTS),
-        help=f"object-set TOML (default {DEFAULT_OBJECTS})",
-    )
+    demo = add_verb(verbs, "demo", _demo)
+    demo.add_argument("--scene", type=Path, default=Path(DEFAULT_SCENE), help="cell TOML")
+    demo.add_argument("--objects-file", type=Path, default=Path(DEFAULT_OBJECTS))
     demo.add_argument("--objects", type=int, default=20, help="objects 1..N (default 20)")
     demo.add_argument("--samples", type=int, default=9, help="samples per object (default 9)")
     demo.add_argument("--tables", type=int, default=5, help="multi-object tables (default 5)")
     demo.add_argument("--workers", type=int, default=2)
     demo.add_argument("--out", type=Path, default=Path("out/demo"))
-    demo.set_defaults(run=_demo)

@@ -4,7 +4,6 @@ __all__ = [
     "ANGULAR_DAMPING",
     "ANGULAR_REST",
     "BOARD_ALBEDO",
-    "CAMERA_CACHE",
     "CHECKER_SAMPLES",
     "COLLISION_MARGIN",
     "CORRUPT_DISPARITY_STD",
@@ -107,7 +106,6 @@ CHECKER_SAMPLES = 24  # board samples per side when testing its overlap with the
 SYMMETRY_SAMPLES = 500  # mesh vertices checked against a declared symmetry
 SYMMETRY_ANGLES = (0.9, 2.1, 3.14159)  # rad, turns tried about a continuous symmetry axis
 GEAR_TOOTH_FRACTION = 0.45  # share of a gear's tooth period spent on the tip
-CAMERA_CACHE = 16  # cameras whose pixel rays the raycast backend keeps (a cell has 9)
 MITSUBA_NEAR, MITSUBA_FAR = 1e-3, 100.0  # m, Mitsuba's clip planes
 PYBULLET_DIFFUSE, PYBULLET_SPECULAR = 0.8, 0.1  # TinyRenderer's light coefficients
 GRAVITY = 9.81  # m/s²

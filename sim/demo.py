@@ -33,7 +33,9 @@ STAGES = ("generate", "tables", "train", "evaluate", "pose", "experiment")
 
 @dataclass(frozen=True)
 class DemoResult:
-    """What the demo wrote (``report``) and its headline figures."""
+    """What the demo wrote (``report``) and its figures: held-out accuracy
+    ``scores`` (:func:`texrel.training.evaluate`), ``pose`` metrics
+    (:func:`texrel.pose_eval.run`) and its wall ``seconds``."""
 
     report: Path
     trained_on: tuple[str, ...]

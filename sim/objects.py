@@ -400,21 +400,8 @@ def _read_object(sec: Section, root: Path) -> ObjectSpec:
 
 
 def load_objects(path) -> ObjectSet:
-    """Load and validate an object-set TOML file.
-
-    Parameters
-    ----------
-    path : str or Path
-
-    Returns
-    -------
-    ObjectSet
-
-    Raises
-    ------
-    ConfigError
-        On the first problem, naming the file, key path and bad value.
-    """
+    """The :class:`ObjectSet` of an object-set TOML file (``path``), validated:
+    the first problem raises ConfigError naming the file, key path and bad value."""
     root = Section(read_toml(path), path)
     head = root.section("set")
     name = head.name("name")

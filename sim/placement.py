@@ -21,6 +21,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import trimesh
+from scipy.spatial.transform import Rotation
+from shapely.geometry import Polygon
 
 from sim import defaults as D
 from sim.objects import ObjectSpec, build_mesh
@@ -42,15 +44,8 @@ MM = 1e-3  # m per mm
 
 
 def random_rotation(rng: np.random.Generator) -> np.ndarray:
-    """(3, 3) float64 rotation drawn uniformly from SO(3)."""
-    w, x, y, z = (q := rng.normal(size=4)) / np.linalg.norm(q)
-    return np.array(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-        ]
-    )
+    """(3, 3) float64 rotation drawn uniformly from SO(3) (scipy's ``Rotation.random``)."""
+    return Rotation.random(random_state=rng).as_matrix()
 
 
 @dataclass(frozen=True)
@@ -261,34 +256,14 @@ def footprint(hull_world: np.ndarray) -> np.ndarray:
     return xy[ConvexHull(xy).vertices]
 
 
-def _separated(P: np.ndarray, Q: np.ndarray) -> bool:
-    for poly in (P, Q):
-        edges = np.roll(poly, -1, axis=0) - poly
-        normals = np.column_stack([edges[:, 1], -edges[:, 0]])
-        p, q = P @ normals.T, Q @ normals.T
-        if np.any((p.max(axis=0) < q.min(axis=0)) | (q.max(axis=0) < p.min(axis=0))):
-            return True
-    return False
-
-
-def _points_to_edges(P: np.ndarray, Q: np.ndarray) -> float:
-    a, b = Q, np.roll(Q, -1, axis=0)
-    ab = b - a
-    t = np.einsum("pqk,qk->pq", P[:, None, :] - a[None], ab) / np.einsum("qk,qk->q", ab, ab)
-    closest = a[None] + np.clip(t, 0, 1)[..., None] * ab[None]
-    return float(np.linalg.norm(P[:, None, :] - closest, axis=2).min())
-
-
 def polygon_distance(P: np.ndarray, Q: np.ndarray) -> float:
-    """Least distance between two convex polygons, 0 when they overlap.
+    """Least distance between two polygons (shapely), 0 when they overlap.
 
     Parameters
     ----------
-    P, Q : (n, 2), (m, 2) float, convex polygons' vertices in order.
+    P, Q : (n, 2), (m, 2) float, polygons' vertices in order.
     """
-    if not _separated(P, Q):
-        return 0.0
-    return min(_points_to_edges(P, Q), _points_to_edges(Q, P))
+    return float(Polygon(P).distance(Polygon(Q)))
 
 
 def _moved(pose: np.ndarray, yaw: float, xy) -> np.ndarray:

@@ -115,8 +115,10 @@ def look_at(eye, target, up=(0.0, 0.0, 1.0)) -> np.ndarray:
 
 
 @lru_cache(maxsize=32)
-def _world_rays(K: bytes, R: bytes, width: int, height: int) -> np.ndarray:
-    """(H, W, 3) world directions of the pixel centres with camera-frame z = 1."""
+def _pixel_rays(K: bytes, R: bytes, width: int, height: int) -> np.ndarray:
+    """(H, W, 3) directions ``R @ K^-1 (u, v, 1)`` of the pixel centres (the
+    one cache of pixel rays: every renderer, sensor model and back-projection
+    reads it through :meth:`Camera.rays`)."""
     T = np.eye(4)
     T[:3, :3] = np.frombuffer(R).reshape(3, 3)
     cam = Camera("rays", np.frombuffer(K).reshape(3, 3), width, height, T)
@@ -277,6 +279,13 @@ class Camera:
                 f"camera {self.name!r}: depth shape {depth.shape} does not match "
                 f"{(self.height, self.width)}"
             )
-        R = self.world_from_camera[:3, :3]
-        rays = _world_rays(self.K.tobytes(), R.tobytes(), self.width, self.height)
-        return _lift_rays(self.world_from_camera[:3, 3], rays, depth)
+        return _lift_rays(self.world_from_camera[:3, 3], self.rays(), depth)
+
+    def rays(self, frame: str = "world") -> np.ndarray:
+        """(H, W, 3) float64 directions of the pixel centres with camera-frame
+        z = 1 (a hit at ray parameter t lies at planar depth t), in the world
+        frame or, with ``frame="camera"``, the camera's; cached, read-only."""
+        if frame not in ("world", "camera"):
+            raise TexrelError(f"rays: frame must be world or camera, got {frame!r}")
+        R = self.world_from_camera[:3, :3] if frame == "world" else np.eye(3)
+        return _pixel_rays(self.K.tobytes(), R.tobytes(), self.width, self.height)

@@ -26,7 +26,6 @@ from sklearn.utils.multiclass import check_classification_targets
 from sklearn.utils.validation import check_is_fitted, validate_data
 
 from texrel.defaults import (
-    CANDIDATE_THRESHOLD,
     FOREST_MAX_DEPTH,
     FOREST_MIN_SPLIT,
     FOREST_SUBSAMPLE,
@@ -143,13 +142,3 @@ class TexletForest(ClassifierMixin, BaseEstimator):
         """(n,) the class with most votes (ties to the first in ``classes_``)."""
         votes = self.votes(X)
         return self.classes_[np.argmax(votes, axis=1)]
-
-    def predict_candidates(self, X, threshold: float = CANDIDATE_THRESHOLD):
-        """Per sample, the (label, confidence) pairs whose vote share reaches
-        ``threshold``, most voted first (§IV-F)."""
-        proba = self.predict_proba(X)
-        out = []
-        for row in proba:
-            order = np.argsort(-row, kind="stable")
-            out.append([(self.classes_[k], float(row[k])) for k in order if row[k] >= threshold])
-        return out

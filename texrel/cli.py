@@ -12,6 +12,7 @@ status 2; a usable result exits 0 and a check that fails exits 1.
 from __future__ import annotations
 
 import argparse
+import inspect
 import sys
 from importlib.metadata import entry_points
 from pathlib import Path
@@ -19,7 +20,7 @@ from pathlib import Path
 from texrel.defaults import CALIBRATION
 from texrel.errors import TexrelError
 
-__all__ = ["main"]
+__all__ = ["add_verb", "main"]
 
 VERB_PLUGINS = "texrel.verbs"  # entry point group of the verbs other packages add
 
@@ -40,6 +41,8 @@ def _names(text):
 
 
 def _train(args) -> int:
+    """train the recogniser on a dataset
+    (texlet-relation signatures of its single-object samples, Random Forest; paper §III)"""
     from texrel.dataset import BopDataset
     from texrel.training import extract_features, train
 
@@ -66,6 +69,9 @@ def _train(args) -> int:
 
 
 def _evaluate(args) -> int:
+    """evaluate a model on a dataset
+    (accuracy as the trace mean of the confusion matrix, the confusion
+    matrix, per-object accuracy and top-k accuracy at 0.25)"""
     import json
     import time
 
@@ -96,6 +102,7 @@ def _evaluate(args) -> int:
 
 
 def _recognize(args) -> int:
+    """recognise the object of one capture (its identity, confidence and candidates)"""
     from texrel.dataset import BopDataset
     from texrel.recognize import load_model
 
@@ -115,6 +122,10 @@ def _recognize(args) -> int:
 
 
 def _pose(args) -> int:
+    """recognise and pose every object of a dataset's tables
+    (align the nearest training sample or the mesh and score the poses
+    against the ground truth, paper §V; writes OUT/results.csv in the --frame
+    sensor's camera frame, OUT/metrics.json and OUT/overlays/)"""
     import json
 
     from texrel.dataset import BopDataset
@@ -144,6 +155,8 @@ def _pose(args) -> int:
 
 
 def _experiment(args) -> int:
+    """§IV on a generated dataset: protocol, sweeps, learning curves, sensors
+    (writes REPORT/results.json, the figures and REPORT/report.md)"""
     from texrel.dataset import BopDataset
     from texrel.experiment import run
     from texrel.report import write_report
@@ -163,6 +176,20 @@ def _experiment(args) -> int:
     return 0
 
 
+def add_verb(verbs, name: str, run) -> argparse.ArgumentParser:
+    """Add the sub-command ``name`` that calls ``run(args)``; the first line of
+    ``run``'s docstring is its help, the whole docstring its description."""
+    doc = inspect.cleandoc(run.__doc__ or "")
+    parser = verbs.add_parser(name, help=doc.partition("\n")[0], description=" ".join(doc.split()))
+    parser.set_defaults(run=run)
+    return parser
+
+
+def _add_dataset(parser, split: str, what: str = "dataset folder") -> None:
+    parser.add_argument("--data", type=Path, required=True, help=what)
+    parser.add_argument("--split", default=split, help=f"dataset split (default {split})")
+
+
 def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="texrel",
@@ -170,88 +197,46 @@ def _parser() -> argparse.ArgumentParser:
         "with a simulated robot work cell.",
     )
     verbs = parser.add_subparsers(dest="verb", metavar="VERB", required=True)
-    tr = verbs.add_parser(
-        "train",
-        help="train the recogniser on a dataset",
-        description="Extract texlet-relation signatures from a dataset's "
-        "single-object samples and train the Random Forest (paper §III).",
-    )
-    tr.add_argument("--data", type=Path, required=True, help="dataset folder")
+    tr = add_verb(verbs, "train", _train)
+    _add_dataset(tr, "train")
     tr.add_argument("--out", type=Path, required=True, help="model file (.npz)")
     tr.add_argument("--sensor", choices=("kinect", "stereo"), default="kinect")
     tr.add_argument("--views", help="comma-separated sensor names or stereo pairs (default all)")
-    tr.add_argument(
-        "--features", default="texrel", help="feature preset: texrel, paper, colour, shape"
-    )
+    tr.add_argument("--features", default="texrel", help="preset: texrel, paper, colour, shape")
     tr.add_argument("--no-calibration", action="store_true", help="skip colour calibration")
-    tr.add_argument(
-        "--calibration",
-        choices=("linear", "paper"),
-        default=CALIBRATION,
-        help=f"colour calibration method (default {CALIBRATION})",
-    )
+    tr.add_argument("--calibration", choices=("linear", "paper"), default=CALIBRATION)
     tr.add_argument("--lighting", help="train on these presets only, e.g. standard,dark")
     tr.add_argument("--samples-per-object", type=int, help="images per object (default all)")
     tr.add_argument("--seed", type=int, default=0)
-    tr.add_argument("--split", default="train", help="dataset split (default train)")
     tr.add_argument("--jobs", type=int, default=1, help="feature extraction processes")
-    tr.set_defaults(run=_train)
 
-    ev = verbs.add_parser(
-        "evaluate",
-        help="evaluate a model on a dataset",
-        description="Accuracy (trace mean of the confusion matrix), the "
-        "confusion matrix, per-object accuracy and top-k accuracy at 0.25.",
-    )
-    ev.add_argument("--data", type=Path, required=True)
+    ev = add_verb(verbs, "evaluate", _evaluate)
+    _add_dataset(ev, "train")
     ev.add_argument("--model", type=Path, required=True)
     ev.add_argument("--lighting", help="evaluate on these presets only, e.g. bright")
     ev.add_argument("--out", type=Path, required=True, help="results JSON")
-    ev.add_argument("--split", default="train", help="dataset split (default train)")
     ev.add_argument("--jobs", type=int, default=1, help="feature extraction processes")
-    ev.set_defaults(run=_evaluate)
 
-    rc = verbs.add_parser("recognize", help="recognise the object of one capture")
-    rc.add_argument("--data", type=Path, required=True)
+    rc = add_verb(verbs, "recognize", _recognize)
+    _add_dataset(rc, "train")
     rc.add_argument("--scene", dest="scene_id", type=int, required=True)
     rc.add_argument("--image", type=int, required=True)
     rc.add_argument("--model", type=Path, required=True)
-    rc.add_argument("--split", default="train", help="dataset split (default train)")
-    rc.set_defaults(run=_recognize)
 
-    po = verbs.add_parser(
-        "pose",
-        help="recognise and pose every object of a dataset's tables",
-        description="Recognise each cluster of each table, align the nearest training "
-        "sample (or the mesh) and score the poses against the ground truth (paper §V). "
-        "Writes OUT/results.csv (BOP results in the --frame sensor's camera frame), "
-        "OUT/metrics.json and OUT/overlays/.",
-    )
-    po.add_argument("--data", type=Path, required=True, help="dataset of tables")
+    po = add_verb(verbs, "pose", _pose)
+    _add_dataset(po, "test", "dataset of tables")
     po.add_argument("--model", type=Path, required=True, help="model from texrel train")
     po.add_argument("--out", type=Path, required=True, help="output folder")
     po.add_argument("--model-source", choices=("training", "mesh"), default="training")
-    po.add_argument("--split", default="test", help="dataset split (default test)")
-    po.add_argument(
-        "--frame", help="sensor whose camera frame the results use (default: first RGBD sensor)"
-    )
-    po.set_defaults(run=_pose)
+    po.add_argument("--frame", help="sensor of the results' camera frame (default: first RGBD)")
 
     ex = verbs.add_parser("experiment", help="run the paper's experiments")
-    ex_verbs = ex.add_subparsers(dest="experiment", required=True)
-    paper = ex_verbs.add_parser(
-        "paper",
-        help="§IV on a generated dataset: protocol, sweeps, learning curves, sensors",
-        description="Run every experiment of the paper's §IV on a dataset from texrel "
-        "generate; write REPORT/results.json, the figures and REPORT/report.md.",
-    )
-    paper.add_argument("--data", type=Path, required=True, help="dataset from texrel generate")
+    paper = add_verb(ex.add_subparsers(dest="experiment", required=True), "paper", _experiment)
+    _add_dataset(paper, "train", "dataset from texrel generate")
     paper.add_argument("--out", type=Path, required=True, help="report folder")
     paper.add_argument("--quick", action="store_true", help="a small subset (tests, demo)")
     paper.add_argument("--jobs", type=int, default=1, help="feature extraction processes")
     paper.add_argument("--cache", type=Path, help="feature cache (default REPORT/cache)")
-    paper.add_argument("--split", default="train", help="dataset split (default train)")
-    paper.set_defaults(run=_experiment)
 
     for plugin in entry_points(group=VERB_PLUGINS):
         plugin.load()(verbs)

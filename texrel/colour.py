@@ -125,16 +125,8 @@ def srgb_to_lab(rgb) -> np.ndarray:
 
 
 def srgb_to_hsv(rgb) -> np.ndarray:
-    """sRGB in [0, 1] to HSV: hue in degrees [0, 360), saturation and value in [0, 1].
-
-    Parameters
-    ----------
-    rgb : (..., 3) float
-
-    Returns
-    -------
-    (..., 3) float64
-    """
+    """(..., 3) sRGB in [0, 1] to (..., 3) float64 HSV: hue in degrees
+    [0, 360), saturation and value in [0, 1] (as OpenCV's float conversion)."""
     rgb = np.asarray(rgb, dtype=np.float64)
     v = rgb.max(axis=-1)
     c = v - rgb.min(axis=-1)
@@ -152,16 +144,8 @@ def srgb_to_hsv(rgb) -> np.ndarray:
 # ---------------------------------------------------------------- calibration (§III-C)
 
 
-class _Correction:
-    """What both calibrations share: an image corrected by their ``correct``."""
-
-    def apply(self, rgb: np.ndarray) -> np.ndarray:
-        """Correct an (H, W, 3) uint8 sRGB image; returns uint8."""
-        return np.clip(np.rint(self.correct(rgb)), 0, 255).astype(np.uint8)
-
-
 @dataclass(frozen=True)
-class Calibration(_Correction):
+class Calibration:
     """Colour correction of one sensor after the paper's eqs. (1) and (2).
 
     Eq. (1) normalises the image so that the observed black patch's grey is
@@ -200,7 +184,7 @@ class Calibration(_Correction):
 
 
 @dataclass(frozen=True)
-class LinearCalibration(_Correction):
+class LinearCalibration:
     """Affine colour correction in linear RGB: ``x' = [x, 1] W`` with ``x``
     the linearised sRGB value; the result is encoded back to sRGB.
 

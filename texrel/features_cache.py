@@ -44,7 +44,13 @@ from texrel.relations import relation_histograms
 from texrel.texlets import Texlets
 from texrel.workers import process_pool
 
-__all__ = ["COLOUR_RELATIONS", "FEATURE_MODULES", "FeatureCache", "code_version"]
+__all__ = [
+    "COLOUR_RELATIONS",
+    "FEATURE_MODULES",
+    "FeatureCache",
+    "code_version",
+    "feature_defaults",
+]
 
 COLOUR_RELATIONS = frozenset("LabHSV")
 # the modules a signature's value depends on, from image decoding to histograms
@@ -123,7 +129,7 @@ def _texlet_job(job) -> None:
     tmp.replace(path)
 
 
-def stored_object(data, calibration: str | None) -> TableObject | None:
+def _stored_object(data, calibration: str | None) -> TableObject | None:
     """The object of a texlet file (its arrays ``data``) with the views'
     ``calibration`` method (None: raw colours); None when nothing was found.
 
@@ -145,7 +151,7 @@ def stored_object(data, calibration: str | None) -> TableObject | None:
 def _count_job(job):
     path, calibration, groups = job
     with np.load(path) as data:
-        found = stored_object(data, calibration)
+        found = _stored_object(data, calibration)
     if found is None or len(found.texlets) < 2:
         return None
     t = found.texlets

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import numpy as np
 from scipy.spatial import cKDTree
+from scipy.spatial.transform import Rotation
 
 from texrel.defaults import RECALL_FRACTION, SYMMETRY_STEP
 
@@ -98,10 +99,8 @@ def symmetry_transforms(info: dict, step: float = SYMMETRY_STEP) -> list[np.ndar
         axis /= np.linalg.norm(axis)
         offset = np.asarray(sym.get("offset", [0.0, 0.0, 0.0]), np.float64) / 1000.0
         count = int(np.ceil(np.pi / step))
-        for k in range(1, count):
-            angle = 2.0 * np.pi * k / count
-            K = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
-            R = np.eye(3) + np.sin(angle) * K + (1 - np.cos(angle)) * K @ K
+        angles = 2.0 * np.pi * np.arange(1, count) / count
+        for R in Rotation.from_rotvec(angles[:, None] * axis).as_matrix():
             S = np.eye(4)
             S[:3, :3] = R
             S[:3, 3] = offset - R @ offset

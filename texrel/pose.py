@@ -30,6 +30,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy.spatial import cKDTree
+from scipy.spatial.transform import Rotation
 
 from texrel.bop import MeshModel
 from texrel.camera import invert_pose
@@ -193,12 +194,7 @@ def _rests(given: np.ndarray, axes: bool, tolerance: float = POSE_REST_TOLERANCE
 
 def _turn_to_up(axis: np.ndarray) -> np.ndarray:
     """The smallest rotation taking the object-frame ``axis`` to world z."""
-    z = np.array([0.0, 0.0, 1.0])
-    v, c = np.cross(axis, z), float(axis @ z)
-    if np.linalg.norm(v) < 1e-12:
-        return np.eye(3) if c > 0 else np.diag([1.0, -1.0, -1.0])
-    K = np.array([[0, -v[2], v[1]], [v[2], 0, -v[0]], [-v[1], v[0], 0]])
-    return np.eye(3) + K + K @ K / (1.0 + c)
+    return Rotation.align_vectors([[0.0, 0.0, 1.0]], [axis])[0].as_matrix()
 
 
 def _turns(scene: Texlets, model: Texlets, rests: np.ndarray) -> np.ndarray:

@@ -74,7 +74,8 @@ class Plan:
 
 @dataclass(frozen=True)
 class ProtocolRun:
-    """One forest of the §IV-B protocol: the held-out preset, its seed, its accuracy."""
+    """One forest of the §IV-B protocol: trained on the other presets, tested
+    on ``held_out``, grown with ``seed``; its ``accuracy`` (trace mean)."""
 
     held_out: str
     seed: int

@@ -5,7 +5,7 @@ light sample, Lambertian diffuse and a normalised Blinn-Phong specular term,
 masked by shadow rays (hard shadows by default, soft with ``soft_shadows``
 samples per side of an area light). Albedo comes from each surface's
 material, including printed textures. The same scene answers visibility
-queries (:meth:`RaycastRenderer.visible_from`, :meth:`RaycastRenderer.occluded`),
+queries (:meth:`RaycastRenderer.visible_from`),
 which the sensor models use for projector shadows and interference.
 """
 
@@ -16,7 +16,7 @@ import os
 import numpy as np
 import open3d as o3d
 
-from sim.defaults import CAMERA_CACHE, SHADOW_OFFSET, TABLE_THICKNESS
+from sim.defaults import SHADOW_OFFSET, TABLE_THICKNESS
 from sim.lighting import light_samples
 from sim.render import RenderOutput, RenderScene
 from sim.render import _kernels as K
@@ -50,7 +50,6 @@ class RaycastRenderer:
         self._scene: RenderScene | None = None
         self._parts: list[Part] = []
         self._rays: o3d.t.geometry.RaycastingScene | None = None
-        self._cameras: dict = {}
 
     def prepare(self, scene: RenderScene) -> None:
         """Build the ray-tracing structure of ``scene`` (done once per scene)."""
@@ -76,16 +75,6 @@ class RaycastRenderer:
         self._occ_radii = np.array([r for _, r in spheres], np.float32)
         self._scene = scene
 
-    def occluded(self, origins: np.ndarray, targets: np.ndarray) -> np.ndarray:
-        """(n,) bool: whether a surface lies strictly between each origin and target.
-
-        Parameters
-        ----------
-        origins, targets : (n, 3) float, world frame.
-        """
-        rays = _rays(origins, targets - origins)
-        return self._rays.test_occlusions(rays, 0.0, 1.0, self.threads).numpy().astype(bool)
-
     def visible_from(self, sources: np.ndarray, pts: np.ndarray, n: np.ndarray) -> np.ndarray:
         """Which surface points each source point sees (lights, projectors).
 
@@ -110,16 +99,11 @@ class RaycastRenderer:
         return visible
 
     def _primary(self, camera: Camera) -> tuple[np.ndarray, np.ndarray]:
-        """A camera's pixel rays, cached: (H*W, 3) float32 world directions with
+        """A camera's pixel rays: (H*W, 3) float32 world directions with
         camera-frame z = 1 (so the hit parameter is planar depth) and the
         (H*W, 6) float32 rays."""
-        key = (camera.K.tobytes(), camera.world_from_camera.tobytes(), camera.width, camera.height)
-        if key not in self._cameras:
-            grid = camera.pixel_grid().reshape(-1, 2)
-            dirs = (camera.lift(grid, np.ones(len(grid))) - camera.centre).astype(np.float32)
-            recent = dict(list(self._cameras.items())[-(CAMERA_CACHE - 1) :])
-            self._cameras = {**recent, key: (dirs, _rays(camera.centre, dirs).numpy())}
-        return self._cameras[key]
+        dirs = camera.rays().reshape(-1, 3).astype(np.float32)
+        return dirs, _rays(camera.centre, dirs).numpy()
 
     def render(self, scene: RenderScene, camera: Camera) -> RenderOutput:
         """Render ``scene`` as ``camera`` sees it."""

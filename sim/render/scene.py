@@ -14,15 +14,7 @@ from functools import lru_cache
 import numpy as np
 import trimesh
 
-from sim.defaults import (
-    BOARD_ALBEDO,
-    OBJECT_SHININESS,
-    OBJECT_SPECULAR,
-    PATCH_LIFT,
-    TABLE_SHININESS,
-    TABLE_SPECULAR,
-    TABLE_THICKNESS,
-)
+from sim import defaults as D
 from sim.objects import ObjectSpec, build_mesh, surface_colour
 from sim.render import RenderScene
 from sim.textures import hex_to_rgb
@@ -107,13 +99,13 @@ def _checker_parts(world_from_checker: tuple, scale: float, thickness: float) ->
             "checker_board",
             transform_points(T, board.vertices),
             board.faces,
-            albedo=np.full(3, BOARD_ALBEDO),
+            albedo=np.full(3, D.BOARD_ALBEDO),
         )
     ]
     names, rgb = checker_reference()
     h = geom.patch_size / 2
     quad = np.array(
-        [[-h, -h, PATCH_LIFT], [h, -h, PATCH_LIFT], [h, h, PATCH_LIFT], [-h, h, PATCH_LIFT]]
+        [[-h, -h, D.PATCH_LIFT], [h, -h, D.PATCH_LIFT], [h, h, D.PATCH_LIFT], [-h, h, D.PATCH_LIFT]]
     )
     faces = np.array([[0, 1, 2], [0, 2, 3]])
     for k, (centre, albedo) in enumerate(zip(geom.patch_centres_local(), rgb, strict=True)):
@@ -125,15 +117,17 @@ def _checker_parts(world_from_checker: tuple, scale: float, thickness: float) ->
 def scene_parts(scene: RenderScene) -> list[Part]:
     """The table, the checker's board and patches, and the objects of a scene."""
     cell = scene.cell
-    table = _box([cell.table_size[0], cell.table_size[1], TABLE_THICKNESS], -TABLE_THICKNESS / 2)
+    table = _box(
+        [cell.table_size[0], cell.table_size[1], D.TABLE_THICKNESS], -D.TABLE_THICKNESS / 2
+    )
     parts = [
         Part(
             "table",
             table.vertices,
             table.faces,
             albedo=srgb_to_linear(hex_to_rgb(cell.table_colour)),
-            specular=TABLE_SPECULAR,
-            shininess=TABLE_SHININESS,
+            specular=D.TABLE_SPECULAR,
+            shininess=D.TABLE_SHININESS,
         )
     ]
     if cell.checker is not None:
@@ -152,8 +146,8 @@ def scene_parts(scene: RenderScene) -> list[Part]:
                 instance=k,
                 spec=obj.spec,
                 world_from_object=obj.world_from_object,
-                specular=OBJECT_SPECULAR,
-                shininess=OBJECT_SHININESS,
+                specular=D.OBJECT_SPECULAR,
+                shininess=D.OBJECT_SHININESS,
             )
         )
     return parts

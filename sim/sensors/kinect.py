@@ -19,8 +19,6 @@ clean rendering:
 
 from __future__ import annotations
 
-from functools import lru_cache
-
 import cv2
 import numpy as np
 from scipy.special import ndtr
@@ -52,16 +50,9 @@ def projector_centre(camera: Camera, baseline: float) -> np.ndarray:
     return camera.centre + baseline * camera.world_from_camera[:3, 0]
 
 
-@lru_cache(maxsize=16)
-def _camera_rays(K: bytes, width: int, height: int) -> np.ndarray:
-    """(H, W, 3) float32 camera-frame pixel rays with z = 1 (cached per intrinsics)."""
-    cam = Camera("rays", np.frombuffer(K).reshape(3, 3), width, height, np.eye(4))
-    grid = cam.pixel_grid().reshape(-1, 2)
-    return cam.lift(grid, np.ones(len(grid))).reshape(height, width, 3).astype(np.float32)
-
-
 def _rays(camera: Camera) -> np.ndarray:
-    return _camera_rays(camera.K.tobytes(), camera.width, camera.height)
+    """(H, W, 3) float32 camera-frame pixel rays with z = 1."""
+    return camera.rays("camera").astype(np.float32)
 
 
 def _blobs(shape, rng: np.random.Generator) -> np.ndarray:

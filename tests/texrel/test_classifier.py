@@ -51,7 +51,9 @@ def test_candidates_and_seeding(blobs):
     b = TexletForest(random_state=3).fit(X, y)
     assert np.array_equal(a.predict_proba(X), b.predict_proba(X))
     noisy = X + np.random.default_rng(4).normal(size=X.shape) * 3
-    for row, cands in zip(a.predict_proba(noisy), a.predict_candidates(noisy), strict=True):
+    model = Model.from_forest(Settings(), a)
+    for row, x in zip(a.predict_proba(noisy), noisy, strict=True):
+        cands = model.classify(x).candidates
         shares = [c for _, c in cands]
         assert len(cands) <= 4 and all(c >= 0.25 for c in shares)
         assert shares == sorted(shares, reverse=True)

@@ -60,9 +60,6 @@ def test_calibration_recovers_a_distortion_and_offset():
     corrected = cal.correct(observed)
     assert delta_e(observed, ref).mean() > 5
     assert delta_e(corrected, ref).mean() < 1.0
-    image = np.broadcast_to(np.rint(observed).astype(np.uint8)[:, None], (24, 4, 3))
-    expected = np.clip(np.rint(cal.correct(image[:, 0].astype(float))), 0, 255)
-    assert np.array_equal(cal.apply(image)[:, 0], expected)
 
 
 def test_linear_calibration_undoes_a_warm_light_and_exposure_on_dark_colours():

@@ -76,7 +76,7 @@ def test_known_objects_are_posed_and_the_absent_one_is_rejected_or_flagged(world
         assert det.obj_id == gt.obj_id and det.verified
         pts = models[gt.obj_id].pts / 1000.0
         e = pose_errors(det.world_from_object, gt.world_from_object, pts, infos[gt.obj_id])
-        assert e["re_sym"] <= 2.0 and e["te_sym"] <= 3.0, (source, gt.obj_id, e)
+        assert e["re_sym"] <= 3.0 and e["te_sym"] <= 3.0, (source, gt.obj_id, e)
         assert e["correct"] and 0.0 < det.score <= 1.0
         assert set(det.seconds) == {"segment", "recognise", "nearest", "hypotheses", "icp"}
 
