@@ -114,8 +114,8 @@ def look_at(eye, target, up=(0.0, 0.0, 1.0)) -> np.ndarray:
     return T
 
 
-@lru_cache(maxsize=32)
-def _pixel_rays(K: bytes, R: bytes, width: int, height: int) -> np.ndarray:
+@lru_cache(maxsize=64)
+def _pixel_rays(K: bytes, R: bytes, width: int, height: int, dtype: str) -> np.ndarray:
     """(H, W, 3) directions ``R @ K^-1 (u, v, 1)`` of the pixel centres (the
     one cache of pixel rays: every renderer, sensor model and back-projection
     reads it through :meth:`Camera.rays`)."""
@@ -123,7 +123,7 @@ def _pixel_rays(K: bytes, R: bytes, width: int, height: int) -> np.ndarray:
     T[:3, :3] = np.frombuffer(R).reshape(3, 3)
     cam = Camera("rays", np.frombuffer(K).reshape(3, 3), width, height, T)
     grid = cam.pixel_grid().reshape(-1, 2)
-    rays = cam.lift(grid, np.ones(len(grid))).reshape(height, width, 3)
+    rays = cam.lift(grid, np.ones(len(grid))).reshape(height, width, 3).astype(dtype)
     rays.setflags(write=False)
     return rays
 
@@ -281,11 +281,12 @@ class Camera:
             )
         return _lift_rays(self.world_from_camera[:3, 3], self.rays(), depth)
 
-    def rays(self, frame: str = "world") -> np.ndarray:
-        """(H, W, 3) float64 directions of the pixel centres with camera-frame
-        z = 1 (a hit at ray parameter t lies at planar depth t), in the world
-        frame or, with ``frame="camera"``, the camera's; cached, read-only."""
+    def rays(self, frame: str = "world", dtype=np.float64) -> np.ndarray:
+        """(H, W, 3) directions of the pixel centres with camera-frame z = 1 (a
+        hit at ray parameter t lies at planar depth t), in the world frame or,
+        with ``frame="camera"``, the camera's; cached per dtype, read-only."""
         if frame not in ("world", "camera"):
             raise TexrelError(f"rays: frame must be world or camera, got {frame!r}")
         R = self.world_from_camera[:3, :3] if frame == "world" else np.eye(3)
-        return _pixel_rays(self.K.tobytes(), R.tobytes(), self.width, self.height)
+        key = (self.K.tobytes(), R.tobytes(), self.width, self.height, np.dtype(dtype).str)
+        return _pixel_rays(*key)

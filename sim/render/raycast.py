@@ -98,19 +98,13 @@ class RaycastRenderer:
             visible[j, test] = ~hits.numpy().astype(bool)
         return visible
 
-    def _primary(self, camera: Camera) -> tuple[np.ndarray, np.ndarray]:
-        """A camera's pixel rays: (H*W, 3) float32 world directions with
-        camera-frame z = 1 (so the hit parameter is planar depth) and the
-        (H*W, 6) float32 rays."""
-        dirs = camera.rays().reshape(-1, 3).astype(np.float32)
-        return dirs, _rays(camera.centre, dirs).numpy()
-
     def render(self, scene: RenderScene, camera: Camera) -> RenderOutput:
         """Render ``scene`` as ``camera`` sees it."""
         self.prepare(scene)
         h, w = camera.height, camera.width
         centre = camera.centre.astype(np.float32)
-        dirs, rays = self._primary(camera)
+        # world directions with camera-frame z = 1: the hit parameter is planar depth
+        dirs = camera.rays(dtype=np.float32).reshape(-1, 3)
         # Rays that surely end on the open table top are intersected analytically,
         # rays that surely miss everything are dropped; Embree takes the rest.
         half = self._scene.cell.table_size
@@ -125,7 +119,7 @@ class RaycastRenderer:
         )
         on_table = t_table > 0
         rest = np.flatnonzero(np.isnan(t_table))
-        hits = self._rays.cast_rays(o3d.core.Tensor(rays[rest]), nthreads=self.threads)
+        hits = self._rays.cast_rays(_rays(centre, dirs[rest]), nthreads=self.threads)
         gid = hits["geometry_ids"].numpy()
         found = gid != o3d.t.geometry.RaycastingScene.INVALID_ID
         pts, n, view, part, t, hit = K.surface(

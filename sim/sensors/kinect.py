@@ -52,7 +52,7 @@ def projector_centre(camera: Camera, baseline: float) -> np.ndarray:
 
 def _rays(camera: Camera) -> np.ndarray:
     """(H, W, 3) float32 camera-frame pixel rays with z = 1."""
-    return camera.rays("camera").astype(np.float32)
+    return camera.rays("camera", np.float32)
 
 
 def _blobs(shape, rng: np.random.Generator) -> np.ndarray:
