@@ -8,7 +8,7 @@ fully in view of every camera, facing it, and off the workspace.
 the cell's sensors would deliver, with its :class:`~texrel.capture.GroundTruth`;
 :func:`capture` is the one path from objects to that capture: it places
 (physics), renders every camera and senses, and every caller (the CLI, the
-dataset workers, the tests) goes through it.
+dataset workers, the tests that need whole captures) goes through it.
 """
 
 from __future__ import annotations

@@ -101,7 +101,7 @@ def _objects_export(args) -> int:
     from sim.objects import export_models, load_objects
 
     objects = load_objects(args.objects)
-    export_models(objects, args.out / "models")
+    export_models(objects, args.out)
     print(f"wrote {len(objects.objects)} models and models_info.json to {args.out / 'models'}")
     return 0
 

@@ -30,6 +30,10 @@ from texrel.errors import TexrelError
 __all__ = ["EXECUTORS", "GenerateConfig", "Task", "Worker", "check_run", "generate", "plan"]
 
 MANIFEST = "manifest.json"
+# how a sample's seeds drive placement, rendering and sensing: a dataset made by
+# another generator version is not continued (2: one generator per sample, placement
+# first, then the sensors' seed; scipy's uniform rotations)
+GENERATOR_VERSION = 2
 
 
 @dataclass(frozen=True)
@@ -185,6 +189,7 @@ def _versions() -> dict:
 def manifest(config: GenerateConfig, tasks: list[Task]) -> dict:
     """What a dataset is made of: its arguments, input hashes, versions and counts."""
     return {
+        "generator": GENERATOR_VERSION,
         "config": asdict(config),
         "hashes": {"scene": _sha256(config.scene), "objects": _sha256(config.objects)},
         "versions": _versions(),
@@ -366,5 +371,5 @@ def generate(
     for scene_id in sorted({t.scene_id for t in tasks}):
         assemble_scene(folder / f"{scene_id:06d}")
     used = [o for o in objects.objects if not config.subset or o.id in config.subset]
-    export_models(ObjectSet(objects.name, objects.file, tuple(used)), out / "models")
+    export_models(ObjectSet(objects.name, objects.file, tuple(used)), out)
     return {"samples": len(tasks), "made": len(todo), "scenes": wanted["counts"]["scenes"]}

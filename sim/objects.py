@@ -30,7 +30,7 @@ from sim.defaults import (
 from sim.schema import Section, read_toml
 from sim.shapes import FAMILIES, ShapeError, build_shape
 from sim.textures import PATTERNS, TextureSpec, hex_to_rgb, texture_rgb, triplanar_uv
-from texrel.bop import model_info, write_json, write_model_ply
+from texrel.bop import model_info, model_path, models_info_path, write_json, write_model_ply
 from texrel.camera import as_pose, transform_points
 from texrel.errors import ConfigError, TexrelError
 
@@ -226,8 +226,9 @@ def object_info(spec: ObjectSpec) -> dict:
     }
 
 
-def export_models(objects: ObjectSet, folder) -> None:
-    """Write the set as BOP models: ``obj_<id:06d>.ply`` and ``models_info.json``.
+def export_models(objects: ObjectSet, root) -> None:
+    """Write the set as a dataset's BOP models: ``<root>/models/obj_<id:06d>.ply``
+    and ``<root>/models/models_info.json``.
 
     Each face has its own three vertices carrying the face normal, so part
     colours follow the faces; vertex colours sample :func:`surface_colour` at
@@ -236,7 +237,6 @@ def export_models(objects: ObjectSet, folder) -> None:
     """
     import trimesh
 
-    folder = Path(folder)
     infos = {}
     for spec in objects.objects:
         mesh = build_mesh(spec)
@@ -248,9 +248,9 @@ def export_models(objects: ObjectSet, folder) -> None:
         normals = np.repeat(split.face_normals, 3, axis=0)
         faces = np.arange(len(pts)).reshape(-1, 3)
         rgb = np.round(surface_colour(spec, pts, normals) * 255).astype(np.uint8)
-        write_model_ply(folder / f"obj_{spec.id:06d}.ply", pts, faces, normals, rgb)
+        write_model_ply(model_path(root, spec.id), pts, faces, normals, rgb)
         infos[str(spec.id)] = model_info(mesh.vertices, diameter(mesh), spec.symmetry.bop())
-    write_json(folder / "models_info.json", infos)
+    write_json(models_info_path(root), infos)
 
 
 # ---------------------------------------------------------------- loading

@@ -13,7 +13,6 @@ moves themselves are one rename per top-level entry).
 
 from __future__ import annotations
 
-import json
 import os
 import shutil
 import tempfile
@@ -32,6 +31,7 @@ from texrel.bop import (
     gt_info_entries,
     image_path,
     mask_path,
+    read_json,
     scene_json_path,
     write_checker,
     write_depth,
@@ -147,7 +147,7 @@ def assemble_scene(folder: Path) -> None:
     """Build the scene's ``scene_camera_<s>``, ``scene_gt_<s>`` and
     ``scene_gt_info_<s>`` JSON files from its complete samples, in image order."""
     files = sorted((folder / SAMPLES).glob("*.json"))
-    samples = {int(f.stem): json.loads(f.read_text()) for f in files}
+    samples = {int(f.stem): read_json(f) for f in files}
     sensors = sorted({s for entry in samples.values() for s in entry})
     for s in sensors:
         for key, name in (
@@ -211,7 +211,7 @@ def write_scene(root, objects: ObjectSet, shot: Shot) -> Path:
         folder = stage / "test" / "000000"
         write_sample(folder, 0, shot)
         assemble_scene(folder)
-        export_models(used, stage / "models")
+        export_models(used, stage)
         write_png(stage / "preview.png", contact_sheet(preview_rows(shot.capture, shot.renders)))
         for item in stage.iterdir():
             target = root / item.name

@@ -210,6 +210,8 @@ def read_depth(path, depth_scale: float = DEPTH_SCALE) -> np.ndarray:
     """Read a BOP depth PNG into (H, W) float32 metres, NaN where 0."""
     import cv2
 
+    if not Path(path).is_file():
+        raise TexrelError(f"{path}: missing")
     raw = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
     if raw is None or raw.dtype != np.uint16 or raw.ndim != 2:
         raise TexrelError(f"{path}: not a 16-bit depth PNG")

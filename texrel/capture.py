@@ -1,7 +1,8 @@
 """What the cell's sensors deliver at one instant, and its ground truth (paper §III-B, C).
 
-A :class:`Capture` holds the views of the three sensor heads: one RGBD view
-per Kinect and a left/right view per stereo pair, the lighting condition and,
+A :class:`Capture` holds the views of the cell's sensors (the paper's three
+heads): one RGBD view per Kinect and a left/right view per stereo pair, the
+lighting condition and,
 when one lies in the scene, the geometry of the ColorChecker used for colour
 calibration. :class:`GroundTruth` holds what only a simulator (or a careful
 annotator) knows: which object sits where, and which pixels it covers.

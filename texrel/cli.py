@@ -61,8 +61,9 @@ def _train(args) -> int:
     model = train(feats["X"], feats["y"], settings, args.seed, feats["clouds"], feats["poses"])
     model.save(args.out)
     print(
-        f"trained on {len(feats['y'])} samples of {len(model.classes)} objects "
-        f"({feats['missed']} without an object, {feats['seconds'] * 1000:.0f} ms per sample): "
+        f"trained on {len(feats['y']) - feats['missed']} samples of {len(model.classes)} objects "
+        f"({feats['missed']} without an object left out, {feats['seconds'] * 1000:.0f} ms per "
+        "sample): "
         f"{args.out}"
     )
     return 0
@@ -95,9 +96,10 @@ def _evaluate(args) -> int:
     results = evaluate(model, feats["X"], feats["y"])
     results["seconds_per_sample_features"] = feats["seconds"]
     results["seconds_per_sample_prediction"] = (time.perf_counter() - t0) / len(feats["y"])
-    results["missed"] = feats["missed"]
     write_json(args.out, results)
-    print(json.dumps({k: results[k] for k in ("accuracy", "top_k_accuracy", "samples", "missed")}))
+    print(
+        json.dumps({k: results[k] for k in ("accuracy", "top_k_accuracy", "samples", "no_object")})
+    )
     return 0
 
 
@@ -146,6 +148,7 @@ def _pose(args) -> int:
     summary = {
         "recognition_accuracy": metrics["recognition_accuracy"],
         "recall": pose.get("recall"),
+        "ar": metrics["ar"],
         "median_re_sym": pose.get("median_re_sym"),
         "median_te_sym": pose.get("median_te_sym"),
         "median_seconds_per_object": metrics["seconds_per_object"].get("total", {}).get("median"),

@@ -17,6 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from texrel.capture import View
+from texrel.colour import correct_colours
 from texrel.defaults import POSE_NORMAL_NEIGHBOURS, POSE_VOXEL
 from texrel.errors import TexrelError
 from texrel.texlets import Texlets, fuse
@@ -67,11 +68,11 @@ def view_cloud(
     pts = points[keep]
     if len(pts) < POSE_NORMAL_NEIGHBOURS:
         return Texlets(np.empty((0, 3)), np.empty((0, 3)), np.empty((0, 3)))
-    rgb = view.rgb[keep].astype(np.float64)
+    rgb = view.rgb[keep] / 255.0
     if calibration is not None:
-        rgb = calibration.correct(rgb)
+        rgb = correct_colours(rgb, calibration)
     pc = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(pts))
-    pc.colors = o3d.utility.Vector3dVector(np.clip(rgb / 255.0, 0.0, 1.0))
+    pc.colors = o3d.utility.Vector3dVector(rgb)
     pc = pc.voxel_down_sample(voxel)
     pc.estimate_normals(o3d.geometry.KDTreeSearchParamKNN(POSE_NORMAL_NEIGHBOURS))
     pc.orient_normals_towards_camera_location(view.camera.centre)

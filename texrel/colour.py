@@ -36,6 +36,7 @@ __all__ = [
     "calibration_from_params",
     "check_method",
     "checker_reference",
+    "correct_colours",
     "fit_calibration",
     "fit_linear_calibration",
     "linear_to_srgb",
@@ -45,6 +46,7 @@ __all__ = [
     "srgb_to_hsv",
     "srgb_to_lab",
     "srgb_to_linear",
+    "uncalibrated",
 ]
 
 CHECKER_NAME = "ColorChecker24 - After November 2014"
@@ -301,6 +303,16 @@ def calibration_from_params(method: str, params: np.ndarray):
     if method == "linear" and c.shape == (12,):
         return LinearCalibration(c.reshape(4, 3))
     raise TexrelError(f"bad {method!r} calibration parameters of shape {c.shape}")
+
+
+def correct_colours(rgb: np.ndarray, calibration) -> np.ndarray:
+    """(n, 3) sRGB colours in [0, 1] corrected by a calibration, clipped to [0, 1]."""
+    return np.clip(calibration.correct(np.asarray(rgb) * 255.0) / 255.0, 0.0, 1.0)
+
+
+def uncalibrated(view: str) -> str:
+    """The message of a view whose checker cannot be read for calibration."""
+    return f"view {view!r}: the colour checker is out of frame, so its colours cannot be calibrated"
 
 
 def patches_in_frame(view, checker) -> np.ndarray:

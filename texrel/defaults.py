@@ -1,6 +1,10 @@
 """Tolerances and defaults of the texrel package, in one place."""
 
 __all__ = [
+    "BOP_FRACTIONS",
+    "BOP_IMAGE_WIDTH",
+    "BOP_MSPD_PIXELS",
+    "BOP_VSD_DELTA",
     "CALIBRATION",
     "CALIBRATION_MARGIN",
     "CALIBRATION_WINDOW",
@@ -47,6 +51,7 @@ __all__ = [
     "ROTATION_TOL",
     "SEGMENT_STRIDE",
     "SGBM_BLOCK_SIZE",
+    "SGBM_DISP12_MAX_DIFF",
     "SGBM_MIN_DISPARITY",
     "SGBM_NUM_DISPARITIES",
     "SGBM_SPECKLE_RANGE",
@@ -143,4 +148,9 @@ POSE_MIN_SCORE = 0.7  # a training-sample pose matching fewer of its points is u
 POSE_REFERENCES = 2  # nearest training samples aligned with source "training"
 POSE_MESH_POINTS = 20_000  # surface samples of a mesh model before thinning
 RECALL_FRACTION = 0.1  # an ADD(-S) below this fraction of the diameter is a correct pose
+# BOP 2019+ scores (bop_toolkit's scripts/eval_bop19_pose.py)
+BOP_FRACTIONS = tuple(round(0.05 * k, 2) for k in range(1, 11))  # VSD τ and thresholds; MSSD
+BOP_VSD_DELTA = 15.0  # mm, VSD's visibility tolerance
+BOP_MSPD_PIXELS = tuple(5.0 * k for k in range(1, 11))  # MSPD thresholds for a 640 px image
+BOP_IMAGE_WIDTH = 640  # px, the width the MSPD thresholds are given for
 SYMMETRY_STEP = 0.01  # bop_toolkit's max_sym_disc_step for continuous symmetries

@@ -10,8 +10,9 @@
   to the default linear-RGB calibration); shape relations (angle, distance, normal
   distance; 1D, 2D, 3D) over bins and σ; combined vs shape vs colour.
 - §IV-D: learning curves, 1…20 training samples per object drawn across
-  all presets (10 test), with 1, 2 and 3 views.
-- §IV-E: Kinect vs stereo.
+  all presets (10 test), with the first 1, 2, ... of the dataset's RGBD
+  sensors (each subset segmented, fused and described alone).
+- §IV-E: Kinect vs stereo (when the dataset has stereo pairs).
 - §IV-F: the least recognised objects, their confusions, top-k accuracy.
 
 Every figure's numbers go to ``results.json``; :mod:`texrel.report` draws
@@ -115,18 +116,19 @@ _THREADS = 2  # tree-growing threads per forest
 def _fit_score(
     X, y, train, test, seed: int, settings: Settings, depth: int = FOREST_MAX_DEPTH
 ) -> dict:
+    """Train on the ``train`` rows where an object was found, score every
+    ``test`` row (one without an object is a wrong answer); the scores of
+    :func:`texrel.training.evaluate` plus ``train_no_object``."""
     ok_train = [k for k in train if not np.isnan(X[k]).any()]
-    ok_test = [k for k in test if not np.isnan(X[k]).any()]
-    if not ok_train or not ok_test:
-        raise TexrelError(f"{settings.sensor}: no training or test sample with an object")
+    if not ok_train:
+        raise TexrelError(f"{settings.sensor}: no training sample with an object")
     split = 2 if len(ok_train) < 5 * len(set(y[ok_train])) else 5
     forest = TexletForest(
         random_state=seed, max_depth=depth, min_samples_split=split, n_jobs=_THREADS
     )
     forest.fit(X[ok_train], y[ok_train])
-    scores = evaluate(Model.from_forest(settings, forest), X[ok_test], y[ok_test])
-    missed = len(test) - len(ok_test)
-    return {**scores, "missed": missed}
+    scores = evaluate(Model.from_forest(settings, forest), X[test], y[test])
+    return {**scores, "train_no_object": len(train) - len(ok_train)}
 
 
 def _protocol(
@@ -147,7 +149,9 @@ def _protocol(
     for held, train, test in protocol_splits(index, plan.train_per_object, plan.test_per_object):
         for seed in range(seeds):
             s = _fit_score(X, y, train, test, seed, settings, depth)
-            runs.append(ProtocolRun(held, seed, s["accuracy"]))
+            runs.append(
+                ProtocolRun(held, seed, s["accuracy"], s["train_no_object"], s["no_object"])
+            )
             topk.append(s["top_k_accuracy"])
             c = np.array(s["confusion"])
             if confusion is None:
@@ -300,7 +304,7 @@ def _run(dataset: BopDataset, cache: FeatureCache, plan: Plan, log) -> Experimen
     cspecs, sspecs = _colour_specs(plan), _shape_specs(plan)
     bases = _bases([*cspecs.values(), *sspecs.values()])
     subsets = view_subsets(dataset)
-    timed("features", lambda: _prefetch(cache, index, bases, subsets))
+    timed("features", lambda: _prefetch(cache, dataset, index, bases, subsets))
 
     def protocol(**kw):
         return _protocol(cache, index, Settings(**kw), plan, plan.seeds, bases)
@@ -334,7 +338,7 @@ def _run(dataset: BopDataset, cache: FeatureCache, plan: Plan, log) -> Experimen
     best = FeatureSpec("best", best_colour.histograms + best_shape.histograms)
     best_combined = timed("best", lambda: protocol(spec=best))
     curves = timed("curves", lambda: _curves(cache, index, plan, bases, subsets))
-    stereo = timed("stereo", lambda: protocol(sensor="stereo"))
+    stereo = timed("stereo", lambda: protocol(sensor="stereo")) if has_stereo(dataset) else None
     means = {
         "combined": combined,
         "combined_paper_signature": paper_signature,
@@ -362,7 +366,9 @@ def _run(dataset: BopDataset, cache: FeatureCache, plan: Plan, log) -> Experimen
         shape_sweep=shape_rows,
         best=Best(best_colour_row, best_shape_row, best.to_dict()),
         learning_curves=curves,
-        sensors=Sensors(combined.mean, stereo.mean, stereo.std),
+        sensors=Sensors(combined.mean, None, None)
+        if stereo is None
+        else Sensors(combined.mean, stereo.mean, stereo.std),
         least_recognised=_least(combined, index),
         top_k=combined.top_k,
         features_computed=cache.computed,
@@ -379,7 +385,13 @@ def _bases(specs) -> dict:
     return out
 
 
-def _prefetch(cache: FeatureCache, index, bases: dict, subsets) -> None:
+def has_stereo(dataset: BopDataset) -> bool:
+    """Whether the dataset's first scene has stereo pairs (§IV-E needs them)."""
+    kinds = dataset.view_kinds(dataset.scene_ids()[0]).values()
+    return "stereo-left" in kinds
+
+
+def _prefetch(cache: FeatureCache, dataset: BopDataset, index, bases: dict, subsets) -> None:
     """Every histogram the experiments need at its base bins, one pass per
     (sensor, views, calibration) over the samples."""
     ids = [(r[0], r[1]) for r in index]
@@ -391,4 +403,5 @@ def _prefetch(cache: FeatureCache, index, bases: dict, subsets) -> None:
     cache.counts(ids, "kinect", (), "paper", colour)
     for views in subsets[:-1]:
         cache.counts(ids, "kinect", views, CALIBRATION, default)
-    cache.counts(ids, "stereo", (), CALIBRATION, default)
+    if has_stereo(dataset):
+        cache.counts(ids, "stereo", (), CALIBRATION, default)

@@ -35,7 +35,7 @@ import numpy as np
 
 import texrel
 from texrel import defaults
-from texrel.colour import CALIBRATIONS, calibration_from_params
+from texrel.colour import CALIBRATIONS, calibration_from_params, uncalibrated
 from texrel.dataset import BopDataset
 from texrel.errors import TexrelError
 from texrel.features import FeatureSpec
@@ -61,6 +61,7 @@ FEATURE_MODULES = (
     "texrel.colour",
     "texrel.dataset",
     "texrel.features",
+    "texrel.features_cache",
     "texrel.histograms",
     "texrel.jit",
     "texrel.recognize",
@@ -69,27 +70,44 @@ FEATURE_MODULES = (
     "texrel.stereo",
     "texrel.texlets",
 )
-# defaults read only after the signature is made (forest, pose, metrics), and the
-# default calibration method (texlet files hold every method's calibration)
-_NOT_FEATURES = ("FOREST_", "POSE_", "CANDIDATE_", "RECALL_", "ROTATION_", "SYMMETRY_")
+# defaults read only after the signature is made (forest, pose, metrics) or only by
+# the workspace check, and the default calibration method (texlet files hold every
+# method's calibration)
+_NOT_FEATURES = (
+    "FOREST_",
+    "POSE_",
+    "CANDIDATE_",
+    "RECALL_",
+    "ROTATION_",
+    "SYMMETRY_",
+    "BOP_",
+    "DISC_",
+    "GRID_",
+)
 _NOT_FEATURES_EXACT = ("CALIBRATION",)
 
 
 @lru_cache(maxsize=1)
 def code_version() -> str:
-    """A hash of the package version and the source of :data:`FEATURE_MODULES`."""
-    digest = hashlib.sha256(texrel.__version__.encode())
+    """A hash of the package version, the OpenCV and Open3D versions (SGBM,
+    plane and cluster fits) and the source of :data:`FEATURE_MODULES`."""
+    import cv2
+    import open3d
+
+    versions = f"{texrel.__version__} {cv2.__version__} {open3d.__version__}"
+    digest = hashlib.sha256(versions.encode())
     for name in FEATURE_MODULES:
         digest.update(Path(importlib.import_module(name).__file__).read_bytes())
     return digest.hexdigest()[:16]
 
 
 def feature_defaults() -> dict:
-    """The defaults of :mod:`texrel.defaults` that a signature depends on."""
+    """The defaults of :mod:`texrel.defaults` (every upper-case name) that a
+    signature may depend on."""
     return {
-        k: getattr(defaults, k)
-        for k in defaults.__all__
-        if not k.startswith(_NOT_FEATURES) and k not in _NOT_FEATURES_EXACT
+        k: v
+        for k, v in vars(defaults).items()
+        if k.isupper() and not k.startswith(_NOT_FEATURES) and k not in _NOT_FEATURES_EXACT
     }
 
 
@@ -141,7 +159,7 @@ def _stored_object(data, calibration: str | None) -> TableObject | None:
         if calibration is not None:
             key = f"cal_{calibration}{k}"
             if key not in data:
-                raise TexrelError(f"{name}: the colour checker could not be read for calibration")
+                raise TexrelError(uncalibrated(name))
             cal = calibration_from_params(calibration, data[key])
         raw = Texlets(data[f"pts{k}"], data[f"normals{k}"], data[f"rgb{k}"])
         parts.append(ViewTexlets(name, raw, cal))

@@ -5,17 +5,19 @@ owns most of its cluster's pixels (the visible-instance masks of every
 view); a cluster on no instance is a false detection. Recognition accuracy
 is over matched clusters; pose errors (:mod:`texrel.metrics`) and the
 recall in ``pose`` are over clusters recognised as the right object;
-``recall_over_all_instances`` counts every ground-truth instance of a
-trained object, missed or misrecognised ones as failures. Objects absent
-from the model's classes count towards the rejection rate: the share of
-them reported unknown.
+``recall_over_all_instances`` and the BOP 2019+ scores (``ar``, ``ar_vsd``,
+``ar_mssd``, ``ar_mspd``, overall and per object, measured in the frame
+sensor's camera with its depth as VSD's test depth) count every
+ground-truth instance of a trained object, missed or misrecognised ones as
+failures. Objects absent from the model's classes count towards the
+rejection rate: the share of them reported unknown.
 
 Outputs: ``results.csv`` (BOP results: ``scene_id,im_id,obj_id,score,R,t,
-time``, pose in the frame of one sensor, by default the dataset's first RGBD
-sensor in name order (:meth:`~texrel.dataset.BopDataset.rgbd_sensors`), t in
-mm, R row-major, time in seconds per image), ``metrics.json`` and ``overlays/*.png`` (the
-sensor's colour image, the aligned models in purple, the ground truth
-outlined in green, unknown clusters outlined in red).
+time``, pose in the frame of one sensor, by default the dataset's first
+RGBD sensor in name order (:meth:`~texrel.dataset.BopDataset.rgbd_sensors`),
+t in mm, R row-major, time in seconds per image), ``metrics.json`` and
+``overlays/*.png`` (the sensor's colour image, the aligned models in
+purple, the ground truth outlined in green, unknown clusters outlined in red).
 """
 
 from __future__ import annotations
@@ -28,11 +30,20 @@ import numpy as np
 from texrel.bop import PoseRow, write_json, write_png, write_results
 from texrel.camera import invert_pose
 from texrel.dataset import BopDataset
-from texrel.metrics import pose_errors, summarise
+from texrel.metrics import (
+    bop_scores,
+    model_depth,
+    mspd,
+    mssd,
+    pose_errors,
+    summarise,
+    symmetry_transforms,
+    vsd,
+)
 from texrel.pose import STAGES, Detection, estimate, mesh_cloud
 from texrel.recognize import Model
 
-__all__ = ["match", "overlay", "run"]
+__all__ = ["bop_errors", "match", "overlay", "run"]
 _PURPLE, _GREEN, _RED = (170, 40, 200), (40, 220, 60), (230, 30, 30)
 
 
@@ -124,23 +135,21 @@ def run(
     """
     frame = frame or dataset.rgbd_sensors()[0]
     infos = dataset.models_info()
-    clouds: dict = {}
+    read, clouds = {}, {}
 
-    vertices: dict = {}
-
-    def model_pts(obj_id):  # each model is read once
-        if obj_id not in vertices:
-            vertices[obj_id] = dataset.model(obj_id).pts / 1000.0
-        return vertices[obj_id]
+    def mesh(obj_id):  # each model is read once
+        if obj_id not in read:
+            read[obj_id] = dataset.model(obj_id)
+        return read[obj_id]
 
     def cloud(obj_id):
         if obj_id not in clouds:
-            clouds[obj_id] = mesh_cloud(dataset.model(obj_id))
+            clouds[obj_id] = mesh_cloud(mesh(obj_id))
         return clouds[obj_id]
 
     known = {int(c) for c in model.classes}
     meshes = {o: cloud(o) for o in sorted(known & set(infos))} if source == "mesh" else None
-    records, rows, images, overlays, instances = [], [], [], {}, []
+    records, rows, images, overlays, targets, width = [], [], [], {}, [], 0
     for scene_id in dataset.scene_ids():
         for im_id in dataset.image_ids(scene_id):
             sample = dataset.read(scene_id, im_id)
@@ -150,7 +159,7 @@ def run(
             images.append(seconds)
             owners = match(detections, sample.truth.masks)
             view = sample.capture.view(frame)
-            camera, rgb = view.camera, view.rgb
+            camera, rgb, width = view.camera, view.rgb, view.camera.width
             drawn, outlines = [], []
             for det, owner in zip(detections, owners, strict=True):
                 truth = sample.truth.objects[owner - 1] if owner else None
@@ -159,6 +168,7 @@ def run(
                     "im_id": im_id,
                     "obj_id": det.obj_id,
                     "gt_obj_id": truth.obj_id if truth else None,
+                    "instance": owner,
                     "confidence": det.confidence,
                     "score": det.score,
                     "fit": det.fit,
@@ -182,16 +192,16 @@ def run(
                     if det.obj_id in infos:  # the tables' models hold the objects on them
                         drawn.append(cloud(det.obj_id).pts @ T[:3, :3].T + T[:3, 3])
                     if truth is not None and truth.obj_id == det.obj_id:
-                        rec["errors"] = pose_errors(
-                            det.world_from_object,
-                            truth.world_from_object,
-                            model_pts(det.obj_id),
-                            infos[det.obj_id],
-                        )
+                        args = (det.world_from_object, truth.world_from_object)
+                        info = infos[det.obj_id]
+                        rec["errors"] = pose_errors(*args, mesh(det.obj_id).pts / 1000.0, info)
+                        rec["bop"] = bop_errors(*args, mesh(det.obj_id), info, view)
                 elif det.obj_id is None and frame in det.cluster.masks:
                     outlines.append((det.cluster.masks[frame], _RED))
                 records.append(rec)
-            instances += [o.obj_id for o in sample.truth.objects]
+            posed = {r["instance"]: r.get("bop") for r in records[len(records) - len(owners) :]}
+            for k, o in enumerate(sample.truth.objects, start=1):
+                targets.append((o.obj_id, posed.get(k)))
             truth_map = sample.truth.masks.get(frame)
             if truth_map is not None:
                 outlines += [(truth_map == k + 1, _GREEN) for k in range(len(sample.truth.objects))]
@@ -199,9 +209,43 @@ def run(
             if log:
                 found = len(detections)
                 log(f"pose: scene {scene_id} image {im_id}: {found} clusters, {seconds:.2f} s")
-    metrics = {"frame": frame, **_metrics(records, known, images, source, instances)}
+    metrics = {"frame": frame, **_metrics(records, known, images, source, targets, width)}
     _write(out, rows, metrics, overlays)
     return metrics
+
+
+def bop_errors(T_est, T_gt, mesh, info: dict, view) -> dict:
+    """The BOP 2019+ errors of one estimate in a view's camera.
+
+    Parameters
+    ----------
+    T_est, T_gt : (4, 4) float
+        world_from_object, metres.
+    mesh : texrel.bop.MeshModel
+    info : dict
+        Its ``models_info.json`` entry.
+    view : View
+        The camera the errors are measured in; its depth is the test depth
+        of VSD (none: the model is visible wherever it projects).
+
+    Returns
+    -------
+    dict of ``mssd`` (mm), ``mspd`` (px), ``vsd`` (one error per τ of
+    ``BOP_FRACTIONS``) and ``diameter`` (mm), as :func:`texrel.metrics.bop_scores` reads.
+    """
+    camera = view.camera
+    syms = symmetry_transforms(info)
+    pts = mesh.pts / 1000.0
+    c_est, c_gt = camera.camera_from_world @ T_est, camera.camera_from_world @ T_gt
+    test = view.depth if view.depth is not None else np.full((camera.height, camera.width), np.nan)
+    depths = [model_depth(mesh, camera, T) for T in (T_est, T_gt)]
+    diameter = float(info["diameter"])
+    return {
+        "mssd": mssd(T_est, T_gt, pts, syms),
+        "mspd": mspd(c_est, c_gt, pts, syms, camera.K),
+        "vsd": vsd(*depths, test, camera, diameter).tolist(),
+        "diameter": diameter,
+    }
 
 
 def _stage_stats(records: list[dict]) -> dict:
@@ -220,14 +264,16 @@ def _stage_stats(records: list[dict]) -> dict:
 
 
 def _metrics(
-    records: list[dict], known: set, images: list[float], source: str, instances: list[int]
+    records: list[dict], known: set, images: list[float], source: str, targets: list, width: int
 ) -> dict:
+    """Recognition, pose and BOP figures; ``targets`` lists each ground-truth
+    instance's (obj_id, BOP errors or None when it got no right pose)."""
     matched = [r for r in records if r["gt_obj_id"] is not None]
     in_training = [r for r in matched if r["gt_obj_id"] in known]
     absent = [r for r in matched if r["gt_obj_id"] not in known]
     right = [r for r in in_training if r["obj_id"] == r["gt_obj_id"]]
     errors = [r["errors"] for r in right if "errors" in r]
-    trained = [o for o in instances if o in known]
+    trained = [o for o, _ in targets if o in known]
     per_object = {}
     for obj_id in sorted({r["gt_obj_id"] for r in in_training}):
         mine = [r for r in in_training if r["gt_obj_id"] == obj_id]
@@ -236,6 +282,7 @@ def _metrics(
             "clusters": len(mine),
             "recognised": len(good),
             **summarise(good),
+            **bop_scores([e for o, e in targets if o == obj_id], width),
         }
     return {
         "source": source,
@@ -252,7 +299,8 @@ def _metrics(
         "false_flags": (float(np.mean([not r["verified"] for r in right])) if right else None),
         "absent_clusters": len(absent),
         "pose": summarise(errors),
-        "instances": len(instances),
+        "instances": len(targets),
+        **bop_scores([e for o, e in targets if o in known], width),
         "recall_over_all_instances": (
             sum(e["correct"] for e in errors) / len(trained) if trained else None
         ),

@@ -25,7 +25,14 @@ from texrel.bop import write_bytes
 from texrel.capture import Capture, View
 from texrel.classifier import TexletForest
 from texrel.clouds import References, fuse_clouds, view_cloud
-from texrel.colour import calibrate, check_method, patches_in_frame, read_patches
+from texrel.colour import (
+    calibrate,
+    check_method,
+    correct_colours,
+    patches_in_frame,
+    read_patches,
+    uncalibrated,
+)
 from texrel.defaults import CALIBRATION, CANDIDATE_THRESHOLD
 from texrel.errors import TexrelError
 from texrel.features import DEFAULT, FeatureSpec
@@ -103,19 +110,22 @@ def sensor_views(capture: Capture, settings: Settings) -> list[View]:
     ``settings.views`` names RGBD views, stereo pairs or their left cameras.
     """
     pairs = capture.stereo_pairs()
-    if settings.views:
-        names = {v.name for v in capture.rgbd_views} | set(pairs)
-        names |= {left.name for left, _ in pairs.values()}
-        unknown = sorted(set(settings.views) - names)
-        if unknown:
-            raise TexrelError(f"capture has no views {unknown}; it has {sorted(names)}")
-    wanted = lambda *names: not settings.views or bool(set(names) & set(settings.views))  # noqa: E731
-    if settings.kinds == SENSOR_KINDS["kinect"]:
-        return [v for v in capture.rgbd_views if wanted(v.name)]
+    rgbd = settings.kinds == SENSOR_KINDS["kinect"]
+    if rgbd:  # each source by the names that choose it
+        sources = {v.name: {v.name} for v in capture.rgbd_views}
+    else:
+        sources = {pair: {pair, left.name} for pair, (left, _) in pairs.items()}
+    what = "RGBD views" if rgbd else "stereo pairs"
+    unknown = sorted(set(settings.views) - set().union(*sources.values()))
+    if not sources or unknown:
+        named = f" {unknown}" if unknown else ""
+        raise TexrelError(f"capture has no {what}{named}; it has {sorted(sources)}")
+    wanted = set(settings.views)
+    chosen = [k for k, names in sources.items() if not wanted or names & wanted]
+    if rgbd:
+        return [capture.view(name) for name in chosen]
     return [
-        View(left.camera, left.rgb, sgbm_depth(left, right), "rgbd")
-        for pair, (left, right) in pairs.items()
-        if wanted(pair, left.name)
+        View(pairs[p][0].camera, pairs[p][0].rgb, sgbm_depth(*pairs[p]), "rgbd") for p in chosen
     ]
 
 
@@ -135,8 +145,7 @@ def corrected(texlets: Texlets, calibration) -> Texlets:
     """
     if calibration is None or not len(texlets):
         return texlets
-    rgb = np.clip(calibration.correct(texlets.rgb * 255.0) / 255.0, 0, 1)
-    return Texlets(texlets.pts, texlets.normals, rgb)
+    return Texlets(texlets.pts, texlets.normals, correct_colours(texlets.rgb, calibration))
 
 
 @dataclass(frozen=True, eq=False)
@@ -204,10 +213,7 @@ def table_objects(
         for view in views:
             calibrations[view.name] = view_calibration(view, capture.checker, settings.calibration)
             if calibrations[view.name] is None:
-                raise TexrelError(
-                    f"view {view.name!r}: the colour checker is out of frame, "
-                    "so its colours cannot be calibrated"
-                )
+                raise TexrelError(uncalibrated(view.name))
     out = []
     for cl in clusters:
         parts = tuple(

@@ -11,6 +11,7 @@ import numpy as np
 
 from texrel.bop import write_bytes, write_json
 from texrel.dataset import BopDataset
+from texrel.defaults import CALIBRATION
 from texrel.results import PAPER, ExperimentResults
 
 __all__ = ["FIGURES", "write_report"]
@@ -201,13 +202,11 @@ def write_report(results: ExperimentResults, dataset: BopDataset, out: Path) -> 
         FIGURES["fig13_combined.png"],
     )
     _curves_plot(out / "fig14_learning_curves.png", results.learning_curves)
-    sensors = results.sensors
+    bars = [("Kinect", results.sensors.kinect, results.protocol.std)]
+    if results.sensors.stereo is not None:
+        bars.append(("stereo", results.sensors.stereo, results.sensors.stereo_std))
     _bars(
-        out / "fig15_sensors.png",
-        ["Kinect", "stereo"],
-        [sensors.kinect, sensors.stereo],
-        [results.protocol.std, sensors.stereo_std],
-        FIGURES["fig15_sensors.png"],
+        out / "fig15_sensors.png", *map(list, zip(*bars, strict=True)), FIGURES["fig15_sensors.png"]
     )
     index_of = {}
     for item in results.least_recognised:
@@ -233,7 +232,7 @@ def write_report(results: ExperimentResults, dataset: BopDataset, out: Path) -> 
 
 
 def _markdown(results: ExperimentResults, dataset: BopDataset) -> str:
-    cs, curves = results.combined_vs_single, results.learning_curves
+    cs, curves, runs = results.combined_vs_single, results.learning_curves, results.protocol.runs
     manifest_path = dataset.root / "manifest.json"
     manifest = json.loads(manifest_path.read_text()) if manifest_path.exists() else {}
     pct = lambda v: None if v is None else 100.0 * v  # noqa: E731
@@ -242,7 +241,11 @@ def _markdown(results: ExperimentResults, dataset: BopDataset) -> str:
     largest = max((int(k) for k in every), default=None)
     at = lambda v, n: pct(curves.get(str(v), {}).get(str(n)))  # noqa: E731
     one, five = at(views, 1), at(views, 5)
-    v3, v2, v1 = at(views, largest), at(views - 1, largest), at(1, largest)
+    # all views, one fewer and one (the paper's 3, 2 and 1); None where they coincide
+    v3 = at(views, largest)
+    v2 = at(views - 1, largest) if views >= 3 else None
+    v1 = at(1, largest) if views >= 2 else None
+    stereo = results.sensors.stereo
     lines = [
         "# texrel: the paper's experiments on the simulated benchmark",
         "",
@@ -295,20 +298,25 @@ def _markdown(results: ExperimentResults, dataset: BopDataset) -> str:
         ),
         _row(
             "Kinect over stereo (points)",
-            pct(results.sensors.kinect - results.sensors.stereo),
+            None if stereo is None else pct(results.sensors.kinect - stereo),
             PAPER["kinect_vs_stereo"],
             " pt",
         ),
         _row("top-k at 0.25", pct(results.top_k), PAPER["top_k"]),
         "",
-        f"Calibration, colour only: {pct(cs.colour):.1f} % with the linear-RGB "
+        f"Calibration, colour only: {pct(cs.colour):.1f} % with the default ({CALIBRATION}) "
         f"calibration, {pct(cs.colour_paper_calibration):.1f} % with the paper's "
         f"eqs. (1, 2), {pct(cs.colour_uncalibrated):.1f} % raw; per held-out preset "
         f"`{json.dumps(results.calibration_by_held_out)}`.",
         "",
+        f"Samples where segmentation found no object, over the headline protocol's "
+        f"{len(runs)} runs: {sum(r.train_no_object for r in runs)} training samples "
+        f"(left out) and {sum(r.test_no_object for r in runs)} test samples (counted as "
+        "wrong answers).",
+        "",
         "## Reading",
         "",
-        *_reading(results, v1, v2, v3),
+        *_reading(results, views, v1, v2, v3),
         "",
         "## Figures",
         "",
@@ -344,12 +352,19 @@ _BARS = (
 )
 
 
-def _reading(results, v1, v2, v3) -> list[str]:
+def _reading(results, views: int, v1, v2, v3) -> list[str]:
     """Each of the paper's effects: holds with the paper's sign or not."""
     cs, sensors = results.combined_vs_single, results.sensors
+    paper = PAPER["combined"] / 100.0
     checks = [
-        ("three views beat two, two beat one", None if None in (v1, v2, v3) else v3 > v2 > v1),
-        ("Kinect beats stereo", sensors.kinect > sensors.stereo),
+        (
+            f"{views} views beat {views - 1}, {views - 1} beat 1",
+            None if None in (v1, v2, v3) else v3 > v2 > v1,
+        ),
+        (
+            "Kinect beats stereo",
+            None if sensors.stereo is None else sensors.kinect > sensors.stereo,
+        ),
         ("calibration helps colour under held-out light", cs.colour > cs.colour_uncalibrated),
         (
             "the paper's calibration (eqs. 1, 2) helps colour under held-out light",
@@ -359,10 +374,10 @@ def _reading(results, v1, v2, v3) -> list[str]:
             "combined beats shape only and colour only",
             cs.combined > max(cs.shape, cs.colour),
         ),
-        ("combined reaches the paper's 94 %", cs.combined >= 0.94),
+        (f"combined reaches the paper's {PAPER['combined']:.0f} %", cs.combined >= paper),
         (
             "combined with the paper's signature and forest reaches 94 %",
-            cs.combined_paper >= 0.94,
+            cs.combined_paper >= paper,
         ),
     ]
     return [

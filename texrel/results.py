@@ -75,11 +75,15 @@ class Plan:
 @dataclass(frozen=True)
 class ProtocolRun:
     """One forest of the §IV-B protocol: trained on the other presets, tested
-    on ``held_out``, grown with ``seed``; its ``accuracy`` (trace mean)."""
+    on ``held_out``, grown with ``seed``; its ``accuracy`` (trace mean), and
+    how many training and test samples had no object (left out of training,
+    wrong answers in the test)."""
 
     held_out: str
     seed: int
     accuracy: float
+    train_no_object: int
+    test_no_object: int
 
 
 @dataclass(frozen=True)
@@ -144,11 +148,11 @@ class Best:
 
 @dataclass(frozen=True)
 class Sensors:
-    """Fig. 15: Kinect against stereo depth."""
+    """Fig. 15: Kinect against stereo depth (None without stereo pairs)."""
 
     kinect: float
-    stereo: float
-    stereo_std: float
+    stereo: float | None
+    stereo_std: float | None
 
 
 @dataclass(frozen=True)

@@ -23,7 +23,9 @@ from texrel.recognize import Model, Settings, signature, table_objects
 from texrel.texlets import Texlets
 from texrel.workers import process_pool
 
-__all__ = ["evaluate", "extract_features", "sample_features", "select", "train"]
+__all__ = ["NO_OBJECT", "evaluate", "extract_features", "sample_features", "select", "train"]
+
+NO_OBJECT = 0  # the confusion matrix's label for "no object found" (BOP ids start at 1)
 
 
 def select(dataset: BopDataset, lighting=None, per_object: int | None = None, seed: int = 0):
@@ -91,8 +93,10 @@ def extract_features(
     -------
     dict with ``X`` (n, f), ``y`` (n,) obj ids, ``ids`` (n, 2) (scene, image)
     and ``seconds`` per sample (and, when asked, ``clouds``, a list of
-    object-frame clouds, and their ground-truth ``poses`` (n, 4, 4));
-    samples where nothing was found are skipped and counted in ``missed``.
+    object-frame clouds, and their ground-truth ``poses`` (n, 4, 4)); a
+    sample where nothing was found keeps its row, NaN in ``X`` (None in
+    ``clouds``), and is counted in ``missed``: training skips it, evaluation
+    counts it as a wrong answer.
     """
     chosen = select(dataset, lighting, per_object, seed)
     t0 = time.perf_counter()
@@ -103,19 +107,19 @@ def extract_features(
             results = list(_logged(results, log))
     else:
         results = list(_logged(map(_work, jobs_), log))
-    kept = [(ids, r) for ids, r in zip(chosen, results, strict=True) if r[1] is not None]
-    if not kept:
-        raise TexrelError(f"{dataset.folder}: no samples with a recognisable object")
+    if not chosen:
+        raise TexrelError(f"{dataset.folder}: no samples (check --lighting)")
+    none = np.full(settings.spec.size, np.nan)
     out = {
-        "X": np.array([r[1] for _, r in kept]),
-        "y": np.array([r[0] for _, r in kept]),
-        "ids": np.array([ids for ids, _ in kept]),
-        "missed": len(chosen) - len(kept),
-        "seconds": (time.perf_counter() - t0) / max(len(chosen), 1),
+        "X": np.array([none if r[1] is None else r[1] for r in results]),
+        "y": np.array([r[0] for r in results]),
+        "ids": np.array(chosen),
+        "missed": sum(r[1] is None for r in results),
+        "seconds": (time.perf_counter() - t0) / len(chosen),
     }
     if keep_clouds:
-        out["clouds"] = [r[2] for _, r in kept]
-        out["poses"] = np.array([r[3] for _, r in kept]).reshape(-1, 4, 4)
+        out["clouds"] = [r[2] for r in results]
+        out["poses"] = np.array([r[3] for r in results]).reshape(-1, 4, 4)
     return out
 
 
@@ -135,17 +139,33 @@ def _object_frame(cloud: Texlets, world_from_object: np.ndarray) -> Texlets:
 def train(X, y, settings: Settings, seed: int = 0, clouds=None, poses=None) -> Model:
     """Fit the forest and wrap it as a :class:`Model`; with the samples'
     object-frame ``clouds`` and ground-truth ``poses`` (n, 4, 4) the model
-    also keeps them as pose references."""
-    references = None if clouds is None else References.build(X, y, poses, clouds)
+    also keeps them as pose references. Rows of NaN (no object found) are
+    left out."""
+    found = np.flatnonzero(~np.isnan(np.asarray(X, np.float64)).any(axis=1))
+    if not len(found):
+        raise TexrelError("no training sample with an object: nothing to train on")
+    X, y = np.asarray(X)[found], np.asarray(y)[found]
+    references = None
+    if clouds is not None:
+        kept = [clouds[k] for k in found]
+        references = References.build(X, y, np.asarray(poses)[found], kept)
     return Model.from_forest(settings, TexletForest(random_state=seed).fit(X, y), references)
 
 
 def evaluate(model: Model, X, y, threshold: float = CANDIDATE_THRESHOLD) -> dict:
-    """Accuracy figures of a model on labelled signatures."""
-    votes = model.votes(X)
+    """Accuracy figures of a model on labelled signatures.
+
+    A row of NaN (no object found) is a wrong answer, predicted as
+    ``NO_OBJECT`` (0, never a BOP obj_id) in the confusion matrix; ``no_object``
+    counts them.
+    """
+    X = np.atleast_2d(np.asarray(X, np.float64))
+    found = ~np.isnan(X).any(axis=1)
+    votes = np.zeros((len(X), len(model.classes)), np.int64)
+    votes[found] = model.votes(X[found]) if found.any() else 0
     share = votes / len(model.trees)
-    pred = model.classes[np.argmax(votes, axis=1)]
-    labels = np.union1d(model.classes, np.unique(y))
+    pred = np.where(found, model.classes[np.argmax(votes, axis=1)], NO_OBJECT)
+    labels = np.union1d(np.union1d(model.classes, np.unique(y)), pred)
     index = {v: k for k, v in enumerate(labels)}
     confusion = np.zeros((len(labels), len(labels)), np.int64)
     for t, p in zip(y, pred, strict=True):
@@ -163,4 +183,5 @@ def evaluate(model: Model, X, y, threshold: float = CANDIDATE_THRESHOLD) -> dict
         "labels": labels.tolist(),
         "confusion": confusion.tolist(),
         "samples": len(y),
+        "no_object": int((~found).sum()),
     }

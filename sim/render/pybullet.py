@@ -49,9 +49,7 @@ def opengl_projection(camera: Camera, near: float, far: float) -> np.ndarray:
 def normals_from_depth(camera: Camera, depth: np.ndarray) -> np.ndarray:
     """(H, W, 3) float32 camera-frame normals from central differences of a
     depth image, facing the camera; 0 where a neighbour is missing."""
-    pts = camera.lift(camera.pixel_grid().reshape(-1, 2), depth.reshape(-1))
-    pts = (pts - camera.centre) @ camera.world_from_camera[:3, :3]
-    pts = pts.reshape(camera.height, camera.width, 3)
+    pts = camera.rays("camera") * np.asarray(depth, np.float64)[..., None]
     du = np.zeros_like(pts)
     dv = np.zeros_like(pts)
     du[:, 1:-1] = pts[:, 2:] - pts[:, :-2]

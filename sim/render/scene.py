@@ -176,9 +176,7 @@ def silhouettes(scene: RenderScene, camera) -> np.ndarray:
         u1, v1 = np.clip(np.ceil(uv[ok].max(axis=0)).astype(int) + 1, 0, [w - 1, h - 1])
         if u0 > u1 or v0 > v1:
             continue
-        u, v = np.meshgrid(np.arange(u0, u1 + 1), np.arange(v0, v1 + 1))
-        grid = np.column_stack([u.ravel(), v.ravel()]).astype(np.float64)
-        dirs = camera.lift(grid, np.ones(len(grid))) - camera.centre
+        dirs = camera.rays()[v0 : v1 + 1, u0 : u1 + 1].reshape(-1, 3)
         rays = np.hstack([np.broadcast_to(camera.centre, dirs.shape), dirs]).astype(np.float32)
         alone = o3d.t.geometry.RaycastingScene()
         alone.add_triangles(
@@ -186,5 +184,5 @@ def silhouettes(scene: RenderScene, camera) -> np.ndarray:
             o3d.core.Tensor(part.faces.astype(np.uint32)),
         )
         hit = np.isfinite(alone.cast_rays(o3d.core.Tensor(rays))["t_hit"].numpy())
-        out[k, v0 : v1 + 1, u0 : u1 + 1] = hit.reshape(u.shape)
+        out[k, v0 : v1 + 1, u0 : u1 + 1] = hit.reshape(v1 - v0 + 1, u1 - u0 + 1)
     return out

@@ -368,7 +368,7 @@ def test_exported_models_keep_part_colours(tmp_path):
     from texrel.bop import read_model_ply
 
     objs = load_objects(write_set(tmp_path, f'{H}{BOX}colours = {{ top = "#00ff00" }}\n'))
-    export_models(objs, tmp_path / "models")
+    export_models(objs, tmp_path)
     ply = read_model_ply(tmp_path / "models" / "obj_000001.ply")
     up = ply.normals[:, 2] > 0.99
     assert up.sum() == 6  # two triangles, three vertices each

@@ -78,3 +78,25 @@ def test_votes_count_every_tree_when_trees_miss_classes():
     assert (votes.sum(axis=1) == 30).all()
     assert np.array_equal(votes, Model.from_forest(Settings(), forest).votes(X))
     assert (forest.predict(X) == y).mean() > 0.5  # chance is 0.05
+
+
+def test_a_sample_without_an_object_is_left_out_of_training_and_wrong_in_evaluation(blobs):
+    from texrel.training import NO_OBJECT, evaluate, train
+
+    X, y = blobs
+    missing = X.copy()
+    missing[::10] = np.nan  # 12 of 120 samples where segmentation found nothing
+    model = train(missing, y, Settings(), seed=1)
+    reference = train(X[~np.isnan(missing).any(axis=1)], y[~np.isnan(missing).any(axis=1)],
+                      Settings(), seed=1)  # fmt: skip
+    assert all(np.array_equal(a["threshold"], b["threshold"])
+               for a, b in zip(model.trees, reference.trees, strict=True))  # fmt: skip
+    full = evaluate(model, X, y)
+    scores = evaluate(model, missing, y)
+    assert full["accuracy"] == 1.0 and full["no_object"] == 0
+    assert scores["no_object"] == 12 and scores["samples"] == 120
+    # two misses in each object's 20 samples: every recall and the mean lose 10 %
+    assert scores["accuracy"] == pytest.approx(0.9)
+    assert scores["top_k_accuracy"] == pytest.approx(0.9)
+    column = scores["labels"].index(NO_OBJECT)
+    assert sum(row[column] for row in scores["confusion"]) == 12

@@ -174,7 +174,10 @@ def dataset(tmp_path_factory):
 def test_train_evaluate_recognize_and_pose_on_a_plain_bop_dataset(dataset, tmp_path, capsys):
     model = tmp_path / "model.npz"
     assert main(["train", "--data", str(dataset), "--out", str(model), "--no-calibration"]) == 0
-    assert "trained on 18 samples of 3 objects (0 without an object" in capsys.readouterr().out
+    assert (
+        "trained on 18 samples of 3 objects (0 without an object left out"
+        in capsys.readouterr().out
+    )
     scores = tmp_path / "scores.json"
     assert (
         main(["evaluate", "--data", str(dataset), "--model", str(model), "--out", str(scores)]) == 0
@@ -192,6 +195,8 @@ def test_train_evaluate_recognize_and_pose_on_a_plain_bop_dataset(dataset, tmp_p
         assert metrics["frame"] == "cam_a" and metrics["images"] == 2
         assert metrics["recognition_accuracy"] == 1.0, source
         assert metrics["pose"]["recall"] >= 5 / 6, (source, metrics["pose"])
+        parts = [metrics[k] for k in ("ar_vsd", "ar_mssd", "ar_mspd")]
+        assert metrics["ar"] == pytest.approx(np.mean(parts)) and metrics["ar"] >= 0.75, parts
         # results.csv holds the poses in cam_a's frame: check them against scene_gt_cam_a
         rows = (out / "results.csv").read_text().splitlines()[1:]
         assert len(rows) == 6

@@ -35,9 +35,10 @@ def world(tmp_path_factory):
     cell = load_cell(ROOT / "scenes" / "workcell.toml")
     objects = load_objects(ROOT / "scenes" / "objects100.toml")
     renderer = create_renderer("raycast")
-    folder = tmp_path_factory.mktemp("models")
+    folder = tmp_path_factory.mktemp("set")
     ids = (*KNOWN, ABSENT)
     export_models(ObjectSet(objects.name, objects.file, tuple(objects.get(i) for i in ids)), folder)
+    folder = folder / "models"
     settings = Settings()
     X, y, poses, clouds = [], [], [], []
     with Placer() as placer:

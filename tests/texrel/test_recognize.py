@@ -108,8 +108,13 @@ def test_stereo_sensor_and_view_selection(captures):
     one = describe(capture, Settings(views=("kinect2",)))
     stereo = describe(capture, Settings(sensor="stereo", views=("stereo1", "stereo3")))
     assert one is not None and stereo is not None and one.shape == stereo.shape
-    with pytest.raises(TexrelError, match="no views"):
+    with pytest.raises(TexrelError, match=r"no RGBD views \['kinect9'\]; it has \['kinect1'"):
         describe(capture, Settings(views=("kinect9",)))
+    with pytest.raises(TexrelError, match=r"no RGBD views \['stereo1'\]"):
+        describe(capture, Settings(views=("stereo1",)))  # a pair, but the sensor is kinect
+    rgbd_only = Capture(capture.rgbd_views, capture.lighting, capture.checker)
+    with pytest.raises(TexrelError, match=r"no stereo pairs; it has \[\]"):
+        describe(rgbd_only, Settings(sensor="stereo"))
 
 
 def test_bad_inputs_give_clear_errors(captures, tmp_path):
