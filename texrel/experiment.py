@@ -29,12 +29,13 @@ import numpy as np
 
 from texrel.classifier import TexletForest
 from texrel.dataset import BopDataset
-from texrel.defaults import CALIBRATION, FOREST_MAX_DEPTH, FOREST_PAPER_DEPTH
+from texrel.defaults import CALIBRATION, FOREST_MAX_DEPTH, FOREST_MIN_SPLIT, FOREST_PAPER_DEPTH
 from texrel.errors import TexrelError
 from texrel.features import DEFAULT, PRESETS, FeatureSpec, HistogramSpec
 from texrel.features_cache import FeatureCache
 from texrel.recognize import Model, Settings
 from texrel.results import (
+    PAPER,
     Best,
     CombinedVsSingle,
     ExperimentResults,
@@ -42,12 +43,21 @@ from texrel.results import (
     Plan,
     ProtocolResult,
     ProtocolRun,
+    Row,
     Sensors,
     SweepRow,
 )
 from texrel.training import evaluate
 
-__all__ = ["learning_split", "protocol_splits", "run", "view_subsets"]
+__all__ = [
+    "PAPER_SETTINGS",
+    "departures",
+    "learning_split",
+    "protocol_row",
+    "protocol_splits",
+    "run",
+    "view_subsets",
+]
 
 
 def _index(dataset: BopDataset, objects: int | None) -> list[tuple[int, int, int, str]]:
@@ -122,9 +132,8 @@ def _fit_score(
     ok_train = [k for k in train if not np.isnan(X[k]).any()]
     if not ok_train:
         raise TexrelError(f"{settings.sensor}: no training sample with an object")
-    split = 2 if len(ok_train) < 5 * len(set(y[ok_train])) else 5
     forest = TexletForest(
-        random_state=seed, max_depth=depth, min_samples_split=split, n_jobs=_THREADS
+        random_state=seed, max_depth=depth, min_samples_split=FOREST_MIN_SPLIT, n_jobs=_THREADS
     )
     forest.fit(X[ok_train], y[ok_train])
     scores = evaluate(Model.from_forest(settings, forest), X[test], y[test])
@@ -150,7 +159,9 @@ def _protocol(
         for seed in range(seeds):
             s = _fit_score(X, y, train, test, seed, settings, depth)
             runs.append(
-                ProtocolRun(held, seed, s["accuracy"], s["train_no_object"], s["no_object"])
+                ProtocolRun(
+                    held, seed, s["accuracy"], len(test), s["train_no_object"], s["no_object"]
+                )
             )
             topk.append(s["top_k_accuracy"])
             c = np.array(s["confusion"])
@@ -164,6 +175,7 @@ def _protocol(
     return ProtocolResult(
         settings=settings.to_dict(),
         forest_depth=depth,
+        min_samples_split=FOREST_MIN_SPLIT,
         mean=float(acc.mean()),
         std=float(acc.std()),
         runs=runs,
@@ -309,6 +321,12 @@ def _run(dataset: BopDataset, cache: FeatureCache, plan: Plan, log) -> Experimen
     def protocol(**kw):
         return _protocol(cache, index, Settings(**kw), plan, plan.seeds, bases)
 
+    paper_configuration = timed(
+        "paper_configuration",
+        lambda: _protocol(
+            cache, index, PAPER_SETTINGS, plan, plan.seeds, bases, depth=FOREST_PAPER_DEPTH
+        ),
+    )
     combined = timed("protocol", protocol)
     paper_signature = timed("paper_signature", lambda: protocol(spec=PRESETS["paper"]))
     paper = timed(
@@ -339,6 +357,19 @@ def _run(dataset: BopDataset, cache: FeatureCache, plan: Plan, log) -> Experimen
     best_combined = timed("best", lambda: protocol(spec=best))
     curves = timed("curves", lambda: _curves(cache, index, plan, bases, subsets))
     stereo = timed("stereo", lambda: protocol(sensor="stereo")) if has_stereo(dataset) else None
+    named = [
+        ("paper configuration", paper_configuration, PAPER["combined"]),
+        ("combined (default)", combined, PAPER["combined"]),
+        ("combined, the paper's signature", paper_signature, PAPER["combined"]),
+        ("combined, the paper's signature and forest", paper, PAPER["combined"]),
+        ("best combined of the sweeps", best_combined, PAPER["combined"]),
+        ("shape only", shape, PAPER["shape"]),
+        ("colour only", colour, PAPER["colour"]),
+        ("colour only, the paper's calibration", colour_paper, PAPER["colour"]),
+        ("colour only, uncalibrated", colour_raw, PAPER["colour"]),
+    ]
+    if stereo is not None:
+        named.append(("stereo", stereo, PAPER["combined"] - PAPER["kinect_vs_stereo"]))
     means = {
         "combined": combined,
         "combined_paper_signature": paper_signature,
@@ -350,6 +381,7 @@ def _run(dataset: BopDataset, cache: FeatureCache, plan: Plan, log) -> Experimen
         "best_combined": best_combined,
     }
     return ExperimentResults(
+        rows=[protocol_row(name, r, figure) for name, r, figure in named],
         plan=plan,
         samples=len(index),
         objects=len({r[2] for r in index}),
@@ -383,6 +415,55 @@ def _bases(specs) -> dict:
         for h in spec.histograms:
             out[h.relations] = math.lcm(out.get(h.relations, 1), h.bins)
     return out
+
+
+# what the paper ran (§III-H, §IV-B, C): its signature, eqs. (1, 2), all Kinect views
+PAPER_SETTINGS = Settings(spec=PRESETS["paper"], calibration="paper")
+
+
+def departures(result: ProtocolResult) -> list[str]:
+    """Where a protocol result's configuration departs from the paper's."""
+    s, paper = result.settings, PAPER_SETTINGS.to_dict()
+    colour = any(set(h["relations"]) & set("LabHSV") for h in s["spec"]["histograms"])
+    out = []
+    if s["spec"] != paper["spec"]:
+        out.append(f"signature {s['spec']['name']}")
+    if result.forest_depth != FOREST_PAPER_DEPTH:
+        out.append(f"forest depth {result.forest_depth}")
+    if result.min_samples_split != FOREST_MIN_SPLIT:
+        out.append(f"min samples split {result.min_samples_split}")
+    if colour and not s["calibrate"]:
+        out.append("no calibration")
+    elif colour and s["calibration"] != paper["calibration"]:
+        out.append(f"calibration {s['calibration']}")
+    if s["sensor"] != paper["sensor"]:
+        out.append(f"sensor {s['sensor']}")
+    if s["views"]:
+        out.append(f"views {','.join(s['views'])}")
+    return out
+
+
+def protocol_row(name: str, result: ProtocolResult, paper: float | None) -> Row:
+    """One row of ``results.json``'s ``rows``: a configuration under the §IV-B protocol."""
+    s = result.settings
+    return Row(
+        name=name,
+        departures=departures(result),
+        signature=s["spec"]["name"],
+        forest_depth=result.forest_depth,
+        min_samples_split=result.min_samples_split,
+        calibration=s["calibration"] if s["calibrate"] else None,
+        sensor=s["sensor"],
+        views=list(s["views"]),
+        protocol="§IV-B: train on the other presets, test on the held-out one, each in turn",
+        runs=len(result.runs),
+        mean=result.mean,
+        std=result.std,
+        n_test=sum(r.test_samples for r in result.runs),
+        n_no_object=sum(r.test_no_object for r in result.runs),
+        n_train_no_object=sum(r.train_no_object for r in result.runs),
+        paper=paper,
+    )
 
 
 def has_stereo(dataset: BopDataset) -> bool:

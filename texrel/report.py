@@ -12,7 +12,7 @@ import numpy as np
 from texrel.bop import write_bytes, write_json
 from texrel.dataset import BopDataset
 from texrel.defaults import CALIBRATION
-from texrel.results import PAPER, ExperimentResults
+from texrel.results import PAPER, ExperimentResults, Row
 
 __all__ = ["FIGURES", "write_report"]
 
@@ -152,11 +152,20 @@ def _row(name, ours, paper, unit="%"):
     return f"| {name} | {ours:.1f}{unit} | {paper}{unit} | {ours - paper:+.1f} |"
 
 
+def _config_row(r: Row) -> str:
+    """A markdown row of one configuration (see :class:`texrel.results.Row`)."""
+    departs = "; ".join(r.departures) or "— (the paper's configuration)"
+    diff = "" if r.paper is None else f"{100 * r.mean - r.paper:+.1f}"
+    return (
+        f"| {r.name} | {departs} | {100 * r.mean:.1f} ± {100 * r.std:.1f} % | {r.paper} % "
+        f"| {diff} | {r.runs} | {r.n_no_object} / {r.n_train_no_object} |"
+    )
+
+
 def write_report(results: ExperimentResults, dataset: BopDataset, out: Path) -> Path:
     """Write ``results.json``, the figures and ``report.md`` into ``out``."""
     out.mkdir(parents=True, exist_ok=True)
     write_json(out / "results.json", results.to_json())
-    cs = results.combined_vs_single
     _sweep_plot(
         out / "fig09_colour_bins.png",
         results.colour_sweep,
@@ -187,18 +196,9 @@ def write_report(results: ExperimentResults, dataset: BopDataset, out: Path) -> 
     )
     _bars(
         out / "fig13_combined.png",
-        [
-            "combined",
-            "paper's signature",
-            "paper's signature, depth 10",
-            "best combined",
-            "shape",
-            "colour",
-            "colour (eqs. 1-2)",
-            "colour raw",
-        ],
-        [getattr(cs, k) for k in _BARS],
-        [cs.std[k] for k in _BARS],
+        [r.name for r in results.rows],
+        [r.mean for r in results.rows],
+        [r.std for r in results.rows],
         FIGURES["fig13_combined.png"],
     )
     _curves_plot(out / "fig14_learning_curves.png", results.learning_curves)
@@ -265,22 +265,18 @@ def _markdown(results: ExperimentResults, dataset: BopDataset) -> str:
         "",
         "## Our numbers next to the paper's",
         "",
+        "Each configuration under the §IV-B protocol (held-out lighting); the first "
+        "row is the paper's configuration, every other row says where it departs "
+        "from it. Accuracy is the mean ± std over the runs; samples without an "
+        "object are wrong answers (test) or left out (training).",
+        "",
+        "| configuration | departs from the paper | ours | paper | difference | runs "
+        "| no object (test / train) |",
+        "|---|---|---|---|---|---|---|",
+        *(_config_row(r) for r in results.rows),
+        "",
         "| figure | ours | paper | difference |",
         "|---|---|---|---|",
-        _row("combined (§IV-B protocol)", pct(cs.combined), PAPER["combined"]),
-        _row(
-            "combined, the paper's signature (no H, S, V)",
-            pct(cs.combined_paper_signature),
-            PAPER["combined"],
-        ),
-        _row(
-            "combined, the paper's signature and forest (depth 10)",
-            pct(cs.combined_paper),
-            PAPER["combined"],
-        ),
-        _row("best combined of the sweeps", pct(cs.best_combined), PAPER["combined"]),
-        _row("shape only", pct(cs.shape), PAPER["shape"]),
-        _row("colour only (calibrated)", pct(cs.colour), PAPER["colour"]),
         _row(f"{largest} samples across presets, {views} views", v3, PAPER["random_light_20"]),
         _row("1 sample per object", one, PAPER["one_sample"]),
         _row("5 samples per object", five, PAPER["five_samples"]),
@@ -340,18 +336,6 @@ def _markdown(results: ExperimentResults, dataset: BopDataset) -> str:
     return "\n".join(lines)
 
 
-_BARS = (
-    "combined",
-    "combined_paper_signature",
-    "combined_paper",
-    "best_combined",
-    "shape",
-    "colour",
-    "colour_paper_calibration",
-    "colour_uncalibrated",
-)
-
-
 def _reading(results, views: int, v1, v2, v3) -> list[str]:
     """Each of the paper's effects: holds with the paper's sign or not."""
     cs, sensors = results.combined_vs_single, results.sensors
@@ -374,10 +358,10 @@ def _reading(results, views: int, v1, v2, v3) -> list[str]:
             "combined beats shape only and colour only",
             cs.combined > max(cs.shape, cs.colour),
         ),
-        (f"combined reaches the paper's {PAPER['combined']:.0f} %", cs.combined >= paper),
+        (f"the default reaches the paper's {PAPER['combined']:.0f} %", cs.combined >= paper),
         (
-            "combined with the paper's signature and forest reaches 94 %",
-            cs.combined_paper >= paper,
+            f"the paper's configuration reaches {PAPER['combined']:.0f} %",
+            results.rows[0].mean >= paper,
         ),
     ]
     return [

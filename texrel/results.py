@@ -21,6 +21,7 @@ __all__ = [
     "Plan",
     "ProtocolResult",
     "ProtocolRun",
+    "Row",
     "Sensors",
     "SweepRow",
 ]
@@ -82,6 +83,7 @@ class ProtocolRun:
     held_out: str
     seed: int
     accuracy: float
+    test_samples: int
     train_no_object: int
     test_no_object: int
 
@@ -94,6 +96,7 @@ class ProtocolResult:
 
     settings: dict
     forest_depth: int
+    min_samples_split: int
     mean: float
     std: float
     runs: list[ProtocolRun]
@@ -108,6 +111,32 @@ class ProtocolResult:
         for r in self.runs:
             out.setdefault(r.held_out, []).append(r.accuracy)
         return {k: float(np.mean(v)) for k, v in out.items()}
+
+
+@dataclass(frozen=True)
+class Row:
+    """One configuration's figure, as a program checks it: where it
+    ``departures`` from the paper's configuration (empty for the paper's
+    own), its settings, the protocol and its ``runs``, mean ± std accuracy,
+    the test samples over all runs (``n_test``), how many of them and of the
+    training samples had no object, and the paper's figure (percent) for it."""
+
+    name: str
+    departures: list[str]
+    signature: str
+    forest_depth: int
+    min_samples_split: int
+    calibration: str | None
+    sensor: str
+    views: list[str]
+    protocol: str
+    runs: int
+    mean: float
+    std: float
+    n_test: int
+    n_no_object: int
+    n_train_no_object: int
+    paper: float | None
 
 
 @dataclass(frozen=True)
@@ -171,6 +200,7 @@ class ExperimentResults:
     """Every figure of §IV. ``learning_curves`` maps the number of views to
     {training samples per object: accuracy}; ``seconds`` each stage's wall time."""
 
+    rows: list[Row]
     plan: Plan
     samples: int
     objects: int

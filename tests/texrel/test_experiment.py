@@ -7,7 +7,7 @@ import pytest
 from sim.generate import GenerateConfig, generate
 from texrel import defaults, features_cache
 from texrel.dataset import BopDataset
-from texrel.defaults import FOREST_MAX_DEPTH, FOREST_PAPER_DEPTH
+from texrel.defaults import FOREST_MAX_DEPTH, FOREST_MIN_SPLIT, FOREST_PAPER_DEPTH
 from texrel.experiment import _index, learning_split, protocol_splits, run, view_subsets
 from texrel.features import FeatureSpec, HistogramSpec
 from texrel.features_cache import FeatureCache, feature_defaults
@@ -160,9 +160,21 @@ def test_quick_experiment_writes_every_file_and_a_warm_rerun_computes_nothing(da
     for name in (*FIGURES, "report.md", "results.json"):
         assert (tmp_path / "report" / name).stat().st_size > 0, name
     text = report.read_text()
-    assert "| combined (§IV-B protocol) |" in text and "Kinect over stereo" in text
-    assert "| combined, the paper's signature and forest (depth 10) |" in text
+    assert "| paper configuration | — (the paper's configuration) |" in text
+    assert "| combined (default) | signature texrel; forest depth 20; calibration linear |" in text
+    assert "Kinect over stereo" in text
     assert results.protocol.forest_depth == FOREST_MAX_DEPTH != FOREST_PAPER_DEPTH
+    paper, default = results.rows[0], results.rows[1]
+    assert (paper.signature, paper.forest_depth, paper.min_samples_split, paper.calibration) == (
+        "paper",
+        FOREST_PAPER_DEPTH,
+        FOREST_MIN_SPLIT,
+        "paper",
+    )
+    assert paper.departures == [] and default.departures
+    assert paper.runs == 3 * Plan.quick().seeds and paper.n_test == paper.runs * 3 * 2
+    shape = next(r for r in results.rows if r.name == "shape only")
+    assert shape.departures == ["signature shape", "forest depth 20"]  # calibration: no colour
     stored = json.loads((tmp_path / "report" / "results.json").read_text())
     assert stored == json.loads(json.dumps(results.to_json()))
     assert (
