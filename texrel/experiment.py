@@ -38,8 +38,10 @@ from texrel.results import (
     PAPER,
     Best,
     CombinedVsSingle,
+    CurvePoint,
     ExperimentResults,
     LeastRecognised,
+    Paired,
     Plan,
     ProtocolResult,
     ProtocolRun,
@@ -53,6 +55,7 @@ __all__ = [
     "PAPER_SETTINGS",
     "departures",
     "learning_split",
+    "paired",
     "protocol_row",
     "protocol_splits",
     "run",
@@ -259,18 +262,36 @@ def view_subsets(dataset: BopDataset) -> list[tuple[str, ...]]:
 
 
 def _curves(cache, index, plan: Plan, bases, subsets) -> dict:
-    """Fig. 14: accuracy against training samples per object for 1, 2, ... views."""
-    test, train = learning_split(index, plan.curve, plan.test_per_object)
+    """Fig. 14: accuracy against training samples per object for 1, 2, ...
+    views, over ``curve_splits`` splits × ``curve_seeds`` forest seeds."""
+    splits = [
+        learning_split(index, plan.curve, plan.test_per_object, s) for s in range(plan.curve_splits)
+    ]
     ids = [(r[0], r[1]) for r in index]
     y = np.array([r[2] for r in index])
     out = {}
     for count, views in enumerate(subsets, 1):
         settings = Settings(views=views)
         X = cache.signatures(ids, settings, bases)
-        out[str(count)] = {
-            str(n): _fit_score(X, y, train[n], test, 0, settings)["accuracy"] for n in plan.curve
-        }
+        out[str(count)] = {}
+        for n in plan.curve:
+            scores = [
+                _fit_score(X, y, train[n], test, seed, settings)
+                for test, train in splits
+                for seed in range(plan.curve_seeds)
+            ]
+            acc = np.array([s["accuracy"] for s in scores])
+            topk = [s["top_k_accuracy"] for s in scores]
+            out[str(count)][str(n)] = CurvePoint(
+                float(acc.mean()), float(acc.std()), acc.tolist(), topk
+            )
     return out
+
+
+def paired(a: CurvePoint, b: CurvePoint) -> Paired:
+    """``a`` over ``b`` run by run (both over the same splits and seeds), in points."""
+    diff = 100.0 * (np.array(a.runs) - np.array(b.runs))
+    return Paired(float(diff.mean()), float(diff.std()), int((diff > 0).sum()), len(diff))
 
 
 def _least(protocol: ProtocolResult, index, count: int = 3) -> list[LeastRecognised]:
@@ -356,6 +377,11 @@ def _run(dataset: BopDataset, cache: FeatureCache, plan: Plan, log) -> Experimen
     best = FeatureSpec("best", best_colour.histograms + best_shape.histograms)
     best_combined = timed("best", lambda: protocol(spec=best))
     curves = timed("curves", lambda: _curves(cache, index, plan, bases, subsets))
+    every, largest = str(len(subsets)), str(max(plan.curve))
+    views_over = {
+        f"{every}-{k}": paired(curves[every][largest], curves[str(k)][largest])
+        for k in range(1, len(subsets))
+    }
     stereo = timed("stereo", lambda: protocol(sensor="stereo")) if has_stereo(dataset) else None
     named = [
         ("paper configuration", paper_configuration, PAPER["combined"]),
@@ -398,11 +424,12 @@ def _run(dataset: BopDataset, cache: FeatureCache, plan: Plan, log) -> Experimen
         shape_sweep=shape_rows,
         best=Best(best_colour_row, best_shape_row, best.to_dict()),
         learning_curves=curves,
+        views_over=views_over,
         sensors=Sensors(combined.mean, None, None)
         if stereo is None
         else Sensors(combined.mean, stereo.mean, stereo.std),
         least_recognised=_least(combined, index),
-        top_k=combined.top_k,
+        top_k=float(np.mean(curves[every][largest].top_k)),
         features_computed=cache.computed,
         seconds={**timings, "total": time.perf_counter() - t0},
     )

@@ -95,7 +95,15 @@ def _curves_plot(path, curves):
     fig, ax = plt.subplots(figsize=(6, 4))
     for views, points in curves.items():
         n = sorted(int(k) for k in points)
-        ax.plot(n, [100 * points[str(k)] for k in n], marker="o", label=f"{views} view(s)")
+        runs = points[str(n[0])].runs
+        ax.errorbar(
+            n,
+            [100 * points[str(k)].mean for k in n],
+            yerr=[100 * points[str(k)].std for k in n],
+            marker="o",
+            capsize=3,
+            label=f"{views} view(s), {len(runs)} runs",
+        )
     ax.set_xlabel("training samples per object")
     ax.set_ylabel("accuracy (%)")
     ax.set_title(FIGURES["fig14_learning_curves.png"])
@@ -239,13 +247,15 @@ def _markdown(results: ExperimentResults, dataset: BopDataset) -> str:
     views = len(curves)  # the last curve uses every RGBD sensor (3 in the paper's cell)
     every = curves.get(str(views), {})
     largest = max((int(k) for k in every), default=None)
-    at = lambda v, n: pct(curves.get(str(v), {}).get(str(n)))  # noqa: E731
+    at = lambda v, n: pct(getattr(curves.get(str(v), {}).get(str(n)), "mean", None))  # noqa: E731
     one, five = at(views, 1), at(views, 5)
     # all views, one fewer and one (the paper's 3, 2 and 1); None where they coincide
     v3 = at(views, largest)
-    v2 = at(views - 1, largest) if views >= 3 else None
-    v1 = at(1, largest) if views >= 2 else None
+    over = results.views_over
+    v3_v1 = over.get(f"{views}-1") if views >= 2 else None
+    v3_v2 = over.get(f"{views}-{views - 1}") if views >= 3 else None
     stereo = results.sensors.stereo
+    top = curves[str(views)][str(largest)].top_k if largest else []
     lines = [
         "# texrel: the paper's experiments on the simulated benchmark",
         "",
@@ -281,14 +291,14 @@ def _markdown(results: ExperimentResults, dataset: BopDataset) -> str:
         _row("1 sample per object", one, PAPER["one_sample"]),
         _row("5 samples per object", five, PAPER["five_samples"]),
         _row(
-            f"{views} views over 1 (points)",
-            None if v3 is None or v1 is None else v3 - v1,
+            _paired_label(f"{views} views over 1", v3_v1),
+            None if v3_v1 is None else v3_v1.mean,
             PAPER["three_vs_one_views"],
             " pt",
         ),
         _row(
-            f"{views} views over {views - 1} (points)",
-            None if v3 is None or v2 is None else v3 - v2,
+            _paired_label(f"{views} views over {views - 1}", v3_v2),
+            None if v3_v2 is None else v3_v2.mean,
             PAPER["three_vs_two_views"],
             " pt",
         ),
@@ -298,7 +308,11 @@ def _markdown(results: ExperimentResults, dataset: BopDataset) -> str:
             PAPER["kinect_vs_stereo"],
             " pt",
         ),
-        _row("top-k at 0.25", pct(results.top_k), PAPER["top_k"]),
+        _row(
+            f"top-k at 0.25, §IV-D settings (± {pct(float(np.std(top))):.1f}, {len(top)} runs)",
+            pct(results.top_k),
+            PAPER["top_k"],
+        ),
         "",
         f"Calibration, colour only: {pct(cs.colour):.1f} % with the default ({CALIBRATION}) "
         f"calibration, {pct(cs.colour_paper_calibration):.1f} % with the paper's "
@@ -312,7 +326,7 @@ def _markdown(results: ExperimentResults, dataset: BopDataset) -> str:
         "",
         "## Reading",
         "",
-        *_reading(results, views, v1, v2, v3),
+        *_reading(results, views, v3_v1, v3_v2),
         "",
         "## Figures",
         "",
@@ -336,14 +350,22 @@ def _markdown(results: ExperimentResults, dataset: BopDataset) -> str:
     return "\n".join(lines)
 
 
-def _reading(results, views: int, v1, v2, v3) -> list[str]:
-    """Each of the paper's effects: holds with the paper's sign or not."""
+def _paired_label(name: str, p) -> str:
+    """A paired comparison's row label: its spread and the runs it won."""
+    if p is None:
+        return f"{name} (points)"
+    return f"{name} (points, ± {p.std:.1f}, better in {p.better} of {p.runs} paired runs)"
+
+
+def _reading(results, views: int, over_one, over_fewer) -> list[str]:
+    """Each of the paper's effects: holds with the paper's sign or not (view
+    counts: a positive mean difference over the same runs)."""
     cs, sensors = results.combined_vs_single, results.sensors
     paper = PAPER["combined"] / 100.0
     checks = [
         (
-            f"{views} views beat {views - 1}, {views - 1} beat 1",
-            None if None in (v1, v2, v3) else v3 > v2 > v1,
+            f"{views} views beat {views - 1} and 1, paired over the same runs",
+            None if None in (over_one, over_fewer) else over_one.mean > 0 < over_fewer.mean,
         ),
         (
             "Kinect beats stereo",

@@ -16,8 +16,10 @@ __all__ = [
     "PAPER",
     "Best",
     "CombinedVsSingle",
+    "CurvePoint",
     "ExperimentResults",
     "LeastRecognised",
+    "Paired",
     "Plan",
     "ProtocolResult",
     "ProtocolRun",
@@ -56,6 +58,8 @@ class Plan:
     shape_bins: tuple[int, ...] = (6, 12, 24)
     sigmas: tuple[float, ...] = (0.0, 0.5, 1.0, 2.0)
     curve: tuple[int, ...] = tuple(range(1, 21))
+    curve_splits: int = 5  # learning curves: train/test splits x forest seeds runs per point
+    curve_seeds: int = 3
 
     @staticmethod
     def quick() -> Plan:
@@ -70,6 +74,8 @@ class Plan:
             shape_bins=(6, 12),
             sigmas=(0.0, 1.0),
             curve=(1, 2, 4),
+            curve_splits=2,
+            curve_seeds=1,
         )
 
 
@@ -185,6 +191,29 @@ class Sensors:
 
 
 @dataclass(frozen=True)
+class CurvePoint:
+    """One point of a learning curve: mean ± std accuracy over its runs (the
+    same splits and seeds for every view count, so curves pair run by run)
+    and each run's accuracy and top-k accuracy."""
+
+    mean: float
+    std: float
+    runs: list[float]
+    top_k: list[float]
+
+
+@dataclass(frozen=True)
+class Paired:
+    """A paired comparison over the same runs: the mean ± std of the
+    per-run differences (points), and in how many runs the first was better."""
+
+    mean: float
+    std: float
+    better: int
+    runs: int
+
+
+@dataclass(frozen=True)
 class LeastRecognised:
     """§IV-F: an object's accuracy, what it is taken for (obj_id, share) and
     one of its samples (scene, image)."""
@@ -198,7 +227,11 @@ class LeastRecognised:
 @dataclass(frozen=True)
 class ExperimentResults:
     """Every figure of §IV. ``learning_curves`` maps the number of views to
-    {training samples per object: accuracy}; ``seconds`` each stage's wall time."""
+    {training samples per object: CurvePoint}; ``views_over`` compares all
+    views with fewer at the curves' largest size, run by run (key ``"3-1"``:
+    three views over one); ``top_k`` is the top-k accuracy at 0.25 under
+    §IV-D (all views, the largest training size), as the paper reports it;
+    ``seconds`` each stage's wall time."""
 
     rows: list[Row]
     plan: Plan
@@ -210,7 +243,8 @@ class ExperimentResults:
     colour_sweep: list[SweepRow]
     shape_sweep: list[SweepRow]
     best: Best
-    learning_curves: dict[str, dict[str, float]]
+    learning_curves: dict[str, dict[str, CurvePoint]]
+    views_over: dict[str, Paired]
     sensors: Sensors
     least_recognised: list[LeastRecognised]
     top_k: float

@@ -182,6 +182,15 @@ def test_quick_experiment_writes_every_file_and_a_warm_rerun_computes_nothing(da
     )
     assert len(stored["protocol"]["runs"]) == 3 * Plan.quick().seeds
     assert set(stored["learning_curves"]) == {"1", "2", "3"}  # the cell's three Kinects
+    point = results.learning_curves["3"]["4"]
+    assert len(point.runs) == 2 and point.mean == pytest.approx(np.mean(point.runs))
+    assert point.std == pytest.approx(np.std(point.runs))
+    assert results.top_k == pytest.approx(np.mean(point.top_k))  # §IV-D settings
+    three_one = results.views_over["3-1"]
+    one = results.learning_curves["1"]["4"]
+    assert set(results.views_over) == {"3-1", "3-2"} and three_one.runs == 2
+    diffs = 100 * (np.array(point.runs) - np.array(one.runs))
+    assert three_one.mean == pytest.approx(diffs.mean()) and three_one.better == (diffs > 0).sum()
     warm = run(dataset, tmp_path / "cache", Plan.quick(), jobs=1)
     assert warm.features_computed == 0
     assert warm.combined_vs_single == results.combined_vs_single
