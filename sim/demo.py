@@ -121,8 +121,14 @@ def run_demo(
         return value
 
     quiet = lambda line: None  # noqa: E731
-    stage("generate", lambda: generate(single, out / "data", workers, log=quiet))
-    stage("tables", lambda: generate(table_set, out / "tables", workers, log=quiet))
+
+    def make(config, folder):
+        """The demo's own set: one made with other arguments (or an older
+        generator) is replaced, a matching one finished or reused."""
+        return generate(config, out / folder, workers, overwrite=True, log=quiet)
+
+    stage("generate", lambda: make(single, "data"))
+    stage("tables", lambda: make(table_set, "tables"))
     data, settings = BopDataset(out / "data", "train"), Settings()
 
     def fit():
