@@ -146,7 +146,7 @@ class BopDataset:
         sensor = self.sensors(scene_id)[0]
         return self._entry(scene_id, "scene_camera", sensor, im_id).get("lighting", "unknown")
 
-    def read(self, scene_id: int, im_id: int, kinds=None, masks: bool = True) -> Sample:
+    def read(self, scene_id: int, im_id: int, kinds=None, masks: bool = True, names=None) -> Sample:
         """Read image ``im_id`` of scene ``scene_id``.
 
         Parameters
@@ -157,6 +157,9 @@ class BopDataset:
             ``stereo-right``); default every sensor.
         masks : bool
             Read the ground-truth instance masks (else ``truth.masks`` is empty).
+        names : collection of str, optional
+            Only the sensors of these view names; the other sensors' image
+            files are never opened.
         """
         folder = self._scene(scene_id)
         views, instances, objects = [], {}, None
@@ -164,7 +167,9 @@ class BopDataset:
         for sensor in self.sensors(scene_id):
             entry = self._entry(scene_id, "scene_camera", sensor, im_id)
             kind = entry.get("kind", "rgbd")
-            if kinds is not None and kind not in kinds:
+            if (kinds is not None and kind not in kinds) or (
+                names is not None and (sensor or CLASSIC_SENSOR) not in names
+            ):
                 continue
             rgb = read_image(image_path(folder, "rgb", sensor, im_id))
             h, w = rgb.shape[:2]

@@ -127,7 +127,8 @@ def _texlet_job(job) -> None:
     view's calibrations (absent where the checker is not in frame)."""
     root, split, key, sensor, views, scene_id, im_id, path = job
     settings = Settings(sensor=sensor, views=views, calibrate=False)
-    sample = _dataset(root, split, key).read(scene_id, im_id, settings.kinds, masks=False)
+    dataset = _dataset(root, split, key)
+    sample = dataset.read(scene_id, im_id, settings.kinds, False, settings.view_names())
     found = table_objects(sample.capture, settings, limit=1)
     names = [v.name for v in found[0].views] if found else []
     out = {"views": np.array(names, dtype=str)}

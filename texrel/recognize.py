@@ -84,6 +84,18 @@ class Settings:
             raise TexrelError(f"sensor must be kinect or stereo, got {self.sensor!r}")
         return SENSOR_KINDS[self.sensor]
 
+    def view_names(self) -> set[str] | None:
+        """The camera names the chosen ``views`` need read (None: every camera
+        of the sensor): an RGBD view's own name; a stereo pair ``p`` (or its
+        left camera ``p_left``) as ``p_left`` and ``p_right``, by the stereo
+        naming rule of :class:`~texrel.capture.Capture`."""
+        if not self.views:
+            return None
+        if self.kinds == SENSOR_KINDS["kinect"]:
+            return set(self.views)
+        pairs = {v.removesuffix("_left") for v in self.views}
+        return {f"{p}_{side}" for p in pairs for side in ("left", "right")}
+
     def to_dict(self) -> dict:
         return {
             "sensor": self.sensor,

@@ -46,7 +46,7 @@ def select(dataset: BopDataset, lighting=None, per_object: int | None = None, se
 def sample_features(dataset: BopDataset, settings: Settings, scene_id, im_id, clouds=False):
     """One single-object sample's (obj_id, signature or None, object-frame
     cloud or None, ground-truth world_from_object)."""
-    sample = dataset.read(scene_id, im_id, settings.kinds, masks=False)
+    sample = dataset.read(scene_id, im_id, settings.kinds, False, settings.view_names())
     if len(sample.truth.objects) != 1:
         raise TexrelError(f"scene {scene_id} image {im_id}: not a single-object sample")
     truth = sample.truth.objects[0]

@@ -8,6 +8,7 @@ from sim.generate import GenerateConfig, generate
 from texrel import defaults, features_cache
 from texrel.dataset import BopDataset
 from texrel.defaults import FOREST_MAX_DEPTH, FOREST_MIN_SPLIT, FOREST_PAPER_DEPTH
+from texrel.errors import TexrelError
 from texrel.experiment import _index, learning_split, protocol_splits, run, view_subsets
 from texrel.features import FeatureSpec, HistogramSpec
 from texrel.features_cache import FeatureCache, feature_defaults
@@ -100,6 +101,25 @@ def test_cached_signatures_equal_the_live_front_end(dataset, tmp_path, views):
     X = FeatureCache(tmp_path / "c", dataset, jobs=1).signatures(ids, settings)
     live = np.array([describe(dataset.read(s, i).capture, settings) for s, i in ids])
     assert np.array_equal(X, live)
+
+
+def test_a_one_view_ablation_never_reads_the_other_views_files(dataset, tmp_path):
+    import shutil
+
+    copy = tmp_path / "d"
+    shutil.copytree(dataset.root, copy)
+    for other in ("kinect2", "kinect3"):
+        for channel in ("rgb", "depth"):
+            for png in copy.glob(f"train/*/{channel}_{other}/*.png"):
+                png.unlink()
+    data = BopDataset(copy, "train")
+    ids = [(s, i) for s in data.scene_ids() for i in data.image_ids(s)][::6]
+    one = Settings(views=("kinect1",))
+    X = FeatureCache(tmp_path / "c", data, jobs=1).signatures(ids, one)
+    live = np.array([describe(dataset.read(s, i).capture, one) for s, i in ids])
+    assert np.array_equal(X, live)
+    with pytest.raises(TexrelError, match=r"rgb_kinect2/000000\.png: missing"):
+        FeatureCache(tmp_path / "all", data, jobs=1).signatures(ids[:1], Settings())
 
 
 def test_cached_features_are_reused_and_recomputed_when_a_setting_changes(

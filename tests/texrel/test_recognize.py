@@ -112,6 +112,10 @@ def test_stereo_sensor_and_view_selection(captures):
         describe(capture, Settings(views=("kinect9",)))
     with pytest.raises(TexrelError, match=r"no RGBD views \['stereo1'\]"):
         describe(capture, Settings(views=("stereo1",)))  # a pair, but the sensor is kinect
+    names = Settings(sensor="stereo", views=("stereo1", "stereo3_left")).view_names()
+    assert names == {"stereo1_left", "stereo1_right", "stereo3_left", "stereo3_right"}
+    assert Settings(views=("kinect2",)).view_names() == {"kinect2"}
+    assert Settings().view_names() is None
     rgbd_only = Capture(capture.rgbd_views, capture.lighting, capture.checker)
     with pytest.raises(TexrelError, match=r"no stereo pairs; it has \[\]"):
         describe(rgbd_only, Settings(sensor="stereo"))
