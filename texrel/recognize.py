@@ -220,7 +220,7 @@ def table_objects(
         if capture.checker is None:
             raise TexrelError(
                 "colour calibration needs the checker's geometry (scene_checker.json); "
-                "the capture has none (use no calibration)"
+                "the capture has none (calibrate=False; texrel train --no-calibration)"
             )
         for view in views:
             calibrations[view.name] = view_calibration(view, capture.checker, settings.calibration)
