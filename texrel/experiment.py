@@ -153,12 +153,15 @@ def _protocol(
     depth: int = FOREST_MAX_DEPTH,
 ) -> ProtocolResult:
     """Mean ± std accuracy over held-out presets × seeds (forests of ``depth``),
-    and the pooled confusion."""
+    the confusion pooled over every run (by label, ``NO_OBJECT`` included),
+    and the distinct samples without an object."""
     ids = [(r[0], r[1]) for r in index]
     y = np.array([r[2] for r in index])
     X = cache.signatures(ids, settings, bases)
-    runs, confusion, labels, topk, unpooled = [], None, None, [], 0
+    runs, topk, pooled, used = [], [], {}, {"train": set(), "test": set()}
     for held, train, test in protocol_splits(index, plan.train_per_object, plan.test_per_object):
+        used["train"] |= set(train)
+        used["test"] |= set(test)
         for seed in range(seeds):
             s = _fit_score(X, y, train, test, seed, settings, depth)
             runs.append(
@@ -167,13 +170,12 @@ def _protocol(
                 )
             )
             topk.append(s["top_k_accuracy"])
-            c = np.array(s["confusion"])
-            if confusion is None:
-                confusion, labels = c, s["labels"]
-            elif s["labels"] == labels:
-                confusion = confusion + c
-            else:  # an object without a usable sample: this run is not pooled
-                unpooled += 1
+            for i, t in enumerate(s["labels"]):
+                for j, p in enumerate(s["labels"]):
+                    pooled[t, p] = pooled.get((t, p), 0) + s["confusion"][i][j]
+    labels = sorted({t for t, _ in pooled} | {p for _, p in pooled})
+    confusion = [[pooled.get((t, p), 0) for p in labels] for t in labels]
+    missing = np.isnan(X).any(axis=1)
     acc = np.array([r.accuracy for r in runs])
     return ProtocolResult(
         settings=settings.to_dict(),
@@ -184,8 +186,10 @@ def _protocol(
         runs=runs,
         top_k=float(np.mean(topk)),
         labels=labels,
-        confusion=confusion.tolist(),
-        unpooled_runs=unpooled,
+        confusion=confusion,
+        test_samples=len(used["test"]),
+        train_no_object=int(missing[sorted(used["train"])].sum()),
+        test_no_object=int(missing[sorted(used["test"])].sum()),
     )
 
 
@@ -486,9 +490,9 @@ def protocol_row(name: str, result: ProtocolResult, paper: float | None) -> Row:
         runs=len(result.runs),
         mean=result.mean,
         std=result.std,
-        n_test=sum(r.test_samples for r in result.runs),
-        n_no_object=sum(r.test_no_object for r in result.runs),
-        n_train_no_object=sum(r.train_no_object for r in result.runs),
+        n_test=result.test_samples,
+        n_no_object=result.test_no_object,
+        n_train_no_object=result.train_no_object,
         paper=paper,
     )
 

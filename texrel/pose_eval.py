@@ -9,7 +9,9 @@ recall in ``pose`` are over clusters recognised as the right object;
 ``ar_mssd``, ``ar_mspd``, overall and per object, measured in the frame
 sensor's camera with its depth as VSD's test depth) count every
 ground-truth instance of a trained object, missed or misrecognised ones as
-failures. Objects absent from the model's classes count towards the
+failures; unlike BOP's evaluation, which keeps only instances with a visible
+fraction of at least 0.1, an instance the frame camera cannot see counts
+too (its VSD is 1 whatever the pose). Objects absent from the model's classes count towards the
 rejection rate: the share of them reported unknown.
 
 Outputs: ``results.csv`` (BOP results: ``scene_id,im_id,obj_id,score,R,t,
@@ -275,7 +277,7 @@ def _metrics(
     errors = [r["errors"] for r in right if "errors" in r]
     trained = [o for o, _ in targets if o in known]
     per_object = {}
-    for obj_id in sorted({r["gt_obj_id"] for r in in_training}):
+    for obj_id in sorted(set(trained)):  # every trained object on the tables, found or not
         mine = [r for r in in_training if r["gt_obj_id"] == obj_id]
         good = [r["errors"] for r in mine if r["obj_id"] == obj_id and "errors" in r]
         per_object[str(obj_id)] = {

@@ -13,6 +13,7 @@ from texrel.bop import write_bytes, write_json
 from texrel.dataset import BopDataset
 from texrel.defaults import CALIBRATION
 from texrel.results import PAPER, ExperimentResults, Row
+from texrel.training import NO_OBJECT
 
 __all__ = ["FIGURES", "write_report"]
 
@@ -146,12 +147,17 @@ def _least_plot(path, dataset: BopDataset, least, index_of):
             label = (
                 f"obj {obj}: {100 * share:.0f}% right"
                 if col == 0
-                else f"as obj {obj}: {100 * share:.0f}%"
+                else f"as {_object(obj)}: {100 * share:.0f}%"
             )
             axes[row, col].set_title(label, fontsize=8)
     fig.suptitle(FIGURES["fig16_least_recognised.png"], fontsize=9)
     fig.tight_layout()
     _save(fig, path)
+
+
+def _object(obj_id: int) -> str:
+    """How the report names a predicted label ("no object" for ``NO_OBJECT``)."""
+    return "no object" if obj_id == NO_OBJECT else f"obj {obj_id}"
 
 
 def _row(name, ours, paper, unit="%"):
@@ -240,7 +246,7 @@ def write_report(results: ExperimentResults, dataset: BopDataset, out: Path) -> 
 
 
 def _markdown(results: ExperimentResults, dataset: BopDataset) -> str:
-    cs, curves, runs = results.combined_vs_single, results.learning_curves, results.protocol.runs
+    cs, curves = results.combined_vs_single, results.learning_curves
     manifest_path = dataset.root / "manifest.json"
     manifest = json.loads(manifest_path.read_text()) if manifest_path.exists() else {}
     pct = lambda v: None if v is None else 100.0 * v  # noqa: E731
@@ -290,17 +296,13 @@ def _markdown(results: ExperimentResults, dataset: BopDataset) -> str:
         _row(f"{largest} samples across presets, {views} views", v3, PAPER["random_light_20"]),
         _row("1 sample per object", one, PAPER["one_sample"]),
         _row("5 samples per object", five, PAPER["five_samples"]),
-        _row(
-            _paired_label(f"{views} views over 1", v3_v1),
-            None if v3_v1 is None else v3_v1.mean,
-            PAPER["three_vs_one_views"],
-            " pt",
-        ),
-        _row(
-            _paired_label(f"{views} views over {views - 1}", v3_v2),
-            None if v3_v2 is None else v3_v2.mean,
-            PAPER["three_vs_two_views"],
-            " pt",
+        *(
+            _row(_paired_label(label, p), p.mean, PAPER[key], " pt")
+            for label, p, key in (
+                (f"{views} views over 1", v3_v1, "three_vs_one_views"),
+                (f"{views} views over {views - 1}", v3_v2, "three_vs_two_views"),
+            )
+            if p is not None
         ),
         _row(
             "Kinect over stereo (points)",
@@ -319,10 +321,10 @@ def _markdown(results: ExperimentResults, dataset: BopDataset) -> str:
         f"eqs. (1, 2), {pct(cs.colour_uncalibrated):.1f} % raw; per held-out preset "
         f"`{json.dumps(results.calibration_by_held_out)}`.",
         "",
-        f"Samples where segmentation found no object, over the headline protocol's "
-        f"{len(runs)} runs: {sum(r.train_no_object for r in runs)} training samples "
-        f"(left out) and {sum(r.test_no_object for r in runs)} test samples (counted as "
-        "wrong answers).",
+        f"Samples where segmentation found no object in the headline protocol: "
+        f"{results.protocol.train_no_object} training samples (left out) and "
+        f"{results.protocol.test_no_object} of {results.protocol.test_samples} test samples "
+        "(wrong answers).",
         "",
         "## Reading",
         "",
@@ -336,7 +338,8 @@ def _markdown(results: ExperimentResults, dataset: BopDataset) -> str:
     least = results.least_recognised
     lines += ["Least recognised (§IV-F):", ""]
     for item in least:
-        taken = ", ".join(f"obj {o} ({100 * s:.0f} %)" for o, s in item.confused_with) or "nothing"
+        taken = ", ".join(f"{_object(o)} ({100 * s:.0f} %)" for o, s in item.confused_with)
+        taken = taken or "nothing"
         lines.append(f"- obj {item.obj_id}: {100 * item.accuracy:.0f} % right; taken for {taken}")
     best = results.best
     lines += [
@@ -352,8 +355,6 @@ def _markdown(results: ExperimentResults, dataset: BopDataset) -> str:
 
 def _paired_label(name: str, p) -> str:
     """A paired comparison's row label: its spread and the runs it won."""
-    if p is None:
-        return f"{name} (points)"
     return f"{name} (points, ± {p.std:.1f}, better in {p.better} of {p.runs} paired runs)"
 
 
@@ -362,10 +363,13 @@ def _reading(results, views: int, over_one, over_fewer) -> list[str]:
     counts: a positive mean difference over the same runs)."""
     cs, sensors = results.combined_vs_single, results.sensors
     paper = PAPER["combined"] / 100.0
+    fewer = f" and {views - 1}" if over_fewer is not None else ""
     checks = [
         (
-            f"{views} views beat {views - 1} and 1, paired over the same runs",
-            None if None in (over_one, over_fewer) else over_one.mean > 0 < over_fewer.mean,
+            f"{views} views beat 1{fewer}, paired over the same runs",
+            None
+            if over_one is None
+            else over_one.mean > 0 and (over_fewer is None or over_fewer.mean > 0),
         ),
         (
             "Kinect beats stereo",

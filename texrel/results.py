@@ -97,8 +97,10 @@ class ProtocolRun:
 @dataclass(frozen=True)
 class ProtocolResult:
     """The §IV-B protocol for one configuration: mean ± std accuracy over
-    held-out presets × seeds, each run, the mean top-k accuracy and the
-    pooled confusion (rows: true ``labels``)."""
+    held-out presets × seeds, each run, the mean top-k accuracy, the
+    confusion pooled over the runs (rows: true ``labels``; label 0 is "no
+    object found") and the distinct test samples, and training and test
+    samples without an object."""
 
     settings: dict
     forest_depth: int
@@ -109,7 +111,9 @@ class ProtocolResult:
     top_k: float
     labels: list[int]
     confusion: list[list[int]]
-    unpooled_runs: int
+    test_samples: int
+    train_no_object: int
+    test_no_object: int
 
     def by_preset(self) -> dict[str, float]:
         """Mean accuracy per held-out preset."""
@@ -124,8 +128,9 @@ class Row:
     """One configuration's figure, as a program checks it: where it
     ``departures`` from the paper's configuration (empty for the paper's
     own), its settings, the protocol and its ``runs``, mean ± std accuracy,
-    the test samples over all runs (``n_test``), how many of them and of the
-    training samples had no object, and the paper's figure (percent) for it."""
+    the distinct test samples (``n_test``), how many of them and of the
+    distinct training samples had no object, and the paper's figure
+    (percent) for it."""
 
     name: str
     departures: list[str]

@@ -192,7 +192,7 @@ def test_quick_experiment_writes_every_file_and_a_warm_rerun_computes_nothing(da
         "paper",
     )
     assert paper.departures == [] and default.departures
-    assert paper.runs == 3 * Plan.quick().seeds and paper.n_test == paper.runs * 3 * 2
+    assert paper.runs == 3 * Plan.quick().seeds and paper.n_test == 3 * 3 * 2  # distinct
     shape = next(r for r in results.rows if r.name == "shape only")
     assert shape.departures == ["signature shape", "forest depth 20"]  # calibration: no colour
     stored = json.loads((tmp_path / "report" / "results.json").read_text())
