@@ -224,3 +224,39 @@ def test_index_lists_the_single_object_images(dataset):
     index = _index(dataset, None)
     assert len(index) == 18 and {r[2] for r in index} == {1, 4, 52}
     assert {r[3] for r in index} == {"standard", "dark", "bright"}
+
+
+def test_the_protocol_pools_every_run_and_counts_distinct_samples_without_an_object():
+    """Signatures for the fake index: a well separated blob per object, and
+    no object found in every 7th sample."""
+    from texrel.experiment import _protocol
+    from texrel.training import NO_OBJECT
+
+    index = fake_index()
+    rng = np.random.default_rng(0)
+    y = np.array([r[2] for r in index])
+    X = rng.normal(size=(len(y), 8)) + 10.0 * np.eye(8)[y]
+    X[::7] = np.nan
+
+    class Signatures:  # what the protocol reads from a feature cache
+        def signatures(self, ids, settings, bases=None):
+            assert len(ids) == len(index)
+            return X
+
+    plan = Plan(train_per_object=20, test_per_object=10, seeds=2)
+    result = _protocol(Signatures(), index, Settings(), plan, plan.seeds)
+    assert len(result.runs) == 3 * 2 and result.test_samples == len(index)
+    missing = np.isnan(X).any(axis=1)
+    assert result.test_no_object == missing.sum()  # each sample is tested under its own preset
+    assert sum(r.test_no_object for r in result.runs) == 2 * missing.sum()  # two seeds each
+    confusion = np.array(result.confusion)
+    assert confusion.sum() == sum(r.test_samples for r in result.runs)  # no run dropped
+    assert confusion[:, result.labels.index(NO_OBJECT)].sum() == 2 * missing.sum()
+    # the found samples are all recognised here, so a run's accuracy (the mean
+    # per-object recall) is the mean share of each object's test samples found
+    expected = {}
+    for held, _, test in protocol_splits(index, 20, 10):
+        found = [[k for k in test if y[k] == obj and not missing[k]] for obj in (1, 2, 3, 4)]
+        expected[held] = np.mean([len(f) / 10 for f in found])
+    for one_run in result.runs:
+        assert one_run.accuracy == pytest.approx(expected[one_run.held_out])
