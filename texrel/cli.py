@@ -171,11 +171,11 @@ def _experiment(args) -> int:
     cache = args.cache or args.out / "cache"
     results = run(data, cache, plan, args.jobs, log)
     report = write_report(results, data, args.out)
-    cs = results.combined_vs_single
-    print(
-        f"combined {100 * cs.combined:.1f} %, shape {100 * cs.shape:.1f} %, "
-        f"colour {100 * cs.colour:.1f} % ({results.seconds['total']:.0f} s): {report}"
+    figures = ", ".join(
+        f"{key} {100 * results.row(key).mean:.1f} %"
+        for key in ("paper", "combined", "shape", "colour")
     )
+    print(f"{figures} ({results.seconds['total']:.0f} s): {report}")
     return 0
 
 

@@ -37,7 +37,6 @@ from texrel.recognize import Model, Settings
 from texrel.results import (
     PAPER,
     Best,
-    CombinedVsSingle,
     CurvePoint,
     ExperimentResults,
     LeastRecognised,
@@ -46,7 +45,6 @@ from texrel.results import (
     ProtocolResult,
     ProtocolRun,
     Row,
-    Sensors,
     SweepRow,
 )
 from texrel.training import evaluate
@@ -388,37 +386,30 @@ def _run(dataset: BopDataset, cache: FeatureCache, plan: Plan, log) -> Experimen
     }
     stereo = timed("stereo", lambda: protocol(sensor="stereo")) if has_stereo(dataset) else None
     named = [
-        ("paper configuration", paper_configuration, PAPER["combined"]),
-        ("combined (default)", combined, PAPER["combined"]),
-        ("combined, the paper's signature", paper_signature, PAPER["combined"]),
-        ("combined, the paper's signature and forest", paper, PAPER["combined"]),
-        ("best combined of the sweeps", best_combined, PAPER["combined"]),
-        ("shape only", shape, PAPER["shape"]),
-        ("colour only", colour, PAPER["colour"]),
-        ("colour only, the paper's calibration", colour_paper, PAPER["colour"]),
-        ("colour only, uncalibrated", colour_raw, PAPER["colour"]),
+        ("paper", "paper configuration", paper_configuration, PAPER["combined"]),
+        ("combined", "combined (default)", combined, PAPER["combined"]),
+        ("paper_signature", "combined, the paper's signature", paper_signature, PAPER["combined"]),
+        ("combined_paper", "combined, the paper's signature and forest", paper, PAPER["combined"]),
+        ("best_combined", "best combined of the sweeps", best_combined, PAPER["combined"]),
+        ("shape", "shape only", shape, PAPER["shape"]),
+        ("colour", "colour only", colour, PAPER["colour"]),
+        (
+            "colour_paper_calibration",
+            "colour only, the paper's calibration",
+            colour_paper,
+            PAPER["colour"],
+        ),
+        ("colour_uncalibrated", "colour only, uncalibrated", colour_raw, PAPER["colour"]),
     ]
     if stereo is not None:
-        named.append(("stereo", stereo, PAPER["combined"] - PAPER["kinect_vs_stereo"]))
-    means = {
-        "combined": combined,
-        "combined_paper_signature": paper_signature,
-        "combined_paper": paper,
-        "shape": shape,
-        "colour": colour,
-        "colour_uncalibrated": colour_raw,
-        "colour_paper_calibration": colour_paper,
-        "best_combined": best_combined,
-    }
+        stereo_figure = PAPER["combined"] - PAPER["kinect_vs_stereo"]
+        named.append(("stereo", "stereo", stereo, stereo_figure))
     return ExperimentResults(
-        rows=[protocol_row(name, r, figure) for name, r, figure in named],
+        rows=[protocol_row(key, name, r, figure) for key, name, r, figure in named],
         plan=plan,
         samples=len(index),
         objects=len({r[2] for r in index}),
         protocol=combined,
-        combined_vs_single=CombinedVsSingle(
-            **{k: r.mean for k, r in means.items()}, std={k: r.std for k, r in means.items()}
-        ),
         calibration_by_held_out={
             "calibrated": colour.by_preset(),
             "paper_calibration": colour_paper.by_preset(),
@@ -429,9 +420,6 @@ def _run(dataset: BopDataset, cache: FeatureCache, plan: Plan, log) -> Experimen
         best=Best(best_colour_row, best_shape_row, best.to_dict()),
         learning_curves=curves,
         views_over=views_over,
-        sensors=Sensors(combined.mean, None, None)
-        if stereo is None
-        else Sensors(combined.mean, stereo.mean, stereo.std),
         least_recognised=_least(combined, index),
         top_k=float(np.mean(curves[every][largest].top_k)),
         features_computed=cache.computed,
@@ -474,10 +462,11 @@ def departures(result: ProtocolResult) -> list[str]:
     return out
 
 
-def protocol_row(name: str, result: ProtocolResult, paper: float | None) -> Row:
+def protocol_row(key: str, name: str, result: ProtocolResult, paper: float | None) -> Row:
     """One row of ``results.json``'s ``rows``: a configuration under the §IV-B protocol."""
     s = result.settings
     return Row(
+        key=key,
         name=name,
         departures=departures(result),
         signature=s["spec"]["name"],

@@ -216,9 +216,11 @@ def write_report(results: ExperimentResults, dataset: BopDataset, out: Path) -> 
         FIGURES["fig13_combined.png"],
     )
     _curves_plot(out / "fig14_learning_curves.png", results.learning_curves)
-    bars = [("Kinect", results.sensors.kinect, results.protocol.std)]
-    if results.sensors.stereo is not None:
-        bars.append(("stereo", results.sensors.stereo, results.sensors.stereo_std))
+    bars = [
+        (label, r.mean, r.std)
+        for label, r in (("Kinect", results.row("combined")), ("stereo", results.row("stereo")))
+        if r is not None
+    ]
     _bars(
         out / "fig15_sensors.png", *map(list, zip(*bars, strict=True)), FIGURES["fig15_sensors.png"]
     )
@@ -246,7 +248,8 @@ def write_report(results: ExperimentResults, dataset: BopDataset, out: Path) -> 
 
 
 def _markdown(results: ExperimentResults, dataset: BopDataset) -> str:
-    cs, curves = results.combined_vs_single, results.learning_curves
+    mean = _means(results)
+    curves = results.learning_curves
     manifest_path = dataset.root / "manifest.json"
     manifest = json.loads(manifest_path.read_text()) if manifest_path.exists() else {}
     pct = lambda v: None if v is None else 100.0 * v  # noqa: E731
@@ -260,7 +263,6 @@ def _markdown(results: ExperimentResults, dataset: BopDataset) -> str:
     over = results.views_over
     v3_v1 = over.get(f"{views}-1") if views >= 2 else None
     v3_v2 = over.get(f"{views}-{views - 1}") if views >= 3 else None
-    stereo = results.sensors.stereo
     top = curves[str(views)][str(largest)].top_k if largest else []
     lines = [
         "# texrel: the paper's experiments on the simulated benchmark",
@@ -306,7 +308,7 @@ def _markdown(results: ExperimentResults, dataset: BopDataset) -> str:
         ),
         _row(
             "Kinect over stereo (points)",
-            None if stereo is None else pct(results.sensors.kinect - stereo),
+            None if mean["stereo"] is None else pct(mean["combined"] - mean["stereo"]),
             PAPER["kinect_vs_stereo"],
             " pt",
         ),
@@ -316,9 +318,9 @@ def _markdown(results: ExperimentResults, dataset: BopDataset) -> str:
             PAPER["top_k"],
         ),
         "",
-        f"Calibration, colour only: {pct(cs.colour):.1f} % with the default ({CALIBRATION}) "
-        f"calibration, {pct(cs.colour_paper_calibration):.1f} % with the paper's "
-        f"eqs. (1, 2), {pct(cs.colour_uncalibrated):.1f} % raw; per held-out preset "
+        f"Calibration, colour only: {pct(mean['colour']):.1f} % with the default "
+        f"({CALIBRATION}) calibration, {pct(mean['colour_paper_calibration']):.1f} % with the "
+        f"paper's eqs. (1, 2), {pct(mean['colour_uncalibrated']):.1f} % raw; per held-out preset "
         f"`{json.dumps(results.calibration_by_held_out)}`.",
         "",
         f"Samples where segmentation found no object in the headline protocol: "
@@ -358,10 +360,15 @@ def _paired_label(name: str, p) -> str:
     return f"{name} (points, ± {p.std:.1f}, better in {p.better} of {p.runs} paired runs)"
 
 
+def _means(results: ExperimentResults) -> dict:
+    """Mean accuracy of every row by key (``stereo`` None when not run)."""
+    return {"stereo": None} | {r.key: r.mean for r in results.rows}
+
+
 def _reading(results, views: int, over_one, over_fewer) -> list[str]:
     """Each of the paper's effects: holds with the paper's sign or not (view
     counts: a positive mean difference over the same runs)."""
-    cs, sensors = results.combined_vs_single, results.sensors
+    m = _means(results)
     paper = PAPER["combined"] / 100.0
     fewer = f" and {views - 1}" if over_fewer is not None else ""
     checks = [
@@ -373,21 +380,21 @@ def _reading(results, views: int, over_one, over_fewer) -> list[str]:
         ),
         (
             "Kinect beats stereo",
-            None if sensors.stereo is None else sensors.kinect > sensors.stereo,
+            None if m["stereo"] is None else m["combined"] > m["stereo"],
         ),
-        ("calibration helps colour under held-out light", cs.colour > cs.colour_uncalibrated),
+        ("calibration helps colour under held-out light", m["colour"] > m["colour_uncalibrated"]),
         (
             "the paper's calibration (eqs. 1, 2) helps colour under held-out light",
-            cs.colour_paper_calibration > cs.colour_uncalibrated,
+            m["colour_paper_calibration"] > m["colour_uncalibrated"],
         ),
         (
             "combined beats shape only and colour only",
-            cs.combined > max(cs.shape, cs.colour),
+            m["combined"] > max(m["shape"], m["colour"]),
         ),
-        (f"the default reaches the paper's {PAPER['combined']:.0f} %", cs.combined >= paper),
+        (f"the default reaches the paper's {PAPER['combined']:.0f} %", m["combined"] >= paper),
         (
             f"the paper's configuration reaches {PAPER['combined']:.0f} %",
-            results.rows[0].mean >= paper,
+            m["paper"] >= paper,
         ),
     ]
     return [

@@ -15,7 +15,6 @@ import numpy as np
 __all__ = [
     "PAPER",
     "Best",
-    "CombinedVsSingle",
     "CurvePoint",
     "ExperimentResults",
     "LeastRecognised",
@@ -24,7 +23,6 @@ __all__ = [
     "ProtocolResult",
     "ProtocolRun",
     "Row",
-    "Sensors",
     "SweepRow",
 ]
 
@@ -125,13 +123,15 @@ class ProtocolResult:
 
 @dataclass(frozen=True)
 class Row:
-    """One configuration's figure, as a program checks it: where it
+    """One configuration's figure, as a program checks it: its ``key``
+    (``paper``, ``combined``, ``shape``, ``colour``, ``stereo``, ...), where it
     ``departures`` from the paper's configuration (empty for the paper's
     own), its settings, the protocol and its ``runs``, mean ± std accuracy,
     the distinct test samples (``n_test``), how many of them and of the
     distinct training samples had no object, and the paper's figure
     (percent) for it."""
 
+    key: str
     name: str
     departures: list[str]
     signature: str
@@ -148,21 +148,6 @@ class Row:
     n_no_object: int
     n_train_no_object: int
     paper: float | None
-
-
-@dataclass(frozen=True)
-class CombinedVsSingle:
-    """Fig. 13: mean accuracies of each configuration and their ``std``."""
-
-    combined: float
-    combined_paper_signature: float
-    combined_paper: float
-    shape: float
-    colour: float
-    colour_uncalibrated: float
-    colour_paper_calibration: float
-    best_combined: float
-    std: dict[str, float]
 
 
 @dataclass(frozen=True)
@@ -184,15 +169,6 @@ class Best:
     colour: SweepRow
     shape: SweepRow
     combined_spec: dict
-
-
-@dataclass(frozen=True)
-class Sensors:
-    """Fig. 15: Kinect against stereo depth (None without stereo pairs)."""
-
-    kinect: float
-    stereo: float | None
-    stereo_std: float | None
 
 
 @dataclass(frozen=True)
@@ -243,18 +219,20 @@ class ExperimentResults:
     samples: int
     objects: int
     protocol: ProtocolResult
-    combined_vs_single: CombinedVsSingle
     calibration_by_held_out: dict[str, dict[str, float]]
     colour_sweep: list[SweepRow]
     shape_sweep: list[SweepRow]
     best: Best
     learning_curves: dict[str, dict[str, CurvePoint]]
     views_over: dict[str, Paired]
-    sensors: Sensors
     least_recognised: list[LeastRecognised]
     top_k: float
     features_computed: int
     seconds: dict[str, float]
+
+    def row(self, key: str) -> Row | None:
+        """The row of configuration ``key`` (None when it was not run, e.g. stereo)."""
+        return next((r for r in self.rows if r.key == key), None)
 
     def to_json(self) -> dict:
         """The results as JSON-ready nested dicts and lists (``results.json``)."""

@@ -193,13 +193,12 @@ def test_quick_experiment_writes_every_file_and_a_warm_rerun_computes_nothing(da
     )
     assert paper.departures == [] and default.departures
     assert paper.runs == 3 * Plan.quick().seeds and paper.n_test == 3 * 3 * 2  # distinct
-    shape = next(r for r in results.rows if r.name == "shape only")
+    shape = results.row("shape")
     assert shape.departures == ["signature shape", "forest depth 20"]  # calibration: no colour
     stored = json.loads((tmp_path / "report" / "results.json").read_text())
     assert stored == json.loads(json.dumps(results.to_json()))
-    assert (
-        stored["combined_vs_single"]["combined_paper"] == results.combined_vs_single.combined_paper
-    )
+    stored_row = next(r for r in stored["rows"] if r["key"] == "combined_paper")
+    assert stored_row["mean"] == results.row("combined_paper").mean
     assert len(stored["protocol"]["runs"]) == 3 * Plan.quick().seeds
     assert set(stored["learning_curves"]) == {"1", "2", "3"}  # the cell's three Kinects
     point = results.learning_curves["3"]["4"]
@@ -213,7 +212,7 @@ def test_quick_experiment_writes_every_file_and_a_warm_rerun_computes_nothing(da
     assert three_one.mean == pytest.approx(diffs.mean()) and three_one.better == (diffs > 0).sum()
     warm = run(dataset, tmp_path / "cache", Plan.quick(), jobs=1)
     assert warm.features_computed == 0
-    assert warm.combined_vs_single == results.combined_vs_single
+    assert warm.rows == results.rows
 
 
 def test_view_subsets_come_from_the_dataset_sensors(dataset):
