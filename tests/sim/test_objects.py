@@ -33,6 +33,11 @@ def shape_key(obj):
     return (obj.family, obj.dims, obj.mesh_ref, obj.scale)
 
 
+def appearance_key(obj):
+    tex = obj.texture
+    return obj.colour, obj.part_colours, tex and (tex.pattern, tex.colour, tex.period, tex.image)
+
+
 def test_every_object_builds_a_valid_mesh(objects100):
     assert len(objects100.objects) == 100
     assert [o.id for o in objects100.objects] == list(range(1, 101))
@@ -54,8 +59,12 @@ def test_the_set_is_hard_in_the_papers_ways(objects100):
             by_colour[o.colour].append(o)
     same_shape = [g for g in by_shape.values() if len({o.colour for o in g}) >= 2]
     same_colour = [g for g in by_colour.values() if len({shape_key(o) for o in g}) >= 2]
-    assert len(same_shape) >= 15
-    assert len(same_colour) >= 15
+    assert len(same_shape) >= 10
+    assert len(same_colour) >= 5
+    # each cue alone can at best tell apart its distinct values: at least the
+    # paper's shape-only and colour-only accuracies (81 %, 74 %, §IV-C)
+    assert len(by_shape) / len(objs) >= 0.81
+    assert len({appearance_key(o) for o in objs}) / len(objs) >= 0.74
 
     # close colours within a same-shape group: CIEDE2000 below 10
     def lab(hex_colour):

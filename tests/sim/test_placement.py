@@ -143,8 +143,8 @@ def test_placement_is_deterministic(ws, objects100):
 
 
 def test_an_impossible_table_is_a_clear_error(placer, ws, objects100):
-    crate = next(o for o in objects100.objects if o.name == "beige crate")
-    with pytest.raises(TexrelError, match=r"cannot place objects .*beige crate.* gap of 20 mm"):
+    crate = next(o for o in objects100.objects if o.name == "warm pink crate")
+    with pytest.raises(TexrelError, match=r"cannot place objects .*warm pink crate.* gap of 20 mm"):
         # twenty 200 x 150 mm crates cover more than the whole workspace
         place_table(placer, [crate] * 20, ws, np.random.default_rng(6))
 
