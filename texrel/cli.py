@@ -167,15 +167,57 @@ def _experiment(args) -> int:
 
     data = BopDataset(args.data, args.split)
     plan = Plan.quick() if args.quick else Plan()
+    validation = _read_validation(args.validation) if args.validation else None
     log = lambda line: print(line, file=sys.stderr)  # noqa: E731
     cache = args.cache or args.out / "cache"
-    results = run(data, cache, plan, args.jobs, log)
+    results = run(data, cache, plan, args.jobs, log, validation)
     report = write_report(results, data, args.out)
     figures = ", ".join(
         f"{key} {100 * results.row(key).mean:.1f} %"
         for key in ("paper", "combined", "shape", "colour")
     )
     print(f"{figures} ({results.seconds['total']:.0f} s): {report}")
+    return 0
+
+
+def _read_validation(path: Path):
+    """A ``validation.json`` of ``texrel experiment validate``."""
+    from texrel.bop import read_json
+    from texrel.results import Validation
+
+    try:
+        return Validation.from_json(read_json(path))
+    except (KeyError, TypeError, AttributeError) as exc:
+        raise TexrelError(
+            f"{path}: not a validation.json of texrel experiment validate ({exc})"
+        ) from None
+
+
+def _validate(args) -> int:
+    """choose the defaults that depart from the paper on a validation dataset
+    (another generation seed than the reported one): signature, forest depth
+    and calibration under the §IV-B protocol (writes OUT/validation.json)"""
+    from dataclasses import replace
+
+    from texrel.bop import write_json
+    from texrel.dataset import BopDataset
+    from texrel.experiment import validate
+    from texrel.results import Plan
+
+    data = BopDataset(args.data, args.split)
+    plan = Plan.quick() if args.quick else Plan()
+    plan = replace(
+        plan, train_per_object=args.train_per_object, test_per_object=args.test_per_object
+    )
+    log = lambda line: print(line, file=sys.stderr)  # noqa: E731
+    result = validate(data, args.cache or args.out / "cache", plan, args.jobs, log)
+    write_json(args.out / "validation.json", result.to_json())
+    c = result.chosen
+    agree = "the defaults" if result.agrees() else f"not the defaults {result.defaults}"
+    print(
+        f"best: {c.signature}, depth {c.forest_depth}, calibration {c.calibration}: "
+        f"{100 * c.mean:.1f} ± {100 * c.std:.1f} % ({agree}): {args.out / 'validation.json'}"
+    )
     return 0
 
 
@@ -234,12 +276,20 @@ def _parser() -> argparse.ArgumentParser:
     po.add_argument("--frame", help="sensor of the results' camera frame (default: first RGBD)")
 
     ex = verbs.add_parser("experiment", help="run the paper's experiments")
-    paper = add_verb(ex.add_subparsers(dest="experiment", required=True), "paper", _experiment)
+    studies = ex.add_subparsers(dest="experiment", required=True)
+    paper = add_verb(studies, "paper", _experiment)
     _add_dataset(paper, "train", "dataset from texrel generate")
     paper.add_argument("--out", type=Path, required=True, help="report folder")
-    paper.add_argument("--quick", action="store_true", help="a small subset (tests, demo)")
-    paper.add_argument("--jobs", type=int, default=1, help="feature extraction processes")
-    paper.add_argument("--cache", type=Path, help="feature cache (default REPORT/cache)")
+    paper.add_argument("--validation", type=Path, help="validation.json of experiment validate")
+    va = add_verb(studies, "validate", _validate)
+    _add_dataset(va, "train", "validation dataset (another seed than the reported one)")
+    va.add_argument("--out", type=Path, required=True, help="folder for validation.json")
+    va.add_argument("--train-per-object", type=int, default=20, metavar="N", help="(default 20)")
+    va.add_argument("--test-per-object", type=int, default=10, metavar="N", help="(default 10)")
+    for study in (paper, va):
+        study.add_argument("--quick", action="store_true", help="a small subset (tests, demo)")
+        study.add_argument("--jobs", type=int, default=1, help="feature extraction processes")
+        study.add_argument("--cache", type=Path, help="feature cache (default OUT/cache)")
 
     for plugin in entry_points(group=VERB_PLUGINS):
         plugin.load()(verbs)

@@ -11,6 +11,7 @@ corrupt file raises a :class:`~texrel.errors.TexrelError` naming it.
 
 from __future__ import annotations
 
+import hashlib
 from collections.abc import Iterator
 from dataclasses import dataclass
 from functools import lru_cache
@@ -68,6 +69,18 @@ class BopDataset:
         self.folder = self.root / split
         if not self.folder.is_dir():
             raise TexrelError(f"{self.folder}: missing split folder")
+
+    def manifest(self) -> dict:
+        """The generator's ``manifest.json`` ({} when the dataset has none)."""
+        path = self.root / "manifest.json"
+        return read_json(path) if path.exists() else {}
+
+    def manifest_hash(self) -> str:
+        """A hash of ``manifest.json`` and the split (of the folder path when
+        there is no manifest): what tells two datasets apart."""
+        path = self.root / "manifest.json"
+        ident = path.read_bytes() if path.exists() else str(self.root.resolve()).encode()
+        return hashlib.sha256(ident + self.split.encode()).hexdigest()[:16]
 
     def scene_ids(self) -> list[int]:
         """Scene ids of the split, ascending."""

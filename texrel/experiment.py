@@ -3,17 +3,26 @@
 - §IV-B protocol: train on two lighting presets (20 samples per object),
   test on the third (10), each preset held out in turn, several seeded
   forests each; accuracy is the trace mean of the row-normalised confusion.
-  The combined signature is also run as the paper's (L, a, b without H, S,
-  V), with our forest and with the paper's (depth 10).
-- §IV-C: colour relations (L, a, b; H, S, V; 1D, 2D, 3D) over bins and σ,
-  with and without calibration (and colour with the paper's eqs. 1, 2 next
-  to the default linear-RGB calibration); shape relations (angle, distance, normal
-  distance; 1D, 2D, 3D) over bins and σ; combined vs shape vs colour.
-- §IV-D: learning curves, 1…20 training samples per object drawn across
-  all presets (10 test), with the first 1, 2, ... of the dataset's RGBD
-  sensors (each subset segmented, fused and described alone).
-- §IV-E: Kinect vs stereo (when the dataset has stereo pairs).
-- §IV-F: the least recognised objects, their confusions, top-k accuracy.
+  The first row is the paper's configuration (its signature, a forest of
+  depth 10, eqs. 1, 2); every other row names where it departs from it,
+  and carries the ceiling of the cues its signature sees
+  (:mod:`texrel.cues`).
+- §IV-C: the studies of Figs. 9–12 with the paper's forest and calibration
+  (see :func:`_studies`); like the paper, they choose their bins, σ and
+  arrangements on the runs they report, and the row built from their
+  choice says so.
+- §IV-D: learning curves in the paper's configuration, 1…20 training
+  samples per object drawn across all presets (10 test), with the first
+  1, 2, ... of the dataset's RGBD sensors (each subset segmented, fused and
+  described alone), over splits × forest seeds; top-k at 0.25 there.
+- §IV-E: Kinect vs stereo in the paper's configuration (when the dataset
+  has stereo pairs).
+- §IV-F: the least recognised objects, their confusions.
+
+The project's defaults (signature with HSV, forest depth, calibration
+method) are chosen by :func:`validate` on another dataset; :func:`run`
+carries that validation into its results after checking that it saw none
+of the reported samples.
 
 Every figure's numbers go to ``results.json``; :mod:`texrel.report` draws
 the plots and writes ``report.md``. ``quick`` runs the same code on a small
@@ -24,19 +33,23 @@ from __future__ import annotations
 
 import math
 import time
+from dataclasses import replace
 
 import numpy as np
 
 from texrel.classifier import TexletForest
+from texrel.cues import ceiling, cue_keys, cues
 from texrel.dataset import BopDataset
 from texrel.defaults import CALIBRATION, FOREST_MAX_DEPTH, FOREST_MIN_SPLIT, FOREST_PAPER_DEPTH
 from texrel.errors import TexrelError
 from texrel.features import DEFAULT, PRESETS, FeatureSpec, HistogramSpec
 from texrel.features_cache import FeatureCache
 from texrel.recognize import Model, Settings
+from texrel.relations import COLOUR_RELATIONS
 from texrel.results import (
     PAPER,
     Best,
+    Candidate,
     CurvePoint,
     ExperimentResults,
     LeastRecognised,
@@ -46,17 +59,20 @@ from texrel.results import (
     ProtocolRun,
     Row,
     SweepRow,
+    Validation,
 )
 from texrel.training import evaluate
 
 __all__ = [
     "PAPER_SETTINGS",
+    "check_disjoint",
     "departures",
     "learning_split",
     "paired",
     "protocol_row",
     "protocol_splits",
     "run",
+    "validate",
     "view_subsets",
 ]
 
@@ -191,69 +207,212 @@ def _protocol(
     )
 
 
-def _spec(name: str, histograms) -> FeatureSpec:
-    return FeatureSpec(name, tuple(histograms))
+# the relation sets of §IV-C by the paper's names (Figs. 9, 10, 12)
+LAB = {
+    "a": ("a",),
+    "b": ("b",),
+    "L": ("L",),
+    "a-b": ("a", "b"),
+    "a-L": ("a", "L"),
+    "b-L": ("b", "L"),
+    "a-b-L": ("a", "b", "L"),
+}
+HSV = {
+    "Hue": ("H",),
+    "Saturation": ("S",),
+    "Value": ("V",),
+    "Hue-Saturation": ("H", "S"),
+    "Hue-Value": ("H", "V"),
+    "Saturation-Value": ("S", "V"),
+    "Hue-Saturation-Value": ("H", "S", "V"),
+}
+SHAPE = {
+    "Angle": ("angle",),
+    "Distance": ("distance",),
+    "NormalDistance": ("normal_distance",),
+    "Angle-Distance": ("angle", "distance"),
+    "Angle-NormalDistance": ("angle", "normal_distance"),
+    "Distance-NormalDistance": ("distance", "normal_distance"),
+    "Angle-Distance-NormalDistance": ("angle", "distance", "normal_distance"),
+}
+# Fig. 11 and its shape counterpart (§IV-C text): three relations arranged
+# as 1D, 2D or 3D histograms
+COLOUR_ARRANGEMENTS = {
+    "a+b+L": ("a", "b", "L"),
+    "a-b+a-L": ("a-b", "a-L"),
+    "a-L+b-L": ("a-L", "b-L"),
+    "a-b+b-L": ("a-b", "b-L"),
+    "a-b-L": ("a-b-L",),
+}
+SHAPE_ARRANGEMENTS = {
+    "Angle+Distance+NormalDistance": ("Angle", "Distance", "NormalDistance"),
+    "Angle-Distance": ("Angle-Distance",),
+    "Angle-NormalDistance": ("Angle-NormalDistance",),
+    "Distance-NormalDistance": ("Distance-NormalDistance",),
+    "Angle-Distance+Angle-NormalDistance": ("Angle-Distance", "Angle-NormalDistance"),
+    "Angle-Distance-NormalDistance": ("Angle-Distance-NormalDistance",),
+}
+SWEEP_CONFIG = {
+    "forest_depth": FOREST_PAPER_DEPTH,
+    "min_samples_split": FOREST_MIN_SPLIT,
+    "calibration": "paper",
+    "chosen_on": "the runs they report, as the paper chose its configuration (§IV-C)",
+}
 
 
-def _colour_specs(plan: Plan) -> dict:
-    """Fig. 9/10: colour relation sets over bins (σ = 1) and σ (10 bins)."""
-    sets = {
-        "Lab 1D": [("L",), ("a",), ("b",)],
-        "HSV 1D": [("H",), ("S",), ("V",)],
-        "ab 2D": [("a", "b")],
-        "HS 2D": [("H", "S")],
-        "Lab 3D": [("L", "a", "b")],
-        "HSV 3D": [("H", "S", "V")],
-    }
-    out = {}
-    for name, rels in sets.items():
-        for b in plan.bins:
-            bins = b if len(rels[0]) < 3 else max(2, b // 2)  # 3D histograms grow as bins^3
-            out[(name, "bins", b)] = _spec(name, [HistogramSpec(r, bins, 1.0) for r in rels])
-        for s in plan.sigmas:
-            bins = 10 if len(rels[0]) < 3 else 5
-            out[(name, "sigma", s)] = _spec(name, [HistogramSpec(r, bins, s) for r in rels])
-    return out
+def _mean(rows) -> float:
+    return float(np.mean([r.mean for r in rows]))
 
 
-def _shape_specs(plan: Plan) -> dict:
-    """Fig. 11/12: shape relation sets over bins (σ = 0.5) and σ (12 bins)."""
-    sets = {
-        "1D": [("angle",), ("distance",), ("normal_distance",)],
-        "angle-distance 2D": [("angle", "distance")],
-        "angle-normal distance 2D": [("angle", "normal_distance")],
-        "3D": [("angle", "distance", "normal_distance")],
-    }
-    out = {}
-    for name, rels in sets.items():
-        for b in plan.shape_bins:
-            bins = b if len(rels[0]) < 3 else max(2, b // 2)
-            out[(name, "bins", b)] = _spec(name, [HistogramSpec(r, bins, 0.5) for r in rels])
-        for s in plan.sigmas:
-            bins = 12 if len(rels[0]) < 3 else 6
-            out[(name, "sigma", s)] = _spec(name, [HistogramSpec(r, bins, s) for r in rels])
-    return out
+def _studies(cache, index, plan: Plan, bases) -> tuple[list[SweepRow], Best, FeatureSpec]:
+    """§IV-C as the paper ran it, with its forest and calibration (eqs. 1, 2):
+
+    - Fig. 9 / Fig. 12: each CIELAB / shape relation set over the plan's
+      bins per dimension (σ = 1 / 0.5); a dimensionality's bins are those
+      with the best mean over its sets;
+    - filtering: every set at those bins over the plan's σ values; the σ of
+      the best mean over the sets;
+    - Fig. 10: CIELAB and HSV sets at those bins and σ, with and without
+      calibration;
+    - Fig. 11 and shape dimensionality: the arrangements, unfiltered and
+      filtered (colour with and without calibration).
+
+    Returns the study points, what they chose, and the combined spec of the
+    best colour and the best shape arrangement.
+    """
+    rows, done, hists_of = [], {}, {}
+
+    def point(figure, name, hists, calibrate=True) -> SweepRow:
+        hists = tuple(hists)
+        key = (calibrate, hists)
+        if key not in done:
+            settings = replace(PAPER_SETTINGS, calibrate=calibrate, spec=FeatureSpec(name, hists))
+            done[key] = _protocol(
+                cache, index, settings, plan, plan.sweep_seeds, bases, FOREST_PAPER_DEPTH
+            )
+        r = done[key]
+        bins = [h.bins for h in hists]
+        row = SweepRow(figure, name, bins, hists[0].sigma, calibrate, r.mean, r.std, len(r.runs))
+        rows.append(row)
+        hists_of[id(row)] = hists
+        return row
+
+    def by_dimension(figure, sets, bin_lists, sigma) -> dict[int, int]:
+        best = {}
+        for dim, choices in enumerate(bin_lists, 1):
+            names = [n for n, rel in sets.items() if len(rel) == dim]
+            means = {
+                b: np.mean(
+                    [point(figure, n, [HistogramSpec(sets[n], b, sigma)]).mean for n in names]
+                )
+                for b in choices
+            }
+            best[dim] = max(means, key=means.get)
+        return best
+
+    colour_bins = by_dimension("fig09", LAB, plan.colour_bins, 1.0)
+    shape_bins = by_dimension("fig12", SHAPE, plan.shape_bins, 0.5)
+
+    def hist(sets, bins, name, sigma) -> HistogramSpec:
+        return HistogramSpec(sets[name], bins[len(sets[name])], sigma)
+
+    def filtering(figure, sets, bins, sigmas) -> float:
+        means = {
+            s: np.mean([point(figure, n, [hist(sets, bins, n, s)]).mean for n in sets])
+            for s in sigmas
+        }
+        return max(means, key=means.get)
+
+    colour_sigma = filtering("colour_sigma", LAB, colour_bins, plan.colour_sigmas)
+    shape_sigma = filtering("shape_sigma", SHAPE, shape_bins, plan.shape_sigmas)
+    for calibrate in (True, False):
+        for name in (*LAB, *HSV):
+            sets = LAB if name in LAB else HSV
+            point("fig10", name, [hist(sets, colour_bins, name, colour_sigma)], calibrate)
+
+    def arranged(figure, arrangements, sets, bins, sigma, calibrations) -> list[SweepRow]:
+        return [
+            point(figure, name, [hist(sets, bins, m, s) for m in members], calibrate)
+            for name, members in arrangements.items()
+            for s in dict.fromkeys((0.0, sigma))
+            for calibrate in calibrations
+        ]
+
+    colour = arranged("fig11", COLOUR_ARRANGEMENTS, LAB, colour_bins, colour_sigma, (True, False))
+    shape = arranged(
+        "shape_dimensionality", SHAPE_ARRANGEMENTS, SHAPE, shape_bins, shape_sigma, (True,)
+    )
+    best_colour = max((r for r in colour if r.calibrate), key=lambda r: r.mean)
+    best_shape = max(shape, key=lambda r: r.mean)
+    spec = FeatureSpec("best of the studies", hists_of[id(best_colour)] + hists_of[id(best_shape)])
+    bins = {f"colour {d}D": b for d, b in colour_bins.items()}
+    bins |= {f"shape {d}D": b for d, b in shape_bins.items()}
+    best = Best(bins, colour_sigma, shape_sigma, best_colour, best_shape, spec.to_dict())
+    return rows, best, spec
 
 
-def _sweep(cache, index, plan, specs: dict, calibrations, bases) -> list[SweepRow]:
-    """One row per (calibration, spec); a spec met twice (a bin sweep's point
-    on the σ sweep) is run once."""
-    rows, done = [], {}
-    for calibrate in calibrations:
-        for (name, axis, value), spec in specs.items():
-            settings = Settings(calibrate=calibrate, spec=spec)
-            key = (calibrate, spec.histograms)
-            if key not in done:
-                done[key] = _protocol(cache, index, settings, plan, plan.sweep_seeds, bases)
-            r = done[key]
-            rows.append(SweepRow(name, axis, value, calibrate, r.mean, r.std))
-    return rows
+def validate(dataset: BopDataset, cache_folder, plan: Plan, jobs: int = 1, log=None) -> Validation:
+    """Choose the defaults that depart from the paper on a validation
+    dataset: every combination of the signature (the paper's, ``texrel``
+    with HSV), forest depth and calibration (the paper's, linear, none)
+    under the §IV-B protocol, with the plan's samples and seeds.
+
+    Run it on a dataset that shares no sample with the one the experiments
+    report on (another generation seed); :func:`run` checks that.
+    """
+    with FeatureCache(cache_folder, dataset, jobs, log) as cache:
+        index = _index(dataset, plan.objects)
+        bases = _bases(plan)
+        ids = [(r[0], r[1]) for r in index]
+        rels = [(h.relations, bases[h.relations]) for h in DEFAULT.histograms]
+        for calibration in VALIDATION_CALIBRATIONS:
+            cache.counts(ids, "kinect", (), calibration, rels)
+        candidates = []
+        for name in VALIDATION_SIGNATURES:
+            for calibration in VALIDATION_CALIBRATIONS:
+                settings = Settings(
+                    spec=PRESETS[name],
+                    calibrate=calibration is not None,
+                    calibration=calibration or CALIBRATION,
+                )
+                for depth in VALIDATION_DEPTHS:
+                    r = _protocol(cache, index, settings, plan, plan.seeds, bases, depth)
+                    scores = (r.mean, r.std, len(r.runs), r.test_no_object)
+                    candidates.append(Candidate(name, depth, calibration, *scores))
+                    if log:
+                        log(f"validation: {candidates[-1]}")
+    manifest = dataset.manifest()
+    return Validation(
+        dataset=str(dataset.root),
+        manifest=dataset.manifest_hash(),
+        seed=manifest.get("config", {}).get("seed"),
+        samples=len(index),
+        objects=len({r[2] for r in index}),
+        protocol=PROTOCOL,
+        train_per_object=plan.train_per_object,
+        test_per_object=plan.test_per_object,
+        seeds=plan.seeds,
+        candidates=candidates,
+        chosen=max(candidates, key=lambda c: c.mean),
+        defaults={
+            "signature": DEFAULT.name,
+            "forest_depth": FOREST_MAX_DEPTH,
+            "calibration": CALIBRATION,
+        },
+    )
 
 
-def _best(rows, specs, calibrate=True) -> tuple[FeatureSpec, SweepRow]:
-    pool = [r for r in rows if r.calibrate == calibrate]
-    top = max(pool, key=lambda r: r.mean)
-    return specs[(top.set, top.axis, top.value)], top
+def check_disjoint(validation: Validation, dataset: BopDataset) -> None:
+    """Raise when ``validation`` ran on ``dataset`` or on a dataset generated
+    with the same seed (the same samples)."""
+    seed = dataset.manifest().get("config", {}).get("seed")
+    if validation.manifest == dataset.manifest_hash() or (
+        seed is not None and seed == validation.seed
+    ):
+        raise TexrelError(
+            f"the validation ran on {validation.dataset} (seed {validation.seed}), which shares "
+            f"its samples with {dataset.root} (seed {seed}): validate on another seed"
+        )
 
 
 def view_subsets(dataset: BopDataset) -> list[tuple[str, ...]]:
@@ -265,7 +424,8 @@ def view_subsets(dataset: BopDataset) -> list[tuple[str, ...]]:
 
 def _curves(cache, index, plan: Plan, bases, subsets) -> dict:
     """Fig. 14: accuracy against training samples per object for 1, 2, ...
-    views, over ``curve_splits`` splits × ``curve_seeds`` forest seeds."""
+    views in the paper's configuration, over ``curve_splits`` splits ×
+    ``curve_seeds`` forest seeds."""
     splits = [
         learning_split(index, plan.curve, plan.test_per_object, s) for s in range(plan.curve_splits)
     ]
@@ -273,12 +433,12 @@ def _curves(cache, index, plan: Plan, bases, subsets) -> dict:
     y = np.array([r[2] for r in index])
     out = {}
     for count, views in enumerate(subsets, 1):
-        settings = Settings(views=views)
+        settings = replace(PAPER_SETTINGS, views=views)
         X = cache.signatures(ids, settings, bases)
         out[str(count)] = {}
         for n in plan.curve:
             scores = [
-                _fit_score(X, y, train[n], test, seed, settings)
+                _fit_score(X, y, train[n], test, seed, settings, FOREST_PAPER_DEPTH)
                 for test, train in splits
                 for seed in range(plan.curve_seeds)
             ]
@@ -316,16 +476,31 @@ def _least(protocol: ProtocolResult, index, count: int = 3) -> list[LeastRecogni
 
 
 def run(
-    dataset: BopDataset, cache_folder, plan: Plan, jobs: int = 1, log=None
+    dataset: BopDataset,
+    cache_folder,
+    plan: Plan,
+    jobs: int = 1,
+    log=None,
+    validation: Validation | None = None,
 ) -> ExperimentResults:
-    """Every experiment of §IV; returns the results (see the module docstring)."""
+    """Every experiment of §IV; returns the results (see the module docstring).
+
+    ``validation`` (:func:`validate` on another dataset) is carried into the
+    results, after a check that it did not see this dataset's samples.
+    """
+    if validation is not None:
+        check_disjoint(validation, dataset)
     with FeatureCache(cache_folder, dataset, jobs, log) as cache:
-        return _run(dataset, cache, plan, log)
+        return _run(dataset, cache, plan, log, validation)
 
 
-def _run(dataset: BopDataset, cache: FeatureCache, plan: Plan, log) -> ExperimentResults:
+def _run(
+    dataset: BopDataset, cache: FeatureCache, plan: Plan, log, validation: Validation | None
+) -> ExperimentResults:
     t0 = time.perf_counter()
     index = _index(dataset, plan.objects)
+    objects = sorted({r[2] for r in index})
+    keys = cue_keys({k: dataset.model(k) for k in objects})
     timings = {}
 
     def timed(name, fn):
@@ -336,33 +511,22 @@ def _run(dataset: BopDataset, cache: FeatureCache, plan: Plan, log) -> Experimen
             log(f"{name}: {timings[name]:.0f} s")
         return value
 
-    cspecs, sspecs = _colour_specs(plan), _shape_specs(plan)
-    bases = _bases([*cspecs.values(), *sspecs.values()])
+    bases = _bases(plan)
     subsets = view_subsets(dataset)
     timed("features", lambda: _prefetch(cache, dataset, index, bases, subsets))
 
-    def protocol(**kw):
-        return _protocol(cache, index, Settings(**kw), plan, plan.seeds, bases)
+    def protocol(settings=None, depth=FOREST_MAX_DEPTH, **kw):
+        settings = settings or Settings(**kw)
+        return _protocol(cache, index, settings, plan, plan.seeds, bases, depth)
 
-    paper_configuration = timed(
-        "paper_configuration",
-        lambda: _protocol(
-            cache, index, PAPER_SETTINGS, plan, plan.seeds, bases, depth=FOREST_PAPER_DEPTH
-        ),
-    )
+    def paper_config(**kw):
+        return protocol(replace(PAPER_SETTINGS, **kw), FOREST_PAPER_DEPTH)
+
+    paper_configuration = timed("paper_configuration", paper_config)
     combined = timed("protocol", protocol)
     paper_signature = timed("paper_signature", lambda: protocol(spec=PRESETS["paper"]))
     paper = timed(
-        "paper",
-        lambda: _protocol(
-            cache,
-            index,
-            Settings(spec=PRESETS["paper"]),
-            plan,
-            plan.seeds,
-            bases,
-            depth=FOREST_PAPER_DEPTH,
-        ),
+        "paper", lambda: protocol(Settings(spec=PRESETS["paper"]), depth=FOREST_PAPER_DEPTH)
     )
     shape = timed("shape", lambda: protocol(spec=PRESETS["shape"]))
     colour = timed("colour", lambda: protocol(spec=PRESETS["colour"]))
@@ -370,27 +534,21 @@ def _run(dataset: BopDataset, cache: FeatureCache, plan: Plan, log) -> Experimen
     colour_paper = timed(
         "colour_paper", lambda: protocol(calibration="paper", spec=PRESETS["colour"])
     )
-    colour_rows = timed(
-        "colour_sweep", lambda: _sweep(cache, index, plan, cspecs, (True, False), bases)
-    )
-    shape_rows = timed("shape_sweep", lambda: _sweep(cache, index, plan, sspecs, (True,), bases))
-    best_colour, best_colour_row = _best(colour_rows, cspecs)
-    best_shape, best_shape_row = _best(shape_rows, sspecs)
-    best = FeatureSpec("best", best_colour.histograms + best_shape.histograms)
-    best_combined = timed("best", lambda: protocol(spec=best))
+    sweeps, best, best_spec = timed("studies", lambda: _studies(cache, index, plan, bases))
+    best_combined = timed("best", lambda: paper_config(spec=best_spec))
     curves = timed("curves", lambda: _curves(cache, index, plan, bases, subsets))
     every, largest = str(len(subsets)), str(max(plan.curve))
     views_over = {
         f"{every}-{k}": paired(curves[every][largest], curves[str(k)][largest])
         for k in range(1, len(subsets))
     }
-    stereo = timed("stereo", lambda: protocol(sensor="stereo")) if has_stereo(dataset) else None
+    stereo = timed("stereo", lambda: paper_config(sensor="stereo")) if has_stereo(dataset) else None
     named = [
         ("paper", "paper configuration", paper_configuration, PAPER["combined"]),
         ("combined", "combined (default)", combined, PAPER["combined"]),
         ("paper_signature", "combined, the paper's signature", paper_signature, PAPER["combined"]),
         ("combined_paper", "combined, the paper's signature and forest", paper, PAPER["combined"]),
-        ("best_combined", "best combined of the sweeps", best_combined, PAPER["combined"]),
+        ("best_combined", "best of the §IV-C studies", best_combined, PAPER["combined"]),
         ("shape", "shape only", shape, PAPER["shape"]),
         ("colour", "colour only", colour, PAPER["colour"]),
         (
@@ -403,34 +561,42 @@ def _run(dataset: BopDataset, cache: FeatureCache, plan: Plan, log) -> Experimen
     ]
     if stereo is not None:
         stereo_figure = PAPER["combined"] - PAPER["kinect_vs_stereo"]
-        named.append(("stereo", "stereo", stereo, stereo_figure))
+        named.append(("stereo", "stereo, the paper's configuration", stereo, stereo_figure))
     return ExperimentResults(
-        rows=[protocol_row(key, name, r, figure) for key, name, r, figure in named],
+        rows=[protocol_row(key, name, r, figure, keys) for key, name, r, figure in named],
         plan=plan,
         samples=len(index),
-        objects=len({r[2] for r in index}),
+        objects=len(objects),
         protocol=combined,
         calibration_by_held_out={
             "calibrated": colour.by_preset(),
             "paper_calibration": colour_paper.by_preset(),
             "uncalibrated": colour_raw.by_preset(),
         },
-        colour_sweep=colour_rows,
-        shape_sweep=shape_rows,
-        best=Best(best_colour_row, best_shape_row, best.to_dict()),
+        sweep_config=SWEEP_CONFIG,
+        sweeps=sweeps,
+        best=best,
         learning_curves=curves,
         views_over=views_over,
         least_recognised=_least(combined, index),
         top_k=float(np.mean(curves[every][largest].top_k)),
+        validation=validation,
         features_computed=cache.computed,
         seconds={**timings, "total": time.perf_counter() - t0},
     )
 
 
-def _bases(specs) -> dict:
-    """Per relation tuple, the least common multiple of the bins asked for."""
+def _bases(plan: Plan) -> dict:
+    """Per relation tuple, the least common multiple of every bin count the
+    plan or a preset asks of it (the studies pick their bins as they run)."""
     out: dict = {}
-    for spec in (*specs, *PRESETS.values()):
+    for bin_lists, sets in (
+        (plan.colour_bins, (LAB, HSV)),
+        (plan.shape_bins, (SHAPE,)),
+    ):
+        for rel in (r for s in sets for r in s.values()):
+            out[rel] = math.lcm(*bin_lists[len(rel) - 1])
+    for spec in PRESETS.values():
         for h in spec.histograms:
             out[h.relations] = math.lcm(out.get(h.relations, 1), h.bins)
     return out
@@ -438,12 +604,18 @@ def _bases(specs) -> dict:
 
 # what the paper ran (§III-H, §IV-B, C): its signature, eqs. (1, 2), all Kinect views
 PAPER_SETTINGS = Settings(spec=PRESETS["paper"], calibration="paper")
+PROTOCOL = "§IV-B: train on the other presets, test on the held-out one, each in turn"
+# what `validate` compares (None: no calibration)
+VALIDATION_SIGNATURES = ("paper", "texrel")
+VALIDATION_CALIBRATIONS = ("paper", "linear", None)
+VALIDATION_DEPTHS = (FOREST_PAPER_DEPTH, 20, 30)
+DEFAULTS = {"signature": DEFAULT.name, "forest_depth": FOREST_MAX_DEPTH, "calibration": CALIBRATION}
 
 
 def departures(result: ProtocolResult) -> list[str]:
     """Where a protocol result's configuration departs from the paper's."""
     s, paper = result.settings, PAPER_SETTINGS.to_dict()
-    colour = any(set(h["relations"]) & set("LabHSV") for h in s["spec"]["histograms"])
+    colour = "colour" in cues(h["relations"] for h in s["spec"]["histograms"])
     out = []
     if s["spec"] != paper["spec"]:
         out.append(f"signature {s['spec']['name']}")
@@ -462,9 +634,14 @@ def departures(result: ProtocolResult) -> list[str]:
     return out
 
 
-def protocol_row(key: str, name: str, result: ProtocolResult, paper: float | None) -> Row:
-    """One row of ``results.json``'s ``rows``: a configuration under the §IV-B protocol."""
+def protocol_row(
+    key: str, name: str, result: ProtocolResult, paper: float | None, keys: dict
+) -> Row:
+    """One row of ``results.json``'s ``rows``: a configuration under the §IV-B
+    protocol, with the ceiling of its cues over the objects ``keys`` holds
+    (:func:`texrel.cues.cue_keys`)."""
     s = result.settings
+    seen = cues(h["relations"] for h in s["spec"]["histograms"])
     return Row(
         key=key,
         name=name,
@@ -475,13 +652,14 @@ def protocol_row(key: str, name: str, result: ProtocolResult, paper: float | Non
         calibration=s["calibration"] if s["calibrate"] else None,
         sensor=s["sensor"],
         views=list(s["views"]),
-        protocol="§IV-B: train on the other presets, test on the held-out one, each in turn",
+        protocol=PROTOCOL,
         runs=len(result.runs),
         mean=result.mean,
         std=result.std,
         n_test=result.test_samples,
         n_no_object=result.test_no_object,
         n_train_no_object=result.train_no_object,
+        ceiling=ceiling(keys, seen, keys["shape"]),
         paper=paper,
     )
 
@@ -496,13 +674,17 @@ def _prefetch(cache: FeatureCache, dataset: BopDataset, index, bases: dict, subs
     """Every histogram the experiments need at its base bins, one pass per
     (sensor, views, calibration) over the samples."""
     ids = [(r[0], r[1]) for r in index]
-    groups = list(bases.items())
-    default = [(h.relations, bases[h.relations]) for h in DEFAULT.histograms]
-    colour = [(h.relations, bases[h.relations]) for h in PRESETS["colour"].histograms]
-    cache.counts(ids, "kinect", (), CALIBRATION, groups)
-    cache.counts(ids, "kinect", (), None, groups)
-    cache.counts(ids, "kinect", (), "paper", colour)
+
+    def groups(*specs):
+        rels = dict.fromkeys(h.relations for s in specs for h in s.histograms)
+        return [(r, bases[r]) for r in rels]
+
+    every = [(r, b) for r, b in bases.items()]
+    colour = [(r, b) for r, b in every if COLOUR_RELATIONS & set(r)]
+    cache.counts(ids, "kinect", (), "paper", every)
+    cache.counts(ids, "kinect", (), None, colour)
+    cache.counts(ids, "kinect", (), CALIBRATION, groups(DEFAULT, PRESETS["colour"]))
     for views in subsets[:-1]:
-        cache.counts(ids, "kinect", views, CALIBRATION, default)
+        cache.counts(ids, "kinect", views, "paper", groups(PAPER_SETTINGS.spec))
     if has_stereo(dataset):
-        cache.counts(ids, "stereo", (), CALIBRATION, default)
+        cache.counts(ids, "stereo", (), "paper", groups(PAPER_SETTINGS.spec))

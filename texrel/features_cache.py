@@ -40,19 +40,17 @@ from texrel.dataset import BopDataset
 from texrel.errors import TexrelError
 from texrel.features import FeatureSpec
 from texrel.recognize import Settings, TableObject, ViewTexlets, table_objects, view_calibration
-from texrel.relations import relation_histograms
+from texrel.relations import COLOUR_RELATIONS, relation_histograms
 from texrel.texlets import Texlets
 from texrel.workers import process_pool
 
 __all__ = [
-    "COLOUR_RELATIONS",
     "FEATURE_MODULES",
     "FeatureCache",
     "code_version",
     "feature_defaults",
 ]
 
-COLOUR_RELATIONS = frozenset("LabHSV")
 # the modules a signature's value depends on, from image decoding to histograms
 FEATURE_MODULES = (
     "texrel.bop",
@@ -193,11 +191,11 @@ class FeatureCache:
     """
 
     def __init__(self, folder, dataset: BopDataset, jobs: int = 1, log=None):
+        if jobs < 1:
+            raise TexrelError(f"jobs must be at least 1, got {jobs}")
         self.folder, self.dataset, self.jobs, self.log = Path(folder), dataset, jobs, log
         self.folder.mkdir(parents=True, exist_ok=True)
-        manifest = dataset.root / "manifest.json"
-        ident = manifest.read_bytes() if manifest.exists() else str(dataset.root).encode()
-        self.dataset_key = hashlib.sha256(ident + dataset.split.encode()).hexdigest()[:16]
+        self.dataset_key = dataset.manifest_hash()
         self.computed = 0
         self._pool = None
 

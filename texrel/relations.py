@@ -22,9 +22,10 @@ from numba import njit, prange
 import texrel.jit  # noqa: F401  (numba's threading layer)
 from texrel.defaults import RELATION_RANGES
 
-__all__ = ["RELATIONS", "relation_histograms", "relation_values"]
+__all__ = ["COLOUR_RELATIONS", "RELATIONS", "relation_histograms", "relation_values"]
 
 RELATIONS = tuple(RELATION_RANGES)  # angle, distance, normal_distance, L, a, b, H, S, V
+COLOUR_RELATIONS = frozenset("LabHSV")  # the rest are shape relations
 _ANGLE, _DIST, _NDIST, _L, _A, _B, _H, _S, _V = range(9)
 
 

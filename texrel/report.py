@@ -12,20 +12,21 @@ import numpy as np
 from texrel.bop import write_bytes, write_json
 from texrel.dataset import BopDataset
 from texrel.defaults import CALIBRATION
-from texrel.results import PAPER, ExperimentResults, Row
+from texrel.experiment import LAB, SHAPE
+from texrel.results import PAPER, ExperimentResults, Row, SweepRow, Validation
 from texrel.training import NO_OBJECT
 
 __all__ = ["FIGURES", "write_report"]
 
 FIGURES = {
-    "fig09_colour_bins.png": "Colour relations against bins per dimension (σ = 1)",
-    "fig10_colour_sigma.png": "Colour relations against smoothing σ",
-    "fig11_shape_bins.png": "Shape relations against bins per dimension (σ = 0.5)",
-    "fig12_shape_sigma.png": "Shape relations against smoothing σ",
-    "fig13_combined.png": "Combined vs shape only vs colour only",
-    "fig14_learning_curves.png": "Accuracy against training samples per object, 1 view to all",
-    "fig15_sensors.png": "Kinect vs stereo",
-    "fig16_least_recognised.png": "The least recognised objects and what they are taken for",
+    "fig09_colour_bins.png": "Fig. 9: CIELAB relation sets against bins per dimension (σ = 1)",
+    "fig10_colour_spaces.png": "Fig. 10: CIELAB vs HSV relation sets, with and without calibration",
+    "fig11_colour_dimensionality.png": "Fig. 11: the CIELAB relations as 1D, 2D or 3D histograms",
+    "fig12_shape_bins.png": "Fig. 12: shape relation sets against bins per dimension (σ = 0.5)",
+    "fig13_combined.png": "Fig. 13: every configuration under the §IV-B protocol",
+    "fig14_learning_curves.png": "Fig. 14: accuracy against training samples per object",
+    "fig15_sensors.png": "Fig. 15: Kinect vs stereo, the paper's configuration",
+    "fig16_least_recognised.png": "Fig. 16: the least recognised objects and their confusions",
 }
 
 
@@ -41,37 +42,78 @@ def _save(fig, path) -> None:
     write_bytes(Path(path), buffer.getvalue())
 
 
-def _sweep_plot(path, rows, axis, title, xlabel):
+def _figure(rows: list[SweepRow], figure: str) -> list[SweepRow]:
+    return [r for r in rows if r.figure == figure]
+
+
+def _dims(r: SweepRow, sets: dict) -> str:
+    return f"{r.set} ({len(sets[r.set])}D)"
+
+
+def _bins_plot(path, rows: list[SweepRow], sets: dict, title: str) -> None:
+    """A Fig. 9 / 12 panel: each relation set's accuracy over the bins it ran."""
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(6, 4))
-    for (name, calibrate), group in _groups(rows, axis).items():
-        group.sort(key=lambda r: r.value)
-        label = name if calibrate else f"{name} (uncalibrated)"
+    fig, ax = plt.subplots(figsize=(6.5, 4))
+    for name in dict.fromkeys(r.set for r in rows):
+        group = sorted((r for r in rows if r.set == name), key=lambda r: r.bins[0])
         ax.errorbar(
-            [r.value for r in group],
+            [r.bins[0] for r in group],
             [100 * r.mean for r in group],
             yerr=[100 * r.std for r in group],
             marker="o",
             capsize=3,
-            linestyle="-" if calibrate else "--",
-            label=label,
+            label=_dims(group[0], sets),
         )
-    ax.set_xlabel(xlabel)
+    ax.set_xscale("log")
+    ax.set_xticks(
+        sorted({r.bins[0] for r in rows}), [str(b) for b in sorted({r.bins[0] for r in rows})]
+    )
+    ax.minorticks_off()
+    ax.set_xlabel("bins per dimension (as run)")
     ax.set_ylabel("accuracy (%)")
-    ax.set_title(title)
+    ax.set_title(f"{title}, {rows[0].runs} runs per point" if rows else title, fontsize=9)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7)
     fig.tight_layout()
     _save(fig, path)
 
 
-def _groups(rows, axis):
-    out: dict = {}
-    for r in rows:
-        if r.axis == axis:
-            out.setdefault((r.set, r.calibrate), []).append(r)
-    return out
+def _variant(r: SweepRow) -> str:
+    return f"σ = {r.sigma:g}, " + ("calibrated" if r.calibrate else "uncalibrated")
+
+
+def _grouped_bars(path, rows: list[SweepRow], title: str) -> None:
+    """A Fig. 10 / 11 panel: one group of bars per relation set, one bar per
+    (σ, calibration) variant."""
+    import matplotlib.pyplot as plt
+
+    names = list(dict.fromkeys(r.set for r in rows))
+    variants = list(dict.fromkeys(map(_variant, rows)))
+    width = 0.8 / len(variants)
+    fig, ax = plt.subplots(figsize=(max(6.5, 0.6 * len(names)), 4.5))
+    for k, variant in enumerate(variants):
+        mine = {r.set: r for r in rows if _variant(r) == variant}
+        xs = [i + (k - (len(variants) - 1) / 2) * width for i, n in enumerate(names) if n in mine]
+        hits = [mine[n] for n in names if n in mine]
+        ax.bar(
+            xs,
+            [100 * r.mean for r in hits],
+            width,
+            yerr=[100 * r.std for r in hits],
+            capsize=2,
+            label=variant,
+        )
+    bins = {r.set: r.bins for r in rows}
+    labels = [f"{n}, bins {bins[n]}" for n in names]
+    ax.set_xticks(range(len(names)), labels, rotation=35, ha="right", fontsize=7)
+    ax.set_ylabel("accuracy (%)")
+    ax.set_ylim(0, 100)
+    ax.set_title(f"{title}, {rows[0].runs} runs per bar" if rows else title, fontsize=9)
+    ax.grid(axis="y", alpha=0.3)
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    _save(fig, path)
 
 
 def _bars(path, labels, values, errors, title):
@@ -172,41 +214,103 @@ def _config_row(r: Row) -> str:
     diff = "" if r.paper is None else f"{100 * r.mean - r.paper:+.1f}"
     return (
         f"| {r.name} | {departs} | {100 * r.mean:.1f} ± {100 * r.std:.1f} % | {r.paper} % "
-        f"| {diff} | {r.runs} | {r.n_no_object} / {r.n_train_no_object} |"
+        f"| {diff} | {100 * r.ceiling:.0f} % | {r.runs} | {r.n_no_object} / {r.n_train_no_object} |"
     )
+
+
+def _studies(results: ExperimentResults) -> list[str]:
+    """The §IV-C studies' settings, choices and text-only tables."""
+    c, best = results.sweep_config, results.best
+    lines = [
+        "## §IV-C studies",
+        "",
+        f"Forest depth {c['forest_depth']}, at least {c['min_samples_split']} samples to split, "
+        f"calibration {c['calibration']} (eqs. 1, 2) where colours are calibrated. The studies "
+        f"chose their bins, σ and arrangements on {c['chosen_on']}; the row "
+        "'best of the §IV-C studies' is therefore a best-of figure, not a held-out one.",
+        "",
+        "Bins chosen per dimension: "
+        + ", ".join(f"{k} {v}" for k, v in best.bins.items())
+        + f"; σ: colour {best.colour_sigma:g}, shape {best.shape_sigma:g}; "
+        f"best colour arrangement {best.colour.set} (bins {best.colour.bins}, "
+        f"σ {best.colour.sigma:g}, {100 * best.colour.mean:.1f} %), best shape arrangement "
+        f"{best.shape.set} (bins {best.shape.bins}, σ {best.shape.sigma:g}, "
+        f"{100 * best.shape.mean:.1f} %).",
+        "",
+    ]
+    for figure, title in (
+        ("colour_sigma", "Filtering, colour (CIELAB sets at the chosen bins)"),
+        ("shape_sigma", "Filtering, shape (at the chosen bins)"),
+        ("shape_dimensionality", "Shape relations as 1D, 2D or 3D histograms"),
+    ):
+        rows = _figure(results.sweeps, figure)
+        lines += [f"{title}:", "", "| set | bins | σ | accuracy | runs |", "|---|---|---|---|---|"]
+        lines += [
+            f"| {r.set} | {r.bins} | {r.sigma:g} | {100 * r.mean:.1f} ± {100 * r.std:.1f} % "
+            f"| {r.runs} |"
+            for r in rows
+        ]
+        lines.append("")
+    return lines
+
+
+def _validation(v: Validation | None) -> list[str]:
+    """How the defaults were chosen: the validation's protocol and candidates."""
+    lines = ["## How the defaults were chosen", ""]
+    if v is None:
+        return [
+            *lines,
+            "No validation was given (`--validation`): this report cannot say on what "
+            "the defaults were chosen.",
+            "",
+        ]
+    verdict = "are" if v.agrees() else "are NOT"
+    lines += [
+        f"On `{v.dataset}` (generation seed {v.seed}, manifest {v.manifest}; {v.objects} "
+        f"objects, {v.samples} samples), which shares no sample with this dataset: {v.protocol}, "
+        f"{v.train_per_object} training and {v.test_per_object} test samples per object, "
+        f"{v.seeds} forest seeds per held-out preset. Best: signature {v.chosen.signature}, "
+        f"depth {v.chosen.forest_depth}, calibration {v.chosen.calibration} "
+        f"({100 * v.chosen.mean:.1f} %). The package's defaults "
+        f"(`{json.dumps(v.defaults)}`) {verdict} the validation's choice.",
+        "",
+        "| signature | forest depth | calibration | accuracy | runs | no object (test) |",
+        "|---|---|---|---|---|---|",
+    ]
+    lines += [
+        f"| {c.signature} | {c.forest_depth} | {c.calibration or 'none'} "
+        f"| {100 * c.mean:.1f} ± {100 * c.std:.1f} % | {c.runs} | {c.n_no_object} |"
+        for c in v.candidates
+    ]
+    return [*lines, ""]
 
 
 def write_report(results: ExperimentResults, dataset: BopDataset, out: Path) -> Path:
     """Write ``results.json``, the figures and ``report.md`` into ``out``."""
     out.mkdir(parents=True, exist_ok=True)
     write_json(out / "results.json", results.to_json())
-    _sweep_plot(
+    sweeps = results.sweeps
+    _bins_plot(
         out / "fig09_colour_bins.png",
-        results.colour_sweep,
-        "bins",
+        _figure(sweeps, "fig09"),
+        LAB,
         FIGURES["fig09_colour_bins.png"],
-        "bins per dimension",
     )
-    _sweep_plot(
-        out / "fig10_colour_sigma.png",
-        results.colour_sweep,
-        "sigma",
-        FIGURES["fig10_colour_sigma.png"],
-        "σ (bins)",
+    _grouped_bars(
+        out / "fig10_colour_spaces.png",
+        _figure(sweeps, "fig10"),
+        FIGURES["fig10_colour_spaces.png"],
     )
-    _sweep_plot(
-        out / "fig11_shape_bins.png",
-        results.shape_sweep,
-        "bins",
-        FIGURES["fig11_shape_bins.png"],
-        "bins per dimension",
+    _grouped_bars(
+        out / "fig11_colour_dimensionality.png",
+        _figure(sweeps, "fig11"),
+        FIGURES["fig11_colour_dimensionality.png"],
     )
-    _sweep_plot(
-        out / "fig12_shape_sigma.png",
-        results.shape_sweep,
-        "sigma",
-        FIGURES["fig12_shape_sigma.png"],
-        "σ (bins)",
+    _bins_plot(
+        out / "fig12_shape_bins.png",
+        _figure(sweeps, "fig12"),
+        SHAPE,
+        FIGURES["fig12_shape_bins.png"],
     )
     _bars(
         out / "fig13_combined.png",
@@ -218,7 +322,7 @@ def write_report(results: ExperimentResults, dataset: BopDataset, out: Path) -> 
     _curves_plot(out / "fig14_learning_curves.png", results.learning_curves)
     bars = [
         (label, r.mean, r.std)
-        for label, r in (("Kinect", results.row("combined")), ("stereo", results.row("stereo")))
+        for label, r in (("Kinect", results.row("paper")), ("stereo", results.row("stereo")))
         if r is not None
     ]
     _bars(
@@ -286,11 +390,13 @@ def _markdown(results: ExperimentResults, dataset: BopDataset) -> str:
         "Each configuration under the §IV-B protocol (held-out lighting); the first "
         "row is the paper's configuration, every other row says where it departs "
         "from it. Accuracy is the mean ± std over the runs; samples without an "
-        "object are wrong answers (test) or left out (training).",
+        "object are wrong answers (test) or left out (training). The cue ceiling is "
+        "the best accuracy a signature can reach when objects that share every cue it "
+        "sees (shape, colour; from the dataset's models) cannot be told apart.",
         "",
-        "| configuration | departs from the paper | ours | paper | difference | runs "
+        "| configuration | departs from the paper | ours | paper | difference | cue ceiling | runs "
         "| no object (test / train) |",
-        "|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|",
         *(_config_row(r) for r in results.rows),
         "",
         "| figure | ours | paper | difference |",
@@ -307,8 +413,8 @@ def _markdown(results: ExperimentResults, dataset: BopDataset) -> str:
             if p is not None
         ),
         _row(
-            "Kinect over stereo (points)",
-            None if mean["stereo"] is None else pct(mean["combined"] - mean["stereo"]),
+            "Kinect over stereo, the paper's configuration (points)",
+            None if mean["stereo"] is None else pct(mean["paper"] - mean["stereo"]),
             PAPER["kinect_vs_stereo"],
             " pt",
         ),
@@ -332,6 +438,8 @@ def _markdown(results: ExperimentResults, dataset: BopDataset) -> str:
         "",
         *_reading(results, views, v3_v1, v3_v2),
         "",
+        *_validation(results.validation),
+        *_studies(results),
         "## Figures",
         "",
     ]
@@ -343,15 +451,7 @@ def _markdown(results: ExperimentResults, dataset: BopDataset) -> str:
         taken = ", ".join(f"{_object(o)} ({100 * s:.0f} %)" for o, s in item.confused_with)
         taken = taken or "nothing"
         lines.append(f"- obj {item.obj_id}: {100 * item.accuracy:.0f} % right; taken for {taken}")
-    best = results.best
-    lines += [
-        "",
-        f"Best colour set: {best.colour.set} "
-        f"({best.colour.axis} {best.colour.value}, "
-        f"{100 * best.colour.mean:.1f} %); best shape set: {best.shape.set} "
-        f"({best.shape.axis} {best.shape.value}, {100 * best.shape.mean:.1f} %).",
-        "",
-    ]
+    lines.append("")
     return "\n".join(lines)
 
 
@@ -380,7 +480,7 @@ def _reading(results, views: int, over_one, over_fewer) -> list[str]:
         ),
         (
             "Kinect beats stereo",
-            None if m["stereo"] is None else m["combined"] > m["stereo"],
+            None if m["stereo"] is None else m["paper"] > m["stereo"],
         ),
         ("calibration helps colour under held-out light", m["colour"] > m["colour_uncalibrated"]),
         (

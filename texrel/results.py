@@ -12,9 +12,12 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from texrel.errors import TexrelError
+
 __all__ = [
     "PAPER",
     "Best",
+    "Candidate",
     "CurvePoint",
     "ExperimentResults",
     "LeastRecognised",
@@ -24,6 +27,7 @@ __all__ = [
     "ProtocolRun",
     "Row",
     "SweepRow",
+    "Validation",
 ]
 
 # the paper's figures (§IV), in percent or points
@@ -45,19 +49,50 @@ PAPER = {
 class Plan:
     """How much to run: objects (None = all), samples per object for
     training and testing, seeds per held-out preset for headline figures
-    and for sweeps, the sweep points and the learning-curve sizes."""
+    and for sweeps, the sweep points and the learning-curve sizes.
+
+    ``colour_bins`` and ``shape_bins`` list the bins per dimension that the
+    Fig. 9 and Fig. 12 sweeps run for 1D, 2D and 3D histograms (each list's
+    least common multiple is counted once and summed down to the others);
+    ``colour_sigmas`` and ``shape_sigmas`` the σ values of the filtering
+    studies (§IV-C)."""
 
     objects: int | None = None
     train_per_object: int = 20
     test_per_object: int = 10
     seeds: int = 5
     sweep_seeds: int = 1
-    bins: tuple[int, ...] = (5, 10, 20)  # nested: one pass at the finest serves all
-    shape_bins: tuple[int, ...] = (6, 12, 24)
-    sigmas: tuple[float, ...] = (0.0, 0.5, 1.0, 2.0)
+    colour_bins: tuple[tuple[int, ...], ...] = (
+        (2, 4, 6, 10, 15, 20, 30, 60),
+        (2, 3, 4, 6, 8, 12, 24),
+        (2, 3, 4, 6, 8, 12),
+    )
+    shape_bins: tuple[tuple[int, ...], ...] = (
+        (4, 5, 10, 20, 25, 50, 100),
+        (3, 4, 6, 8, 12, 24),
+        (2, 3, 4, 6, 8, 12),
+    )
+    colour_sigmas: tuple[float, ...] = (0.0, 0.5, 1.0, 2.0)
+    shape_sigmas: tuple[float, ...] = (0.0, 0.25, 0.5, 1.0)
     curve: tuple[int, ...] = tuple(range(1, 21))
     curve_splits: int = 5  # learning curves: train/test splits x forest seeds runs per point
     curve_seeds: int = 3
+
+    def __post_init__(self):
+        counts = ("train_per_object", "test_per_object", "seeds", "sweep_seeds", "curve_splits")
+        for name in (*counts, "curve_seeds"):
+            if getattr(self, name) < 1:
+                raise TexrelError(f"plan: {name} must be at least 1, got {getattr(self, name)}")
+        if self.objects is not None and self.objects < 1:
+            raise TexrelError(f"plan: objects must be at least 1, got {self.objects}")
+        for name in ("colour_bins", "shape_bins"):
+            lists = getattr(self, name)
+            if len(lists) != 3 or not all(b and min(b) >= 2 for b in lists):
+                raise TexrelError(f"plan: {name} needs three non-empty lists of bins >= 2")
+        for name in ("colour_sigmas", "shape_sigmas", "curve"):
+            values = getattr(self, name)
+            if not values or min(values) < (1 if name == "curve" else 0):
+                raise TexrelError(f"plan: {name} must be non-empty and not negative, got {values}")
 
     @staticmethod
     def quick() -> Plan:
@@ -68,9 +103,10 @@ class Plan:
             test_per_object=2,
             seeds=2,
             sweep_seeds=1,
-            bins=(5, 10),
-            shape_bins=(6, 12),
-            sigmas=(0.0, 1.0),
+            colour_bins=((5, 10), (6,), (4,)),
+            shape_bins=((10, 20), (12,), (8,)),
+            colour_sigmas=(0.0, 1.0),
+            shape_sigmas=(0.0, 0.5),
             curve=(1, 2, 4),
             curve_splits=2,
             curve_seeds=1,
@@ -128,7 +164,8 @@ class Row:
     ``departures`` from the paper's configuration (empty for the paper's
     own), its settings, the protocol and its ``runs``, mean ± std accuracy,
     the distinct test samples (``n_test``), how many of them and of the
-    distinct training samples had no object, and the paper's figure
+    distinct training samples had no object, the ``ceiling`` of the cues
+    its signature sees (:func:`texrel.cues.ceiling`) and the paper's figure
     (percent) for it."""
 
     key: str
@@ -147,25 +184,39 @@ class Row:
     n_test: int
     n_no_object: int
     n_train_no_object: int
+    ceiling: float
     paper: float | None
 
 
 @dataclass(frozen=True)
 class SweepRow:
-    """One point of a Fig. 9–12 sweep."""
+    """One point of a §IV-C study: the ``figure`` it belongs to (``fig09``
+    to ``fig12``, or ``colour_sigma``, ``shape_sigma`` and
+    ``shape_dimensionality``, which the paper reports in its text only),
+    the relation set by the paper's name, each histogram's bins per
+    dimension as run, σ, whether colours were calibrated, and mean ± std
+    accuracy over ``runs``."""
 
+    figure: str
     set: str
-    axis: str
-    value: float
+    bins: list[int]
+    sigma: float
     calibrate: bool
     mean: float
     std: float
+    runs: int
 
 
 @dataclass(frozen=True)
 class Best:
-    """The best colour and shape sweep points and the combined spec built from them."""
+    """What the studies chose, on the runs they report (as the paper chose
+    its Fig. 13 configuration): each relation set's bins, the colour and
+    shape σ, the best colour and shape points and the combined spec built
+    from them."""
 
+    bins: dict[str, int]
+    colour_sigma: float
+    shape_sigma: float
     colour: SweepRow
     shape: SweepRow
     combined_spec: dict
@@ -206,13 +257,74 @@ class LeastRecognised:
 
 
 @dataclass(frozen=True)
+class Candidate:
+    """One configuration the validation compared: its signature preset,
+    forest depth and calibration (None: raw colours), mean ± std accuracy
+    over ``runs`` and the validation samples without an object."""
+
+    signature: str
+    forest_depth: int
+    calibration: str | None
+    mean: float
+    std: float
+    runs: int
+    n_no_object: int
+
+
+@dataclass(frozen=True)
+class Validation:
+    """How the project's defaults were chosen: on the dataset ``dataset``
+    (its ``manifest.json`` hashed as ``manifest``, generated with ``seed``),
+    under ``protocol``, among ``candidates``; ``chosen`` scored best, and
+    ``defaults`` are the values the package held when it ran."""
+
+    dataset: str
+    manifest: str
+    seed: int | None
+    samples: int
+    objects: int
+    protocol: str
+    train_per_object: int
+    test_per_object: int
+    seeds: int
+    candidates: list[Candidate]
+    chosen: Candidate
+    defaults: dict
+
+    def to_json(self) -> dict:
+        """JSON-ready (``validation.json``)."""
+        return asdict(self)
+
+    @staticmethod
+    def from_json(data: dict) -> Validation:
+        """The inverse of :meth:`to_json`."""
+        data = dict(data)
+        data["candidates"] = [Candidate(**c) for c in data["candidates"]]
+        data["chosen"] = Candidate(**data["chosen"])
+        return Validation(**data)
+
+    def agrees(self) -> bool:
+        """Whether the chosen candidate is the package's defaults."""
+        c = self.chosen
+        mine = {
+            "signature": c.signature,
+            "forest_depth": c.forest_depth,
+            "calibration": c.calibration,
+        }
+        return mine == self.defaults
+
+
+@dataclass(frozen=True)
 class ExperimentResults:
     """Every figure of §IV. ``learning_curves`` maps the number of views to
     {training samples per object: CurvePoint}; ``views_over`` compares all
     views with fewer at the curves' largest size, run by run (key ``"3-1"``:
     three views over one); ``top_k`` is the top-k accuracy at 0.25 under
     §IV-D (all views, the largest training size), as the paper reports it;
-    ``seconds`` each stage's wall time."""
+    ``sweep_config`` the forest and calibration of the §IV-C studies
+    (``sweeps``) and what their choice (``best``) was made on;
+    ``validation`` how the defaults were chosen, on another dataset (None
+    when not given); ``seconds`` each stage's wall time."""
 
     rows: list[Row]
     plan: Plan
@@ -220,13 +332,14 @@ class ExperimentResults:
     objects: int
     protocol: ProtocolResult
     calibration_by_held_out: dict[str, dict[str, float]]
-    colour_sweep: list[SweepRow]
-    shape_sweep: list[SweepRow]
+    sweep_config: dict
+    sweeps: list[SweepRow]
     best: Best
     learning_curves: dict[str, dict[str, CurvePoint]]
     views_over: dict[str, Paired]
     least_recognised: list[LeastRecognised]
     top_k: float
+    validation: Validation | None
     features_computed: int
     seconds: dict[str, float]
 

@@ -10,8 +10,10 @@ import trimesh
 
 from sim.objects import (
     PARTS,
+    ObjectSet,
     build_mesh,
     diameter,
+    export_models,
     load_objects,
     object_info,
     part_labels,
@@ -19,6 +21,8 @@ from sim.objects import (
 )
 from sim.shapes import build_shape
 from sim.textures import hex_to_rgb
+from texrel.bop import model_path, read_model_ply
+from texrel.cues import cue_keys
 from texrel.errors import ConfigError
 
 OBJECTS = Path(__file__).parents[2] / "scenes" / "objects100.toml"
@@ -382,3 +386,18 @@ def test_exported_models_keep_part_colours(tmp_path):
     up = ply.normals[:, 2] > 0.99
     assert up.sum() == 6  # two triangles, three vertices each
     assert np.all(ply.colors[up] == [0, 255, 0]) and np.all(ply.colors[~up] == [255, 0, 0])
+
+
+def test_cue_keys_of_the_exported_models_follow_the_object_file(objects100, tmp_path):
+    """texrel reads which objects share a shape or a colour from the models
+    alone; on the exported set that matches the object file's groups."""
+    ids = (1, 3, 40, 48, 49, 5, 41, 57)
+    subset = ObjectSet("subset", objects100.file, tuple(objects100.get(i) for i in ids))
+    export_models(subset, tmp_path)
+    keys = cue_keys({i: read_model_ply(model_path(tmp_path, i)) for i in ids})
+    for a, b in itertools.combinations(subset.objects, 2):
+        same_shape = keys["shape"][a.id] == keys["shape"][b.id]
+        same_colour = keys["colour"][a.id] == keys["colour"][b.id]
+        assert same_shape == (shape_key(a) == shape_key(b)), (a.name, b.name)
+        assert same_colour == (appearance_key(a) == appearance_key(b)), (a.name, b.name)
+    assert keys["shape"][48] == keys["shape"][49] and keys["colour"][1] == keys["colour"][40]

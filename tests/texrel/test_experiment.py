@@ -1,4 +1,5 @@
 import json
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -9,14 +10,26 @@ from texrel import defaults, features_cache
 from texrel.dataset import BopDataset
 from texrel.defaults import FOREST_MAX_DEPTH, FOREST_MIN_SPLIT, FOREST_PAPER_DEPTH
 from texrel.errors import TexrelError
-from texrel.experiment import _index, learning_split, protocol_splits, run, view_subsets
+from texrel.experiment import (
+    COLOUR_ARRANGEMENTS,
+    HSV,
+    LAB,
+    SHAPE,
+    _index,
+    check_disjoint,
+    learning_split,
+    protocol_splits,
+    run,
+    validate,
+    view_subsets,
+)
 from texrel.features import FeatureSpec, HistogramSpec
 from texrel.features_cache import FeatureCache, feature_defaults
 from texrel.histograms import rebin
 from texrel.recognize import Settings, describe
 from texrel.relations import relation_histograms
-from texrel.report import FIGURES, write_report
-from texrel.results import Plan
+from texrel.report import FIGURES, _validation, write_report
+from texrel.results import Plan, Validation
 
 ROOT = Path(__file__).parents[2]
 
@@ -210,9 +223,72 @@ def test_quick_experiment_writes_every_file_and_a_warm_rerun_computes_nothing(da
     assert set(results.views_over) == {"3-1", "3-2"} and three_one.runs == 2
     diffs = 100 * (np.array(point.runs) - np.array(one.runs))
     assert three_one.mean == pytest.approx(diffs.mean()) and three_one.better == (diffs > 0).sum()
+    # the §IV-C studies, as the paper ran them, each point labelled with the bins it ran
+    plan, sweeps = Plan.quick(), results.sweeps
+    figures = {r.figure for r in sweeps}
+    assert figures == {"fig09", "fig10", "fig11", "fig12"} | {
+        "colour_sigma",
+        "shape_sigma",
+        "shape_dimensionality",
+    }
+    for r in (r for r in sweeps if r.figure == "fig09"):
+        assert r.bins[0] in plan.colour_bins[len(LAB[r.set]) - 1] and r.sigma == 1.0
+    assert {r.set for r in sweeps if r.figure == "fig09"} == set(LAB)
+    fig10 = [(r.set, r.calibrate) for r in sweeps if r.figure == "fig10"]
+    assert sorted(fig10) == sorted((s, c) for s in (*LAB, *HSV) for c in (True, False))
+    assert {r.set for r in sweeps if r.figure == "fig11"} == set(COLOUR_ARRANGEMENTS)
+    assert {r.set for r in sweeps if r.figure == "fig12"} == set(SHAPE)
+    best = results.best
+    fig11 = [r for r in sweeps if r.figure == "fig11" and r.calibrate]
+    assert best.colour.mean == max(r.mean for r in fig11)
+    assert best.bins["colour 3D"] == plan.colour_bins[2][0]  # the only 3D choice
+    chosen = next(r for r in sweeps if r.figure == "fig10" and r.set == "a-b")
+    assert chosen.bins == [best.bins["colour 2D"]] and chosen.sigma == best.colour_sigma
+    row = results.row("best_combined")
+    assert row.departures == ["signature best of the studies"]
+    assert (row.forest_depth, row.calibration) == (FOREST_PAPER_DEPTH, "paper")
+    assert "the row 'best of the §IV-C studies' is therefore a best-of figure" in text
+    # ceilings of the cues each row sees (objects 1, 4 and 52 differ in both)
+    assert {r.ceiling for r in results.rows} == {1.0}
+    assert "No validation was given" in text
     warm = run(dataset, tmp_path / "cache", Plan.quick(), jobs=1)
     assert warm.features_computed == 0
     assert warm.rows == results.rows
+
+
+def test_validation_picks_the_best_candidate_and_never_the_reported_samples(dataset, tmp_path):
+    plan = Plan.quick()
+    v = validate(dataset, tmp_path / "cache", plan)
+    assert len(v.candidates) == 2 * 3 * 3 and v.chosen.mean == max(c.mean for c in v.candidates)
+    assert {(c.signature, c.calibration) for c in v.candidates} == {
+        (s, c) for s in ("paper", "texrel") for c in ("paper", "linear", None)
+    }
+    assert all(c.runs == 3 * plan.seeds for c in v.candidates)
+    assert v.defaults == {
+        "signature": "texrel",
+        "forest_depth": FOREST_MAX_DEPTH,
+        "calibration": defaults.CALIBRATION,
+    }
+    assert v.seed == 5 and v.samples == 18
+    assert Validation.from_json(json.loads(json.dumps(v.to_json()))) == v
+    # the same dataset, or another one generated with its seed, shares its samples
+    with pytest.raises(TexrelError, match=r"shares its samples with .* validate on another seed"):
+        check_disjoint(v, dataset)
+    with pytest.raises(TexrelError, match="shares its samples"):
+        check_disjoint(replace(v, manifest="another"), dataset)
+    other = replace(v, manifest="another", seed=6)
+    check_disjoint(other, dataset)
+    with pytest.raises(TexrelError, match="shares its samples"):
+        run(dataset, tmp_path / "cache", plan, validation=v)
+    chosen = replace(other.chosen, signature="texrel", forest_depth=FOREST_MAX_DEPTH)
+    agreeing = replace(other, chosen=replace(chosen, calibration=defaults.CALIBRATION))
+    assert (
+        agreeing.agrees()
+        and not replace(agreeing, chosen=replace(chosen, forest_depth=10)).agrees()
+    )
+    text = _validation(agreeing)
+    assert any("are the validation's choice" in line for line in text)
+    assert sum(line.startswith("| texrel |") for line in text) == 9
 
 
 def test_view_subsets_come_from_the_dataset_sensors(dataset):

@@ -1,0 +1,88 @@
+"""Cue ceilings (texrel.cues): which objects share a shape or a colour, and
+the best mean per-object recall that leaves a signature seeing some cues."""
+
+import numpy as np
+import pytest
+import trimesh
+
+from texrel.bop import MeshModel
+from texrel.cues import ceiling, cue_keys, cues
+from texrel.experiment import _protocol
+from texrel.recognize import Settings
+from texrel.results import Plan
+
+
+def model(mesh: trimesh.Trimesh, rgb, order=None) -> MeshModel:
+    """A BOP-style model: each face with its own vertices, one colour."""
+    pts = mesh.vertices[mesh.faces].reshape(-1, 3)
+    faces = np.arange(len(pts)).reshape(-1, 3)
+    if order is not None:  # the same surface listed in another face order
+        faces = faces[order]
+    normals = np.repeat(mesh.face_normals, 3, axis=0)
+    return MeshModel(pts, normals, np.tile(np.uint8(rgb), (len(pts), 1)), faces)
+
+
+def box(*extents):
+    return trimesh.creation.box(extents)
+
+
+def test_shape_keys_ignore_tessellation_and_order_but_not_millimetres():
+    a = box(80, 60, 40)
+    finer = trimesh.Trimesh(*trimesh.remesh.subdivide_to_size(a.vertices, a.faces, 10.0))
+    assert len(finer.faces) > 10 * len(a.faces)
+    rng = np.random.default_rng(0)
+    models = {
+        1: model(a, (200, 30, 40)),
+        2: model(finer, (30, 60, 200), order=rng.permutation(len(finer.faces))),
+        3: model(box(80, 60, 41), (200, 30, 40)),
+        4: model(trimesh.creation.cylinder(25, 90), (200, 30, 40)),
+    }
+    keys = cue_keys(models)
+    shape, colour = keys["shape"], keys["colour"]
+    assert shape[1] == shape[2] and len({shape[1], shape[3], shape[4]}) == 3
+    assert colour[1] == colour[3] == colour[4] != colour[2]
+
+
+def test_ceiling_is_the_number_of_cue_groups_over_the_objects():
+    keys = {
+        "shape": {1: "box", 2: "box", 3: "box", 4: "can", 5: "ball"},
+        "colour": {1: "red", 2: "blue", 3: "red", 4: "red", 5: "red"},
+    }
+    assert ceiling(keys, ("shape",), range(1, 6)) == pytest.approx(3 / 5)
+    assert ceiling(keys, ("colour",), range(1, 6)) == pytest.approx(2 / 5)
+    # both cues: objects 1 and 3 (red boxes) stay together
+    assert ceiling(keys, ("shape", "colour"), range(1, 6)) == pytest.approx(4 / 5)
+    assert ceiling(keys, ("shape",), [4, 5, 5]) == 1.0
+    assert cues([("angle", "distance")]) == ("shape",)
+    assert cues([("L",), ("a", "b")]) == ("colour",)
+    assert cues([("L",), ("angle",)]) == ("shape", "colour")
+
+
+def test_no_forest_beats_the_ceiling_on_objects_it_cannot_tell_apart():
+    """Objects 1 and 2 give signatures from one distribution (one shape, say):
+    their recalls sum to 1 in expectation, so the protocol's accuracy (the
+    mean per-object recall) is 3/4, the ceiling of groups {1, 2}, {3}, {4},
+    up to the chance of finite test sets; the forest gets 3 and 4 right."""
+    index = [
+        (obj, 100 * p + k, obj, preset)
+        for obj in (1, 2, 3, 4)
+        for p, preset in enumerate(("standard", "dark", "bright"))
+        for k in range(60)
+    ]
+    rng = np.random.default_rng(1)
+    group = {1: 0, 2: 0, 3: 1, 4: 2}
+    X = rng.normal(size=(len(index), 6)) + 8.0 * np.eye(6)[[group[r[2]] for r in index]]
+
+    class Signatures:
+        def signatures(self, ids, settings, bases=None):
+            return X
+
+    plan = Plan(train_per_object=20, test_per_object=60, seeds=2)
+    result = _protocol(Signatures(), index, Settings(), plan, plan.seeds)
+    bound = ceiling({"shape": group}, ("shape",), group)
+    assert bound == 0.75
+    confusion = np.array(result.confusion)
+    recall = np.diag(confusion) / confusion.sum(axis=1)
+    assert recall[2] == recall[3] == 1.0
+    assert recall[0] + recall[1] == pytest.approx(1.0, abs=0.1)
+    assert result.mean == pytest.approx(bound, abs=0.03)

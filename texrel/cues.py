@@ -1,0 +1,79 @@
+"""What each cue can tell apart: objects that share a shape or a colour, and
+the accuracy a signature that sees only some cues can reach at best.
+
+Two objects share a shape when their models have the same extents, surface
+area and volume (to 0.01 mm, mm², mm³; a model's tessellation does not
+change them), and share a colour when their models carry the same set of
+vertex colours. A signature of shape relations alone cannot tell apart
+objects of one shape; one of colour relations alone cannot tell apart
+objects of one colour (up to what shading adds). If a group of objects
+draws its signatures from one distribution, their recalls sum to 1 in
+expectation (a finite test set can put the sum a little above or below),
+so the mean per-object recall (the protocol's accuracy) is at most the
+number of groups over the number of objects: the cue's *ceiling*.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from texrel.bop import MeshModel
+from texrel.relations import COLOUR_RELATIONS
+
+__all__ = ["ceiling", "cue_keys", "cues"]
+
+
+def _shape_key(model: MeshModel) -> tuple:
+    tri = model.pts[model.faces]
+    cross = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    area = 0.5 * np.linalg.norm(cross, axis=1).sum()
+    volume = abs(np.einsum("ij,ij->i", tri[:, 0], np.cross(tri[:, 1], tri[:, 2])).sum()) / 6.0
+    extents = np.ptp(model.pts, axis=0)
+    return tuple(np.round([*extents, area, volume], 2).tolist())
+
+
+def _colour_key(model: MeshModel) -> frozenset | None:
+    if model.colors is None:
+        return None
+    return frozenset(map(tuple, np.unique(model.colors, axis=0).tolist()))
+
+
+def cue_keys(models: dict[int, MeshModel]) -> dict[str, dict[int, object]]:
+    """Per cue (``shape``, ``colour``), each object's key: objects with equal
+    keys share the cue.
+
+    Parameters
+    ----------
+    models : dict obj_id -> MeshModel
+    """
+    return {
+        "shape": {k: _shape_key(m) for k, m in models.items()},
+        "colour": {k: _colour_key(m) for k, m in models.items()},
+    }
+
+
+def cues(relations) -> tuple[str, ...]:
+    """The cues a signature's relation tuples see: ``shape``, ``colour`` or both."""
+    names = {r for rel in relations for r in rel}
+    return tuple(
+        cue
+        for cue, seen in (("shape", names - COLOUR_RELATIONS), ("colour", names & COLOUR_RELATIONS))
+        if seen
+    )
+
+
+def ceiling(keys: dict[str, dict[int, object]], seen, obj_ids) -> float:
+    """The best mean per-object recall over ``obj_ids`` of a signature that
+    sees only the cues ``seen`` (see the module docstring).
+
+    Parameters
+    ----------
+    keys : dict
+        :func:`cue_keys` of (at least) the objects ``obj_ids``.
+    seen : sequence of str
+        Cues the signature sees (:func:`cues`).
+    obj_ids : sequence of int
+    """
+    obj_ids = sorted(set(obj_ids))
+    groups = {tuple(keys[cue][k] for cue in seen) for k in obj_ids}
+    return len(groups) / len(obj_ids)
