@@ -3,23 +3,25 @@
 :func:`run_demo` generates a single-object set (objects 1..N, samples
 spread over the cell's lighting presets) and a few multi-object tables,
 trains on every preset but the cell's last, evaluates on the last, poses
-the tables (§V), runs ``experiment paper --quick`` (§IV) and writes
-``report.md`` with the demo's own runs appended.
+the tables (§V), validates the defaults on a small set of another seed
+(``experiment validate --quick``), runs ``experiment paper --quick`` (§IV)
+with that validation and writes ``report.md`` with the demo's own runs
+appended.
 """
 
 from __future__ import annotations
 
 import sys
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 from sim.config import load_cell
 from sim.generate import GenerateConfig, generate
-from texrel.bop import write_bytes
+from texrel.bop import write_bytes, write_json
 from texrel.dataset import BopDataset
 from texrel.errors import TexrelError
-from texrel.experiment import run
+from texrel.experiment import run, validate
 from texrel.pose_eval import run as pose_run
 from texrel.recognize import Settings
 from texrel.report import write_report
@@ -28,7 +30,7 @@ from texrel.training import evaluate, extract_features, train
 
 __all__ = ["DemoResult", "run_demo"]
 
-STAGES = ("generate", "tables", "train", "evaluate", "pose", "experiment")
+STAGES = ("generate", "tables", "train", "evaluate", "pose", "validation", "experiment")
 
 
 @dataclass(frozen=True)
@@ -112,6 +114,10 @@ def run_demo(
     common = {"lighting": presets, "subset": tuple(range(1, objects + 1)), "seed": 0}
     single = GenerateConfig(str(scene), str(objects_file), "objects", samples=samples, **common)
     table_set = GenerateConfig(str(scene), str(objects_file), "tables", tables=tables, **common)
+    # another seed; the quick plan's objects, two samples of each per preset
+    quick = Plan.quick()
+    val_ids = tuple(range(1, min(objects, quick.objects) + 1))
+    val_set = replace(single, samples=2 * len(presets), seed=1, subset=val_ids)
     bar = tqdm(total=len(STAGES), desc="demo", unit="stage", file=sys.stderr)
 
     def stage(name, fn):
@@ -145,7 +151,17 @@ def run_demo(
     scores = stage("evaluate", test)
     tables_data = BopDataset(out / "tables", "test")
     pose = stage("pose", lambda: pose_run(tables_data, model, "training", out / "pose"))
-    results = stage("experiment", lambda: run(data, out / "cache", Plan.quick(), workers))
+
+    def validation():
+        make(val_set, "validation-data")
+        val = BopDataset(out / "validation-data", "train")
+        return validate(val, out / "validation-cache", quick, workers)
+
+    checked = stage("validation", validation)
+    write_json(out / "validation.json", checked.to_json())
+    results = stage(
+        "experiment", lambda: run(data, out / "cache", quick, workers, validation=checked)
+    )
     bar.close()
     report = write_report(results, data, out)
     result = DemoResult(report, trained_on, held, scores, pose, time.perf_counter() - t0)

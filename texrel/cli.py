@@ -17,7 +17,7 @@ import sys
 from importlib.metadata import entry_points
 from pathlib import Path
 
-from texrel.defaults import CALIBRATION
+from texrel.defaults import CALIBRATION, SIGNATURE
 from texrel.errors import TexrelError
 
 __all__ = ["add_verb", "main"]
@@ -247,7 +247,7 @@ def _parser() -> argparse.ArgumentParser:
     tr.add_argument("--out", type=Path, required=True, help="model file (.npz)")
     tr.add_argument("--sensor", choices=("kinect", "stereo"), default="kinect")
     tr.add_argument("--views", help="comma-separated sensor names or stereo pairs (default all)")
-    tr.add_argument("--features", default="texrel", help="preset: texrel, paper, colour, shape")
+    tr.add_argument("--features", default=SIGNATURE, help="preset: texrel, paper, colour, shape")
     tr.add_argument("--no-calibration", action="store_true", help="skip colour calibration")
     tr.add_argument("--calibration", choices=("linear", "paper"), default=CALIBRATION)
     tr.add_argument("--lighting", help="train on these presets only, e.g. standard,dark")

@@ -57,6 +57,7 @@ __all__ = [
     "SGBM_SPECKLE_RANGE",
     "SGBM_SPECKLE_WINDOW",
     "SGBM_UNIQUENESS",
+    "SIGNATURE",
     "SYMMETRY_STEP",
     "TABLE_CLEARANCE",
     "TEXLET_FLATNESS",
@@ -96,6 +97,9 @@ RELATION_RANGES = {
     "S": (0.0, 1.0),
     "V": (0.0, 1.0),
 }
+
+# Signature (§III-E, F): the default preset of texrel.features.PRESETS
+SIGNATURE = "texrel"
 
 # Random Forest (§III-H)
 FOREST_TREES = 100  # M

@@ -19,6 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from texrel.defaults import SIGNATURE
 from texrel.errors import TexrelError
 from texrel.histograms import normalise, rebin, smooth
 from texrel.relations import RELATIONS, relation_histograms
@@ -165,4 +166,4 @@ PRESETS = {
     "shape": FeatureSpec("shape", _SHAPE),
     "texrel": FeatureSpec("texrel", _COLOUR + _HSV + _SHAPE),
 }
-DEFAULT = PRESETS["texrel"]
+DEFAULT = PRESETS[SIGNATURE]

@@ -69,8 +69,9 @@ FEATURE_MODULES = (
     "texrel.texlets",
 )
 # defaults read only after the signature is made (forest, pose, metrics) or only by
-# the workspace check, and the default calibration method (texlet files hold every
-# method's calibration)
+# the workspace check, the default calibration method (texlet files hold every
+# method's calibration) and the default signature preset (counts are stored per
+# histogram, whichever preset asks for them)
 _NOT_FEATURES = (
     "FOREST_",
     "POSE_",
@@ -82,7 +83,7 @@ _NOT_FEATURES = (
     "DISC_",
     "GRID_",
 )
-_NOT_FEATURES_EXACT = ("CALIBRATION",)
+_NOT_FEATURES_EXACT = ("CALIBRATION", "SIGNATURE")
 
 
 @lru_cache(maxsize=1)
