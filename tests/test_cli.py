@@ -327,3 +327,29 @@ def test_train_bad_arguments_exit_2(tmp_path):
         str(tmp_path / "r.json"),
     )
     assert result.returncode == 2 and "m.npz: missing" in result.stderr
+
+
+@pytest.mark.parametrize(
+    "verb, extra, words",
+    [
+        ("validate", ["--jobs", "0"], "jobs must be at least 1, got 0"),
+        ("validate", ["--train-per-object", "-2"], "train_per_object must be at least 1, got -2"),
+        ("paper", ["--jobs", "-1"], "jobs must be at least 1, got -1"),
+        ("paper", ["--validation", "VALIDATION"], "validation.json: not valid JSON"),
+        ("paper", ["--validation", "MISSING"], "none.json: missing"),
+    ],
+)
+def test_experiment_bad_arguments_exit_2_and_write_nothing(tmp_path, verb, extra, words):
+    (tmp_path / "d" / "train").mkdir(parents=True)
+    (tmp_path / "validation.json").write_text("{not json")
+    names = {
+        "VALIDATION": str(tmp_path / "validation.json"),
+        "MISSING": str(tmp_path / "none.json"),
+    }
+    extra = [names.get(e, e) for e in extra]
+    out = tmp_path / "report"
+    result = run("experiment", verb, "--data", str(tmp_path / "d"), "--out", str(out), *extra)
+    assert result.returncode == 2 and result.stdout == ""
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and words in lines[0], result.stderr
+    assert not out.exists()

@@ -157,6 +157,18 @@ def _fit_score(
     return {**scores, "train_no_object": len(train) - len(ok_train)}
 
 
+def _pooled(scores) -> tuple[list[int], list[list[int]]]:
+    """The confusion summed over runs by label (``NO_OBJECT`` included):
+    (labels, confusion), rows true labels."""
+    pooled: dict = {}
+    for s in scores:
+        for i, t in enumerate(s["labels"]):
+            for j, p in enumerate(s["labels"]):
+                pooled[t, p] = pooled.get((t, p), 0) + s["confusion"][i][j]
+    labels = sorted({t for t, _ in pooled} | {p for _, p in pooled})
+    return labels, [[pooled.get((t, p), 0) for p in labels] for t in labels]
+
+
 def _protocol(
     cache,
     index,
@@ -172,7 +184,7 @@ def _protocol(
     ids = [(r[0], r[1]) for r in index]
     y = np.array([r[2] for r in index])
     X = cache.signatures(ids, settings, bases)
-    runs, topk, pooled, used = [], [], {}, {"train": set(), "test": set()}
+    runs, topk, scores, used = [], [], [], {"train": set(), "test": set()}
     for held, train, test in protocol_splits(index, plan.train_per_object, plan.test_per_object):
         used["train"] |= set(train)
         used["test"] |= set(test)
@@ -184,11 +196,8 @@ def _protocol(
                 )
             )
             topk.append(s["top_k_accuracy"])
-            for i, t in enumerate(s["labels"]):
-                for j, p in enumerate(s["labels"]):
-                    pooled[t, p] = pooled.get((t, p), 0) + s["confusion"][i][j]
-    labels = sorted({t for t, _ in pooled} | {p for _, p in pooled})
-    confusion = [[pooled.get((t, p), 0) for p in labels] for t in labels]
+            scores.append(s)
+    labels, confusion = _pooled(scores)
     missing = np.isnan(X).any(axis=1)
     acc = np.array([r.accuracy for r in runs])
     return ProtocolResult(
@@ -422,10 +431,11 @@ def view_subsets(dataset: BopDataset) -> list[tuple[str, ...]]:
     return [tuple(names[:n]) for n in range(1, len(names))] + [()]
 
 
-def _curves(cache, index, plan: Plan, bases, subsets) -> dict:
+def _curves(cache, index, plan: Plan, bases, subsets) -> tuple[dict, tuple]:
     """Fig. 14: accuracy against training samples per object for 1, 2, ...
     views in the paper's configuration, over ``curve_splits`` splits ×
-    ``curve_seeds`` forest seeds."""
+    ``curve_seeds`` forest seeds; and the confusion pooled over the runs
+    with every view and the most samples (§IV-F reads it)."""
     splits = [
         learning_split(index, plan.curve, plan.test_per_object, s) for s in range(plan.curve_splits)
     ]
@@ -447,7 +457,9 @@ def _curves(cache, index, plan: Plan, bases, subsets) -> dict:
             out[str(count)][str(n)] = CurvePoint(
                 float(acc.mean()), float(acc.std()), acc.tolist(), topk
             )
-    return out
+            if count == len(subsets) and n == max(plan.curve):
+                pooled = _pooled(scores)
+    return out, pooled
 
 
 def paired(a: CurvePoint, b: CurvePoint) -> Paired:
@@ -456,9 +468,10 @@ def paired(a: CurvePoint, b: CurvePoint) -> Paired:
     return Paired(float(diff.mean()), float(diff.std()), int((diff > 0).sum()), len(diff))
 
 
-def _least(protocol: ProtocolResult, index, count: int = 3) -> list[LeastRecognised]:
-    """§IV-F: the least recognised objects and what they are taken for."""
-    labels, confusion = protocol.labels, np.array(protocol.confusion, float)
+def _least(labels, confusion, index, count: int = 3) -> list[LeastRecognised]:
+    """§IV-F: the least recognised objects and what they are taken for, from
+    a pooled confusion (:func:`_pooled`)."""
+    confusion = np.array(confusion, float)
     totals = confusion.sum(axis=1)
     recall = np.where(totals > 0, np.diag(confusion) / np.maximum(totals, 1), np.inf)
     out = []
@@ -536,7 +549,7 @@ def _run(
     )
     sweeps, best, best_spec = timed("studies", lambda: _studies(cache, index, plan, bases))
     best_combined = timed("best", lambda: paper_config(spec=best_spec))
-    curves = timed("curves", lambda: _curves(cache, index, plan, bases, subsets))
+    curves, pooled = timed("curves", lambda: _curves(cache, index, plan, bases, subsets))
     every, largest = str(len(subsets)), str(max(plan.curve))
     views_over = {
         f"{every}-{k}": paired(curves[every][largest], curves[str(k)][largest])
@@ -567,7 +580,7 @@ def _run(
         plan=plan,
         samples=len(index),
         objects=len(objects),
-        protocol=combined,
+        protocol=paper_configuration,
         calibration_by_held_out={
             "calibrated": colour.by_preset(),
             "paper_calibration": colour_paper.by_preset(),
@@ -578,7 +591,7 @@ def _run(
         best=best,
         learning_curves=curves,
         views_over=views_over,
-        least_recognised=_least(combined, index),
+        least_recognised=_least(*pooled, index),
         top_k=float(np.mean(curves[every][largest].top_k)),
         validation=validation,
         features_computed=cache.computed,

@@ -446,7 +446,11 @@ def _markdown(results: ExperimentResults, dataset: BopDataset) -> str:
     for name, title in FIGURES.items():
         lines += [f"### {title}", "", f"![{title}]({name})", ""]
     least = results.least_recognised
-    lines += ["Least recognised (§IV-F):", ""]
+    lines += [
+        "Least recognised (§IV-F; the confusion pooled over the §IV-D runs with every "
+        "view and the most training samples, as the paper derives Fig. 16):",
+        "",
+    ]
     for item in least:
         taken = ", ".join(f"{_object(o)} ({100 * s:.0f} %)" for o, s in item.confused_with)
         taken = taken or "nothing"

@@ -247,7 +247,8 @@ class Paired:
 
 @dataclass(frozen=True)
 class LeastRecognised:
-    """§IV-F: an object's accuracy, what it is taken for (obj_id, share) and
+    """§IV-F, from the §IV-D runs with every view and the most training
+    samples: an object's accuracy, what it is taken for (obj_id, share) and
     one of its samples (scene, image)."""
 
     obj_id: int
@@ -316,7 +317,8 @@ class Validation:
 
 @dataclass(frozen=True)
 class ExperimentResults:
-    """Every figure of §IV. ``learning_curves`` maps the number of views to
+    """Every figure of §IV. ``protocol`` is the paper configuration's
+    §IV-B result in full (runs, confusion); ``learning_curves`` maps the number of views to
     {training samples per object: CurvePoint}; ``views_over`` compares all
     views with fewer at the curves' largest size, run by run (key ``"3-1"``:
     three views over one); ``top_k`` is the top-k accuracy at 0.25 under

@@ -196,7 +196,7 @@ def test_quick_experiment_writes_every_file_and_a_warm_rerun_computes_nothing(da
     assert "| paper configuration | — (the paper's configuration) |" in text
     assert "| combined (default) | signature texrel; forest depth 20; calibration linear |" in text
     assert "Kinect over stereo" in text
-    assert results.protocol.forest_depth == FOREST_MAX_DEPTH != FOREST_PAPER_DEPTH
+    assert results.protocol.forest_depth == FOREST_PAPER_DEPTH != FOREST_MAX_DEPTH  # the headline
     paper, default = results.rows[0], results.rows[1]
     assert (paper.signature, paper.forest_depth, paper.min_samples_split, paper.calibration) == (
         "paper",
