@@ -273,6 +273,14 @@ def _mean(rows) -> float:
     return float(np.mean([r.mean for r in rows]))
 
 
+def _arranged(row: SweepRow, arrangements: dict, sets: dict) -> tuple[HistogramSpec, ...]:
+    """The histograms of an arrangement's study point."""
+    members = arrangements[row.set]
+    return tuple(
+        HistogramSpec(sets[m], b, row.sigma) for m, b in zip(members, row.bins, strict=True)
+    )
+
+
 def _studies(cache, index, plan: Plan, bases) -> tuple[list[SweepRow], Best, FeatureSpec]:
     """§IV-C as the paper ran it, with its forest and calibration (eqs. 1, 2):
 
@@ -289,7 +297,7 @@ def _studies(cache, index, plan: Plan, bases) -> tuple[list[SweepRow], Best, Fea
     Returns the study points, what they chose, and the combined spec of the
     best colour and the best shape arrangement.
     """
-    rows, done, hists_of = [], {}, {}
+    rows, done = [], {}
 
     def point(figure, name, hists, calibrate=True) -> SweepRow:
         hists = tuple(hists)
@@ -303,7 +311,6 @@ def _studies(cache, index, plan: Plan, bases) -> tuple[list[SweepRow], Best, Fea
         bins = [h.bins for h in hists]
         row = SweepRow(figure, name, bins, hists[0].sigma, calibrate, r.mean, r.std, len(r.runs))
         rows.append(row)
-        hists_of[id(row)] = hists
         return row
 
     def by_dimension(figure, sets, bin_lists, sigma) -> dict[int, int]:
@@ -311,9 +318,7 @@ def _studies(cache, index, plan: Plan, bases) -> tuple[list[SweepRow], Best, Fea
         for dim, choices in enumerate(bin_lists, 1):
             names = [n for n, rel in sets.items() if len(rel) == dim]
             means = {
-                b: np.mean(
-                    [point(figure, n, [HistogramSpec(sets[n], b, sigma)]).mean for n in names]
-                )
+                b: _mean(point(figure, n, [HistogramSpec(sets[n], b, sigma)]) for n in names)
                 for b in choices
             }
             best[dim] = max(means, key=means.get)
@@ -326,10 +331,7 @@ def _studies(cache, index, plan: Plan, bases) -> tuple[list[SweepRow], Best, Fea
         return HistogramSpec(sets[name], bins[len(sets[name])], sigma)
 
     def filtering(figure, sets, bins, sigmas) -> float:
-        means = {
-            s: np.mean([point(figure, n, [hist(sets, bins, n, s)]).mean for n in sets])
-            for s in sigmas
-        }
+        means = {s: _mean(point(figure, n, [hist(sets, bins, n, s)]) for n in sets) for s in sigmas}
         return max(means, key=means.get)
 
     colour_sigma = filtering("colour_sigma", LAB, colour_bins, plan.colour_sigmas)
@@ -353,7 +355,10 @@ def _studies(cache, index, plan: Plan, bases) -> tuple[list[SweepRow], Best, Fea
     )
     best_colour = max((r for r in colour if r.calibrate), key=lambda r: r.mean)
     best_shape = max(shape, key=lambda r: r.mean)
-    spec = FeatureSpec("best of the studies", hists_of[id(best_colour)] + hists_of[id(best_shape)])
+    hists = _arranged(best_colour, COLOUR_ARRANGEMENTS, LAB)
+    spec = FeatureSpec(
+        "best of the studies", hists + _arranged(best_shape, SHAPE_ARRANGEMENTS, SHAPE)
+    )
     bins = {f"colour {d}D": b for d, b in colour_bins.items()}
     bins |= {f"shape {d}D": b for d, b in shape_bins.items()}
     best = Best(bins, colour_sigma, shape_sigma, best_colour, best_shape, spec.to_dict())
@@ -403,11 +408,7 @@ def validate(dataset: BopDataset, cache_folder, plan: Plan, jobs: int = 1, log=N
         seeds=plan.seeds,
         candidates=candidates,
         chosen=max(candidates, key=lambda c: c.mean),
-        defaults={
-            "signature": DEFAULT.name,
-            "forest_depth": FOREST_MAX_DEPTH,
-            "calibration": CALIBRATION,
-        },
+        defaults=DEFAULTS,
     )
 
 
@@ -692,7 +693,7 @@ def _prefetch(cache: FeatureCache, dataset: BopDataset, index, bases: dict, subs
         rels = dict.fromkeys(h.relations for s in specs for h in s.histograms)
         return [(r, bases[r]) for r in rels]
 
-    every = [(r, b) for r, b in bases.items()]
+    every = list(bases.items())
     colour = [(r, b) for r, b in every if COLOUR_RELATIONS & set(r)]
     cache.counts(ids, "kinect", (), "paper", every)
     cache.counts(ids, "kinect", (), None, colour)
