@@ -369,13 +369,17 @@ def validate(dataset: BopDataset, cache_folder, plan: Plan, jobs: int = 1, log=N
     """Choose the defaults that depart from the paper on a validation
     dataset: every combination of the signature (the paper's, ``texrel``
     with HSV), forest depth and calibration (the paper's, linear, none)
-    under the §IV-B protocol, with the plan's samples and seeds.
+    under the §IV-B protocol, with the plan's samples and seeds. The
+    candidates are listed with the paper's values first, so that a tie keeps
+    the paper's value.
 
     Run it on a dataset that shares no sample with the one the experiments
     report on (another generation seed); :func:`run` checks that.
     """
     with FeatureCache(cache_folder, dataset, jobs, log) as cache:
         index = _index(dataset, plan.objects)
+        objects = len({r[2] for r in index})
+        splits = protocol_splits(index, plan.train_per_object, plan.test_per_object)
         bases = _bases(plan)
         ids = [(r[0], r[1]) for r in index]
         rels = [(h.relations, bases[h.relations]) for h in DEFAULT.histograms]
@@ -394,17 +398,19 @@ def validate(dataset: BopDataset, cache_folder, plan: Plan, jobs: int = 1, log=N
                     scores = (r.mean, r.std, len(r.runs), r.test_no_object)
                     candidates.append(Candidate(name, depth, calibration, *scores))
                     if log:
-                        log(f"validation: {candidates[-1]}")
+                        what = f"{name}, depth {depth}, calibration {calibration}"
+                        log(f"validation, {what}: {100 * r.mean:.1f} ± {100 * r.std:.1f} %")
     manifest = dataset.manifest()
     return Validation(
         dataset=str(dataset.root),
         manifest=dataset.manifest_hash(),
         seed=manifest.get("config", {}).get("seed"),
         samples=len(index),
-        objects=len({r[2] for r in index}),
+        objects=objects,
         protocol=PROTOCOL,
-        train_per_object=plan.train_per_object,
-        test_per_object=plan.test_per_object,
+        # what the dataset held of what the plan asked
+        train_per_object=min(len(train) for _, train, _ in splits) // objects,
+        test_per_object=min(len(test) for _, _, test in splits) // objects,
         seeds=plan.seeds,
         candidates=candidates,
         chosen=max(candidates, key=lambda c: c.mean),

@@ -276,8 +276,10 @@ class Candidate:
 class Validation:
     """How the project's defaults were chosen: on the dataset ``dataset``
     (its ``manifest.json`` hashed as ``manifest``, generated with ``seed``),
-    under ``protocol``, among ``candidates``; ``chosen`` scored best, and
-    ``defaults`` are the values the package held when it ran."""
+    under ``protocol`` with the training and test samples per object it
+    had and ``seeds`` forests per held-out preset, among ``candidates``;
+    ``chosen`` scored best, and ``defaults`` are the values the package
+    held when it ran."""
 
     dataset: str
     manifest: str

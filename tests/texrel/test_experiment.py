@@ -269,7 +269,7 @@ def test_validation_picks_the_best_candidate_and_never_the_reported_samples(data
         "forest_depth": FOREST_MAX_DEPTH,
         "calibration": defaults.CALIBRATION,
     }
-    assert v.seed == 5 and v.samples == 18
+    assert v.seed == 5 and v.samples == 18 and (v.train_per_object, v.test_per_object) == (4, 2)
     assert Validation.from_json(json.loads(json.dumps(v.to_json()))) == v
     # the same dataset, or another one generated with its seed, shares its samples
     with pytest.raises(TexrelError, match=r"shares its samples with .* validate on another seed"):
