@@ -66,9 +66,8 @@ def _bins_plot(path, rows: list[SweepRow], sets: dict, title: str) -> None:
             label=_dims(group[0], sets),
         )
     ax.set_xscale("log")
-    ax.set_xticks(
-        sorted({r.bins[0] for r in rows}), [str(b) for b in sorted({r.bins[0] for r in rows})]
-    )
+    ticks = sorted({r.bins[0] for r in rows})
+    ax.set_xticks(ticks, [str(b) for b in ticks])
     ax.minorticks_off()
     ax.set_xlabel("bins per dimension (as run)")
     ax.set_ylabel("accuracy (%)")
