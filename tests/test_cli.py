@@ -93,7 +93,7 @@ def test_objects_export_writes_bop_models(tmp_path):
     ply = read_model_ply(models / "obj_000070.ply")
     mesh = build_mesh(duck)
     assert np.allclose(ply.pts, mesh.vertices[mesh.faces].reshape(-1, 3), atol=1e-4)
-    assert np.all(ply.colors == [240, 196, 25])  # the duck's plain yellow
+    assert np.all(ply.colors == [253, 170, 72])  # the duck's plain #fdaa48
     assert "symmetries_continuous" in info["4"] and "symmetries_discrete" in info["1"]
 
 
