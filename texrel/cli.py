@@ -201,7 +201,7 @@ def _validate(args) -> int:
 
     from texrel.bop import write_json
     from texrel.dataset import BopDataset
-    from texrel.experiment import validate
+    from texrel.experiment import DEFAULTS, validate
     from texrel.results import Plan
 
     data = BopDataset(args.data, args.split)
@@ -213,7 +213,7 @@ def _validate(args) -> int:
     result = validate(data, args.cache or args.out / "cache", plan, args.jobs, log)
     write_json(args.out / "validation.json", result.to_json())
     c = result.chosen
-    agree = "the defaults" if result.agrees() else f"not the defaults {result.defaults}"
+    agree = "the defaults" if result.agrees(DEFAULTS) else f"not the defaults {DEFAULTS}"
     print(
         f"best: {c.signature}, depth {c.forest_depth}, calibration {c.calibration}: "
         f"{100 * c.mean:.1f} ± {100 * c.std:.1f} % ({agree}): {args.out / 'validation.json'}"

@@ -81,7 +81,7 @@ SGBM_SPECKLE_RANGE = 2  # disparity levels within a speckle blob
 SGBM_DISP12_MAX_DIFF = 1  # px, left-right consistency
 
 # Colour calibration (§III-C)
-CALIBRATION = "linear"  # texrel.colour.CALIBRATIONS: "paper" (eqs. 1, 2 on 8-bit sRGB) or "linear"
+CALIBRATION = "linear"  # validated; texrel.colour.CALIBRATIONS: "paper" (eqs. 1, 2) or "linear"
 CALIBRATION_MARGIN = 10.0  # m of eq. (1): normalised values span [m, 255 - m]
 CALIBRATION_WINDOW = 0.5  # half-width of the averaged window, in projected half-patches
 
@@ -98,13 +98,14 @@ RELATION_RANGES = {
     "V": (0.0, 1.0),
 }
 
-# Signature (§III-E, F): the default preset of texrel.features.PRESETS
-SIGNATURE = "texrel"
+# Signature (§III-E, F), forest depth and calibration method depart from the paper;
+# `texrel experiment validate` chose them on a set of another seed (README, Experiments)
+SIGNATURE = "texrel"  # the default preset of texrel.features.PRESETS
 
 # Random Forest (§III-H)
 FOREST_TREES = 100  # M
 FOREST_SUBSAMPLE = 0.5  # gamma: each tree sees half the training set, without replacement
-FOREST_MAX_DEPTH = 20  # the paper's 10 leaves 100 objects mixed (§IV-B: 88.7 against 93.9 %)
+FOREST_MAX_DEPTH = 30  # validated; the paper's is 10
 FOREST_PAPER_DEPTH = 10  # the paper's depth, measured next to the default
 FOREST_MIN_SPLIT = 5  # nodes with fewer samples are leaves
 CANDIDATE_THRESHOLD = 0.25  # vote share of a recognition candidate (§IV-F, §V: unknown below)

@@ -12,7 +12,7 @@ import numpy as np
 from texrel.bop import write_bytes, write_json
 from texrel.dataset import BopDataset
 from texrel.defaults import CALIBRATION
-from texrel.experiment import LAB, SHAPE
+from texrel.experiment import DEFAULTS, LAB, SHAPE
 from texrel.results import PAPER, ExperimentResults, Row, SweepRow, Validation
 from texrel.training import NO_OBJECT
 
@@ -263,7 +263,7 @@ def _validation(v: Validation | None) -> list[str]:
             "the defaults were chosen.",
             "",
         ]
-    verdict = "are" if v.agrees() else "are NOT"
+    verdict = "are" if v.agrees(DEFAULTS) else "are NOT"
     lines += [
         f"On `{v.dataset}` (generation seed {v.seed}, manifest {v.manifest}; {v.objects} "
         f"objects, {v.samples} samples), which shares no sample with this dataset: {v.protocol}, "
@@ -271,7 +271,7 @@ def _validation(v: Validation | None) -> list[str]:
         f"{v.seeds} forest seeds per held-out preset. Best: signature {v.chosen.signature}, "
         f"depth {v.chosen.forest_depth}, calibration {v.chosen.calibration} "
         f"({100 * v.chosen.mean:.1f} %). The package's defaults "
-        f"(`{json.dumps(v.defaults)}`) {verdict} the validation's choice.",
+        f"(`{json.dumps(DEFAULTS)}`) {verdict} the validation's choice.",
         "",
         "| signature | forest depth | calibration | accuracy | runs | no object (test) |",
         "|---|---|---|---|---|---|",

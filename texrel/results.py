@@ -279,7 +279,7 @@ class Validation:
     under ``protocol`` with the training and test samples per object it
     had and ``seeds`` forests per held-out preset, among ``candidates``;
     ``chosen`` scored best, and ``defaults`` are the values the package
-    held when it ran."""
+    held when it ran (see :meth:`agrees` for today's)."""
 
     dataset: str
     manifest: str
@@ -306,15 +306,12 @@ class Validation:
         data["chosen"] = Candidate(**data["chosen"])
         return Validation(**data)
 
-    def agrees(self) -> bool:
-        """Whether the chosen candidate is the package's defaults."""
+    def agrees(self, defaults: dict) -> bool:
+        """Whether the chosen candidate is ``defaults`` (``signature``,
+        ``forest_depth``, ``calibration``), e.g. the package's today."""
         c = self.chosen
-        mine = {
-            "signature": c.signature,
-            "forest_depth": c.forest_depth,
-            "calibration": c.calibration,
-        }
-        return mine == self.defaults
+        chosen = {"signature": c.signature, "forest_depth": c.forest_depth}
+        return chosen | {"calibration": c.calibration} == defaults
 
 
 @dataclass(frozen=True)

@@ -12,6 +12,7 @@ from texrel.defaults import FOREST_MAX_DEPTH, FOREST_MIN_SPLIT, FOREST_PAPER_DEP
 from texrel.errors import TexrelError
 from texrel.experiment import (
     COLOUR_ARRANGEMENTS,
+    DEFAULTS,
     HSV,
     LAB,
     SHAPE,
@@ -194,7 +195,8 @@ def test_quick_experiment_writes_every_file_and_a_warm_rerun_computes_nothing(da
         assert (tmp_path / "report" / name).stat().st_size > 0, name
     text = report.read_text()
     assert "| paper configuration | — (the paper's configuration) |" in text
-    assert "| combined (default) | signature texrel; forest depth 20; calibration linear |" in text
+    departs = f"signature texrel; forest depth {FOREST_MAX_DEPTH}; calibration linear"
+    assert f"| combined (default) | {departs} |" in text
     assert "Kinect over stereo" in text
     assert results.protocol.forest_depth == FOREST_PAPER_DEPTH != FOREST_MAX_DEPTH  # the headline
     paper, default = results.rows[0], results.rows[1]
@@ -207,7 +209,7 @@ def test_quick_experiment_writes_every_file_and_a_warm_rerun_computes_nothing(da
     assert paper.departures == [] and default.departures
     assert paper.runs == 3 * Plan.quick().seeds and paper.n_test == 3 * 3 * 2  # distinct
     shape = results.row("shape")
-    assert shape.departures == ["signature shape", "forest depth 20"]  # calibration: no colour
+    assert shape.departures == ["signature shape", f"forest depth {FOREST_MAX_DEPTH}"]  # no colour
     stored = json.loads((tmp_path / "report" / "results.json").read_text())
     assert stored == json.loads(json.dumps(results.to_json()))
     stored_row = next(r for r in stored["rows"] if r["key"] == "combined_paper")
@@ -282,10 +284,9 @@ def test_validation_picks_the_best_candidate_and_never_the_reported_samples(data
         run(dataset, tmp_path / "cache", plan, validation=v)
     chosen = replace(other.chosen, signature="texrel", forest_depth=FOREST_MAX_DEPTH)
     agreeing = replace(other, chosen=replace(chosen, calibration=defaults.CALIBRATION))
-    assert (
-        agreeing.agrees()
-        and not replace(agreeing, chosen=replace(chosen, forest_depth=10)).agrees()
-    )
+    assert agreeing.agrees(DEFAULTS) and not replace(
+        agreeing, chosen=replace(chosen, forest_depth=10)
+    ).agrees(DEFAULTS)
     text = _validation(agreeing)
     assert any("are the validation's choice" in line for line in text)
     assert sum(line.startswith("| texrel |") for line in text) == 9
