@@ -115,17 +115,21 @@ def _grouped_bars(path, rows: list[SweepRow], title: str) -> None:
     _save(fig, path)
 
 
-def _bars(path, labels, values, errors, title):
+def _bars(path, labels, rows: list[Row], title):
+    """Fig. 13 / 15: one bar (mean ± std over its runs) per configuration."""
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(6, 4.5))
-    ax.bar(labels, [100 * v for v in values], yerr=[100 * e for e in errors], capsize=4)
+    means, stds = [100 * r.mean for r in rows], [100 * r.std for r in rows]
+    ax.bar(labels, means, yerr=stds, capsize=4)
+    runs = "/".join(str(n) for n in sorted({r.runs for r in rows}))
+    title = f"{title}, {runs} runs per bar"
     ax.tick_params(axis="x", labelrotation=30)
     for label in ax.get_xticklabels():
         label.set_horizontalalignment("right")
     ax.set_ylabel("accuracy (%)")
     ax.set_ylim(0, 100)
-    ax.set_title(title)
+    ax.set_title(title, fontsize=9)
     ax.grid(axis="y", alpha=0.3)
     fig.tight_layout()
     _save(fig, path)
@@ -311,21 +315,16 @@ def write_report(results: ExperimentResults, dataset: BopDataset, out: Path) -> 
         SHAPE,
         FIGURES["fig12_shape_bins.png"],
     )
-    _bars(
-        out / "fig13_combined.png",
-        [r.name for r in results.rows],
-        [r.mean for r in results.rows],
-        [r.std for r in results.rows],
-        FIGURES["fig13_combined.png"],
-    )
+    rows = results.rows
+    _bars(out / "fig13_combined.png", [r.name for r in rows], rows, FIGURES["fig13_combined.png"])
     _curves_plot(out / "fig14_learning_curves.png", results.learning_curves)
-    bars = [
-        (label, r.mean, r.std)
-        for label, r in (("Kinect", results.row("paper")), ("stereo", results.row("stereo")))
-        if r is not None
-    ]
+    sensors = {"Kinect": results.row("paper"), "stereo": results.row("stereo")}
+    sensors = {k: r for k, r in sensors.items() if r is not None}
     _bars(
-        out / "fig15_sensors.png", *map(list, zip(*bars, strict=True)), FIGURES["fig15_sensors.png"]
+        out / "fig15_sensors.png",
+        list(sensors),
+        list(sensors.values()),
+        FIGURES["fig15_sensors.png"],
     )
     index_of = {}
     for item in results.least_recognised:
