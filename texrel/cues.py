@@ -3,8 +3,12 @@ the accuracy a signature that sees only some cues can reach at best.
 
 Two objects share a shape when their models have the same extents, surface
 area and volume (to 0.01 mm, mm², mm³; a model's tessellation does not
-change them), and share a colour when their models carry the same set of
-vertex colours. A signature of shape relations alone cannot tell apart
+change them), and share a colour when their models carry the same vertex
+colours over the same shares of their surface (to 2 %). Colour relations
+are the mean colours of texlet pairs over all pairs, so two prints of the
+same inks on the same shares (stripes and a checker of half black, half
+white) give the same histograms up to the texlets that straddle an edge.
+A signature of shape relations alone cannot tell apart
 objects of one shape; one of colour relations alone cannot tell apart
 objects of one colour (up to what shading adds). If a group of objects
 draws its signatures from one distribution, their recalls sum to 1 in
@@ -20,7 +24,9 @@ import numpy as np
 from texrel.bop import MeshModel
 from texrel.relations import COLOUR_RELATIONS
 
-__all__ = ["ceiling", "cue_keys", "cues"]
+__all__ = ["COLOUR_SHARE_STEP", "ceiling", "cue_keys", "cues"]
+
+COLOUR_SHARE_STEP = 0.02  # surface shares of a model's colours are compared in these steps
 
 
 def _shape_key(model: MeshModel) -> tuple:
@@ -32,10 +38,17 @@ def _shape_key(model: MeshModel) -> tuple:
     return tuple(np.round([*extents, area, volume], 2).tolist())
 
 
-def _colour_key(model: MeshModel) -> frozenset | None:
+def _colour_key(model: MeshModel) -> tuple | None:
     if model.colors is None:
         return None
-    return frozenset(map(tuple, np.unique(model.colors, axis=0).tolist()))
+    tri = model.pts[model.faces]
+    area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+    weight = np.zeros(len(model.pts))
+    np.add.at(weight, model.faces.ravel(), np.repeat(area / 3.0, 3))
+    colours, which = np.unique(model.colors, axis=0, return_inverse=True)
+    share = np.bincount(which.ravel(), weights=weight, minlength=len(colours)) / weight.sum()
+    steps = np.round(share / COLOUR_SHARE_STEP).astype(int)
+    return tuple((tuple(c), int(s)) for c, s in zip(colours.tolist(), steps, strict=True) if s > 0)
 
 
 def cue_keys(models: dict[int, MeshModel]) -> dict[str, dict[int, object]]:

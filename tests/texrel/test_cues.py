@@ -86,3 +86,23 @@ def test_no_forest_beats_the_ceiling_on_objects_it_cannot_tell_apart():
     assert recall[2] == recall[3] == 1.0
     assert recall[0] + recall[1] == pytest.approx(1.0, abs=0.1)
     assert result.mean == pytest.approx(bound, abs=0.03)
+
+
+def test_colour_keys_compare_each_colours_share_of_the_surface():
+    """Two inks on the same shares give the same colour relations (pair means
+    over all pairs); on other shares they do not."""
+    mesh = box(80, 60, 40)
+
+    def painted(axis):  # the two faces normal to `axis` black, the rest white
+        black = np.abs(mesh.face_normals[:, axis]) > 0.5
+        m = model(mesh, (235, 235, 230))
+        m.colors[np.repeat(black, 3)] = (34, 34, 34)
+        return m
+
+    top, side = painted(2), painted(0)
+    flipped = painted(2)
+    flipped.faces[:] = flipped.faces[::-1]
+    keys = cue_keys({1: top, 2: side, 3: flipped})["colour"]
+    assert keys[1] == keys[3] != keys[2]
+    # shares in 2 % steps: black is 2 x 80 x 60 of 20 800 mm² on the first
+    assert dict(keys[1])[(34, 34, 34)] == round(9600 / 20800 / 0.02)
