@@ -187,7 +187,7 @@ def _read_validation(path: Path):
 
     try:
         return Validation.from_json(read_json(path))
-    except (KeyError, TypeError, AttributeError) as exc:
+    except (KeyError, TypeError, ValueError) as exc:
         raise TexrelError(
             f"{path}: not a validation.json of texrel experiment validate ({exc})"
         ) from None
@@ -206,9 +206,8 @@ def _validate(args) -> int:
 
     data = BopDataset(args.data, args.split)
     plan = Plan.quick() if args.quick else Plan()
-    plan = replace(
-        plan, train_per_object=args.train_per_object, test_per_object=args.test_per_object
-    )
+    counts = {"train_per_object": args.train_per_object, "test_per_object": args.test_per_object}
+    plan = replace(plan, **{k: v for k, v in counts.items() if v is not None})
     log = lambda line: print(line, file=sys.stderr)  # noqa: E731
     result = validate(data, args.cache or args.out / "cache", plan, args.jobs, log)
     write_json(args.out / "validation.json", result.to_json())
@@ -284,8 +283,8 @@ def _parser() -> argparse.ArgumentParser:
     va = add_verb(studies, "validate", _validate)
     _add_dataset(va, "train", "validation dataset (another seed than the reported one)")
     va.add_argument("--out", type=Path, required=True, help="folder for validation.json")
-    va.add_argument("--train-per-object", type=int, default=20, metavar="N", help="(default 20)")
-    va.add_argument("--test-per-object", type=int, default=10, metavar="N", help="(default 10)")
+    va.add_argument("--train-per-object", type=int, metavar="N", help="(default 20, quick 4)")
+    va.add_argument("--test-per-object", type=int, metavar="N", help="(default 10, quick 2)")
     for study in (paper, va):
         study.add_argument("--quick", action="store_true", help="a small subset (tests, demo)")
         study.add_argument("--jobs", type=int, default=1, help="feature extraction processes")
