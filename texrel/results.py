@@ -210,9 +210,9 @@ class SweepRow:
 @dataclass(frozen=True)
 class Best:
     """What the studies chose, on the runs they report (as the paper chose
-    its Fig. 13 configuration): each relation set's bins, the colour and
-    shape σ, the best colour and shape points and the combined spec built
-    from them."""
+    its Fig. 13 configuration): the bins of each cue and dimensionality
+    (``colour 1D`` ...), the colour and shape σ, the best colour and shape
+    points and the combined spec built from them."""
 
     bins: dict[str, int]
     colour_sigma: float
@@ -310,8 +310,11 @@ class Validation:
         """Whether the chosen candidate is ``defaults`` (``signature``,
         ``forest_depth``, ``calibration``), e.g. the package's today."""
         c = self.chosen
-        chosen = {"signature": c.signature, "forest_depth": c.forest_depth}
-        return chosen | {"calibration": c.calibration} == defaults
+        return defaults == {
+            "signature": c.signature,
+            "forest_depth": c.forest_depth,
+            "calibration": c.calibration,
+        }
 
 
 @dataclass(frozen=True)
