@@ -29,22 +29,23 @@ __all__ = ["COLOUR_SHARE_STEP", "ceiling", "cue_keys", "cues"]
 COLOUR_SHARE_STEP = 0.02  # surface shares of a model's colours are compared in these steps
 
 
+def _face_areas(model: MeshModel) -> np.ndarray:
+    tri = model.pts[model.faces]
+    return 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+
+
 def _shape_key(model: MeshModel) -> tuple:
     tri = model.pts[model.faces]
-    cross = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
-    area = 0.5 * np.linalg.norm(cross, axis=1).sum()
     volume = abs(np.einsum("ij,ij->i", tri[:, 0], np.cross(tri[:, 1], tri[:, 2])).sum()) / 6.0
     extents = np.ptp(model.pts, axis=0)
-    return tuple(np.round([*extents, area, volume], 2).tolist())
+    return tuple(np.round([*extents, _face_areas(model).sum(), volume], 2).tolist())
 
 
 def _colour_key(model: MeshModel) -> tuple | None:
     if model.colors is None:
         return None
-    tri = model.pts[model.faces]
-    area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
     weight = np.zeros(len(model.pts))
-    np.add.at(weight, model.faces.ravel(), np.repeat(area / 3.0, 3))
+    np.add.at(weight, model.faces.ravel(), np.repeat(_face_areas(model) / 3.0, 3))
     colours, which = np.unique(model.colors, axis=0, return_inverse=True)
     share = np.bincount(which.ravel(), weights=weight, minlength=len(colours)) / weight.sum()
     steps = np.round(share / COLOUR_SHARE_STEP).astype(int)

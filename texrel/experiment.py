@@ -281,7 +281,7 @@ def _arranged(row: SweepRow, arrangements: dict, sets: dict) -> tuple[HistogramS
     )
 
 
-def _studies(cache, index, plan: Plan, bases) -> tuple[list[SweepRow], Best, FeatureSpec]:
+def _studies(cache, index, plan: Plan, bases) -> tuple[list[SweepRow], Best]:
     """§IV-C as the paper ran it, with its forest and calibration (eqs. 1, 2):
 
     - Fig. 9 / Fig. 12: each CIELAB / shape relation set over the plan's
@@ -294,8 +294,8 @@ def _studies(cache, index, plan: Plan, bases) -> tuple[list[SweepRow], Best, Fea
     - Fig. 11 and shape dimensionality: the arrangements, unfiltered and
       filtered (colour with and without calibration).
 
-    Returns the study points, what they chose, and the combined spec of the
-    best colour and the best shape arrangement.
+    Returns the study points and what they chose (with the combined spec of
+    the best colour and the best shape arrangement).
     """
     rows, done = [], {}
 
@@ -361,8 +361,7 @@ def _studies(cache, index, plan: Plan, bases) -> tuple[list[SweepRow], Best, Fea
     )
     bins = {f"colour {d}D": b for d, b in colour_bins.items()}
     bins |= {f"shape {d}D": b for d, b in shape_bins.items()}
-    best = Best(bins, colour_sigma, shape_sigma, best_colour, best_shape, spec.to_dict())
-    return rows, best, spec
+    return rows, Best(bins, colour_sigma, shape_sigma, best_colour, best_shape, spec.to_dict())
 
 
 def validate(dataset: BopDataset, cache_folder, plan: Plan, jobs: int = 1, log=None) -> Validation:
@@ -554,7 +553,8 @@ def _run(
     colour_paper = timed(
         "colour_paper", lambda: protocol(calibration="paper", spec=PRESETS["colour"])
     )
-    sweeps, best, best_spec = timed("studies", lambda: _studies(cache, index, plan, bases))
+    sweeps, best = timed("studies", lambda: _studies(cache, index, plan, bases))
+    best_spec = FeatureSpec.from_dict(best.combined_spec)
     best_combined = timed("best", lambda: paper_config(spec=best_spec))
     curves, pooled = timed("curves", lambda: _curves(cache, index, plan, bases, subsets))
     every, largest = str(len(subsets)), str(max(plan.curve))
