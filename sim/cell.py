@@ -4,8 +4,10 @@
 sensor's distance and viewing angle, the workspace the three RGBD cameras
 share within the robot's reach, and whether the colour checker is usable:
 fully in view of every camera, facing it, and off the workspace.
-:func:`sense` turns clean renderings into the :class:`~texrel.capture.Capture`
-the cell's sensors would deliver, with its :class:`~texrel.capture.GroundTruth`;
+:func:`sense` turns clean renderings of each unit's true geometry into the
+:class:`~texrel.capture.Capture` the cell's sensors would deliver (with the
+calibrated geometry a real cell would know), with its
+:class:`~texrel.capture.GroundTruth`;
 :func:`capture` is the one path from objects to that capture: it places
 (physics), renders every camera and senses, and every caller (the CLI, the
 dataset workers, the tests that need whole captures) goes through it.
@@ -18,11 +20,13 @@ from functools import lru_cache
 
 import numpy as np
 
-from sim.config import CellSpec
+from sim.calibration import Unit, depth_distortion, units
+from sim.config import CellSpec, KinectSpec
 from sim.defaults import CHECKER_SAMPLES
 from sim.placement import Placer, place_table
 from sim.render import Renderer, RenderOutput, RenderScene, SceneObject, create_renderer
-from sim.sensors.kinect import kinect_depth, projector_centre, projector_reach
+from sim.sensors.kinect import kinect_depth, pattern_ratio, projector_centre, projector_reach
+from sim.sensors.lens import distort, lens_maps
 from sim.sensors.response import camera_response, expose
 from texrel.camera import Camera, transform_points
 from texrel.capture import VIEW_KINDS, Capture, GroundTruth, ObjectPose, View
@@ -151,9 +155,12 @@ def sense(scene, renders: dict, visibility, seed: int) -> tuple[Capture, GroundT
     Parameters
     ----------
     scene : RenderScene
-    renders : dict camera name -> RenderOutput, for every camera of the cell.
+    renders : dict camera name -> RenderOutput
+        For every camera of the cell, rendered with its true geometry
+        (:func:`sim.calibration.units`).
     visibility : RaycastRenderer
-        Prepared on ``scene``; answers the projectors' line-of-sight queries.
+        Prepared on ``scene``; answers the projectors' line-of-sight queries
+        (and gives the IR albedo when a backend's renders lack it).
     seed : int
         Seeds every camera's noise (one child seed per camera, in cell order).
 
@@ -161,68 +168,111 @@ def sense(scene, renders: dict, visibility, seed: int) -> tuple[Capture, GroundT
     -------
     capture : Capture
         Per head: the Kinect's RGBD view (noisy depth, camera-response colour)
-        and the stereo pair's colour views.
+        and the stereo pair's colour views, each with its calibrated camera
+        and, with the lens effect, its distortion coefficients
+        (``dist_coeffs`` in the view's metadata).
     truth : GroundTruth
-        The objects' poses and each camera's instance map.
+        The objects' poses and each camera's instance map, as delivered
+        (through the lens).
     """
     cell = scene.cell
-    sensors = cell.sensors
+    sensors, effects = cell.sensors, cell.effects
+    built = units(cell)
     cams = cell.cameras()
     rngs = dict(zip((c.name for c in cams), _rngs(seed, len(cams)), strict=True))
     projectors = {
-        h.kinect.name: _projector(h.cameras()[0], h.kinect.projector_baseline)
+        h.kinect.name: _projector(built[h.kinect.name].true, h.kinect)
         for h in cell.heads
         if h.kinect.active
     }
-    views = []
+    centres = np.array([p.centre for p in projectors.values()]).reshape(-1, 3)
+    views, masks = [], {}
     for head in cell.heads:
-        kin, left, right = head.cameras()
-        out, rng = renders[kin.name], rngs[kin.name]
+        kin_name, left, right = (c.name for c in head.cameras())
+        unit, out, rng = built[kin_name], renders[kin_name], rngs[kin_name]
+        kin = unit.true
         reach = projector_reach(
             kin, out.depth, out.normals, list(projectors.values()), visibility.visible_from
         )
         names = list(projectors)
-        own = names.index(kin.name) if kin.name in names else None
+        own = names.index(kin_name) if kin_name in names else None
         lit = reach[own] if own is not None else np.zeros(out.depth.shape, bool)
-        others = reach.sum(axis=0) - (lit if own is not None else 0)
-        depth = kinect_depth(out.depth, out.normals, kin, head.kinect, sensors, lit, others, rng)
+        ratio = pattern_ratio(kin, out.depth, out.normals, reach, centres, own)
+        albedo = out.albedo if out.albedo is not None else visibility.render(scene, kin).albedo
+        distortion = depth_distortion(cell, kin_name, kin.height, kin.width)
+        depth = kinect_depth(
+            out.depth,
+            out.normals,
+            albedo,
+            kin,
+            head.kinect,
+            sensors,
+            effects,
+            lit,
+            ratio,
+            distortion,
+            rng,
+        )
+        maps = lens_maps(kin.K, unit.lens, kin.width, kin.height)
         blur = sensors.vibration_blur if head.kinect.vibration else 0.0
-        rgb, exposure = expose(out.rgb, camera_response(kin.name, sensors), sensors, rng, blur)
-        views.append(View(kin, rgb, depth, "rgbd", {"exposure": exposure}))
-        for cam, kind in ((left, "stereo-left"), (right, "stereo-right")):
+        rgb, exposure = expose(
+            out.rgb, camera_response(kin_name, sensors), sensors, effects, rng, blur, maps, kin.K
+        )
+        meta = exposure.metadata() | _lens_metadata(unit)
+        views.append(View(unit.calibrated, rgb, distort(depth, maps, True), "rgbd", meta))
+        masks[kin_name] = distort(out.instances, maps, True)
+        for name, kind in ((left, "stereo-left"), (right, "stereo-right")):
+            unit = built[name]
+            cam = unit.true
+            maps = lens_maps(cam.K, unit.lens, cam.width, cam.height)
             rgb, exposure = expose(
-                renders[cam.name].rgb, camera_response(cam.name, sensors), sensors, rngs[cam.name]
+                renders[name].rgb,
+                camera_response(name, sensors),
+                sensors,
+                effects,
+                rngs[name],
+                0.0,
+                maps,
+                cam.K,
             )
-            views.append(View(cam, rgb, None, kind, {"exposure": exposure}))
+            meta = exposure.metadata() | _lens_metadata(unit)
+            views.append(View(unit.calibrated, rgb, None, kind, meta))
+            masks[name] = distort(renders[name].instances, maps, True)
     checker = cell.checker.geometry() if cell.checker else None
     capture = Capture(tuple(views), scene.lighting.name, checker)
     truth = GroundTruth(
-        tuple(ObjectPose(o.spec.id, o.world_from_object) for o in scene.objects),
-        {name: r.instances for name, r in renders.items()},
+        tuple(ObjectPose(o.spec.id, o.world_from_object) for o in scene.objects), masks
     )
     return capture, truth
+
+
+def _lens_metadata(unit: Unit) -> dict:
+    return {"dist_coeffs": unit.lens.tolist()} if unit.lens.any() else {}
 
 
 def _rngs(seed: int, n: int) -> list[np.random.Generator]:
     return [np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(n)]
 
 
-def _projector(camera: Camera, baseline: float) -> Camera:
+def _projector(camera: Camera, kinect: KinectSpec) -> Camera:
     """The IR projector as a camera: the Kinect's field of view from the projector."""
     T = camera.world_from_camera.copy()
-    T[:3, 3] = projector_centre(camera, baseline)
+    T[:3, 3] = projector_centre(camera, kinect)
     return Camera(f"{camera.name}_projector", camera.K, camera.width, camera.height, T)
 
 
 @dataclass(frozen=True, eq=False)
 class Shot:
     """One capture with what made it: the placed ``scene``, each camera's
-    clean ``renders``, what the sensors delivered (``capture``) and its ``truth``."""
+    clean ``renders`` (ideal pinhole images of its true geometry), what the
+    sensors delivered (``capture``), its ``truth`` and the ``units`` (each
+    camera's true and calibrated geometry and lens)."""
 
     scene: RenderScene
     renders: dict[str, RenderOutput]
     capture: Capture
     truth: GroundTruth
+    units: dict[str, Unit]
 
 
 def check_lighting(cell: CellSpec, names) -> tuple[str, ...]:
@@ -284,8 +334,9 @@ def capture(
     poses, _ = place_table(placer, objects, workspace(cell), rng)
     placed = tuple(SceneObject(s, p) for s, p in zip(objects, poses, strict=True))
     scene = RenderScene(cell, cell.lighting[preset], placed)
-    renders = {c.name: renderer.render(scene, c) for c in cell.cameras()}
+    built = units(cell)
+    renders = {name: renderer.render(scene, unit.true) for name, unit in built.items()}
     visibility = projector_renderer(renderer)
     visibility.prepare(scene)
     sensed, truth = sense(scene, renders, visibility, int(rng.integers(2**32)))
-    return Shot(scene, renders, sensed, truth)
+    return Shot(scene, renders, sensed, truth, built)

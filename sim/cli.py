@@ -176,6 +176,7 @@ def _generate(args) -> int:
         subset=args.objects_subset or (),
         tables=args.tables if tables else 0,
         per_table=args.per_table if tables else (3, 6),
+        effects_off=_effects_off(args),
     )
     counts = generate(
         config,
@@ -191,6 +192,14 @@ def _generate(args) -> int:
         f"({counts['made']} made now)"
     )
     return 0
+
+
+def _effects_off(args) -> tuple[str, ...]:
+    """The effects ``--off`` and ``--perfect-calibration`` switch off, in the cell's order."""
+    from sim.config import EFFECTS
+
+    off = set(args.off or ()) | ({"calibration_error"} if args.perfect_calibration else set())
+    return tuple(n for n in EFFECTS if n in off) + tuple(sorted(off - set(EFFECTS)))
 
 
 def _generate_tables(args) -> int:
@@ -270,6 +279,18 @@ def register(verbs) -> None:
         gen.add_argument("--executor", default="local", help="local (processes) or ray")
         gen.add_argument("--ray-address", help="address of a running Ray cluster")
         gen.add_argument("--overwrite", action="store_true", help="replace another dataset")
+        gen.add_argument(
+            "--off",
+            action="append",
+            metavar="EFFECT",
+            help="switch a sensor effect of the cell off (repeatable): calibration_error, "
+            "structured_light, ir_dropout, exposure_limit, bayer, lens",
+        )
+        gen.add_argument(
+            "--perfect-calibration",
+            action="store_true",
+            help="take images with the calibrated geometry (as --off calibration_error)",
+        )
 
     demo = add_verb(verbs, "demo", _demo)
     demo.add_argument("--scene", type=Path, default=Path(DEFAULT_SCENE), help="cell TOML")

@@ -9,6 +9,7 @@ value.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -20,8 +21,11 @@ from texrel.capture import CheckerGeometry
 from texrel.errors import ConfigError
 
 __all__ = [
+    "EFFECTS",
+    "CalibrationSpec",
     "CellSpec",
     "CheckerSpec",
+    "EffectsSpec",
     "HeadSpec",
     "Intrinsics",
     "KinectSpec",
@@ -68,7 +72,9 @@ class KinectSpec:
     """A Kinect-like RGBD sensor; depth is registered to its colour camera.
 
     ``z_range`` is the (near, far) planar depth range in metres;
-    ``projector_baseline`` the IR projector's offset along the camera x axis;
+    ``ir_offset`` the IR camera's offset from the colour camera along its x
+    axis; ``projector_baseline`` the IR projector's offset from the IR camera
+    along the same axis (the triangulation baseline);
     ``active`` whether its projector is on (and so interferes with others);
     ``vibration`` whether a vibration motor shakes it (Shake'n'Sense).
     """
@@ -76,9 +82,15 @@ class KinectSpec:
     name: str
     intrinsics: Intrinsics
     z_range: tuple[float, float]
+    ir_offset: float
     projector_baseline: float
     active: bool
     vibration: bool
+
+    @property
+    def projector_offset(self) -> float:
+        """The projector's offset from the colour camera along its x axis (m)."""
+        return self.ir_offset + self.projector_baseline
 
 
 @dataclass(frozen=True)
@@ -99,7 +111,17 @@ class SensorSpec:
     full_well, read_noise : float
         Electrons at full scale, and the read noise (electrons).
     exposure_target : float
-        Mean linear luma that auto exposure aims for.
+        Mean linear luma (as a fraction of full scale) that auto exposure aims for.
+    photon_rate : float
+        Photo-electrons per second a pixel collects from unit linear radiance.
+    max_exposure : float
+        Longest exposure (s): one frame time; below that light the gain rises.
+    lens_k1, lens_k2 : float
+        Mean radial Brown–Conrady coefficients of the lenses; each camera
+        draws its own within ``lens_spread`` (relative) of them.
+    lens_tangential : float
+        Spread of the tangential coefficients p1, p2.
+    lens_spread : float
     vibration_blur : float
         Motion blur (px) of a vibrating Kinect's colour image.
     optical_blur : float
@@ -114,8 +136,101 @@ class SensorSpec:
     full_well: float
     read_noise: float
     exposure_target: float
+    photon_rate: float
+    max_exposure: float
+    lens_k1: float
+    lens_k2: float
+    lens_tangential: float
+    lens_spread: float
     vibration_blur: float
     optical_blur: float
+
+
+EFFECTS = (
+    "calibration_error",
+    "structured_light",
+    "ir_dropout",
+    "exposure_limit",
+    "bayer",
+    "lens",
+)
+
+
+@dataclass(frozen=True)
+class EffectsSpec:
+    """Which departures from an ideal sensor the cell simulates; each switches off alone.
+
+    Attributes
+    ----------
+    calibration_error : bool
+        Images are taken with each unit's true geometry, which differs from
+        the calibrated one the dataset records (off: they are equal).
+    structured_light : bool
+        Kinect depth from a correlation window in a separate IR camera,
+        registered to colour (off: i.i.d. per-pixel noise on the colour grid).
+    ir_dropout : bool
+        Depth is lost where the IR dot is too faint or saturates.
+    exposure_limit : bool
+        Exposure is capped by the frame rate and gain rises beyond it
+        (off: exposure is free, so every preset collects the same electrons).
+    bayer : bool
+        Cameras sample one colour per pixel and demosaic with OpenCV.
+    lens : bool
+        Brown–Conrady distortion and cos⁴ vignetting.
+    """
+
+    calibration_error: bool = True
+    structured_light: bool = True
+    ir_dropout: bool = True
+    exposure_limit: bool = True
+    bayer: bool = True
+    lens: bool = True
+
+    def without(self, names) -> EffectsSpec:
+        """These effects with ``names`` switched off."""
+        return dataclasses.replace(self, **{n: False for n in names})
+
+    def off(self) -> tuple[str, ...]:
+        """The names of the effects switched off, in :data:`EFFECTS` order."""
+        return tuple(n for n in EFFECTS if not getattr(self, n))
+
+
+@dataclass(frozen=True)
+class CalibrationSpec:
+    """How far each unit's true geometry lies from its calibrated one.
+
+    Every value is the standard deviation of a seeded draw per unit (a Kinect,
+    a stereo pair) or per camera; defaults of the default cell follow the
+    literature (DESIGN "Sensor facts": checkerboard extrinsics good to a few
+    mm and tenths of a degree; Kinect depth after calibration good to a few
+    mm at 1 m, with a fixed spatial disparity pattern, Smisek et al. 2011,
+    Herrera et al. 2012).
+
+    Attributes
+    ----------
+    seed : int
+    position : float
+        Translation error of a unit's pose per axis (m).
+    rotation : float
+        Rotation error of a unit's pose about each axis (rad).
+    focal, centre : float
+        Focal-length and principal-point errors of each camera (px).
+    depth_scale : float
+        Relative depth-scale error of each Kinect.
+    depth_offset : float
+        Depth offset of each Kinect (m).
+    disparity_field : float
+        RMS of each Kinect's smooth spatial disparity distortion (px).
+    """
+
+    seed: int
+    position: float
+    rotation: float
+    focal: float
+    centre: float
+    depth_scale: float
+    depth_offset: float
+    disparity_field: float
 
 
 @dataclass(frozen=True)
@@ -223,6 +338,8 @@ class CellSpec:
     checker : CheckerSpec or None
     lighting : dict name -> LightingSpec
     sensors : SensorSpec
+    calibration : CalibrationSpec
+    effects : EffectsSpec
     """
 
     name: str
@@ -236,6 +353,12 @@ class CellSpec:
     checker: CheckerSpec | None
     lighting: dict[str, LightingSpec]
     sensors: SensorSpec
+    calibration: CalibrationSpec
+    effects: EffectsSpec
+
+    def without(self, names) -> CellSpec:
+        """The same cell with the effects ``names`` switched off."""
+        return dataclasses.replace(self, effects=self.effects.without(names))
 
     def cameras(self) -> tuple[Camera, ...]:
         """Every camera of the cell, head by head: Kinect, stereo left, stereo right."""
@@ -254,6 +377,7 @@ def _read_kinect(sec: Section) -> KinectSpec:
         name=sec.name("name"),
         intrinsics=Intrinsics.read(sec),
         z_range=z_range,
+        ir_offset=sec.number("ir_offset", -0.5, 0.5),
         projector_baseline=sec.number("projector_baseline", 0, 0.5, lo_open=True),
         active=sec.boolean("active"),
         vibration=sec.boolean("vibration"),
@@ -336,11 +460,38 @@ def _read_sensors(sec: Section) -> SensorSpec:
         full_well=sec.number("full_well", 0, lo_open=True),
         read_noise=sec.number("read_noise", 0.0),
         exposure_target=sec.number("exposure_target", 0, 1.0, lo_open=True),
+        photon_rate=sec.number("photon_rate", 0, lo_open=True),
+        max_exposure=sec.number("max_exposure", 0, 10.0, lo_open=True),
+        lens_k1=sec.number("lens_k1", -1.0, 1.0),
+        lens_k2=sec.number("lens_k2", -2.0, 2.0),
+        lens_tangential=sec.number("lens_tangential", 0.0, 0.05),
+        lens_spread=sec.number("lens_spread", 0.0, 1.0),
         vibration_blur=sec.number("vibration_blur", 0.0, 20.0),
         optical_blur=sec.number("optical_blur", 0.0, 10.0),
     )
     if spec.interference_loss + spec.interference_corrupt > 1:
         raise sec.error("interference_corrupt", "loss and corrupt probabilities exceed 1 together")
+    sec.done()
+    return spec
+
+
+def _read_effects(sec: Section) -> EffectsSpec:
+    spec = EffectsSpec(**{n: sec.boolean(n) for n in EFFECTS})
+    sec.done()
+    return spec
+
+
+def _read_calibration(sec: Section) -> CalibrationSpec:
+    spec = CalibrationSpec(
+        seed=sec.integer("seed", 0),
+        position=sec.number("position_mm", 0.0, 100.0) / 1000.0,
+        rotation=math.radians(sec.number("rotation_deg", 0.0, 10.0)),
+        focal=sec.number("focal_px", 0.0, 100.0),
+        centre=sec.number("centre_px", 0.0, 100.0),
+        depth_scale=sec.number("depth_scale", 0.0, 0.1),
+        depth_offset=sec.number("depth_offset_mm", 0.0, 100.0) / 1000.0,
+        disparity_field=sec.number("disparity_field_px", 0.0, 5.0),
+    )
     sec.done()
     return spec
 
@@ -416,6 +567,8 @@ def load_cell(path) -> CellSpec:
         checker=_read_checker(root.section("checker")) if root.has("checker") else None,
         lighting=lighting,
         sensors=_read_sensors(root.section("sensors")),
+        calibration=_read_calibration(root.section("calibration")),
+        effects=_read_effects(root.section("effects")),
     )
     for sec in (cell, table, robot, workspace, lighting_sec, root):
         sec.done()

@@ -6,17 +6,28 @@ __all__ = [
     "BOARD_ALBEDO",
     "CHECKER_SAMPLES",
     "COLLISION_MARGIN",
+    "CORRELATION_WINDOW",
     "CORRUPT_DISPARITY_STD",
     "DENSITY",
+    "DEPTH_OUTPUT_STEP",
     "DISPARITY_STEP",
+    "DISTORTION_GRID",
     "DROP_HEIGHT",
+    "EDGE_SPLIT",
     "FRICTION",
     "GEAR_TOOTH_FRACTION",
     "GRAVITY",
     "GRAZING_LIMIT",
     "INTERFERENCE_BLOB",
+    "IR_DETECTION",
+    "IR_DOT",
+    "IR_GAIN",
+    "IR_NOISE",
+    "IR_SATURATION",
+    "IR_SPECKLE",
     "LINEAR_REST",
     "LLVM_LIBRARY",
+    "LUMA",
     "MAX_DIMENSION_MM",
     "MAX_HULL_VERTICES",
     "MAX_SETTLE_TIME",
@@ -35,6 +46,7 @@ __all__ = [
     "PYBULLET_FAR",
     "PYBULLET_NEAR",
     "PYBULLET_SPECULAR",
+    "RAW_BITS",
     "REST_STEPS",
     "ROLLING_FRICTION",
     "ROUND_SECTIONS",
@@ -52,7 +64,7 @@ __all__ = [
     "TABLE_THICKNESS",
     "TEXTURE_EDGE_MM",
     "TIME_STEP",
-    "VIBRATION_RESIDUAL",
+    "VIBRATION_CONTRAST",
 ]
 
 # Object meshes (millimetres)
@@ -95,11 +107,27 @@ PREVIEW_WIDTH = 320  # px per tile of the contact sheet
 
 # Sensor models
 DISPARITY_STEP = 1.0 / 8.0  # px, the Kinect's disparity quantisation
+DEPTH_OUTPUT_STEP = 1e-3  # m: the Kinect delivers whole millimetres
 GRAZING_LIMIT = 1.309  # rad (75 deg): steeper surfaces return no structured-light depth
+CORRELATION_WINDOW = 9  # px, side of the Kinect's correlation window (BlenSor, Landau)
+EDGE_SPLIT = 1.0  # px: a window whose disparities split further apart sees two surfaces
+IR_GAIN = 5.90e8  # 10-bit IR units per dot at r = 1 mm, cos = 1, albedo 1 (Landau 2016)
+IR_SPECKLE = (4.54, 0.196)  # Gamma shape and scale of the dots' speckle (Landau 2016)
+IR_NOISE = (-0.126, 10.4)  # mean and std of the IR detector noise (Landau 2016)
+IR_DOT = 3  # px, side of a dot's image in the IR camera
+IR_DETECTION = 3 * 10.4  # a dot is found when its mean is three pixel-noise deviations up
+IR_SATURATION = 1023.0  # the IR camera's 10-bit ceiling: a saturated dot cannot be located
 INTERFERENCE_BLOB = 2.0  # px, correlation length of interference holes
 CORRUPT_DISPARITY_STD = 2.0  # px, disparity error where another pattern corrupts a match
-VIBRATION_RESIDUAL = 1.4 / 16.6  # interference kept under vibration (Maimone & Fuchs 2012)
+# A vibrating unit smears the other units' dots across its exposure while its
+# own stay sharp (Maimone & Fuchs 2012); interference grows in proportion to
+# the others' dot contrast, so the contrast left is the error left: with three
+# units they measured the interference error cut by 82 %.
+VIBRATION_CONTRAST = 0.18
+LUMA = (0.2126, 0.7152, 0.0722)  # Rec. 709 / sRGB luminance weights
+RAW_BITS = 12  # ADC depth of the colour cameras' raw samples
 SRGB_LUT_SIZE = 16384  # entries of the linear -> sRGB8 table of the camera response
+DISTORTION_GRID = (3, 4)  # cells (rows, columns) of a Kinect's disparity-distortion field
 
 # Checks and shapes
 CHECKER_SAMPLES = 24  # board samples per side when testing its overlap with the workspace

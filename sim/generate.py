@@ -33,7 +33,7 @@ MANIFEST = "manifest.json"
 # how a sample's seeds drive placement, rendering and sensing: a dataset made by
 # another generator version is not continued (2: one generator per sample, placement
 # first, then the sensors' seed; scipy's uniform rotations)
-GENERATOR_VERSION = 2
+GENERATOR_VERSION = 3
 
 
 @dataclass(frozen=True)
@@ -42,7 +42,8 @@ class GenerateConfig:
 
     ``kind`` is ``objects`` (one scene per object, ``samples`` images over the
     lighting presets) or ``tables`` (one scene per table of ``per_table``
-    separated objects, presets in turn).
+    separated objects, presets in turn). ``effects_off`` names the cell's
+    sensor effects (:data:`sim.config.EFFECTS`) switched off for this run.
     """
 
     scene: str
@@ -55,6 +56,7 @@ class GenerateConfig:
     subset: tuple[int, ...] = ()
     tables: int = 0
     per_table: tuple[int, int] = (3, 6)
+    effects_off: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -74,7 +76,7 @@ def check_run(config: GenerateConfig, workers: int = 1, executor: str = "local")
     """Raise TexrelError, naming the bad value, unless the run can be made:
     known kind, backend, executor and lighting presets of the cell, counts >= 1."""
     from sim.cell import check_lighting
-    from sim.config import load_cell
+    from sim.config import EFFECTS, load_cell
     from sim.render import BACKENDS
 
     if config.kind not in ("objects", "tables"):
@@ -86,6 +88,9 @@ def check_run(config: GenerateConfig, workers: int = 1, executor: str = "local")
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
         raise TexrelError(f"workers must be an integer >= 1, got {workers!r}")
     check_lighting(load_cell(config.scene), config.lighting)
+    unknown = sorted(set(config.effects_off) - set(EFFECTS))
+    if unknown:
+        raise TexrelError(f"unknown effects {unknown}; the cell's effects are {list(EFFECTS)}")
     if config.kind == "objects" and config.samples < 1:
         raise TexrelError(f"samples must be >= 1, got {config.samples}")
     lo, hi = config.per_table
@@ -136,7 +141,7 @@ class Worker:
 
             numba.set_num_threads(threads)
         self.config = config
-        self.cell = load_cell(config.scene)
+        self.cell = load_cell(config.scene).without(config.effects_off)
         self.objects = load_objects(config.objects)
         options = {"threads": threads} if threads and config.backend == "raycast" else {}
         self.renderer = create_renderer(config.backend, **options)

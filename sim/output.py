@@ -4,7 +4,9 @@ One scene, one image per sensor: ``<root>/test/000000/`` holds, for every
 camera of the cell, ``rgb_<sensor>/`` (the camera's colour image),
 ``depth_<sensor>/`` (a Kinect's noisy depth), ``depth_gt_<sensor>/`` (the
 clean planar depth), ``mask_visib_<sensor>/`` (one mask per object) and the
-three scene JSON files; ``<root>/models/`` holds the objects' BOP models and
+three scene JSON files. Images, depth and masks are as the lens delivers
+them; ``scene_camera`` holds each camera's calibrated geometry (and its
+``dist_coeffs``), ``scene_gt`` the exact poses in the true camera frames; ``<root>/models/`` holds the objects' BOP models and
 ``<root>/preview.png`` a contact sheet. Files are staged in a temporary
 folder inside ``<root>`` and moved into place only when all are written, so
 a run that fails while writing leaves the output folder untouched (the final
@@ -25,6 +27,7 @@ from sim.defaults import PREVIEW_WIDTH
 from sim.objects import ObjectSet, export_models
 from sim.render import RenderOutput
 from sim.render.scene import silhouettes
+from sim.sensors.lens import distort, lens_maps
 from texrel.bop import (
     camera_entry,
     gt_entries,
@@ -121,22 +124,26 @@ def write_sample(folder: Path, im_id: int, shot: Shot) -> None:
     placed = [(o.spec.id, o.world_from_object) for o in scene.objects]
     entries = {}
     for view in capture.views:
-        s, cam, render = view.name, view.camera, renders[view.name]
+        s, render, unit = view.name, renders[view.name], shot.units[view.name]
+        true = unit.true  # the ground truth is exact: the geometry that took the image
+        maps = lens_maps(true.K, unit.lens, true.width, true.height)
+        instances = shot.truth.masks[s]
         write_png(image_path(folder, "rgb", s, im_id), view.rgb)
         if view.depth is not None:
             write_depth(image_path(folder, "depth", s, im_id), view.depth)
-        write_depth(image_path(folder, "depth_gt", s, im_id), render.depth)
+        write_depth(image_path(folder, "depth_gt", s, im_id), distort(render.depth, maps, True))
         for k in range(len(placed)):
-            mask = (render.instances == k + 1).astype(np.uint8) * 255
-            write_png(mask_path(folder, s, im_id, k), mask)
-        depth = view.depth if view.depth is not None else render.depth
-        full = silhouettes(scene, cam)
+            write_png(mask_path(folder, s, im_id, k), (instances == k + 1).astype(np.uint8) * 255)
+        depth = view.depth if view.depth is not None else distort(render.depth, maps, True)
+        full = silhouettes(scene, true)
+        if len(full):
+            full = np.stack([distort(m, maps, True) for m in full])
         entries[s] = {
             "camera": camera_entry(
-                cam, kind=view.kind, lighting=capture.lighting, **dict(view.metadata)
+                view.camera, kind=view.kind, lighting=capture.lighting, **dict(view.metadata)
             ),
-            "gt": gt_entries(cam, placed),
-            "gt_info": gt_info_entries(full, render.instances, depth),
+            "gt": gt_entries(true, placed),
+            "gt_info": gt_info_entries(full, instances, depth),
         }
     if capture.checker is not None:
         write_checker(folder, capture.checker)

@@ -25,7 +25,13 @@ through trimesh. Pose results are BOP's CSV
   ``stereo-right``; stereo cameras pair up by name, ``<pair>_left`` with
   ``<pair>_right``, and need no depth images;
 - a camera entry's ``lighting``, the name of the light the image was taken
-  under (default ``unknown``), and ``exposure`` (the auto-exposure gain);
+  under (default ``unknown``), and ``exposure`` (the signal per unit
+  radiance auto exposure chose; the simulator adds ``exposure_time`` and
+  ``gain``);
+- a camera entry's ``dist_coeffs``: the lens's Brown–Conrady coefficients in
+  OpenCV's order (k1, k2, p1, p2, k3); images, depth and masks are then as
+  the lens delivered them, and the reader undistorts them (default: an ideal
+  pinhole);
 - ``scene_checker.json`` in a scene folder: the ColorChecker's
   ``world_from_checker`` (16 floats, row-major, metres) and ``scale``; without
   it colours cannot be calibrated;
@@ -346,7 +352,8 @@ def camera_entry(
     **extra,
 ) -> dict:
     """One image's entry of ``scene_camera_<sensor>.json`` (t in mm), with
-    texrel's optional ``kind``, ``lighting`` and ``extra`` keys (``exposure``)."""
+    texrel's optional ``kind``, ``lighting`` and ``extra`` keys (``exposure``,
+    ``dist_coeffs``)."""
     T = camera.camera_from_world
     entry = {
         "cam_K": camera.K.ravel().tolist(),

@@ -11,6 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from functools import lru_cache
 
+import cv2
 import numpy as np
 from numba import njit
 
@@ -18,7 +19,15 @@ import texrel.jit  # noqa: F401  (numba's threading layer)
 from texrel.defaults import ROTATION_TOL
 from texrel.errors import TexrelError
 
-__all__ = ["Camera", "as_pose", "frozen", "invert_pose", "look_at", "transform_points"]
+__all__ = [
+    "Camera",
+    "as_pose",
+    "frozen",
+    "invert_pose",
+    "look_at",
+    "transform_points",
+    "undistort",
+]
 
 
 def frozen(a: np.ndarray) -> np.ndarray:
@@ -140,6 +149,33 @@ def _lift_rays(origin, rays, depth):
             for k in range(3):
                 out[i, j, k] = origin[k] + rays[i, j, k] * z
     return out
+
+
+@lru_cache(maxsize=32)
+def _undistort_maps(K: bytes, coeffs: bytes, width: int, height: int):
+    K_ = np.frombuffer(K).reshape(3, 3)
+    d = np.frombuffer(coeffs)
+    return cv2.initUndistortRectifyMap(K_, d, None, K_, (width, height), cv2.CV_32FC1)
+
+
+def undistort(image: np.ndarray, K: np.ndarray, coeffs, nearest: bool = False) -> np.ndarray:
+    """The ideal pinhole image of ``image`` (H, W[, C]), taken through a lens
+    with OpenCV's Brown–Conrady coefficients ``coeffs`` (k1, k2, p1, p2[, k3]).
+
+    Linear interpolation, or nearest neighbour (``nearest``) for depth and
+    labels; pixels that see outside the taken image get 0 (NaN for float
+    images with ``nearest``). Same dtype and shape as ``image``.
+    """
+    h, w = image.shape[:2]
+    d = np.asarray(coeffs, np.float64)
+    mx, my = _undistort_maps(np.asarray(K, np.float64).tobytes(), d.tobytes(), w, h)
+    if image.dtype == np.bool_:
+        return undistort(image.view(np.uint8), K, coeffs, True).view(np.bool_)
+    mode = cv2.INTER_NEAREST if nearest else cv2.INTER_LINEAR
+    fill = np.nan if image.dtype.kind == "f" and nearest else 0
+    src = image.astype(np.float32) if image.dtype == np.int32 else image
+    out = cv2.remap(src, mx, my, mode, borderMode=cv2.BORDER_CONSTANT, borderValue=fill)
+    return out.astype(image.dtype)
 
 
 @dataclass(frozen=True, eq=False)

@@ -16,7 +16,7 @@ from types import MappingProxyType
 
 import numpy as np
 
-from texrel.camera import Camera, as_pose, frozen, transform_points
+from texrel.camera import Camera, as_pose, frozen, transform_points, undistort
 from texrel.errors import TexrelError
 
 __all__ = [
@@ -99,6 +99,19 @@ class View:
     def name(self) -> str:
         """The camera's name."""
         return self.camera.name
+
+    def undistorted(self) -> View:
+        """This view as an ideal pinhole camera would see it: its colour and
+        depth undistorted with the Brown–Conrady coefficients in its metadata
+        (``dist_coeffs``, OpenCV's order), which the result no longer carries;
+        the view itself when it has none."""
+        coeffs = self.metadata.get("dist_coeffs")
+        if coeffs is None:
+            return self
+        K = self.camera.K
+        depth = None if self.depth is None else undistort(self.depth, K, coeffs, True)
+        meta = {k: v for k, v in self.metadata.items() if k != "dist_coeffs"}
+        return View(self.camera, undistort(self.rgb, K, coeffs), depth, self.kind, meta)
 
     def points(self) -> np.ndarray:
         """(H, W, 3) float64 world points of the depth image, NaN where invalid."""
@@ -211,6 +224,10 @@ class Capture:
             if len(kinds) != 2:
                 raise TexrelError(f"capture: stereo pair {pair!r} lacks its other camera")
         object.__setattr__(self, "views", views)
+
+    def undistorted(self) -> Capture:
+        """Every view undistorted (:meth:`View.undistorted`)."""
+        return Capture(tuple(v.undistorted() for v in self.views), self.lighting, self.checker)
 
     def view(self, name: str) -> View:
         """The view of camera ``name``."""

@@ -35,6 +35,7 @@ from texrel.bop import (
     scene_json_path,
     scene_sensors,
 )
+from texrel.camera import undistort
 from texrel.capture import Capture, GroundTruth, ObjectPose, View
 from texrel.errors import TexrelError
 
@@ -173,6 +174,10 @@ class BopDataset:
         names : collection of str, optional
             Only the sensors of these view names; the other sensors' image
             files are never opened.
+
+        Images, depth and masks taken through a lens whose coefficients the
+        camera entry records (``dist_coeffs``) are undistorted with OpenCV, so
+        every view is an ideal pinhole image of its calibrated camera.
         """
         folder = self._scene(scene_id)
         views, instances, objects = [], {}, None
@@ -194,14 +199,17 @@ class BopDataset:
             depth = None
             if kind == "rgbd":
                 depth = read_depth(image_path(folder, "depth", sensor, im_id), scale)
-            meta = {k: v for k, v in entry.items() if k in ("exposure",)}
-            views.append(View(camera, rgb, depth, kind, meta))
+            meta = {k: v for k, v in entry.items() if k in ("exposure", "dist_coeffs")}
+            view = View(camera, rgb, depth, kind, meta)
+            views.append(view.undistorted())
             lighting = entry.get("lighting", lighting)
             gts = self._entry(scene_id, "scene_gt", sensor, im_id)
             if masks:
                 instance = np.zeros((h, w), np.int32)
                 for k in range(len(gts)):
                     instance[read_image(mask_path(folder, sensor, im_id, k), False) > 0] = k + 1
+                if "dist_coeffs" in meta:
+                    instance = undistort(instance, camera.K, meta["dist_coeffs"], True)
                 instances[camera.name] = instance
             if objects is None:
                 objects = tuple(

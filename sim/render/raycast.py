@@ -16,7 +16,7 @@ import os
 import numpy as np
 import open3d as o3d
 
-from sim.defaults import SHADOW_OFFSET, TABLE_THICKNESS
+from sim.defaults import LUMA, SHADOW_OFFSET, TABLE_THICKNESS
 from sim.lighting import light_samples
 from sim.render import RenderOutput, RenderScene
 from sim.render import _kernels as K
@@ -133,20 +133,24 @@ class RaycastRenderer:
             gid[found],
             hits["primitive_normals"].numpy()[found],
         )
-        rgb = self._shade(pts, n, view, part)
+        rgb, albedo = self._shade(pts, n, view, part)
         R = camera.camera_from_world[:3, :3].astype(np.float32)
         image, depth, normals, instances = K.scatter(
             h * w, hit, rgb, t, n, part, R, self._instances
         )
+        luminance = np.zeros(h * w, np.float32)
+        luminance[hit] = albedo @ np.array(LUMA, np.float32)
         return RenderOutput(
             image.reshape(h, w, 3),
             depth.reshape(h, w),
             normals.reshape(h, w, 3),
             instances.reshape(h, w),
+            luminance.reshape(h, w),
         )
 
-    def _shade(self, pts, n, view, part) -> np.ndarray:
-        """(k, 3) float32 linear radiance at hit points ``pts`` with normals ``n``."""
+    def _shade(self, pts, n, view, part) -> tuple[np.ndarray, np.ndarray]:
+        """(k, 3) float32 linear radiance at hit points ``pts`` with normals
+        ``n``, and (k, 3) float32 their albedo."""
         albedo = self._albedo[part]
         on_objects = np.flatnonzero(self._instances[part] > 0)
         order = on_objects[np.argsort(part[on_objects], kind="stable")]
@@ -170,7 +174,7 @@ class RaycastRenderer:
             lights.normals.astype(np.float32),
             visible,
             lights.ambient.astype(np.float32),
-        )
+        ), albedo
 
 
 def _sphere(vertices: np.ndarray) -> tuple[np.ndarray, float]:

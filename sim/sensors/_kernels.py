@@ -1,4 +1,4 @@
-"""Per-pixel kernel of the colour response, compiled with numba."""
+"""Per-pixel kernels of the sensor models, compiled with numba."""
 
 from __future__ import annotations
 
@@ -7,39 +7,69 @@ from numba import njit, prange
 
 import texrel.jit  # noqa: F401  (numba's threading layer)
 
-__all__ = ["record"]
+__all__ = [
+    "develop",
+    "gather_columns",
+    "in_view",
+    "ir_mean",
+    "raw_signal",
+    "structured_light",
+    "surface_angle",
+    "warp_columns",
+]
 
 
 @njit(parallel=True, cache=True, fastmath=True)
-def record(rgb, matrix, exposure, full_well, read_noise, noise, srgb_lut):
-    """Linear radiance to 8-bit sRGB through a camera.
+def raw_signal(rgb, mixing, electrons, gain, full_well, read_noise, noise, bayer, top):
+    """Linear radiance to raw ADC codes through a sensor.
 
     Parameters
     ----------
-    rgb : (N, 3) float32 linear radiance.
-    matrix : (3, 3) float32 colour mixing with white-balance gains folded in.
-    exposure : float, gain chosen by auto exposure.
+    rgb : (H, W, 3) float32 linear radiance at the sensor.
+    mixing : (3, 3) float32 colour crosstalk of the filters.
+    electrons : float, photo-electrons per unit radiance over the exposure.
+    gain : float, analogue gain applied before the ADC.
     full_well, read_noise : float, electrons.
-    noise : (N, 3) float32 standard normal draws.
-    srgb_lut : (L,) uint8 sRGB code of signal k / (L - 1).
+    noise : (H, W, 3) float32 standard normal draws.
+    bayer : bool, sample one channel per pixel (RGGB) instead of all three.
+    top : int, the ADC's largest code.
 
     Returns
     -------
-    (N, 3) uint8
+    (H, W, 3) uint16 codes (with ``bayer``, only each pixel's own channel is
+    filled, the others are 0).
 
     Shot and read noise are one Gaussian of variance e + read² (the usual
     approximation of Poisson shot noise, exact in mean and variance).
     """
-    n = len(rgb)
-    top = len(srgb_lut) - 1
-    out = np.empty((n, 3), np.uint8)
-    for i in prange(n):
-        for c in range(3):
-            v = matrix[c, 0] * rgb[i, 0] + matrix[c, 1] * rgb[i, 1] + matrix[c, 2] * rgb[i, 2]
-            e = min(max(v * exposure, 0.0) * full_well, full_well)
-            e += np.sqrt(e + read_noise * read_noise) * noise[i, c]
-            s = min(max(e / full_well, 0.0), 1.0)
-            out[i, c] = srgb_lut[int(s * top + 0.5)]
+    h, w = rgb.shape[:2]
+    out = np.zeros((h, w, 3), np.uint16)
+    for i in prange(h):
+        for j in range(w):
+            for c in range(3):
+                if bayer and c != (i % 2) + (j % 2):
+                    continue
+                v = mixing[c, 0] * rgb[i, j, 0] + mixing[c, 1] * rgb[i, j, 1]
+                v += mixing[c, 2] * rgb[i, j, 2]
+                e = min(max(v * electrons, 0.0), full_well)
+                e += np.sqrt(e + read_noise * read_noise) * noise[i, j, c]
+                s = min(max(gain * e / full_well, 0.0), 1.0)
+                out[i, j, c] = np.uint16(s * top + 0.5)
+    return out
+
+
+@njit(parallel=True, cache=True, fastmath=True)
+def develop(raw, gains, top, srgb_lut):
+    """Raw codes (H, W, 3) to 8-bit sRGB: white-balance ``gains`` (3,), then
+    the sRGB curve through ``srgb_lut`` (L,) uint8 of signal k / (L - 1)."""
+    h, w = raw.shape[:2]
+    last = len(srgb_lut) - 1
+    out = np.empty((h, w, 3), np.uint8)
+    for i in prange(h):
+        for j in range(w):
+            for c in range(3):
+                s = min(raw[i, j, c] * gains[c] / top, 1.0)
+                out[i, j, c] = srgb_lut[int(s * last + 0.5)]
     return out
 
 
@@ -57,42 +87,139 @@ def surface_angle(normals, rays):
     return out
 
 
+@njit(parallel=True, cache=True)  # no fastmath: it tests for NaN
+def ir_mean(depth, normals, rays, albedo, proj_x, cam_x, gain, specular, shininess):
+    """(H, W) float32 mean IR return of each pixel's dot (10-bit units).
+
+    Landau's model: gain · albedo · cos θp / r² with r (mm) and θp from the
+    projector, plus a Blinn-Phong specular lobe between projector and IR
+    camera; the projector and IR camera sit at ``proj_x`` and ``cam_x`` (m)
+    on the colour camera's x axis. 0 where there is no surface.
+    """
+    h, w = depth.shape
+    out = np.zeros((h, w), np.float32)
+    for i in prange(h):
+        for j in range(w):
+            z = depth[i, j]
+            if not z > 0:
+                continue
+            x, y = rays[i, j, 0] * z, rays[i, j, 1] * z
+            nx, ny, nz = normals[i, j, 0], normals[i, j, 1], normals[i, j, 2]
+            px, py, pz = proj_x - x, -y, -z
+            rp = np.sqrt(px * px + py * py + pz * pz)
+            cos_p = (nx * px + ny * py + nz * pz) / rp
+            if cos_p <= 0:
+                continue
+            cx, cy, cz = cam_x - x, -y, -z
+            rc = np.sqrt(cx * cx + cy * cy + cz * cz)
+            hx, hy, hz = px / rp + cx / rc, py / rp + cy / rc, pz / rp + cz / rc
+            hn = np.sqrt(hx * hx + hy * hy + hz * hz)
+            cos_h = max((nx * hx + ny * hy + nz * hz) / hn, 0.0)
+            lobe = specular * (shininess + 8.0) / 8.0 * cos_h**shininess
+            r_mm = rp * 1000.0
+            out[i, j] = gain * cos_p / (r_mm * r_mm) * (albedo[i, j] + lobe)
+    return out
+
+
+@njit(parallel=True, cache=True)  # no fastmath: it tests for NaN
+def warp_columns(depth, k, jump):
+    """Forward warp along rows between two cameras offset along x.
+
+    A pixel (i, u) at depth z lands at column u + k / z; each source pixel
+    covers the span up to where its right neighbour lands when both lie on
+    one surface (depths within ``jump`` relative), else one pixel; the
+    nearest surface wins. Returns (H, W) int32: the source column of each
+    target pixel, -1 where none lands.
+    """
+    h, w = depth.shape
+    src = np.full((h, w), -1, np.int32)
+    for i in prange(h):
+        zbuf = np.full(w, np.inf, np.float32)
+        for u in range(w):
+            z = depth[i, u]
+            if not z > 0:
+                continue
+            x0 = u + k / z
+            x1 = x0 + 1.0
+            if u + 1 < w:
+                zn = depth[i, u + 1]
+                if zn > 0 and abs(zn - z) < jump * z:
+                    x1 = u + 1 + k / zn
+            lo = int(np.ceil(x0 - 0.5))
+            hi = max(int(np.ceil(x1 - 0.5)) - 1, lo)
+            for t in range(max(lo, 0), min(hi, w - 1) + 1):
+                if z < zbuf[t]:
+                    zbuf[t] = z
+                    src[i, t] = u
+    return src
+
+
+@njit(parallel=True, cache=True)
+def gather_columns(field, src, fill):
+    """(H, W) field[i, src[i, j]], ``fill`` where src < 0."""
+    h, w = src.shape
+    out = np.empty((h, w), field.dtype)
+    for i in prange(h):
+        for j in range(w):
+            out[i, j] = field[i, src[i, j]] if src[i, j] >= 0 else fill
+    return out
+
+
 @njit(parallel=True, cache=True, fastmath=True)
-def kinect(
+def structured_light(
     depth,
     theta,
-    valid,
+    ok,
+    weight,
+    ratio,
+    field,
     dv,
     du,
-    axial,
     u,
-    others,
     wrong,
+    distortion,
+    scale,
+    offset,
+    half,
     fb,
     near,
     far,
     step,
     grazing,
+    edge,
     loss,
     corrupt,
     corrupt_std,
+    out_step,
 ):
-    """Fused Kinect model per pixel (see sim.sensors.kinect for the physics).
+    """Kinect depth from a correlation window, per pixel of the IR camera.
 
     Parameters
     ----------
     depth, theta : (H, W) float32 clean depth (m) and surface angle (rad).
-    valid : (H, W) bool, pixels the sensor can measure at all.
-    dv, du, axial, wrong : (H, W) float32 standard normal draws (lateral
-        offsets, axial noise, corruption error); u : (H, W) float32 uniform field.
-    others : (H, W) int, other projectors lighting each pixel.
+    ok : (H, W) bool, pixels whose dot the camera detects on a measurable surface.
+    weight : (H, W) float32, each dot's IR intensity (its weight in the match).
+    ratio : (H, W) float32, the other projectors' brightness over the own one.
+    field : (H, W) float32 unit-variance disparity noise (correlated over the
+        window, or i.i.d.); dv, du, wrong : (H, W) float32 standard normal
+        draws (lateral offsets, corruption error); u : (H, W) float32 uniform field.
+    distortion : (H, W) float32 disparity distortion (px); scale, offset: the
+        unit's depth-scale and offset errors.
+    half : int, half the window side (0: the pixel alone).
     fb : focal length × projector baseline (px·m); near, far : range (m);
     step : disparity quantum (px); grazing : steepest measurable angle (rad);
-    loss, corrupt : interference probabilities; corrupt_std : px.
+    edge : disparity split (px) beyond which a window holds two surfaces;
+    loss, corrupt : interference probabilities at equal brightness;
+    corrupt_std : px; out_step : depth output step (m).
 
     Returns
     -------
     (H, W) float32 depth, NaN where none.
+
+    The window's disparity is the intensity-weighted mean of its detected
+    dots (exact on a plane, whose disparity is affine in the image); where
+    its dots split into two groups more than ``edge`` apart, the match locks
+    onto the group holding more of the light, so edges are ragged, not mixed.
     """
     h, w = depth.shape
     out = np.full((h, w), np.nan, np.float32)
@@ -103,9 +230,30 @@ def kinect(
             sl = 0.8 + 0.035 * t0 / (np.pi / 2 - t0)
             r = min(max(i + int(np.rint(dv[i, j] * sl)), 0), h - 1)
             c = min(max(j + int(np.rint(du[i, j] * sl)), 0), w - 1)
-            if not valid[r, c]:
+            if not ok[r, c]:
                 continue
-            z = depth[r, c]
+            sw, sd = 0.0, 0.0
+            for a in range(max(r - half, 0), min(r + half, h - 1) + 1):
+                for b in range(max(c - half, 0), min(c + half, w - 1) + 1):
+                    if ok[a, b]:
+                        sw += weight[a, b]
+                        sd += weight[a, b] * fb / depth[a, b]
+            d = sd / sw
+            if half > 0:
+                wl, dl, wh, dh = 0.0, 0.0, 0.0, 0.0
+                for a in range(max(r - half, 0), min(r + half, h - 1) + 1):
+                    for b in range(max(c - half, 0), min(c + half, w - 1) + 1):
+                        if ok[a, b]:
+                            dk = fb / depth[a, b]
+                            if dk < d:
+                                wl += weight[a, b]
+                                dl += weight[a, b] * dk
+                            else:
+                                wh += weight[a, b]
+                                dh += weight[a, b] * dk
+                if wl > 0 and wh > 0 and dh / wh - dl / wl > edge:
+                    d = dl / wl if wl > wh else dh / wh
+            z = fb / d
             th = min(theta[r, c], grazing)
             sigma = (
                 0.0012
@@ -114,16 +262,18 @@ def kinect(
             )
             quant = z * z / fb * step / root12
             sz = np.sqrt(max(sigma * sigma - quant * quant, 0.0))
-            d = fb / z + axial[i, j] * sz * fb / (z * z)
-            if others[r, c] > 0:
-                if u[i, j] < loss:
+            d += field[r, c] * sz * fb / (z * z) + distortion[r, c]
+            p = ratio[r, c]
+            if p > 0:
+                if u[i, j] < loss * p:
                     continue
-                if u[i, j] < loss + corrupt:
+                if u[i, j] < (loss + corrupt) * p:
                     d += wrong[i, j] * corrupt_std
             q = np.rint(d / step) * step
             if q <= 0:
                 continue
-            zq = fb / q
+            zq = fb / q * (1.0 + scale) + offset
+            zq = np.rint(zq / out_step) * out_step
             if near <= zq <= far:
                 out[i, j] = zq
     return out

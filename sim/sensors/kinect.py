@@ -1,20 +1,41 @@
 """A Kinect-like structured-light depth sensor (paper §III-B, DESIGN "Sensor facts").
 
-Depth is registered to the colour camera, as OpenNI delivers it; the IR
-projector sits ``projector_baseline`` along the camera's x axis. From the
-clean rendering:
+The IR camera sits ``ir_offset`` from the colour camera along its x axis and
+the IR projector ``projector_baseline`` further along; depth is delivered
+registered to the colour camera, as the device does. From the clean
+rendering of the unit's true colour camera:
 
-1. points the projector cannot see, or that lie outside 0.5–4 m or at
-   grazing angles, have no depth (the one-sided shadows beside objects);
-2. lateral noise resamples each pixel from a neighbour at a Gaussian offset
+1. each pixel returns IR intensity gain · albedo · cos θp / r² from the
+   projector (Landau, Choo, Beling 2016), times Gamma speckle, plus detector
+   noise; a dot (the mean over its 3×3 px image) below detection or
+   saturated is lost (dark, grazing and specular-highlight surfaces have
+   holes), as are points the projector cannot see, outside 0.5–4 m or at
+   grazing angles;
+2. the scene is warped into the IR camera (rows shift by f·offset / z) and
+   depth comes from a 9×9 correlation window there: the light-weighted mean
+   disparity of the window's dots, or of the brighter of two surfaces where
+   the window straddles an edge, so detail below the window is smoothed and
+   errors are correlated;
+3. lateral noise resamples each pixel from a neighbour at a Gaussian offset
    of σL = 0.8 + 0.035·θ/(π/2 − θ) px (Nguyen, Izadi, Lovell 2012);
-3. axial noise enters as disparity noise d = f·b/z, quantised to 1/8 px; its
-   spread is set so that the output's total axial deviation, quantisation
-   included, is Nguyen's σz = 0.0012 + 0.0019·(z − 0.4)² +
-   0.0001/√z · θ²/(π/2 − θ)² (they measured quantised Kinect output);
-4. where another active Kinect's pattern also lands, depth is lost or
-   corrupted with the cell's interference probabilities, in blobs a few
-   pixels wide; vibration keeps 1.4/16.6 of that (Maimone & Fuchs 2012).
+4. axial noise enters as disparity noise correlated over the window (box
+   filtered), quantised to 1/8 px; its spread is set so that the output's
+   total axial deviation, quantisation included, is Nguyen's σz = 0.0012 +
+   0.0019·(z − 0.4)² + 0.0001/√z · θ²/(π/2 − θ)² (they measured quantised
+   Kinect output);
+5. where other active Kinects' patterns land, depth is lost or corrupted in
+   blobs a few pixels wide with probabilities in proportion to their
+   brightness over the unit's own there (distance and incidence from each
+   projector; albedo cancels); vibration leaves the others' dots at
+   :data:`~sim.defaults.VIBRATION_CONTRAST` of their contrast;
+6. the unit's calibration residual (disparity field, scale, offset) is added,
+   disparity becomes depth in whole millimetres, and the depth is warped
+   back to the colour camera, leaving the holes and misalignment of
+   registration at edges.
+
+Each effect switches off with the cell's ``[effects]``: without
+``structured_light`` steps 2 and 4 use the pixel alone and i.i.d. noise on the
+colour grid; without ``ir_dropout`` every lit dot is detected.
 """
 
 from __future__ import annotations
@@ -23,18 +44,39 @@ import cv2
 import numpy as np
 from scipy.special import ndtr
 
-from sim.config import KinectSpec, SensorSpec
+from sim.calibration import DepthDistortion
+from sim.config import EffectsSpec, KinectSpec, SensorSpec
 from sim.defaults import (
+    CORRELATION_WINDOW,
     CORRUPT_DISPARITY_STD,
+    DEPTH_OUTPUT_STEP,
     DISPARITY_STEP,
+    EDGE_SPLIT,
     GRAZING_LIMIT,
     INTERFERENCE_BLOB,
-    VIBRATION_RESIDUAL,
+    IR_DETECTION,
+    IR_DOT,
+    IR_GAIN,
+    IR_NOISE,
+    IR_SATURATION,
+    IR_SPECKLE,
+    OBJECT_SHININESS,
+    OBJECT_SPECULAR,
+    VIBRATION_CONTRAST,
 )
 from sim.sensors import _kernels as kern
 from texrel.camera import Camera
 
-__all__ = ["axial_sigma", "kinect_depth", "projector_centre", "projector_reach"]
+__all__ = [
+    "axial_sigma",
+    "ir_return",
+    "kinect_depth",
+    "pattern_ratio",
+    "projector_centre",
+    "projector_reach",
+]
+
+_JUMP = 0.02  # relative depth step between neighbours that ends a surface in a warp
 
 
 def axial_sigma(z, theta) -> np.ndarray:
@@ -45,9 +87,9 @@ def axial_sigma(z, theta) -> np.ndarray:
     )
 
 
-def projector_centre(camera: Camera, baseline: float) -> np.ndarray:
-    """(3,) world position of the IR projector, ``baseline`` along the camera's x axis."""
-    return camera.centre + baseline * camera.world_from_camera[:3, 0]
+def projector_centre(camera: Camera, kinect: KinectSpec) -> np.ndarray:
+    """(3,) world position of the IR projector of the unit whose colour camera is ``camera``."""
+    return camera.centre + kinect.projector_offset * camera.world_from_camera[:3, 0]
 
 
 def _rays(camera: Camera) -> np.ndarray:
@@ -66,14 +108,72 @@ def _blobs(shape, rng: np.random.Generator) -> np.ndarray:
     return ndtr(field / field.std()).astype(np.float32)
 
 
+def _window_noise(shape, window: int, rng: np.random.Generator) -> np.ndarray:
+    """(H, W) float32 unit-variance noise, a box mean over ``window`` px (i.i.d. for 1)."""
+    noise = rng.standard_normal(shape, dtype=np.float32)
+    if window == 1:
+        return noise
+    return cv2.blur(noise, (window, window), borderType=cv2.BORDER_REFLECT) * np.float32(window)
+
+
+def ir_return(depth, normals, albedo, camera: Camera, kinect: KinectSpec) -> np.ndarray:
+    """(H, W) float32 mean IR intensity of each pixel's dot (10-bit units) before
+    speckle and detector noise (Landau 2016), for the unit's geometry."""
+    return kern.ir_mean(
+        np.asarray(depth, np.float32),
+        np.asarray(normals, np.float32),
+        _rays(camera),
+        np.asarray(albedo, np.float32),
+        np.float32(kinect.projector_offset),
+        np.float32(kinect.ir_offset),
+        np.float32(IR_GAIN),
+        np.float32(OBJECT_SPECULAR),
+        np.float32(OBJECT_SHININESS),
+    )
+
+
+def pattern_ratio(camera: Camera, depth, normals, reach: np.ndarray, centres, own) -> np.ndarray:
+    """(H, W) float32: how bright the other projectors' dots are at each pixel's
+    surface point relative to the own projector's (cos θ / r² of each; the
+    albedo is common to all and cancels); 0 where no other reaches.
+
+    Parameters
+    ----------
+    camera : Camera; depth (H, W), normals (H, W, 3) camera frame.
+    reach : (m, H, W) bool from :func:`projector_reach`.
+    centres : (m, 3) world positions of the projectors.
+    own : int or None, the unit's own projector among them.
+    """
+    h, w = depth.shape
+    out = np.zeros((h, w), np.float32)
+    hit = np.flatnonzero(np.isfinite(depth.ravel()))
+    if own is None or not len(hit) or len(centres) < 2:
+        return out
+    R = camera.world_from_camera[:3, :3]
+    pts = (_rays(camera).reshape(-1, 3)[hit] * depth.ravel()[hit, None]) @ R.T + camera.centre
+    n = normals.reshape(-1, 3)[hit] @ R.T
+    to = np.asarray(centres)[:, None, :] - pts[None]
+    r2 = np.einsum("mkc,mkc->mk", to, to)
+    bright = np.maximum(np.einsum("mkc,kc->mk", to, n), 0.0) / r2**1.5
+    bright *= reach.reshape(len(centres), -1)[:, hit]
+    mine = bright[own]
+    others = bright.sum(axis=0) - mine
+    with np.errstate(divide="ignore", invalid="ignore"):
+        out.ravel()[hit] = np.where(mine > 0, others / mine, 0.0)
+    return out
+
+
 def kinect_depth(
     depth: np.ndarray,
     normals: np.ndarray,
+    albedo: np.ndarray,
     camera: Camera,
     kinect: KinectSpec,
     sensors: SensorSpec,
+    effects: EffectsSpec,
     lit: np.ndarray,
-    others: np.ndarray,
+    ratio: np.ndarray,
+    distortion: DepthDistortion,
     rng: np.random.Generator,
 ) -> np.ndarray:
     """What a Kinect reports for a clean rendering.
@@ -82,49 +182,82 @@ def kinect_depth(
     ----------
     depth : (H, W) float32 clean planar depth (m), NaN where nothing is hit.
     normals : (H, W, 3) float32 camera-frame normals facing the camera.
+    albedo : (H, W) float32 IR albedo of each pixel's surface.
     camera : Camera
-        The Kinect's colour camera (depth is registered to it).
+        The unit's true colour camera (depth is registered to it).
     kinect : KinectSpec
     sensors : SensorSpec
         Interference probabilities.
+    effects : EffectsSpec
     lit : (H, W) bool
         Whether the Kinect's own projector reaches each pixel's surface point.
-    others : (H, W) int
-        How many other active projectors reach it.
+    ratio : (H, W) float32
+        The other projectors' brightness over the own one (:func:`pattern_ratio`).
+    distortion : DepthDistortion
+        The unit's depth errors after calibration.
     rng : numpy.random.Generator
 
     Returns
     -------
-    (H, W) float32 depth (m), NaN where the sensor gives none.
+    (H, W) float32 depth (m) in whole millimetres, NaN where the sensor gives none.
     """
     h, w = depth.shape
-    fb = camera.K[0, 0] * kinect.projector_baseline
+    fx = camera.K[0, 0]
+    depth = np.asarray(depth, np.float32)
     theta = kern.surface_angle(np.asarray(normals, np.float32), _rays(camera))
+    intensity = ir_return(depth, normals, albedo, camera, kinect)
     near, far = kinect.z_range
     with np.errstate(invalid="ignore"):
         valid = lit & (depth >= near) & (depth <= far) & (theta < GRAZING_LIMIT)
-    residual = VIBRATION_RESIDUAL if kinect.vibration else 1.0
-    dv, du, axial, wrong = rng.standard_normal((4, h, w), dtype=np.float32)
+    ratio = np.asarray(ratio, np.float32)
+    lattice = effects.structured_light
+    if lattice:  # into the IR camera
+        src = kern.warp_columns(depth, np.float32(-fx * kinect.ir_offset), np.float32(_JUMP))
+        depth = kern.gather_columns(depth, src, np.float32(np.nan))
+        theta = kern.gather_columns(theta, src, np.float32(0))
+        intensity = kern.gather_columns(intensity, src, np.float32(0))
+        valid = kern.gather_columns(valid, src, False)
+        ratio = kern.gather_columns(ratio, src, np.float32(0))
+    speckle = rng.gamma(IR_SPECKLE[0], IR_SPECKLE[1], (h, w)).astype(np.float32)
+    seen = intensity * speckle + rng.normal(IR_NOISE[0], IR_NOISE[1], (h, w)).astype(np.float32)
+    seen = cv2.blur(seen, (IR_DOT, IR_DOT), borderType=cv2.BORDER_REFLECT)  # a dot's image
+    if effects.ir_dropout:
+        valid &= (seen > IR_DETECTION) & (seen < IR_SATURATION)
+    window = CORRELATION_WINDOW if lattice else 1
+    field = _window_noise((h, w), window, rng)
+    dv, du, wrong = rng.standard_normal((3, h, w), dtype=np.float32)
     u = _blobs((h, w), rng)
-    return kern.kinect(
-        np.asarray(depth, np.float32),
+    contrast = VIBRATION_CONTRAST if kinect.vibration else 1.0
+    out = kern.structured_light(
+        depth,
         theta,
         valid,
+        np.maximum(seen, np.float32(1e-3)),
+        ratio,
+        field,
         dv,
         du,
-        axial,
         u,
-        np.asarray(others),
         wrong,
-        fb,
+        distortion.field,
+        distortion.scale,
+        distortion.offset,
+        window // 2,
+        fx * kinect.projector_baseline,
         near,
         far,
         DISPARITY_STEP,
         GRAZING_LIMIT,
-        sensors.interference_loss * residual,
-        sensors.interference_corrupt * residual,
+        EDGE_SPLIT,
+        sensors.interference_loss * contrast,
+        sensors.interference_corrupt * contrast,
         CORRUPT_DISPARITY_STD,
+        DEPTH_OUTPUT_STEP,
     )
+    if lattice:  # registered back to the colour camera
+        src = kern.warp_columns(out, np.float32(fx * kinect.ir_offset), np.float32(_JUMP))
+        out = kern.gather_columns(out, src, np.float32(np.nan))
+    return out
 
 
 def projector_reach(

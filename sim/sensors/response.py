@@ -1,13 +1,17 @@
 """Colour camera response (paper §III-C, §IV-C): from scene radiance to 8-bit sRGB.
 
-The lens blurs the image slightly (a Gaussian point-spread of σ px). Each
-camera mixes colours through its own 3×3 crosstalk matrix and has its
-own white-balance error (so two sensors record the same surface differently,
-the reason for per-sensor calibration); auto exposure scales the image so
-its mean luma meets a target, which stabilises luma across lighting but not
-chroma; then clipping at full well, shot and read noise (one Gaussian of
-variance e + read², in electrons), the sRGB curve and 8-bit quantisation.
-A vibrating Kinect's image is also blurred along a random direction.
+The lens blurs the image slightly (a Gaussian point-spread of σ px), distorts
+it (Brown–Conrady) and dims its corners (cos⁴ vignetting). Each camera mixes
+colours through its own 3×3 crosstalk matrix (the filters' overlap) and has
+its own white-balance error (so two sensors record the same surface
+differently, the reason for per-sensor calibration). Auto exposure aims the
+mean luma at a target number of electrons; the exposure time is capped at one
+frame time, and beyond that the analogue gain rises, so a dark scene collects
+fewer photons and is noisier. Then clipping at full well, shot and read noise
+(one Gaussian of variance e + read², in electrons), the gain, a 12-bit ADC on
+a Bayer mosaic (RGGB), OpenCV's demosaicing, white balance, the sRGB curve and
+8-bit quantisation. A vibrating Kinect's image is also blurred along a
+random direction.
 """
 
 from __future__ import annotations
@@ -19,14 +23,17 @@ from functools import lru_cache
 import cv2
 import numpy as np
 
-from sim.config import SensorSpec
-from sim.defaults import SRGB_LUT_SIZE
-from sim.sensors._kernels import record
+from sim.config import EffectsSpec, SensorSpec
+from sim.defaults import LUMA as _LUMA
+from sim.defaults import RAW_BITS, SRGB_LUT_SIZE
+from sim.sensors._kernels import develop, raw_signal
+from sim.sensors.lens import distort, vignetting
 from texrel.colour import linear_to_srgb
 
-__all__ = ["LUMA", "Response", "camera_response", "expose"]
+__all__ = ["LUMA", "Exposure", "Response", "auto_exposure", "camera_response", "expose"]
 
-LUMA = np.array([0.2126, 0.7152, 0.0722])  # Rec. 709 / sRGB luminance weights
+LUMA = np.array(_LUMA)
+TOP = 2**RAW_BITS - 1
 
 
 @dataclass(frozen=True)
@@ -67,30 +74,67 @@ def _srgb_lut() -> np.ndarray:
     return np.rint(linear_to_srgb(np.linspace(0.0, 1.0, SRGB_LUT_SIZE)) * 255).astype(np.uint8)
 
 
+@dataclass(frozen=True)
+class Exposure:
+    """What auto exposure chose: ``time`` (s) and analogue ``gain``;
+    ``electrons`` per unit radiance collected over the exposure and
+    ``exposure`` the signal (fraction of full scale) per unit radiance."""
+
+    time: float
+    gain: float
+    electrons: float
+    exposure: float
+
+    def metadata(self) -> dict:
+        """The keys a dataset records for the image."""
+        return {"exposure": self.exposure, "exposure_time": self.time, "gain": self.gain}
+
+
+def auto_exposure(mean_luma: float, sensors: SensorSpec, limited: bool) -> Exposure:
+    """Exposure time and gain that bring a mean linear luma to the target.
+
+    The target is ``exposure_target`` × full well electrons; the time needed
+    at ``photon_rate`` is capped at ``max_exposure`` when ``limited`` and the
+    gain makes up the rest (never below 1).
+    """
+    want = sensors.exposure_target * sensors.full_well
+    needed = want / (sensors.photon_rate * mean_luma) if mean_luma > 0 else sensors.max_exposure
+    time = min(needed, sensors.max_exposure) if limited else needed
+    electrons = sensors.photon_rate * time
+    gain = max(needed / time, 1.0)
+    return Exposure(time, gain, electrons, electrons * gain / sensors.full_well)
+
+
 def expose(
     rgb: np.ndarray,
     response: Response,
     sensors: SensorSpec,
+    effects: EffectsSpec,
     rng: np.random.Generator,
     blur: float = 0.0,
-) -> tuple[np.ndarray, float]:
+    lens=None,
+    K=None,
+) -> tuple[np.ndarray, Exposure]:
     """Record linear radiance as a camera would.
 
     Parameters
     ----------
-    rgb : (H, W, 3) float linear radiance.
+    rgb : (H, W, 3) float linear radiance of the ideal pinhole image.
     response : Response
     sensors : SensorSpec
-        Optical blur, full well, read noise and the auto-exposure target.
+        Optical blur, full well, read noise, photon rate, exposure limit and target.
+    effects : EffectsSpec
+        ``exposure_limit``, ``bayer`` and ``lens`` switch those stages.
     rng : numpy.random.Generator
     blur : float
         Motion-blur length (px); 0 for none.
+    lens : (map_x, map_y) from :func:`sim.sensors.lens.lens_maps`, or None.
+    K : (3, 3) intrinsics for the vignetting (None: no vignetting).
 
     Returns
     -------
     image : (H, W, 3) uint8 sRGB.
-    exposure : float
-        The gain auto exposure chose.
+    exposure : Exposure
     """
     h, w, _ = rgb.shape
     rgb = np.asarray(rgb, np.float32)
@@ -98,17 +142,25 @@ def expose(
         rgb = cv2.GaussianBlur(rgb, (0, 0), sensors.optical_blur, borderType=cv2.BORDER_REPLICATE)
     if blur > 0:
         rgb = _motion_blur(rgb, blur, rng)
-    matrix = (response.gains[:, None] * response.mixing).astype(np.float32)
-    mean_luma = float(LUMA @ matrix @ rgb.reshape(-1, 3).mean(axis=0))
-    exposure = sensors.exposure_target / mean_luma if mean_luma > 0 else 1.0
-    noise = rng.standard_normal((h * w, 3), dtype=np.float32)
-    out = record(
-        np.ascontiguousarray(rgb, np.float32).reshape(-1, 3),
-        matrix,
-        exposure,
+    if effects.lens:
+        rgb = distort(rgb, lens)
+        if K is not None:
+            rgb = rgb * vignetting(K, w, h)[..., None]
+    mixing = response.mixing.astype(np.float32)
+    mean_luma = float(LUMA @ mixing @ rgb.reshape(-1, 3).mean(axis=0))
+    exp = auto_exposure(mean_luma, sensors, effects.exposure_limit)
+    noise = rng.standard_normal((h, w, 3), dtype=np.float32)
+    raw = raw_signal(
+        np.ascontiguousarray(rgb),
+        mixing,
+        exp.electrons,
+        exp.gain,
         sensors.full_well,
         sensors.read_noise,
         noise,
-        _srgb_lut(),
+        effects.bayer,
+        TOP,
     )
-    return out.reshape(h, w, 3), exposure
+    if effects.bayer:  # OpenCV names a pattern by its second row: RGGB is "BayerBG"
+        raw = cv2.demosaicing(raw.sum(axis=2, dtype=np.uint16), cv2.COLOR_BayerBG2RGB)
+    return develop(raw, response.gains.astype(np.float32), TOP, _srgb_lut()), exp
