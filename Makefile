@@ -7,7 +7,7 @@ STAMP := $(VENV)/.installed
 # open3d needs libusb at import; mitsuba's LLVM variant needs LLVM 19.
 DEBS := libusb-1.0-0 libllvm19
 
-.PHONY: setup debs demo test lint bench
+.PHONY: setup debs demo test lint bench realism
 
 setup: debs $(STAMP)
 
@@ -48,3 +48,21 @@ lint: setup
 bench: setup
 	@for f in benchmarks/*.py; do [ "$$f" = benchmarks/common.py ] && continue; \
 	  echo "== $$f"; $(PY) $$f || exit 1; done
+
+# What each sensor effect costs: one pair of datasets (objects, tables) per
+# effect switched off, plus every effect on, from the same seeds; then
+# `texrel experiment realism`. REALISM_SET sets the size of each variant.
+REALISM ?= out/realism
+REALISM_SET ?= --objects-subset 1-20 --samples 9
+REALISM_TABLES ?= --objects-subset 1-20 --tables 6 --per-table 3-5
+REALISM_OFF := calibration_error structured_light ir_dropout exposure_limit bayer lens
+realism: setup
+	@set -e; for v in all $(REALISM_OFF); do \
+	  if [ $$v = all ]; then off=""; dir=all; else off="--off $$v"; dir=no_$$v; fi; \
+	  $(VENV)/bin/texrel generate --scene scenes/workcell.toml --objects scenes/objects100.toml \
+	    $(REALISM_SET) --seed 0 --workers 2 $$off --out $(REALISM)/data/$$dir/objects; \
+	  $(VENV)/bin/texrel generate-tables --scene scenes/workcell.toml \
+	    --objects scenes/objects100.toml $(REALISM_TABLES) --seed 0 --workers 2 $$off \
+	    --out $(REALISM)/data/$$dir/tables; \
+	done
+	$(VENV)/bin/texrel experiment realism --data $(REALISM)/data --out $(REALISM)/report --jobs 2

@@ -160,7 +160,8 @@ def sense(scene, renders: dict, visibility, seed: int) -> tuple[Capture, GroundT
         (:func:`sim.calibration.units`).
     visibility : RaycastRenderer
         Prepared on ``scene``; answers the projectors' line-of-sight queries
-        (and gives the IR albedo when a backend's renders lack it).
+        (and gives the IR albedo and specular weight when a backend's renders
+        lack them).
     seed : int
         Seeds every camera's noise (one child seed per camera, in cell order).
 
@@ -198,12 +199,13 @@ def sense(scene, renders: dict, visibility, seed: int) -> tuple[Capture, GroundT
         own = names.index(kin_name) if kin_name in names else None
         lit = reach[own] if own is not None else np.zeros(out.depth.shape, bool)
         ratio = pattern_ratio(kin, out.depth, out.normals, reach, centres, own)
-        albedo = out.albedo if out.albedo is not None else visibility.render(scene, kin).albedo
+        surface = out if out.albedo is not None else visibility.render(scene, kin)
         distortion = depth_distortion(cell, kin_name, kin.height, kin.width)
         depth = kinect_depth(
             out.depth,
             out.normals,
-            albedo,
+            surface.albedo,
+            surface.specular,
             kin,
             head.kinect,
             sensors,

@@ -220,6 +220,25 @@ def _validate(args) -> int:
     return 0
 
 
+def _realism(args) -> int:
+    """what each sensor effect costs: recognition (§IV-B) and pose (§V) on
+    datasets that differ in one effect (DATA/all/{objects,tables} with every
+    effect on, DATA/no_<effect>/... with one off; writes OUT/realism.json,
+    OUT/realism.md and OUT/realism.png)"""
+    from texrel.realism import run
+    from texrel.results import Plan
+
+    plan = Plan.quick() if args.quick else Plan()
+    log = lambda line: print(line, file=sys.stderr)  # noqa: E731
+    result = run(args.data, args.out, plan, args.jobs, log)
+    line = ", ".join(
+        f"{name} {100 * row['recognition']['paper']['mean']:.1f} %"
+        for name, row in result["variants"].items()
+    )
+    print(f"paper configuration: {line}: {args.out / 'realism.md'}")
+    return 0
+
+
 def add_verb(verbs, name: str, run) -> argparse.ArgumentParser:
     """Add the sub-command ``name`` that calls ``run(args)``; the first line of
     ``run``'s docstring is its help, the whole docstring its description."""
@@ -286,9 +305,13 @@ def _parser() -> argparse.ArgumentParser:
     va.add_argument("--train-per-object", type=int, metavar="N", help="(default 20, quick 4)")
     va.add_argument("--test-per-object", type=int, metavar="N", help="(default 10, quick 2)")
     for study in (paper, va):
+        study.add_argument("--cache", type=Path, help="feature cache (default OUT/cache)")
+    re_ = add_verb(studies, "realism", _realism)
+    re_.add_argument("--data", type=Path, required=True, help="folder of variant datasets")
+    re_.add_argument("--out", type=Path, required=True, help="report folder")
+    for study in (paper, va, re_):
         study.add_argument("--quick", action="store_true", help="a small subset (tests, demo)")
         study.add_argument("--jobs", type=int, default=1, help="feature extraction processes")
-        study.add_argument("--cache", type=Path, help="feature cache (default OUT/cache)")
 
     for plugin in entry_points(group=VERB_PLUGINS):
         plugin.load()(verbs)

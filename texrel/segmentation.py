@@ -1,8 +1,10 @@
 """Table removal and object clustering (paper §III-A).
 
-The views' depth is lifted to world points and fused; a RANSAC plane fit
-finds the table, and the points more than a few millimetres above
-it, inside an optional crop box, are clustered by Euclidean distance
+The views' depth is lifted to world points; a RANSAC plane fit finds the
+table in each view (so that a few millimetres of calibration error between
+units leaves no strip of one unit's table standing above another's), and
+the points of every view more than a few millimetres above its table,
+inside an optional crop box, are fused and clustered by Euclidean distance
 (Open3D's DBSCAN on every few points of the dense cloud, the rest taking the
 label of their nearest clustered neighbour). Clusters with too few points
 are noise. Each cluster is
@@ -130,16 +132,18 @@ def segment(capture: Capture, views=None, crop=None, seed: int = 0, points=None)
     if not chosen:
         raise TexrelError(f"capture has no RGBD views named {list(views or [])}")
     clouds = [(points[v.name] if points is not None else v.points()).reshape(-1, 3) for v in chosen]
-    # the plane is fitted to every k-th point: the table dominates any view
-    sample = np.vstack([c[::SEGMENT_STRIDE] for c in clouds])
-    sample = sample[np.isfinite(sample[:, 0])]
-    if len(sample) < 3:
-        return []
-    normal, d = fit_plane(sample, np.random.default_rng(seed))
-    if normal[2] < 0:  # the table's normal points up, towards the cameras
-        normal, d = -normal, -d
     pts, owner, pixel = [], [], []
     for k, cloud in enumerate(clouds):
+        # each view's own table plane, fitted to every k-th point (the table
+        # dominates any view): a unit whose calibration is a few mm off sees
+        # the table a few mm off, and its table must not stand above the plane
+        sample = cloud[::SEGMENT_STRIDE]
+        sample = sample[np.isfinite(sample[:, 0])]
+        if len(sample) < 3:
+            continue
+        normal, d = fit_plane(sample, np.random.default_rng([seed, k]))
+        if normal[2] < 0:  # the table's normal points up, towards the cameras
+            normal, d = -normal, -d
         with np.errstate(invalid="ignore"):
             above = cloud @ normal + d > TABLE_CLEARANCE  # NaN (no depth) is never above
         if crop is not None:
@@ -151,6 +155,8 @@ def segment(capture: Capture, views=None, crop=None, seed: int = 0, points=None)
         pts.append(cloud[index])
         owner.append(np.full(len(index), k))
         pixel.append(index)
+    if not pts:
+        return []
     pts, owner, pixel = np.vstack(pts), np.concatenate(owner), np.concatenate(pixel)
     if len(pts) < CLUSTER_MIN_POINTS:
         return []

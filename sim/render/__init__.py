@@ -78,9 +78,10 @@ class RenderOutput:
         nothing is hit.
     instances : (H, W) int32
         0 for background, table and checker; k for object instance k.
-    albedo : (H, W) float32 or None
+    albedo, specular : (H, W) float32 or None
         Luminance of each surface's albedo (the IR albedo the Kinect model
-        uses), 0 where nothing is hit; None when the backend does not give it.
+        uses) and its Blinn-Phong specular weight, 0 where nothing is hit;
+        None when the backend does not give them.
     """
 
     rgb: np.ndarray
@@ -88,6 +89,7 @@ class RenderOutput:
     normals: np.ndarray
     instances: np.ndarray
     albedo: np.ndarray | None = None
+    specular: np.ndarray | None = None
 
     def __post_init__(self):
         h, w = self.depth.shape
@@ -96,7 +98,7 @@ class RenderOutput:
             (self.depth, np.float32, (h, w)),
             (self.normals, np.float32, (h, w, 3)),
             (self.instances, np.int32, (h, w)),
-        ) + (((self.albedo, np.float32, (h, w)),) if self.albedo is not None else ())
+        ) + tuple((a, np.float32, (h, w)) for a in (self.albedo, self.specular) if a is not None)
         for arr, dtype, shape in checks:
             if arr.dtype != dtype or arr.shape != shape:
                 raise TexrelError(

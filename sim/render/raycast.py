@@ -138,14 +138,16 @@ class RaycastRenderer:
         image, depth, normals, instances = K.scatter(
             h * w, hit, rgb, t, n, part, R, self._instances
         )
-        luminance = np.zeros(h * w, np.float32)
+        luminance, specular = np.zeros((2, h * w), np.float32)
         luminance[hit] = albedo @ np.array(LUMA, np.float32)
+        specular[hit] = self._specular[part]
         return RenderOutput(
             image.reshape(h, w, 3),
             depth.reshape(h, w),
             normals.reshape(h, w, 3),
             instances.reshape(h, w),
             luminance.reshape(h, w),
+            specular.reshape(h, w),
         )
 
     def _shade(self, pts, n, view, part) -> tuple[np.ndarray, np.ndarray]:

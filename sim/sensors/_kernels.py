@@ -88,7 +88,7 @@ def surface_angle(normals, rays):
 
 
 @njit(parallel=True, cache=True)  # no fastmath: it tests for NaN
-def ir_mean(depth, normals, rays, albedo, proj_x, cam_x, gain, specular, shininess):
+def ir_mean(depth, normals, rays, albedo, specular, proj_x, cam_x, gain, shininess):
     """(H, W) float32 mean IR return of each pixel's dot (10-bit units).
 
     Landau's model: gain · albedo · cos θp / r² with r (mm) and θp from the
@@ -115,7 +115,7 @@ def ir_mean(depth, normals, rays, albedo, proj_x, cam_x, gain, specular, shinine
             hx, hy, hz = px / rp + cx / rc, py / rp + cy / rc, pz / rp + cz / rc
             hn = np.sqrt(hx * hx + hy * hy + hz * hz)
             cos_h = max((nx * hx + ny * hy + nz * hz) / hn, 0.0)
-            lobe = specular * (shininess + 8.0) / 8.0 * cos_h**shininess
+            lobe = specular[i, j] * (shininess + 8.0) / 8.0 * cos_h**shininess
             r_mm = rp * 1000.0
             out[i, j] = gain * cos_p / (r_mm * r_mm) * (albedo[i, j] + lobe)
     return out

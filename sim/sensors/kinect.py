@@ -61,7 +61,6 @@ from sim.defaults import (
     IR_SATURATION,
     IR_SPECKLE,
     OBJECT_SHININESS,
-    OBJECT_SPECULAR,
     VIBRATION_CONTRAST,
 )
 from sim.sensors import _kernels as kern
@@ -116,18 +115,19 @@ def _window_noise(shape, window: int, rng: np.random.Generator) -> np.ndarray:
     return cv2.blur(noise, (window, window), borderType=cv2.BORDER_REFLECT) * np.float32(window)
 
 
-def ir_return(depth, normals, albedo, camera: Camera, kinect: KinectSpec) -> np.ndarray:
+def ir_return(depth, normals, albedo, specular, camera: Camera, kinect: KinectSpec):
     """(H, W) float32 mean IR intensity of each pixel's dot (10-bit units) before
-    speckle and detector noise (Landau 2016), for the unit's geometry."""
+    speckle and detector noise (Landau 2016), for the unit's geometry; ``albedo``
+    and ``specular`` (H, W) are each surface's IR albedo and specular weight."""
     return kern.ir_mean(
         np.asarray(depth, np.float32),
         np.asarray(normals, np.float32),
         _rays(camera),
         np.asarray(albedo, np.float32),
+        np.asarray(specular, np.float32),
         np.float32(kinect.projector_offset),
         np.float32(kinect.ir_offset),
         np.float32(IR_GAIN),
-        np.float32(OBJECT_SPECULAR),
         np.float32(OBJECT_SHININESS),
     )
 
@@ -167,6 +167,7 @@ def kinect_depth(
     depth: np.ndarray,
     normals: np.ndarray,
     albedo: np.ndarray,
+    specular: np.ndarray,
     camera: Camera,
     kinect: KinectSpec,
     sensors: SensorSpec,
@@ -182,7 +183,8 @@ def kinect_depth(
     ----------
     depth : (H, W) float32 clean planar depth (m), NaN where nothing is hit.
     normals : (H, W, 3) float32 camera-frame normals facing the camera.
-    albedo : (H, W) float32 IR albedo of each pixel's surface.
+    albedo, specular : (H, W) float32 IR albedo and specular weight of each
+        pixel's surface.
     camera : Camera
         The unit's true colour camera (depth is registered to it).
     kinect : KinectSpec
@@ -205,7 +207,7 @@ def kinect_depth(
     fx = camera.K[0, 0]
     depth = np.asarray(depth, np.float32)
     theta = kern.surface_angle(np.asarray(normals, np.float32), _rays(camera))
-    intensity = ir_return(depth, normals, albedo, camera, kinect)
+    intensity = ir_return(depth, normals, albedo, specular, camera, kinect)
     near, far = kinect.z_range
     with np.errstate(invalid="ignore"):
         valid = lit & (depth >= near) & (depth <= far) & (theta < GRAZING_LIMIT)

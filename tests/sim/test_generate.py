@@ -18,6 +18,7 @@ from sim.objects import load_objects
 from sim.output import assemble_scene, write_sample
 from sim.render import create_renderer
 from texrel.bop import DEPTH_SCALE, write_depth, write_json, write_png
+from texrel.camera import undistort
 from texrel.dataset import BopDataset
 from texrel.errors import TexrelError
 
@@ -91,8 +92,9 @@ def test_write_then_read_round_trips(tmp_path):
     sample = BopDataset(tmp_path, "train").read(7, 5)
     assert sample.capture.lighting == "dark"
     back = {v.name: v for v in sample.capture.views}
-    for view in shot.capture.views:
-        got = back[view.name]
+    for taken in shot.capture.views:
+        assert "dist_coeffs" in taken.metadata  # the lens effect is on: the reader undoes it
+        view, got = taken.undistorted(), back[taken.name]
         assert got.kind == view.kind and np.array_equal(got.rgb, view.rgb)
         assert np.allclose(got.camera.K, view.camera.K)
         assert np.allclose(got.camera.world_from_camera, view.camera.world_from_camera, atol=1e-9)
@@ -102,10 +104,16 @@ def test_write_then_read_round_trips(tmp_path):
             assert np.array_equal(np.isnan(got.depth), np.isnan(view.depth))
             ok = np.isfinite(view.depth)
             assert np.abs(got.depth[ok] - view.depth[ok]).max() <= DEPTH_SCALE / 2000 + 1e-6
-        assert np.array_equal(sample.truth.masks[view.name], truth.masks[view.name])
+        coeffs = taken.metadata["dist_coeffs"]
+        mask = undistort(truth.masks[view.name], view.camera.K, coeffs, True)
+        assert np.array_equal(sample.truth.masks[view.name], mask)
+    # scene_gt is exact in the true camera frames; the world pose read back is
+    # the first sensor's view of it through its calibration
+    first = shot.units[sorted(back)[0]]
+    seen = first.calibrated.world_from_camera @ first.true.camera_from_world
     for a, b in zip(sample.truth.objects, truth.objects, strict=True):
         assert a.obj_id == b.obj_id
-        assert np.abs(a.world_from_object - b.world_from_object).max() < 1e-6
+        assert np.abs(a.world_from_object - seen @ b.world_from_object).max() < 1e-6
     assert np.allclose(sample.capture.checker.centres, shot.capture.checker.centres)
     stereo = BopDataset(tmp_path, "train").read(7, 5, ("stereo-left", "stereo-right"), False)
     assert {v.name for v in stereo.capture.views} == {

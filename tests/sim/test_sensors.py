@@ -4,15 +4,23 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from sim.calibration import DepthDistortion, depth_distortion, units
 from sim.cell import sense, workspace
 from sim.config import load_cell
-from sim.defaults import DISPARITY_STEP, VIBRATION_RESIDUAL
+from sim.defaults import DISPARITY_STEP, IR_DETECTION, VIBRATION_CONTRAST
 from sim.objects import ObjectSpec, load_objects
 from sim.placement import Placer, place_table
 from sim.render import RenderScene, SceneObject, create_renderer
-from sim.sensors.kinect import axial_sigma, kinect_depth, projector_centre, projector_reach
+from sim.sensors.kinect import (
+    axial_sigma,
+    kinect_depth,
+    pattern_ratio,
+    projector_centre,
+    projector_reach,
+)
+from sim.sensors.lens import distort, lens_maps, vignetting
 from sim.sensors.response import LUMA, camera_response, expose
-from texrel.camera import Camera, transform_points
+from texrel.camera import Camera, transform_points, undistort
 from texrel.colour import srgb_to_linear
 from texrel.stereo import sgbm_depth
 
@@ -35,40 +43,129 @@ def place(cell, specs, seed):
     return tuple(SceneObject(s, p) for s, p in zip(specs, poses, strict=True))
 
 
-def plane_view(cell, z):
+NO_DISTORTION = DepthDistortion(0.0, 0.0, np.zeros((480, 640), np.float32))
+
+
+def plane_view(cell, z, step=None):
+    """A fronto-parallel plane at ``z`` before the default Kinect; with
+    ``step`` (m), the right half of the image is that much nearer."""
     kin = cell.heads[0].kinect
     cam = Camera("k", kin.intrinsics.K, 640, 480, np.eye(4))
     depth = np.full((480, 640), z, np.float32)
+    if step is not None:
+        depth[:, 320:] -= step
     normals = np.zeros((480, 640, 3), np.float32)
     normals[..., 2] = -1.0
     return cam, kin, depth, normals
 
 
-@pytest.mark.parametrize("z", [0.8, 1.2, 1.6, 2.0])
-def test_axial_noise_follows_nguyen_and_the_disparity_lattice(cell, z):
-    cam, kin, depth, normals = plane_view(cell, z)
-    ones, zeros = np.ones(depth.shape, bool), np.zeros(depth.shape, int)
-    out = kinect_depth(
-        depth, normals, cam, kin, cell.sensors, ones, zeros, np.random.default_rng(int(z * 10))
+def plane_depth(
+    cell, z, seed, effects=None, albedo=0.8, step=None, normals=None, specular=0.0
+):
+    cam, kin, depth, flat = plane_view(cell, z, step)
+    n = flat if normals is None else normals
+    return kinect_depth(
+        depth,
+        n,
+        np.full(depth.shape, albedo, np.float32),
+        np.full(depth.shape, specular, np.float32),
+        cam,
+        kin,
+        cell.sensors,
+        effects or cell.effects,
+        np.ones(depth.shape, bool),
+        np.zeros(depth.shape, np.float32),
+        NO_DISTORTION,
+        np.random.default_rng(seed),
     )
+
+
+@pytest.mark.parametrize("z", [0.8, 1.2, 1.6, 2.0])
+def test_axial_noise_follows_nguyen_with_the_correlation_window(cell, z):
+    # Nguyen, Izadi, Lovell 2012 (quantised Kinect output), with the 9x9 window on
+    out = plane_depth(cell, z, int(z * 10))
     centre = out[140:340, 220:420]  # surface angle below 12 degrees
-    assert np.isfinite(centre).all()
-    sigma = np.std(centre - z)
+    assert np.isfinite(centre).mean() > 0.99
+    sigma = np.nanstd(centre - z)
     assert sigma == pytest.approx(axial_sigma(z, np.radians(6.0)), rel=0.25)
-    fb = cam.K[0, 0] * kin.projector_baseline
-    steps = fb / out[np.isfinite(out)].astype(np.float64) / DISPARITY_STEP
-    assert np.abs(steps - np.rint(steps)).max() < 2e-3  # on the 1/8 px lattice
-    assert np.abs(np.median(centre) - z) < sigma
+    fb = cell.heads[0].kinect.intrinsics.fx * cell.heads[0].kinect.projector_baseline
+    valid = out[np.isfinite(out)].astype(np.float64)
+    assert np.abs(valid * 1000 - np.rint(valid * 1000)).max() < 1e-3  # whole millimetres
+    lattice = fb / (np.rint(fb / valid / DISPARITY_STEP) * DISPARITY_STEP)
+    assert np.abs(valid - lattice).max() <= 0.5e-3  # a 1/8 px disparity, rounded to mm
+    assert np.abs(np.nanmedian(centre) - z) < sigma
+
+
+def _lag_correlation(err: np.ndarray, lag: int) -> float:
+    a, b = err[:, :-lag], err[:, lag:]
+    ok = np.isfinite(a) & np.isfinite(b)
+    return float(np.corrcoef(a[ok], b[ok])[0, 1])
+
+
+def test_depth_errors_are_correlated_over_the_window(cell):
+    # a 9x9 correlation window (BlenSor, simkinect, Landau's simulator): errors
+    # of pixels 2 px apart share most of their window; i.i.d. noise shares none
+    err = plane_depth(cell, 1.0, 3)[100:380, 120:520] - 1.0
+    assert _lag_correlation(err, 2) >= 0.5
+    iid = cell.effects.without(["structured_light"])
+    err = plane_depth(cell, 1.0, 3, iid)[100:380, 120:520] - 1.0
+    assert abs(_lag_correlation(err, 2)) < 0.1
+
+
+def _rise(out: np.ndarray, lo: float, hi: float) -> float:
+    """10-90 % width (px) of the mean profile across the edge at column 320."""
+    profile = np.nanmean(out[60:420, 290:350], axis=0)
+    frac = (lo - profile) / (lo - hi)
+    cols = np.arange(290, 350)
+    return float(np.interp(0.9, frac, cols) - np.interp(0.1, frac, cols))
+
+
+def test_a_step_edge_is_smoothed_over_the_window_and_a_cliff_stays_ragged(cell):
+    # a 10 mm step at 1 m is 0.44 px of disparity: inside one window the match
+    # averages it (a box of 9 px rises 10-90 % over 0.8 x 9 = 7.2 px)
+    out = plane_depth(cell, 1.0, 4, step=0.01)
+    assert 5.0 <= _rise(out, 1.0, 0.99) <= 10.0
+    iid = cell.effects.without(["structured_light"])
+    assert _rise(plane_depth(cell, 1.0, 4, iid, step=0.01), 1.0, 0.99) <= 3.0
+    # a 100 mm cliff (4.8 px) is two surfaces: every pixel reads one of them
+    cliff = plane_depth(cell, 1.0, 5, step=0.1)[60:420, 300:340]
+    ok = np.isfinite(cliff)
+    between = ok & (np.abs(cliff - 1.0) > 0.02) & (np.abs(cliff - 0.9) > 0.02)
+    assert between.sum() < 0.005 * ok.sum()
+
+
+def test_dark_surfaces_lose_depth_as_the_ir_model_predicts(cell):
+    # Landau, Choo, Beling 2016: a dot returns 5.90e8 cos(theta) / r^2 (r in mm)
+    # times the IR albedo, times Gamma(4.54, 0.196) speckle, plus N(-0.126, 10.4);
+    # a dot (3x3 px) is found when its mean exceeds IR_DETECTION
+    from scipy import stats
+
+    valid = {a: np.isfinite(plane_depth(cell, 1.0, 6, albedo=a)[140:340, 220:420]).mean()
+             for a in (0.05, 0.8)}
+    assert valid[0.05] < 0.5 * valid[0.8]
+    kin = cell.heads[0].kinect
+    cam, _, depth, _ = plane_view(cell, 1.0)
+    pixels = cam.pixel_grid()[140:340:5, 220:420:5].reshape(-1, 2)
+    pts = cam.lift(pixels, np.ones(len(pixels)))
+    to = np.array([kin.projector_offset, 0.0, 0.0]) - pts
+    r = np.linalg.norm(to, axis=1)
+    mean = 5.90e8 * 0.05 * (-to[:, 2] / r) / (r * 1000) ** 2
+    g = np.linspace(0, 4, 4001)  # mean speckle of 9 pixels: Gamma(9 x 4.54, 0.196 / 9)
+    pg = stats.gamma.pdf(g, 9 * 4.54, scale=0.196 / 9)
+    found = stats.norm.sf(IR_DETECTION, loc=mean[:, None] * g - 0.126, scale=10.4 / 3)
+    predicted = float(np.mean(np.trapezoid(found * pg, g, axis=1)))
+    assert valid[0.05] == pytest.approx(predicted, rel=0.2)
+    # a glossy white plane facing the unit at 0.8 m saturates the IR camera
+    # at its highlight, where the mirror direction meets the IR camera
+    glossy = np.isfinite(plane_depth(cell, 0.8, 6, specular=0.3)[140:340, 220:420])
+    assert glossy.mean() < 0.9 * np.isfinite(plane_depth(cell, 0.8, 6)[140:340, 220:420]).mean()
 
 
 def test_depth_range_and_grazing_surfaces_drop_out(cell):
-    cam, kin, depth, normals = plane_view(cell, 4.5)
-    ones, zeros = np.ones(depth.shape, bool), np.zeros(depth.shape, int)
-    rng = np.random.default_rng(0)
-    assert np.isnan(kinect_depth(depth, normals, cam, kin, cell.sensors, ones, zeros, rng)).all()
-    cam, kin, depth, normals = plane_view(cell, 1.0)
+    assert np.isnan(plane_depth(cell, 4.5, 0)).all()
+    normals = np.zeros((480, 640, 3), np.float32)
     normals[:] = [0.0, -np.sin(np.radians(80)), -np.cos(np.radians(80))]  # 80 deg off the ray
-    grazing = kinect_depth(depth, normals, cam, kin, cell.sensors, ones, zeros, rng)
+    grazing = plane_depth(cell, 1.0, 0, normals=normals)
     assert np.isnan(grazing[200:280, 280:360]).all()
 
 
@@ -82,7 +179,7 @@ def test_projector_shadows_lie_away_from_the_projector(cell):
     head = bare.heads[0]
     cam = head.cameras()[0]
     out = renderer.render(scene, cam)
-    proj_pos = projector_centre(cam, head.kinect.projector_baseline)
+    proj_pos = projector_centre(cam, head.kinect)
     proj = Camera(
         "p",
         cam.K,
@@ -117,11 +214,15 @@ def test_projector_shadows_lie_away_from_the_projector(cell):
     noisy = kinect_depth(
         out.depth,
         out.normals,
+        out.albedo,
+        out.specular,
         cam,
         head.kinect,
         cell.sensors,
+        cell.effects.without(["ir_dropout"]),
         lit,
-        np.zeros(lit.shape, int),
+        np.zeros(lit.shape, np.float32),
+        NO_DISTORTION,
         np.random.default_rng(0),
     )
     # lateral noise lets edge pixels of the band read a lit neighbour now and then
@@ -139,44 +240,131 @@ def cluttered(cell, objects):
 
 def interference_run(cell, cluttered, sensors, kinect, n_active):
     _, renderer, renders = cluttered
-    head = cell.heads[0]
-    cam = head.cameras()[0]
+    cam = cell.heads[0].cameras()[0]
     out = renders[cam.name]
     projectors = []
     for h in cell.heads[:n_active]:
         c = h.cameras()[0]
         T = c.world_from_camera.copy()
-        T[:3, 3] = projector_centre(c, h.kinect.projector_baseline)
+        T[:3, 3] = projector_centre(c, h.kinect)
         projectors.append(Camera(f"{c.name}_p", c.K, c.width, c.height, T))
     reach = projector_reach(cam, out.depth, out.normals, projectors, renderer.visible_from)
-    others = reach[1:].sum(axis=0)
+    centres = np.array([p.centre for p in projectors])
+    ratio = pattern_ratio(cam, out.depth, out.normals, reach, centres, 0)
     depth = kinect_depth(
-        out.depth, out.normals, cam, kinect, sensors, reach[0], others, np.random.default_rng(5)
+        out.depth,
+        out.normals,
+        out.albedo,
+        out.specular,
+        cam,
+        kinect,
+        sensors,
+        cell.effects,
+        reach[0],
+        ratio,
+        NO_DISTORTION,
+        np.random.default_rng(5),
     )
-    return depth, others, out.instances
+    return depth, ratio, out.instances
 
 
-def test_interference_loses_the_configured_fraction(cell, cluttered):
+def test_interference_follows_the_other_patterns_brightness(cell, cluttered):
     still = dataclasses.replace(cell.heads[0].kinect, vibration=False)
     quiet = dataclasses.replace(cell.sensors, interference_loss=0.0, interference_corrupt=0.0)
-    base, others, inst = interference_run(cell, cluttered, quiet, still, 3)
+    base, ratio, inst = interference_run(cell, cluttered, quiet, still, 3)
     hit, _, _ = interference_run(cell, cluttered, cell.sensors, still, 3)
-    region = (inst > 0) & (others > 0) & np.isfinite(base)
-    assert region.sum() > 2000
+    region = (ratio > 0) & np.isfinite(base)
+    assert region.sum() > 20000
     lost = np.isnan(hit[region]).mean()
-    assert lost == pytest.approx(cell.sensors.interference_loss, rel=0.2)
-    shaken = dataclasses.replace(still, vibration=True)
-    calm, _, _ = interference_run(cell, cluttered, cell.sensors, shaken, 3)
-    assert np.isnan(calm[region]).mean() <= 0.2 * lost
-    assert VIBRATION_RESIDUAL < 0.1
-    alone, others1, _ = interference_run(cell, cluttered, cell.sensors, still, 1)
-    assert others1.max() == 0
+    expected = np.minimum(cell.sensors.interference_loss * ratio[region], 1.0).mean()
+    assert lost == pytest.approx(expected, rel=0.15)
+    # nearer and more head-on projectors land brighter: the ratio is not constant
+    assert np.percentile(ratio[region], 90) > 1.5 * np.percentile(ratio[region], 10)
+    alone, ratio1, _ = interference_run(cell, cluttered, cell.sensors, still, 1)
+    assert ratio1.max() == 0
     assert np.array_equal(np.isnan(alone), np.isnan(base))
+
+
+def test_three_vibrating_units_cut_the_interference_error_by_82_percent(cell, cluttered):
+    # Maimone & Fuchs 2012: with three units, vibration cut the interference
+    # error (depth lost or wrong where patterns overlap) by 82 %
+    still = dataclasses.replace(cell.heads[0].kinect, vibration=False)
+    shaken = dataclasses.replace(still, vibration=True)
+    quiet = dataclasses.replace(cell.sensors, interference_loss=0.0, interference_corrupt=0.0)
+    base, ratio, _ = interference_run(cell, cluttered, quiet, still, 3)
+    region = (ratio > 0) & np.isfinite(base)
+
+    def error(kinect):
+        depth, _, _ = interference_run(cell, cluttered, cell.sensors, kinect, 3)
+        with np.errstate(invalid="ignore"):
+            bad = np.isnan(depth) | (np.abs(depth - base) > 0.003)
+        return bad[region].mean()
+
+    cut = 1.0 - error(shaken) / error(still)
+    assert cut == pytest.approx(0.82, abs=0.05)
+    assert VIBRATION_CONTRAST == pytest.approx(0.18)
+
+
+def _table_height(cell, view, world_box) -> float:
+    """Mean world z of a Kinect's cloud over the table inside ``world_box``."""
+    pts = view.points().reshape(-1, 3)
+    pts = pts[np.isfinite(pts).all(axis=1)]
+    (x0, x1), (y0, y1) = world_box
+    inside = (pts[:, 0] > x0) & (pts[:, 0] < x1) & (pts[:, 1] > y0) & (pts[:, 1] < y1)
+    return float(pts[inside, 2].mean())
+
+
+def _predicted_height(cell, name, world_box) -> float:
+    """The same from the drawn errors alone: each true table point seen by the
+    true camera at depth z is reported at fb / (fb / z + D) (1 + s) + o along
+    its pixel, and lifted with the calibrated camera."""
+    unit = units(cell)[name]
+    kin = next(h.kinect for h in cell.heads if h.kinect.name == name)
+    dist = depth_distortion(cell, name, 480, 640)
+    true, cal = unit.true, unit.calibrated
+    rays = true.rays()  # world directions with camera z = 1
+    z = -true.centre[2] / rays[..., 2]
+    fx = kin.intrinsics.fx
+    fb = fx * kin.projector_baseline
+    v, u = np.mgrid[0:480, 0:640]
+    u_ir = np.clip(np.rint(u - fx * kin.ir_offset / z).astype(int), 0, 639)
+    reported = fb / (fb / z + dist.field[v, u_ir]) * (1 + dist.scale) + dist.offset
+    pts = cal.lift(np.stack([u, v], axis=-1).reshape(-1, 2), reported.ravel())
+    world = true.centre + rays.reshape(-1, 3) * z.reshape(-1, 1)
+    (x0, x1), (y0, y1) = world_box
+    inside = (world[:, 0] > x0) & (world[:, 0] < x1) & (world[:, 1] > y0) & (world[:, 1] < y1)
+    return float(pts[inside, 2].mean())
+
+
+def test_calibration_error_makes_two_views_of_one_surface_disagree(cell):
+    # Each unit's true geometry is drawn from the cell's [calibration] spreads;
+    # two Kinects' clouds of the table must disagree as those draws predict
+    box = ((-0.1, 0.1), (-0.1, 0.1))
+    renderer = create_renderer("raycast")
+
+    def heights(c):
+        built = units(c)
+        scene = RenderScene(c, c.lighting["standard"])
+        renders = {n: renderer.render(scene, u.true) for n, u in built.items()}
+        renderer.prepare(scene)
+        capture, _ = sense(scene, renders, renderer, 0)
+        return {v.name: _table_height(c, v.undistorted(), box) for v in capture.rgbd_views}
+
+    measured = heights(cell)
+    predicted = {n: _predicted_height(cell, n, box) for n in measured}
+    gap = measured["kinect1"] - measured["kinect2"]
+    expected = predicted["kinect1"] - predicted["kinect2"]
+    assert abs(expected) > 0.002  # the configured errors are felt: a few mm
+    assert gap == pytest.approx(expected, rel=0.3)
+    perfect = heights(cell.without(["calibration_error"]))
+    assert abs(perfect["kinect1"] - perfect["kinect2"]) < 0.0005
 
 
 def test_stereo_sgbm_succeeds_on_texture_and_fails_on_plain(cell, objects):
     # printed (noise, dots) and plain objects, two tables
-    # (periodic stripes and checkers are ambiguous for any matcher and left out)
+    # (periodic stripes and checkers are ambiguous for any matcher and left out);
+    # every camera effect on, depth compared where the calibrated geometry is true
+    cell = cell.without(["calibration_error"])
     tables = [(60, 1, 53, 70, 75), (57, 4, 63, 13, 55)]
     counts = {"textured": [0, 0], "plain": [0, 0]}
     renderer = create_renderer("raycast")
@@ -185,7 +373,7 @@ def test_stereo_sgbm_succeeds_on_texture_and_fails_on_plain(cell, objects):
         scene = RenderScene(cell, cell.lighting["standard"], place(cell, specs, seed))
         renders = {c.name: renderer.render(scene, c) for c in cell.cameras()}
         capture, _ = sense(scene, renders, renderer, seed)
-        for left, right in capture.stereo_pairs().values():
+        for left, right in capture.undistorted().stereo_pairs().values():
             depth = sgbm_depth(left, right)
             truth = renders[left.name]
             good = np.abs(depth - truth.depth) < 0.005
@@ -196,7 +384,8 @@ def test_stereo_sgbm_succeeds_on_texture_and_fails_on_plain(cell, objects):
                 acc[1] += int(mask.sum())
     textured = counts["textured"][0] / counts["textured"][1]
     plain = counts["plain"][0] / counts["plain"][1]
-    assert textured >= 0.70 and plain <= 0.40, (textured, plain)
+    # (ideal colour cameras gave >= 0.70 here; demosaicing and the lens cost some)
+    assert textured >= 0.60 and plain <= 0.40 and textured > 2 * plain, (textured, plain)
 
 
 def patch(cell, img, cam, index):
@@ -214,8 +403,8 @@ def test_two_cameras_record_the_same_grey_differently(cell):
     cam = cell.rgbd_cameras()[0]
     out = renderer.render(RenderScene(cell, cell.lighting["standard"]), cam)
     rng = np.random.default_rng(0)
-    ra, _ = expose(out.rgb, a, cell.sensors, rng)
-    rb, _ = expose(out.rgb, b, cell.sensors, rng)
+    ra, _ = expose(out.rgb, a, cell.sensors, cell.effects, rng)
+    rb, _ = expose(out.rgb, b, cell.sensors, cell.effects, rng)
     pa, pb = patch(cell, ra, cam, 21), patch(cell, rb, cam, 21)
     assert np.abs(pa / pa.sum() - pb / pb.sum()).max() > 0.01
 
@@ -227,7 +416,7 @@ def test_auto_exposure_holds_luma_while_chroma_shifts(cell):
         luma, chroma = [], []
         for preset in cell.lighting.values():
             out = renderer.render(RenderScene(cell, preset), cam)
-            img, _ = expose(out.rgb, response, cell.sensors, np.random.default_rng(1))
+            img, _ = expose(out.rgb, response, cell.sensors, cell.effects, np.random.default_rng(1))
             p = patch(cell, img, cam, 21)  # neutral 5
             luma.append(p @ LUMA)
             chroma.append(p / p.sum())
@@ -241,14 +430,104 @@ def test_vibration_blurs_the_colour_image(cell):
     out = renderer.render(RenderScene(cell, cell.lighting["standard"]), cam)
     response = camera_response(cam.name, cell.sensors)
     quiet = dataclasses.replace(cell.sensors, read_noise=0.0, full_well=1e9, optical_blur=0.0)
-    sharp, _ = expose(out.rgb, response, quiet, np.random.default_rng(2))
-    blurred, _ = expose(out.rgb, response, quiet, np.random.default_rng(2), blur=1.5)
+    sharp, _ = expose(out.rgb, response, quiet, cell.effects, np.random.default_rng(2))
+    blurred, _ = expose(
+        out.rgb, response, quiet, cell.effects, np.random.default_rng(2), blur=1.5
+    )
 
     def sharpness(img):
         g = img.astype(float).mean(axis=2)
         return np.abs(np.diff(g, axis=1)).mean() + np.abs(np.diff(g, axis=0)).mean()
 
     assert sharpness(blurred) < 0.97 * sharpness(sharp)
+
+
+def _green_sites(img: np.ndarray) -> np.ndarray:
+    """(H, W) bool: where an RGGB mosaic samples green."""
+    v, u = np.mgrid[0 : img.shape[0], 0 : img.shape[1]]
+    return (v + u) % 2 == 1
+
+
+def test_image_noise_follows_shot_noise_from_the_photon_count(cell):
+    # Poisson photon counts: var(e) = e, so after analogue gain g and white
+    # balance w the linear signal m has var = (w g / full_well) m + const
+    response = camera_response("kinect1", cell.sensors)
+    sensors = dataclasses.replace(cell.sensors, optical_blur=0.0)
+    levels = np.linspace(0.01, 0.05, 8)  # radiance of 8 grey bands: dim, the gain rises
+    rgb = np.broadcast_to(np.repeat(levels, 80)[None, :, None], (480, 640, 3)).astype(np.float32)
+    img, exposure = expose(rgb, response, sensors, cell.effects, np.random.default_rng(7))
+    assert exposure.time == sensors.max_exposure and exposure.gain > 2
+    green = _green_sites(img)
+    means, variances = [], []
+    for k in range(8):
+        cols = slice(80 * k + 8, 80 * (k + 1) - 8)
+        code = img[:, cols, 1][green[:, cols]].astype(np.float64)
+        lin = srgb_to_linear(code / 255.0)
+        step = np.gradient(srgb_to_linear(np.arange(256) / 255.0))[int(np.rint(code.mean()))]
+        means.append(lin.mean())
+        variances.append(lin.var() - step**2 / 12)  # less 8-bit rounding
+    slope = np.polyfit(means, variances, 1)[0]
+    model = response.gains[1] * exposure.gain / sensors.full_well
+    assert slope == pytest.approx(model, rel=0.15)
+
+
+def _patch_snr(cell, img, cam, index) -> float:
+    uv, _ = cam.project(cell.checker.geometry().centres[index : index + 1])
+    u, v = np.rint(uv[0]).astype(int)
+    window = (slice(v - 5, v + 6), slice(u - 5, u + 6))
+    lin = srgb_to_linear(img[window][..., 1][_green_sites(img)[window]] / 255.0)
+    return float(lin.mean() / lin.std())
+
+
+def test_the_dark_preset_is_noisier_than_the_bright_one(cell):
+    renderer = create_renderer("raycast")
+    cam = cell.rgbd_cameras()[0]
+    response = camera_response(cam.name, cell.sensors)
+    sensors = dataclasses.replace(cell.sensors, optical_blur=0.0)
+    snr = {}
+    for effects in (cell.effects, cell.effects.without(["exposure_limit"])):
+        for preset in ("dark", "bright"):
+            out = renderer.render(RenderScene(cell, cell.lighting[preset]), cam)
+            img, exposure = expose(out.rgb, response, sensors, effects, np.random.default_rng(8))
+            snr[effects.exposure_limit, preset] = _patch_snr(cell, img, cam, 19)  # neutral 8
+    assert snr[True, "dark"] < 0.8 * snr[True, "bright"]
+    # free exposure collects the same electrons under any light
+    assert snr[False, "dark"] == pytest.approx(snr[False, "bright"], rel=0.2)
+
+
+def test_bayer_mosaic_is_demosaiced_by_opencv(cell):
+    response = camera_response("kinect1", cell.sensors)
+    sensors = dataclasses.replace(cell.sensors, read_noise=0.0, full_well=1e9, optical_blur=0.0)
+    effects = cell.effects.without(["exposure_limit"])  # 1e9 electrons: no noise to speak of
+    rgb = np.zeros((480, 640, 3), np.float32)
+    rgb[:, :320] = [0.3, 0.05, 0.05]
+    rgb[:, 320:] = [0.05, 0.05, 0.3]
+    rng = np.random.default_rng(0)
+    mosaic, _ = expose(rgb, response, sensors, effects, rng)
+    full, _ = expose(rgb, response, sensors, effects.without(["bayer"]), rng)
+    # flat areas come back as the full-colour camera records them
+    assert np.abs(mosaic[:, 20:300].astype(int) - full[:, 20:300]).max() <= 1
+    # the colour edge is interpolated from neighbours: colours differ there
+    assert np.abs(mosaic[:, 318:322].astype(int) - full[:, 318:322]).max() > 10
+
+
+def test_lens_distortion_is_undone_by_texrel_with_opencv(cell):
+    unit = units(cell)["kinect1"]
+    assert unit.lens.any() and np.allclose(unit.lens, units(cell)["kinect1"].lens)
+    K = unit.true.K
+    v, u = np.mgrid[0:480, 0:640]
+    ideal = (0.5 + 0.4 * np.sin(u / 12.0) * np.cos(v / 12.0)).astype(np.float32)  # smooth
+    maps = lens_maps(K, unit.lens, 640, 480)
+    taken = distort(ideal, maps)
+    assert np.hypot(maps[0] - u, maps[1] - v).max() > 2  # pixels see ideal points px away
+    back = undistort(taken, K, unit.lens)
+    inner = (slice(40, 440), slice(60, 580))
+    assert np.abs(back - ideal)[inner].mean() < 0.1 * np.abs(taken - ideal)[inner].mean()
+    # natural vignetting: cos^4 of the ray angle (thin-lens law)
+    falloff = vignetting(K, 640, 480)
+    x, y = (0 - K[0, 2]) / K[0, 0], (0 - K[1, 2]) / K[1, 1]
+    assert falloff[0, 0] == pytest.approx(np.cos(np.arctan(np.hypot(x, y))) ** 4, rel=1e-5)
+    assert falloff[240, 320] == pytest.approx(1.0, abs=1e-5)
 
 
 def test_sense_is_deterministic_and_complete(cell, cluttered):
