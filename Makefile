@@ -53,16 +53,17 @@ bench: setup
 # effect switched off, plus every effect on, from the same seeds; then
 # `texrel experiment realism`. REALISM_SET sets the size of each variant.
 REALISM ?= out/realism
+REALISM_WORKERS ?= 2
 REALISM_SET ?= --objects-subset 1-20 --samples 9
 REALISM_TABLES ?= --objects-subset 1-20 --tables 6 --per-table 3-5
-REALISM_OFF := calibration_error structured_light ir_dropout exposure_limit bayer lens
+REALISM_OFF ?= calibration_error structured_light ir_dropout exposure_limit bayer lens
 realism: setup
 	@set -e; for v in all $(REALISM_OFF); do \
 	  if [ $$v = all ]; then off=""; dir=all; else off="--off $$v"; dir=no_$$v; fi; \
 	  $(VENV)/bin/texrel generate --scene scenes/workcell.toml --objects scenes/objects100.toml \
-	    $(REALISM_SET) --seed 0 --workers 2 $$off --out $(REALISM)/data/$$dir/objects; \
+	    $(REALISM_SET) --seed 0 --workers $(REALISM_WORKERS) $$off --out $(REALISM)/data/$$dir/objects; \
 	  $(VENV)/bin/texrel generate-tables --scene scenes/workcell.toml \
-	    --objects scenes/objects100.toml $(REALISM_TABLES) --seed 0 --workers 2 $$off \
+	    --objects scenes/objects100.toml $(REALISM_TABLES) --seed 0 --workers $(REALISM_WORKERS) $$off \
 	    --out $(REALISM)/data/$$dir/tables; \
 	done
 	$(VENV)/bin/texrel experiment realism --data $(REALISM)/data --out $(REALISM)/report --jobs 2

@@ -97,15 +97,23 @@ def units(cell: CellSpec) -> dict[str, Unit]:
         kin, left, right = head.cameras()
         rigid = {
             kin.name: _pose_error(_rng(c.seed, kin.name, 0), c.position, c.rotation),
-            head.stereo.name: _pose_error(_rng(c.seed, head.stereo.name, 0), c.position, c.rotation),
+            head.stereo.name: _pose_error(
+                _rng(c.seed, head.stereo.name, 0), c.position, c.rotation
+            ),
         }
-        mounts = ((kin, kin.name, kin), (left, head.stereo.name, left), (right, head.stereo.name, left))
+        mounts = (
+            (kin, kin.name, kin),
+            (left, head.stereo.name, left),
+            (right, head.stereo.name, left),
+        )
         for cam, unit, base in mounts:
             true = cam
             if effects.calibration_error:
                 # the unit moves as one body about its first camera
-                world_from_true = base.world_from_camera @ rigid[unit] @ (
-                    base.camera_from_world @ cam.world_from_camera
+                world_from_true = (
+                    base.world_from_camera
+                    @ rigid[unit]
+                    @ (base.camera_from_world @ cam.world_from_camera)
                 )
                 K = _intrinsics_error(cam, _rng(c.seed, cam.name, 1), c.focal, c.centre)
                 true = Camera(cam.name, K, cam.width, cam.height, world_from_true)

@@ -6,8 +6,9 @@ camera of the cell, ``rgb_<sensor>/`` (the camera's colour image),
 clean planar depth), ``mask_visib_<sensor>/`` (one mask per object) and the
 three scene JSON files. Images, depth and masks are as the lens delivers
 them; ``scene_camera`` holds each camera's calibrated geometry (and its
-``dist_coeffs``), ``scene_gt`` the exact poses in the true camera frames; ``<root>/models/`` holds the objects' BOP models and
-``<root>/preview.png`` a contact sheet. Files are staged in a temporary
+``dist_coeffs``), ``scene_gt`` the exact poses in the true camera frames.
+``<root>/models/`` holds the objects' BOP models and ``<root>/preview.png``
+a contact sheet. Files are staged in a temporary
 folder inside ``<root>`` and moved into place only when all are written, so
 a run that fails while writing leaves the output folder untouched (the final
 moves themselves are one rename per top-level entry).

@@ -56,7 +56,9 @@ def variants(root) -> list[str]:
         raise TexrelError(f"{root}: needs {REFERENCE}/objects, the variant with every effect on")
     bad = [n for n in names if n != REFERENCE and not n.startswith(_PREFIX)]
     if bad:
-        raise TexrelError(f"{root}: variant folders are {REFERENCE} or {_PREFIX}<effect>, got {bad}")
+        raise TexrelError(
+            f"{root}: variant folders are {REFERENCE} or {_PREFIX}<effect>, got {bad}"
+        )
     return [REFERENCE] + [n for n in names if n != REFERENCE]
 
 
@@ -131,8 +133,12 @@ def run(root, out, plan: Plan, jobs: int = 1, log=None) -> dict:
     result = {
         "protocol": PROTOCOL,
         "reference": REFERENCE,
-        "plan": {"objects": plan.objects, "train_per_object": plan.train_per_object,
-                 "test_per_object": plan.test_per_object, "seeds": plan.seeds},
+        "plan": {
+            "objects": plan.objects,
+            "train_per_object": plan.train_per_object,
+            "test_per_object": plan.test_per_object,
+            "seeds": plan.seeds,
+        },
         "variants": rows,
         "seconds": time.perf_counter() - t0,
     }
@@ -142,7 +148,7 @@ def run(root, out, plan: Plan, jobs: int = 1, log=None) -> dict:
 
 
 def _label(name: str) -> str:
-    return "every effect on" if name == REFERENCE else f"{name[len(_PREFIX):]} off"
+    return "every effect on" if name == REFERENCE else f"{name[len(_PREFIX) :]} off"
 
 
 def write_report(result: dict, out: Path) -> Path:
@@ -176,14 +182,17 @@ def write_report(result: dict, out: Path) -> Path:
     ]
     for name in names:
         rec, pose = rows[name]["recognition"], rows[name].get("pose", {})
+        base = {} if name == result["reference"] else ref
         cells = []
         for key in ("paper", "default", "stereo"):
             r = rec.get(key)
             cells.append(
-                "–" if r is None else f"{pct(r['mean'])} ± {pct(r['std'])}"
-                + delta(r["mean"], ref["recognition"].get(key, {}).get("mean"))
+                "–"
+                if r is None
+                else f"{pct(r['mean'])} ± {pct(r['std'])}"
+                + delta(r["mean"], base.get("recognition", {}).get(key, {}).get("mean"))
             )
-        refpose = ref.get("pose", {})
+        refpose = base.get("pose", {})
         for key in ("recognition", "add_s_recall"):
             cells.append(pct(pose.get(key)) + delta(pose.get(key), refpose.get(key)))
         ar = pose.get("ar")
@@ -194,8 +203,13 @@ def write_report(result: dict, out: Path) -> Path:
     fig, ax = plt.subplots(figsize=(8, 4))
     x = range(len(names))
     paper = [rows[n]["recognition"]["paper"] for n in names]
-    ax.bar([i - 0.2 for i in x], [100 * p["mean"] for p in paper], 0.4,
-           yerr=[100 * p["std"] for p in paper], label="recognition, paper configuration")
+    ax.bar(
+        [i - 0.2 for i in x],
+        [100 * p["mean"] for p in paper],
+        0.4,
+        yerr=[100 * p["std"] for p in paper],
+        label="recognition, paper configuration",
+    )
     ars = [rows[n].get("pose", {}).get("ar") for n in names]
     if any(a is not None for a in ars):
         ax.bar([i + 0.2 for i in x], [100 * (a or 0) for a in ars], 0.4, label="pose AR × 100")

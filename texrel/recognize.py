@@ -211,7 +211,7 @@ def table_objects(
     -------
     list of TableObject, largest cluster first; empty for an empty table.
     """
-    views = [v.undistorted() for v in sensor_views(capture, settings)]
+    views = sensor_views(capture.undistorted(), settings)
     only = Capture(tuple(views), capture.lighting, capture.checker)
     points = {v.name: v.points() for v in views}
     clusters = segment(only, points=points)[:limit]

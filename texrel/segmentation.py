@@ -3,8 +3,9 @@
 The views' depth is lifted to world points; a RANSAC plane fit finds the
 table in each view (so that a few millimetres of calibration error between
 units leaves no strip of one unit's table standing above another's), and
-the points of every view more than a few millimetres above its table,
-inside an optional crop box, are fused and clustered by Euclidean distance
+the points of every view more than a few millimetres above its table, off
+the colour checker lying on it and inside an optional crop box, are fused
+and clustered by Euclidean distance
 (Open3D's DBSCAN on every few points of the dense cloud, the rest taking the
 label of their nearest clustered neighbour). Clusters with too few points
 are noise. Each cluster is
@@ -109,6 +110,20 @@ def cluster_labels(pts: np.ndarray) -> np.ndarray:
     return labels
 
 
+def _on_checker(cloud: np.ndarray, checker) -> np.ndarray:
+    """(n,) bool: points over the colour checker's board (a clearance around
+    it) and within the table clearance of its face."""
+    T = np.linalg.inv(checker.world_from_checker)
+    local = cloud @ T[:3, :3].T + T[:3, 3]
+    half = np.asarray(checker.board_size) / 2 + TABLE_CLEARANCE
+    with np.errstate(invalid="ignore"):
+        return (
+            (np.abs(local[:, 0]) <= half[0])
+            & (np.abs(local[:, 1]) <= half[1])
+            & (local[:, 2] <= TABLE_CLEARANCE)
+        )
+
+
 def segment(capture: Capture, views=None, crop=None, seed: int = 0, points=None) -> list[Cluster]:
     """Find the objects standing on the table.
 
@@ -146,6 +161,8 @@ def segment(capture: Capture, views=None, crop=None, seed: int = 0, points=None)
             normal, d = -normal, -d
         with np.errstate(invalid="ignore"):
             above = cloud @ normal + d > TABLE_CLEARANCE  # NaN (no depth) is never above
+        if capture.checker is not None:  # the chart lies on the table: not an object
+            above &= ~_on_checker(cloud, capture.checker)
         if crop is not None:
             x0, x1, y0, y1, z1 = crop
             x, y, z = cloud.T

@@ -93,12 +93,16 @@ class RenderOutput:
 
     def __post_init__(self):
         h, w = self.depth.shape
+        extra = tuple(
+            (a, np.float32, (h, w)) for a in (self.albedo, self.specular) if a is not None
+        )
         checks = (
             (self.rgb, np.float32, (h, w, 3)),
             (self.depth, np.float32, (h, w)),
             (self.normals, np.float32, (h, w, 3)),
             (self.instances, np.int32, (h, w)),
-        ) + tuple((a, np.float32, (h, w)) for a in (self.albedo, self.specular) if a is not None)
+            *extra,
+        )
         for arr, dtype, shape in checks:
             if arr.dtype != dtype or arr.shape != shape:
                 raise TexrelError(

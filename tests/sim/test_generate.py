@@ -266,6 +266,7 @@ def test_tables_hold_separated_objects(tmp_path):
         ({"samples": 0}, {}, "samples must be >= 1, got 0"),
         ({}, {"workers": 0}, "workers must be an integer >= 1, got 0"),
         ({}, {"executor": "slurm"}, "executor must be one of ['local', 'ray']"),
+        ({"effects_off": ("lens", "fog")}, {}, "unknown effects ['fog']"),
     ],
 )
 def test_generate_from_python_checks_its_inputs(tmp_path, change, run, words):
@@ -274,3 +275,29 @@ def test_generate_from_python_checks_its_inputs(tmp_path, change, run, words):
         generate(config, tmp_path / "d", log=lambda _: None, **run)
     assert words in str(err.value) and "\n" not in str(err.value)
     assert not (tmp_path / "d").exists()
+
+
+def _object_in_world_by_sensor(root: Path) -> dict[str, np.ndarray]:
+    """Each sensor's view of the first object's world position: its calibrated
+    camera (scene_camera) applied to the exact pose in its frame (scene_gt)."""
+    sample = next(iter(BopDataset(root, "train")))
+    folder = root / "train" / f"{sample.scene_id:06d}"
+    out = {}
+    for view in sample.capture.views:
+        gt = json.loads((folder / f"scene_gt_{view.name}.json").read_text())["0"][0]
+        t = view.camera.world_from_camera @ np.append(np.array(gt["cam_t_m2c"]) / 1000, 1)
+        out[view.name] = t[:3]
+    return out
+
+
+def test_perfect_calibration_is_recorded_and_makes_the_sensors_agree(tmp_path):
+    one = dataclasses.replace(TINY, samples=1, subset=(1,))
+    generate(one, tmp_path / "real", log=lambda _: None)
+    perfect = dataclasses.replace(one, effects_off=("calibration_error",))
+    generate(perfect, tmp_path / "perfect", log=lambda _: None)
+    manifest = json.loads((tmp_path / "perfect" / "manifest.json").read_text())
+    assert manifest["config"]["effects_off"] == ["calibration_error"]
+    for name, tol in (("perfect", (0.0, 1e-6)), ("real", (5e-4, 0.05))):
+        where = np.array(list(_object_in_world_by_sensor(tmp_path / name).values()))
+        spread = np.linalg.norm(where - where.mean(axis=0), axis=1).max()
+        assert tol[0] <= spread <= tol[1], (name, spread)

@@ -59,9 +59,7 @@ def plane_view(cell, z, step=None):
     return cam, kin, depth, normals
 
 
-def plane_depth(
-    cell, z, seed, effects=None, albedo=0.8, step=None, normals=None, specular=0.0
-):
+def plane_depth(cell, z, seed, effects=None, albedo=0.8, step=None, normals=None, specular=0.0):
     cam, kin, depth, flat = plane_view(cell, z, step)
     n = flat if normals is None else normals
     return kinect_depth(
@@ -140,11 +138,13 @@ def test_dark_surfaces_lose_depth_as_the_ir_model_predicts(cell):
     # a dot (3x3 px) is found when its mean exceeds IR_DETECTION
     from scipy import stats
 
-    valid = {a: np.isfinite(plane_depth(cell, 1.0, 6, albedo=a)[140:340, 220:420]).mean()
-             for a in (0.05, 0.8)}
+    valid = {
+        a: np.isfinite(plane_depth(cell, 1.0, 6, albedo=a)[140:340, 220:420]).mean()
+        for a in (0.05, 0.8)
+    }
     assert valid[0.05] < 0.5 * valid[0.8]
     kin = cell.heads[0].kinect
-    cam, _, depth, _ = plane_view(cell, 1.0)
+    cam, *_ = plane_view(cell, 1.0)
     pixels = cam.pixel_grid()[140:340:5, 220:420:5].reshape(-1, 2)
     pts = cam.lift(pixels, np.ones(len(pixels)))
     to = np.array([kin.projector_offset, 0.0, 0.0]) - pts
@@ -265,14 +265,14 @@ def interference_run(cell, cluttered, sensors, kinect, n_active):
         NO_DISTORTION,
         np.random.default_rng(5),
     )
-    return depth, ratio, out.instances
+    return depth, ratio
 
 
 def test_interference_follows_the_other_patterns_brightness(cell, cluttered):
     still = dataclasses.replace(cell.heads[0].kinect, vibration=False)
     quiet = dataclasses.replace(cell.sensors, interference_loss=0.0, interference_corrupt=0.0)
-    base, ratio, inst = interference_run(cell, cluttered, quiet, still, 3)
-    hit, _, _ = interference_run(cell, cluttered, cell.sensors, still, 3)
+    base, ratio = interference_run(cell, cluttered, quiet, still, 3)
+    hit, _ = interference_run(cell, cluttered, cell.sensors, still, 3)
     region = (ratio > 0) & np.isfinite(base)
     assert region.sum() > 20000
     lost = np.isnan(hit[region]).mean()
@@ -280,7 +280,7 @@ def test_interference_follows_the_other_patterns_brightness(cell, cluttered):
     assert lost == pytest.approx(expected, rel=0.15)
     # nearer and more head-on projectors land brighter: the ratio is not constant
     assert np.percentile(ratio[region], 90) > 1.5 * np.percentile(ratio[region], 10)
-    alone, ratio1, _ = interference_run(cell, cluttered, cell.sensors, still, 1)
+    alone, ratio1 = interference_run(cell, cluttered, cell.sensors, still, 1)
     assert ratio1.max() == 0
     assert np.array_equal(np.isnan(alone), np.isnan(base))
 
@@ -291,11 +291,11 @@ def test_three_vibrating_units_cut_the_interference_error_by_82_percent(cell, cl
     still = dataclasses.replace(cell.heads[0].kinect, vibration=False)
     shaken = dataclasses.replace(still, vibration=True)
     quiet = dataclasses.replace(cell.sensors, interference_loss=0.0, interference_corrupt=0.0)
-    base, ratio, _ = interference_run(cell, cluttered, quiet, still, 3)
+    base, ratio = interference_run(cell, cluttered, quiet, still, 3)
     region = (ratio > 0) & np.isfinite(base)
 
     def error(kinect):
-        depth, _, _ = interference_run(cell, cluttered, cell.sensors, kinect, 3)
+        depth, _ = interference_run(cell, cluttered, cell.sensors, kinect, 3)
         with np.errstate(invalid="ignore"):
             bad = np.isnan(depth) | (np.abs(depth - base) > 0.003)
         return bad[region].mean()
@@ -431,9 +431,7 @@ def test_vibration_blurs_the_colour_image(cell):
     response = camera_response(cam.name, cell.sensors)
     quiet = dataclasses.replace(cell.sensors, read_noise=0.0, full_well=1e9, optical_blur=0.0)
     sharp, _ = expose(out.rgb, response, quiet, cell.effects, np.random.default_rng(2))
-    blurred, _ = expose(
-        out.rgb, response, quiet, cell.effects, np.random.default_rng(2), blur=1.5
-    )
+    blurred, _ = expose(out.rgb, response, quiet, cell.effects, np.random.default_rng(2), blur=1.5)
 
     def sharpness(img):
         g = img.astype(float).mean(axis=2)
@@ -488,7 +486,7 @@ def test_the_dark_preset_is_noisier_than_the_bright_one(cell):
     for effects in (cell.effects, cell.effects.without(["exposure_limit"])):
         for preset in ("dark", "bright"):
             out = renderer.render(RenderScene(cell, cell.lighting[preset]), cam)
-            img, exposure = expose(out.rgb, response, sensors, effects, np.random.default_rng(8))
+            img, _ = expose(out.rgb, response, sensors, effects, np.random.default_rng(8))
             snr[effects.exposure_limit, preset] = _patch_snr(cell, img, cam, 19)  # neutral 8
     assert snr[True, "dark"] < 0.8 * snr[True, "bright"]
     # free exposure collects the same electrons under any light

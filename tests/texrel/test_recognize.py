@@ -9,6 +9,7 @@ from sim.config import load_cell
 from sim.objects import load_objects
 from sim.placement import Placer
 from sim.render import create_renderer
+from texrel.camera import undistort
 from texrel.capture import Capture, View
 from texrel.classifier import TexletForest
 from texrel.errors import TexrelError
@@ -51,14 +52,19 @@ def test_clusters_are_dbscan_components():
 
 
 def test_segmentation_finds_the_object_in_every_view(captures):
-    for obj_id, _, capture, truth in captures:
+    # every sensor effect on: calibration error between the units, lens
+    # distortion (undone first, as the recognition front end does), IR dropout
+    for obj_id, _, taken, truth in captures:
+        capture = taken.undistorted()
         clusters = segment(capture)
         if obj_id is None:
             assert clusters == []
             continue
         assert len(clusters) == 1
-        for view in capture.rgbd_views:
-            found, true = clusters[0].masks[view.name], truth.masks[view.name] == 1
+        for view, raw in zip(capture.rgbd_views, taken.rgbd_views, strict=True):
+            lens = raw.metadata["dist_coeffs"]
+            mask = undistort(truth.masks[view.name], view.camera.K, lens, True)
+            found, true = clusters[0].masks[view.name], mask == 1
             assert (found & true).sum() / max(found.sum(), 1) > 0.9  # precision
             assert (found & true).sum() / true.sum() > 0.5  # the bottom 8 mm is cut
 
@@ -69,7 +75,8 @@ def test_texlets_of_a_box_lie_on_its_faces(captures):
     assert 200 <= len(tex) <= 3000
     R = truth.objects[0].world_from_object[:3, :3]
     local = np.abs(tex.normals @ R)  # normals in the box frame
-    assert np.mean(local.max(axis=1) > np.cos(np.radians(15))) > 0.85
+    # (> 0.85 with i.i.d. depth noise; the 9 px correlation window rounds the edges)
+    assert np.mean(local.max(axis=1) > np.cos(np.radians(15))) > 0.7
     centre = truth.objects[0].world_from_object[:3, 3]
     inside = np.abs((tex.pts - centre) @ R) <= np.array([0.04, 0.03, 0.02]) + 0.006
     assert inside.all(axis=1).mean() > 0.95

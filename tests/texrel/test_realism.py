@@ -1,0 +1,79 @@
+import subprocess
+import sys
+
+import pytest
+
+from texrel.errors import TexrelError
+from texrel.realism import variants, write_report
+
+
+def _variant(root, name, tables=False):
+    (root / name / "objects").mkdir(parents=True)
+    if tables:
+        (root / name / "tables").mkdir()
+
+
+def test_variants_put_every_effect_on_first_and_name_what_is_off(tmp_path):
+    for name in ("no_lens", "all", "no_calibration_error"):
+        _variant(tmp_path, name)
+    (tmp_path / "notes").mkdir()  # no objects/: not a variant
+    assert variants(tmp_path) == ["all", "no_calibration_error", "no_lens"]
+
+
+@pytest.mark.parametrize(
+    "names, words",
+    [
+        (("no_lens",), "needs all/objects"),
+        (("all", "blurry"), "variant folders are all or no_<effect>, got ['blurry']"),
+    ],
+)
+def test_a_realism_folder_without_its_reference_is_refused(tmp_path, names, words):
+    for name in names:
+        _variant(tmp_path, name)
+    with pytest.raises(TexrelError, match=words.replace("[", r"\[").replace("]", r"\]")):
+        variants(tmp_path)
+    result = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "texrel.cli",
+            "experiment",
+            "realism",
+            "--data",
+            str(tmp_path),
+            "--out",
+            str(tmp_path / "out"),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert result.returncode == 2 and "Traceback" not in result.stderr
+    assert len(result.stderr.strip().splitlines()) == 1 and not (tmp_path / "out").exists()
+
+
+def test_the_report_compares_each_variant_with_every_effect_on(tmp_path):
+    def rec(mean):
+        return {"mean": mean, "std": 0.01, "runs": 15, "n_test": 30, "no_object": 0}
+
+    result = {
+        "protocol": "§IV-B",
+        "reference": "all",
+        "plan": {"objects": None, "train_per_object": 20, "test_per_object": 10, "seeds": 5},
+        "variants": {
+            "all": {
+                "recognition": {"paper": rec(0.70), "default": rec(0.80)},
+                "pose": {"recognition": 0.9, "add_s_recall": 0.50, "ar": 0.61},
+            },
+            "no_lens": {
+                "recognition": {"paper": rec(0.75), "default": rec(0.78)},
+                "pose": {"recognition": 0.9, "add_s_recall": 0.55, "ar": 0.64},
+            },
+        },
+    }
+    report = write_report(result, tmp_path).read_text()
+    rows = [line for line in report.splitlines() if line.startswith("| ")]
+    assert rows[1].startswith("| every effect on | 70.0 ± 1.0 |")
+    assert rows[2].startswith("| lens off | 75.0 ± 1.0 (+5.0) | 78.0 ± 1.0 (-2.0) | – |")
+    assert "55.0 (+5.0) | 0.640 |" in rows[2]
+    assert (tmp_path / "realism.png").stat().st_size > 0
