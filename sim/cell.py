@@ -173,8 +173,10 @@ def sense(scene, renders: dict, visibility, seed: int) -> tuple[Capture, GroundT
         and, with the lens effect, its distortion coefficients
         (``dist_coeffs`` in the view's metadata).
     truth : GroundTruth
-        The objects' poses and each camera's instance map, as delivered
-        (through the lens).
+        The objects' poses in the world (the physical truth; a dataset read
+        back gives them as its first RGBD sensor's calibration sees them, the
+        frame its poses are scored in) and each camera's instance map, as
+        delivered (through the lens).
     """
     cell = scene.cell
     sensors, effects = cell.sensors, cell.effects

@@ -27,7 +27,7 @@ import time
 from dataclasses import replace
 from pathlib import Path
 
-from texrel.bop import write_json
+from texrel.bop import read_json, write_json
 from texrel.dataset import BopDataset
 from texrel.defaults import FOREST_MAX_DEPTH, FOREST_PAPER_DEPTH
 from texrel.errors import TexrelError
@@ -45,8 +45,10 @@ _PREFIX = "no_"
 def variants(root) -> list[str]:
     """The variants in ``root``: ``all`` first, then the others by name.
 
-    Raises TexrelError when ``root`` has no ``all/objects`` dataset or a
-    variant's name does not say what it switches off.
+    Raises TexrelError when ``root`` has no ``all/objects`` dataset, a
+    variant's name does not say what it switches off, or (where the datasets
+    carry the simulator's ``manifest.json``) a variant was made with other
+    effects off than its name says, or from other seeds or counts than ``all``.
     """
     root = Path(root)
     if not root.is_dir():
@@ -59,7 +61,32 @@ def variants(root) -> list[str]:
         raise TexrelError(
             f"{root}: variant folders are {REFERENCE} or {_PREFIX}<effect>, got {bad}"
         )
-    return [REFERENCE] + [n for n in names if n != REFERENCE]
+    ordered = [REFERENCE] + [n for n in names if n != REFERENCE]
+    _check_manifests(root, ordered)
+    return ordered
+
+
+def _check_manifests(root: Path, names: list[str]) -> None:
+    """Each variant's datasets were made as its name says (when they say so)."""
+    base = None
+    for name in names:
+        for part in ("objects", "tables"):
+            folder = root / name / part
+            manifest = folder / "manifest.json"
+            config = read_json(manifest).get("config") if manifest.is_file() else None
+            if config is None:
+                continue
+            want = [] if name == REFERENCE else [name[len(_PREFIX) :]]
+            if list(config.get("effects_off", [])) != want:
+                raise TexrelError(
+                    f"{folder}: made with effects {config.get('effects_off')} off, "
+                    f"but its folder says {want}"
+                )
+            same = {k: v for k, v in config.items() if k not in ("effects_off", "scene", "objects")}
+            if base is None or part not in base:
+                base = {**(base or {}), part: same}
+            elif same != base[part]:
+                raise TexrelError(f"{folder}: made from other seeds or counts than {REFERENCE}")
 
 
 def _recognition(dataset: BopDataset, cache_folder, plan: Plan, jobs: int, log) -> dict:

@@ -93,7 +93,8 @@ def test_write_then_read_round_trips(tmp_path):
     assert sample.capture.lighting == "dark"
     back = {v.name: v for v in sample.capture.views}
     for taken in shot.capture.views:
-        assert "dist_coeffs" in taken.metadata  # the lens effect is on: the reader undoes it
+        # the lens effect is on: the dataset holds its coefficients, the reader undoes it
+        assert taken.metadata["dist_coeffs"] == shot.units[taken.name].lens.tolist()
         view, got = taken.undistorted(), back[taken.name]
         assert got.kind == view.kind and np.array_equal(got.rgb, view.rgb)
         assert np.allclose(got.camera.K, view.camera.K)

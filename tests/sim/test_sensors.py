@@ -234,17 +234,18 @@ def cluttered(cell, objects):
     specs = [objects.get(i) for i in (1, 4, 13, 36, 45, 52)]
     scene = RenderScene(cell, cell.lighting["standard"], place(cell, specs, 11))
     renderer = create_renderer("raycast")
-    renders = {c.name: renderer.render(scene, c) for c in cell.cameras()}
+    renders = {n: renderer.render(scene, u.true) for n, u in units(cell).items()}
     return scene, renderer, renders
 
 
 def interference_run(cell, cluttered, sensors, kinect, n_active):
     _, renderer, renders = cluttered
-    cam = cell.heads[0].cameras()[0]
+    true = units(cell)
+    cam = true[cell.heads[0].kinect.name].true
     out = renders[cam.name]
     projectors = []
     for h in cell.heads[:n_active]:
-        c = h.cameras()[0]
+        c = true[h.kinect.name].true
         T = c.world_from_camera.copy()
         T[:3, 3] = projector_centre(c, h.kinect)
         projectors.append(Camera(f"{c.name}_p", c.K, c.width, c.height, T))
@@ -511,7 +512,9 @@ def test_bayer_mosaic_is_demosaiced_by_opencv(cell):
 
 def test_lens_distortion_is_undone_by_texrel_with_opencv(cell):
     unit = units(cell)["kinect1"]
-    assert unit.lens.any() and np.allclose(unit.lens, units(cell)["kinect1"].lens)
+    again = units(load_cell(ROOT / "scenes" / "workcell.toml"))["kinect1"]  # drawn from seeds
+    assert unit.lens.any() and np.array_equal(unit.lens, again.lens)
+    assert not np.array_equal(unit.lens, units(cell)["kinect2"].lens)
     K = unit.true.K
     v, u = np.mgrid[0:480, 0:640]
     ideal = (0.5 + 0.4 * np.sin(u / 12.0) * np.cos(v / 12.0)).astype(np.float32)  # smooth
@@ -526,6 +529,21 @@ def test_lens_distortion_is_undone_by_texrel_with_opencv(cell):
     x, y = (0 - K[0, 2]) / K[0, 0], (0 - K[1, 2]) / K[1, 1]
     assert falloff[0, 0] == pytest.approx(np.cos(np.arctan(np.hypot(x, y))) ** 4, rel=1e-5)
     assert falloff[240, 320] == pytest.approx(1.0, abs=1e-5)
+
+
+def test_switching_an_effect_off_leaves_the_other_draws_alone(cell, cluttered):
+    scene, renderer, renders = cluttered
+    full, _ = sense(scene, renders, renderer, 3)
+    for off in ("bayer", "exposure_limit"):  # colour only: the depth stays bit for bit
+        alt = dataclasses.replace(scene, cell=cell.without([off]))
+        other, _ = sense(alt, renders, renderer, 3)
+        for a, b in zip(full.rgbd_views, other.rgbd_views, strict=True):
+            assert np.array_equal(a.depth, b.depth, equal_nan=True)
+            assert not np.array_equal(a.rgb, b.rgb)
+    ideal = dataclasses.replace(scene, cell=cell.without(["structured_light"]))
+    iid, _ = sense(ideal, renders, renderer, 3)  # depth only: the colour stays bit for bit
+    for a, b in zip(full.views, iid.views, strict=True):
+        assert np.array_equal(a.rgb, b.rgb)
 
 
 def test_sense_is_deterministic_and_complete(cell, cluttered):

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from sim.cell import capture as shoot
-from sim.config import load_cell
+from sim.config import EFFECTS, load_cell
 from sim.objects import ObjectSet, export_models, load_objects
 from sim.placement import Placer
 from sim.render import create_renderer
@@ -31,8 +31,10 @@ def _capture(cell, objects, renderer, placer, ids, seed):
 @pytest.fixture(scope="module")
 def world(tmp_path_factory):
     """A model trained on three resting poses of each known object, its
-    meshes, and a table holding both known objects and an absent one."""
-    cell = load_cell(ROOT / "scenes" / "workcell.toml")
+    meshes, and a table holding both known objects and an absent one, seen by
+    ideal sensors: these tests hold the pose algorithm to millimetres (what the
+    cell's sensor effects cost is measured by `texrel experiment realism`)."""
+    cell = load_cell(ROOT / "scenes" / "workcell.toml").without(EFFECTS)
     objects = load_objects(ROOT / "scenes" / "objects100.toml")
     renderer = create_renderer("raycast")
     folder = tmp_path_factory.mktemp("set")

@@ -1,3 +1,4 @@
+import json
 import subprocess
 import sys
 
@@ -77,3 +78,21 @@ def test_the_report_compares_each_variant_with_every_effect_on(tmp_path):
     assert rows[2].startswith("| lens off | 75.0 ± 1.0 (+5.0) | 78.0 ± 1.0 (-2.0) | – |")
     assert "55.0 (+5.0) | 0.640 |" in rows[2]
     assert (tmp_path / "realism.png").stat().st_size > 0
+
+
+def test_a_variant_made_otherwise_than_its_name_says_is_refused(tmp_path):
+    def made(name, off, seed=0):
+        _variant(tmp_path, name)
+        config = {"seed": seed, "samples": 6, "subset": [1, 2], "effects_off": off}
+        (tmp_path / name / "objects" / "manifest.json").write_text(json.dumps({"config": config}))
+
+    made("all", [])
+    made("no_lens", ["lens"])
+    assert variants(tmp_path) == ["all", "no_lens"]
+    made("no_bayer", ["lens"])
+    with pytest.raises(TexrelError, match=r"no_bayer/objects: made with effects \['lens'\] off"):
+        variants(tmp_path)
+    (tmp_path / "no_bayer" / "objects" / "manifest.json").unlink()
+    made("no_ir_dropout", ["ir_dropout"], seed=1)
+    with pytest.raises(TexrelError, match="made from other seeds or counts than all"):
+        variants(tmp_path)
