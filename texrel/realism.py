@@ -10,8 +10,7 @@ variant is named after what it switches off (``no_calibration_error`` for
 - recognition under the §IV-B protocol (train on the other presets, test on
   the held-out one, each in turn, over the plan's seeds), in the paper's
   configuration (its signature, eqs. 1-2, a forest of depth 10) and in the
-  default one, and stereo in the paper's configuration where the set has
-  stereo pairs;
+  default one (Kinect views; stereo is in the paper report);
 - pose on the tables (§V): a model trained on every single-object sample of
   the variant recognises and poses each table object; recognition, ADD(-S)
   recall, the BOP average recall and the median errors, as ``texrel pose``
@@ -24,14 +23,13 @@ The figures are compared with ``all`` and written to ``realism.json``,
 from __future__ import annotations
 
 import time
-from dataclasses import replace
 from pathlib import Path
 
 from texrel.bop import read_json, write_json
 from texrel.dataset import BopDataset
 from texrel.defaults import FOREST_MAX_DEPTH, FOREST_PAPER_DEPTH
 from texrel.errors import TexrelError
-from texrel.experiment import PAPER_SETTINGS, PROTOCOL, _index, _protocol, has_stereo
+from texrel.experiment import PAPER_SETTINGS, PROTOCOL, _index, _protocol
 from texrel.features_cache import FeatureCache
 from texrel.recognize import Settings
 from texrel.results import Plan
@@ -95,8 +93,6 @@ def _recognition(dataset: BopDataset, cache_folder, plan: Plan, jobs: int, log) 
         "paper": (PAPER_SETTINGS, FOREST_PAPER_DEPTH),
         "default": (Settings(), FOREST_MAX_DEPTH),
     }
-    if has_stereo(dataset):
-        configs["stereo"] = (replace(PAPER_SETTINGS, sensor="stereo"), FOREST_PAPER_DEPTH)
     out = {}
     with FeatureCache(cache_folder, dataset, jobs, log) as cache:
         for key, (settings, depth) in configs.items():
@@ -193,7 +189,9 @@ def write_report(result: dict, out: Path) -> Path:
         return "–" if x is None else f"{100 * x:.1f}"
 
     def delta(value, base):
-        return "" if value is None or base is None else f" ({100 * (value - base):+.1f})"
+        if value is None or base is None:
+            return ""
+        return f" ({round(100 * (value - base), 1) + 0.0:+.1f})"  # no "-0.0"
 
     lines = [
         "# What each sensor effect costs",
@@ -204,14 +202,14 @@ def write_report(result: dict, out: Path) -> Path:
         "default model on the variant's tables (§V), ADD(-S) recall and the BOP average "
         "recall. In brackets: points against every effect on.",
         "",
-        "| variant | paper config. % | default % | stereo % | pose recog. % | ADD(-S) % | AR |",
-        "|---|---|---|---|---|---|---|",
+        "| variant | paper config. % | default % | pose recog. % | ADD(-S) % | AR |",
+        "|---|---|---|---|---|---|",
     ]
     for name in names:
         rec, pose = rows[name]["recognition"], rows[name].get("pose", {})
         base = {} if name == result["reference"] else ref
         cells = []
-        for key in ("paper", "default", "stereo"):
+        for key in ("paper", "default"):
             r = rec.get(key)
             cells.append(
                 "–"

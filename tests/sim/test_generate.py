@@ -292,7 +292,7 @@ def _object_in_world_by_sensor(root: Path) -> dict[str, np.ndarray]:
 
 
 def test_perfect_calibration_is_recorded_and_makes_the_sensors_agree(tmp_path):
-    one = dataclasses.replace(TINY, samples=1, subset=(1,))
+    one = dataclasses.replace(TINY, samples=2, subset=(1,))
     generate(one, tmp_path / "real", log=lambda _: None)
     perfect = dataclasses.replace(one, effects_off=("calibration_error",))
     generate(perfect, tmp_path / "perfect", log=lambda _: None)

@@ -534,12 +534,14 @@ def test_lens_distortion_is_undone_by_texrel_with_opencv(cell):
 def test_switching_an_effect_off_leaves_the_other_draws_alone(cell, cluttered):
     scene, renderer, renders = cluttered
     full, _ = sense(scene, renders, renderer, 3)
-    for off in ("bayer", "exposure_limit"):  # colour only: the depth stays bit for bit
+    # colour only: the depth stays bit for bit; the standard light needs less
+    # than one frame time, so the exposure limit changes nothing there
+    for off, colour_changes in (("bayer", True), ("exposure_limit", False)):
         alt = dataclasses.replace(scene, cell=cell.without([off]))
         other, _ = sense(alt, renders, renderer, 3)
         for a, b in zip(full.rgbd_views, other.rgbd_views, strict=True):
             assert np.array_equal(a.depth, b.depth, equal_nan=True)
-            assert not np.array_equal(a.rgb, b.rgb)
+            assert np.array_equal(a.rgb, b.rgb) != colour_changes
     ideal = dataclasses.replace(scene, cell=cell.without(["structured_light"]))
     iid, _ = sense(ideal, renders, renderer, 3)  # depth only: the colour stays bit for bit
     for a, b in zip(full.views, iid.views, strict=True):

@@ -75,7 +75,7 @@ def test_the_report_compares_each_variant_with_every_effect_on(tmp_path):
     report = write_report(result, tmp_path).read_text()
     rows = [line for line in report.splitlines() if line.startswith("| ")]
     assert rows[1].startswith("| every effect on | 70.0 ± 1.0 |")
-    assert rows[2].startswith("| lens off | 75.0 ± 1.0 (+5.0) | 78.0 ± 1.0 (-2.0) | – |")
+    assert rows[2].startswith("| lens off | 75.0 ± 1.0 (+5.0) | 78.0 ± 1.0 (-2.0) | 90.0 (+0.0) |")
     assert "55.0 (+5.0) | 0.640 |" in rows[2]
     assert (tmp_path / "realism.png").stat().st_size > 0
 
