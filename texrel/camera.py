@@ -25,6 +25,7 @@ __all__ = [
     "frozen",
     "invert_pose",
     "look_at",
+    "remap",
     "transform_points",
     "undistort",
 ]
@@ -158,24 +159,30 @@ def _undistort_maps(K: bytes, coeffs: bytes, width: int, height: int):
     return cv2.initUndistortRectifyMap(K_, d, None, K_, (width, height), cv2.CV_32FC1)
 
 
-def undistort(image: np.ndarray, K: np.ndarray, coeffs, nearest: bool = False) -> np.ndarray:
-    """The ideal pinhole image of ``image`` (H, W[, C]), taken through a lens
-    with OpenCV's Brown–Conrady coefficients ``coeffs`` (k1, k2, p1, p2[, k3]).
+def remap(image: np.ndarray, map_x: np.ndarray, map_y: np.ndarray, nearest: bool) -> np.ndarray:
+    """``image`` (H, W[, C]) resampled at (``map_x``, ``map_y``) with ``cv2.remap``.
 
-    Linear interpolation, or nearest neighbour (``nearest``) for depth and
-    labels; pixels that see outside the taken image get 0 (NaN for float
-    images with ``nearest``). Same dtype and shape as ``image``.
+    Linear interpolation, or nearest neighbour (``nearest``) for depth, masks
+    and labels; samples outside the image get 0 (NaN for float images with
+    ``nearest``). Same dtype and shape as ``image`` (bool and int32 too).
     """
-    h, w = image.shape[:2]
-    d = np.asarray(coeffs, np.float64)
-    mx, my = _undistort_maps(np.asarray(K, np.float64).tobytes(), d.tobytes(), w, h)
     if image.dtype == np.bool_:
-        return undistort(image.view(np.uint8), K, coeffs, True).view(np.bool_)
+        return remap(image.view(np.uint8), map_x, map_y, True).view(np.bool_)
     mode = cv2.INTER_NEAREST if nearest else cv2.INTER_LINEAR
     fill = np.nan if image.dtype.kind == "f" and nearest else 0
     src = image.astype(np.float32) if image.dtype == np.int32 else image
-    out = cv2.remap(src, mx, my, mode, borderMode=cv2.BORDER_CONSTANT, borderValue=fill)
+    out = cv2.remap(src, map_x, map_y, mode, borderMode=cv2.BORDER_CONSTANT, borderValue=fill)
     return out.astype(image.dtype)
+
+
+def undistort(image: np.ndarray, K: np.ndarray, coeffs, nearest: bool = False) -> np.ndarray:
+    """The ideal pinhole image of ``image`` (H, W[, C]), taken through a lens
+    with OpenCV's Brown–Conrady coefficients ``coeffs`` (k1, k2, p1, p2[, k3]);
+    interpolation as :func:`remap`."""
+    h, w = image.shape[:2]
+    d = np.asarray(coeffs, np.float64)
+    mx, my = _undistort_maps(np.asarray(K, np.float64).tobytes(), d.tobytes(), w, h)
+    return remap(image, mx, my, nearest)
 
 
 @dataclass(frozen=True, eq=False)

@@ -18,6 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from texrel.camera import invert_pose
 from texrel.capture import Capture
 from texrel.defaults import (
     CLUSTER_CORE_POINTS,
@@ -113,7 +114,7 @@ def cluster_labels(pts: np.ndarray) -> np.ndarray:
 def _on_checker(cloud: np.ndarray, checker) -> np.ndarray:
     """(n,) bool: points over the colour checker's board (a clearance around
     it) and within the table clearance of its face."""
-    T = np.linalg.inv(checker.world_from_checker)
+    T = invert_pose(checker.world_from_checker)
     local = cloud @ T[:3, :3].T + T[:3, 3]
     half = np.asarray(checker.board_size) / 2 + TABLE_CLEARANCE
     with np.errstate(invalid="ignore"):

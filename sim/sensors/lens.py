@@ -17,6 +17,8 @@ from functools import lru_cache
 import cv2
 import numpy as np
 
+from texrel.camera import remap
+
 __all__ = ["distort", "lens_maps", "vignetting"]
 
 
@@ -54,21 +56,11 @@ def lens_maps(K: np.ndarray, coeffs: np.ndarray, width: int, height: int):
 
 
 def distort(image: np.ndarray, maps, nearest: bool = False) -> np.ndarray:
-    """``image`` (H, W[, C]) as the lens delivers it (``maps`` from :func:`lens_maps`).
-
-    Linear interpolation for radiance, nearest neighbour for depth, normals
-    and labels; pixels that see outside the ideal image get 0 (NaN for float
-    depth).
-    """
-    if maps is None:
-        return image
-    if image.dtype == np.bool_:
-        return distort(image.view(np.uint8), maps, True).view(np.bool_)
-    mode = cv2.INTER_NEAREST if nearest else cv2.INTER_LINEAR
-    fill = np.nan if image.dtype.kind == "f" and nearest else 0
-    src = image if image.dtype != np.int32 else image.astype(np.float32)
-    out = cv2.remap(src, maps[0], maps[1], mode, borderMode=cv2.BORDER_CONSTANT, borderValue=fill)
-    return out.astype(image.dtype) if image.dtype == np.int32 else out
+    """``image`` (H, W[, C]) as the lens delivers it (``maps`` from
+    :func:`lens_maps`; None leaves it as it is): linear interpolation for
+    radiance, nearest neighbour for depth, normals and labels
+    (:func:`texrel.camera.remap`)."""
+    return image if maps is None else remap(image, maps[0], maps[1], nearest)
 
 
 @lru_cache(maxsize=32)
