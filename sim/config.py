@@ -190,10 +190,6 @@ class EffectsSpec:
         """These effects with ``names`` switched off."""
         return dataclasses.replace(self, **{n: False for n in names})
 
-    def off(self) -> tuple[str, ...]:
-        """The names of the effects switched off, in :data:`EFFECTS` order."""
-        return tuple(n for n in EFFECTS if not getattr(self, n))
-
 
 @dataclass(frozen=True)
 class CalibrationSpec:

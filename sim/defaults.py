@@ -65,6 +65,7 @@ __all__ = [
     "TEXTURE_EDGE_MM",
     "TIME_STEP",
     "VIBRATION_CONTRAST",
+    "WARP_JUMP",
 ]
 
 # Object meshes (millimetres)
@@ -117,6 +118,7 @@ IR_NOISE = (-0.126, 10.4)  # mean and std of the IR detector noise (Landau 2016)
 IR_DOT = 3  # px, side of a dot's image in the IR camera
 IR_DETECTION = 3 * 10.4  # a dot is found when its mean is three pixel-noise deviations up
 IR_SATURATION = 1023.0  # the IR camera's 10-bit ceiling: a saturated dot cannot be located
+WARP_JUMP = 0.02  # relative depth step between neighbours that ends a surface in a warp
 INTERFERENCE_BLOB = 2.0  # px, correlation length of interference holes
 CORRUPT_DISPARITY_STD = 2.0  # px, disparity error where another pattern corrupts a match
 # A vibrating unit smears the other units' dots across its exposure while its

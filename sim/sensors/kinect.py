@@ -62,6 +62,7 @@ from sim.defaults import (
     IR_SPECKLE,
     OBJECT_SHININESS,
     VIBRATION_CONTRAST,
+    WARP_JUMP,
 )
 from sim.sensors import _kernels as kern
 from texrel.camera import Camera
@@ -74,8 +75,6 @@ __all__ = [
     "projector_centre",
     "projector_reach",
 ]
-
-_JUMP = 0.02  # relative depth step between neighbours that ends a surface in a warp
 
 
 def axial_sigma(z, theta) -> np.ndarray:
@@ -214,7 +213,7 @@ def kinect_depth(
     ratio = np.asarray(ratio, np.float32)
     lattice = effects.structured_light
     if lattice:  # into the IR camera
-        src = kern.warp_columns(depth, np.float32(-fx * kinect.ir_offset), np.float32(_JUMP))
+        src = kern.warp_columns(depth, np.float32(-fx * kinect.ir_offset), np.float32(WARP_JUMP))
         depth = kern.gather_columns(depth, src, np.float32(np.nan))
         theta = kern.gather_columns(theta, src, np.float32(0))
         intensity = kern.gather_columns(intensity, src, np.float32(0))
@@ -257,7 +256,7 @@ def kinect_depth(
         DEPTH_OUTPUT_STEP,
     )
     if lattice:  # registered back to the colour camera
-        src = kern.warp_columns(out, np.float32(fx * kinect.ir_offset), np.float32(_JUMP))
+        src = kern.warp_columns(out, np.float32(fx * kinect.ir_offset), np.float32(WARP_JUMP))
         out = kern.gather_columns(out, src, np.float32(np.nan))
     return out
 

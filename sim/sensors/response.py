@@ -161,6 +161,6 @@ def expose(
         effects.bayer,
         TOP,
     )
-    if effects.bayer:  # OpenCV names a pattern by its second row: RGGB is "BayerBG"
-        raw = cv2.demosaicing(raw.sum(axis=2, dtype=np.uint16), cv2.COLOR_BayerBG2RGB)
+    if effects.bayer:
+        raw = cv2.demosaicing(raw.sum(axis=2, dtype=np.uint16), cv2.COLOR_BayerRGGB2RGB)
     return develop(raw, response.gains.astype(np.float32), TOP, _srgb_lut()), exp
