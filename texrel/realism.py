@@ -66,7 +66,7 @@ def variants(root) -> list[str]:
 
 def _check_manifests(root: Path, names: list[str]) -> None:
     """Each variant's datasets were made as its name says (when they say so)."""
-    base = None
+    base: dict = {}
     for name in names:
         for part in ("objects", "tables"):
             folder = root / name / part
@@ -81,9 +81,7 @@ def _check_manifests(root: Path, names: list[str]) -> None:
                     f"but its folder says {want}"
                 )
             same = {k: v for k, v in config.items() if k not in ("effects_off", "scene", "objects")}
-            if base is None or part not in base:
-                base = {**(base or {}), part: same}
-            elif same != base[part]:
+            if base.setdefault(part, same) != same:
                 raise TexrelError(f"{folder}: made from other seeds or counts than {REFERENCE}")
 
 
