@@ -3,7 +3,9 @@
 Targets (issue: rendering): raycast at least 4x faster than pybullet's
 TinyRenderer per view with shading and shadows; the three RGBD views of a
 capture in <= 150 ms with raycast. pybullet, rendered in the same process
-on the same scene, is the baseline of the ratio.
+on the same scene, is the baseline of the ratio. Spectral colour (issue:
+spectral colour): a raycast view in the spectral model takes at most 1.2x
+one in the RGB model, the same scene rendered in the same run.
 """
 
 import json
@@ -13,6 +15,7 @@ from common import IDS, default_scene, median_time
 
 from sim.lighting import light_samples
 from sim.render import RenderScene, create_renderer
+from sim.render.mitsuba import choose_variant
 
 
 def main():
@@ -31,7 +34,18 @@ def main():
         renderer.render(scene, cam)  # build the scene, compile kernels
         per_view[name] = median_time(lambda r=renderer: r.render(scene, cam), repeats)
         figures[f"{name}_s_per_view"] = round(per_view[name], 4)
+    rgb_cell = cell.with_colour(model="rgb")
+    rgb_scene = RenderScene(rgb_cell, rgb_cell.lighting["standard"], placed)
     raycast = create_renderer("raycast")
+    raycast.render(rgb_scene, cam)
+    figures["colour_model"] = cell.colour.model
+    figures["raycast_rgb_model_s_per_view"] = round(
+        median_time(lambda: raycast.render(rgb_scene, cam), 20), 4
+    )
+    figures["spectral_over_rgb"] = round(
+        per_view["raycast"] / figures["raycast_rgb_model_s_per_view"], 3
+    )
+    figures["target_spectral_over_rgb"] = 1.2
     raycast.render(scene, cam)
     figures["raycast_3_rgbd_views_s"] = round(
         median_time(lambda: [raycast.render(scene, c) for c in rgbd], 10), 4
@@ -53,7 +67,7 @@ def main():
         (cam.width * cam.height + hits * lights) / per_view["raycast"]
     )
     figures["raycast_speedup_over_pybullet"] = round(per_view["pybullet"] / per_view["raycast"], 2)
-    figures["mitsuba_variant"] = create_renderer("mitsuba").variant
+    figures["mitsuba_variant"] = choose_variant(cell.colour.model)
     figures["target_speedup"] = 4.0
     figures["target_3_views_s"] = 0.15
     print(json.dumps(figures))

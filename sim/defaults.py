@@ -3,11 +3,15 @@
 __all__ = [
     "ANGULAR_DAMPING",
     "ANGULAR_REST",
+    "BLACKBODY_RANGE",
     "BOARD_ALBEDO",
     "CHECKER_SAMPLES",
+    "CHECKER_SPECTRA",
     "COLLISION_MARGIN",
+    "COLOUR_CAMERA",
     "CORRELATION_WINDOW",
     "CORRUPT_DISPARITY_STD",
+    "DAYLIGHT_RANGE",
     "DENSITY",
     "DEPTH_OUTPUT_STEP",
     "DISPARITY_STEP",
@@ -31,12 +35,15 @@ __all__ = [
     "MAX_DIMENSION_MM",
     "MAX_HULL_VERTICES",
     "MAX_SETTLE_TIME",
+    "METAMER_BOUNDS",
+    "METAMER_TERMS",
     "MIN_DIMENSION_MM",
     "MIN_SETTLE_TIME",
     "MITSUBA_FAR",
     "MITSUBA_MAX_DEPTH",
     "MITSUBA_NEAR",
     "MITSUBA_SPP",
+    "MITSUBA_STEP_RAMP",
     "OBJECT_SHININESS",
     "OBJECT_SPECULAR",
     "PATCH_LIFT",
@@ -52,6 +59,7 @@ __all__ = [
     "ROUND_SECTIONS",
     "SETTLE_ATTEMPTS",
     "SHADOW_OFFSET",
+    "SPECTRAL_RANGE",
     "SPHERE_SUBDIVISIONS",
     "SRGB_LUT_SIZE",
     "SYMMETRY_ANGLES",
@@ -128,15 +136,23 @@ CORRUPT_DISPARITY_STD = 2.0  # px, disparity error where another pattern corrupt
 VIBRATION_CONTRAST = 0.18
 LUMA = (0.2126, 0.7152, 0.0722)  # Rec. 709 / sRGB luminance weights
 RAW_BITS = 12  # ADC depth of the colour cameras' raw samples
+SPECTRAL_RANGE = (400.0, 700.0, 5.0)  # nm: first, last, step (5 nm resolves fluorescent lines)
+BLACKBODY_RANGE = (1000.0, 40000.0)  # K, temperatures a blackbody light may have
+DAYLIGHT_RANGE = (4000.0, 25000.0)  # K, where the CIE daylight series is defined
+METAMER_BOUNDS = (0.02, 0.95)  # reflectance limits of a metameric twin
+METAMER_TERMS = 12  # cosines in the smooth basis of a metameric black
+COLOUR_CAMERA = "Nikon 5100 (NPL)"  # a head's cameras unless its section names others
 SRGB_LUT_SIZE = 16384  # entries of the linear -> sRGB8 table of the camera response
 DISTORTION_GRID = (3, 4)  # cells (rows, columns) of a Kinect's disparity-distortion field
 
 # Checks and shapes
+CHECKER_SPECTRA = "ColorChecker N Ohta"  # measured patch reflectances (colour-science)
 CHECKER_SAMPLES = 24  # board samples per side when testing its overlap with the workspace
 SYMMETRY_SAMPLES = 500  # mesh vertices checked against a declared symmetry
 SYMMETRY_ANGLES = (0.9, 2.1, 3.14159)  # rad, turns tried about a continuous symmetry axis
 GEAR_TOOTH_FRACTION = 0.45  # share of a gear's tooth period spent on the tip
 MITSUBA_NEAR, MITSUBA_FAR = 1e-3, 100.0  # m, Mitsuba's clip planes
+MITSUBA_STEP_RAMP = 0.01  # nm, ramp between two bins of a step spectrum given to Mitsuba
 PYBULLET_DIFFUSE, PYBULLET_SPECULAR = 0.8, 0.1  # TinyRenderer's light coefficients
 GRAVITY = 9.81  # m/s²
 SETTLE_ATTEMPTS = 5  # drops tried before an object that never rests is an error

@@ -27,11 +27,13 @@ from sim.defaults import (
     SYMMETRY_TOL_MM,
     TEXTURE_EDGE_MM,
 )
-from sim.schema import Section, read_toml
+from sim.schema import Section, read_toml, spectrum_name
 from sim.shapes import FAMILIES, ShapeError, build_shape
+from sim.spectra import reflectance, reflectance_rgb
 from sim.textures import PATTERNS, TextureSpec, hex_to_rgb, texture_rgb, triplanar_uv
 from texrel.bop import model_info, model_path, models_info_path, write_json, write_model_ply
 from texrel.camera import as_pose, transform_points
+from texrel.colour import linear_to_srgb
 from texrel.errors import ConfigError, TexrelError
 
 __all__ = [
@@ -100,6 +102,9 @@ class ObjectSpec:
         Whether the mesh must be a closed surface (always so for families).
     colour : str
         sRGB hex of the surface; ``part_colours`` overrides it per part.
+    spectrum : str or None
+        The surface's reflectance (a name of :func:`sim.spectra.reflectance`)
+        for a plain object; ``colour`` is then its sRGB under D65.
     texture : TextureSpec or None
     symmetry : Symmetry
     """
@@ -114,6 +119,7 @@ class ObjectSpec:
     watertight: bool = True
     colour: str = "#808080"
     part_colours: tuple[tuple[str, str], ...] = ()
+    spectrum: str | None = None
     texture: TextureSpec | None = None
     symmetry: Symmetry = Symmetry()
 
@@ -346,6 +352,12 @@ def _check_symmetry(sec: Section, mesh: trimesh.Trimesh, sym: Symmetry) -> None:
             )
 
 
+def _hex(rho: np.ndarray) -> str:
+    """The sRGB hex of a reflectance under D65."""
+    rgb = np.rint(linear_to_srgb(reflectance_rgb(rho)) * 255).astype(int)
+    return "#" + "".join(f"{v:02x}" for v in rgb)
+
+
 def _read_object(sec: Section, root: Path) -> ObjectSpec:
     has_shape, has_mesh = sec.has("shape"), sec.has("mesh")
     if has_shape == has_mesh:
@@ -371,7 +383,16 @@ def _read_object(sec: Section, root: Path) -> ObjectSpec:
             scale=sec.number("scale", 0, lo_open=True),
             watertight=sec.boolean("watertight", default=False),
         )
-    fields["colour"] = sec.colour("colour")
+    if sec.has("spectrum"):
+        for key in ("colour", "colours", "texture"):
+            if sec.has(key):
+                raise sec.error(
+                    key, "an object with a spectrum is plain: give no colour or texture"
+                )
+        fields["spectrum"] = spectrum_name(sec, "spectrum", reflectance)
+        fields["colour"] = _hex(reflectance(fields["spectrum"]))
+    else:
+        fields["colour"] = sec.colour("colour")
     if sec.has("colours"):
         parts = sec.section("colours")
         fields["part_colours"] = tuple((p, parts.colour(p)) for p in PARTS if parts.has(p))

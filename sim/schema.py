@@ -11,10 +11,11 @@ from __future__ import annotations
 import math
 import re
 import tomllib
+from pathlib import Path
 
-from texrel.errors import ConfigError
+from texrel.errors import ConfigError, TexrelError
 
-__all__ = ["NAME", "Section", "read_toml"]
+__all__ = ["NAME", "Section", "read_toml", "spectrum_name"]
 
 _REQUIRED = object()
 _HEX = re.compile(r"^#[0-9a-fA-F]{6}$")
@@ -169,3 +170,16 @@ class Section:
         unknown = sorted(set(self.data) - self._read)
         if unknown:
             raise self.error(unknown[0], f"unknown key (value {self.data[unknown[0]]!r})")
+
+
+def spectrum_name(sec: Section, key: str, resolve, default=_REQUIRED) -> str:
+    """A spectrum name at ``key`` that ``resolve`` accepts; a CSV file is
+    taken relative to the TOML file and returned as an absolute path."""
+    value = sec.string(key, default=default)
+    if value.lower().endswith(".csv"):
+        value = str((Path(sec.file).parent / value).resolve())
+    try:
+        resolve(value)
+    except TexrelError as exc:
+        raise sec.error(key, str(exc)) from None
+    return value

@@ -22,7 +22,13 @@ from functools import lru_cache
 
 import numpy as np
 
-from texrel.defaults import CALIBRATION, CALIBRATION_MARGIN, CALIBRATION_WINDOW
+from texrel.defaults import (
+    CALIBRATION,
+    CALIBRATION_MARGIN,
+    CALIBRATION_WINDOW,
+    CHART_FIT,
+    CHART_SEARCH,
+)
 from texrel.errors import TexrelError
 
 __all__ = [
@@ -34,6 +40,7 @@ __all__ = [
     "LinearCalibration",
     "calibrate",
     "calibration_from_params",
+    "chart_offset",
     "check_method",
     "checker_reference",
     "correct_colours",
@@ -325,8 +332,10 @@ def patches_in_frame(view, checker) -> np.ndarray:
 def read_patches(view, checker) -> np.ndarray:
     """Mean sRGB (0-255) of each checker patch in a view.
 
-    The patch centres are projected into the view and a square window of
-    half the patch's projected size averaged around each.
+    The patch centres are projected into the view, the chart is located
+    near its projection (:func:`chart_offset`: a few mm of calibration error
+    move it by pixels, enough to put a window across a patch border) and a
+    square window of half the patch's projected size averaged around each.
 
     Parameters
     ----------
@@ -351,13 +360,49 @@ def read_patches(view, checker) -> np.ndarray:
     edge = cam.project(
         checker.centres + checker.patch_size / 2 * checker.world_from_checker[:3, 0]
     )[0]
-    half = np.maximum(1, np.floor(np.linalg.norm(edge - uv, axis=1) * CALIBRATION_WINDOW)).astype(
-        int
-    )
-    out = np.empty((24, 3))
-    for k in range(24):
-        u, v = np.rint(uv[k]).astype(int)
-        h = half[k]
-        window = view.rgb[max(v - h, 0) : v + h + 1, max(u - h, 0) : u + h + 1]
-        out[k] = window.reshape(-1, 3).mean(axis=0)
-    return out
+    half_patch = np.linalg.norm(edge - uv, axis=1)
+    centres = np.rint(uv).astype(int) + chart_offset(view.rgb, uv, half_patch)
+    half = np.maximum(1, np.floor(half_patch * CALIBRATION_WINDOW)).astype(int)
+    sums, _, n = _boxes(view.rgb, centres[None], half)
+    return sums[0] / n[0, :, None]
+
+
+def chart_offset(rgb: np.ndarray, uv: np.ndarray, half_patch: np.ndarray) -> np.ndarray:
+    """(2,) int pixel shift (du, dv) of the chart from its projection.
+
+    Among the shifts of at most :data:`CHART_SEARCH` px per axis, the one
+    whose windows of :data:`CHART_FIT` projected half-patches around every
+    patch centre are the most uniform (least summed colour variance): only
+    there does each window lie inside its patch. Ties go to the smallest
+    shift, so a chart where it is projected stays there.
+
+    Parameters
+    ----------
+    rgb : (H, W, 3) uint8 image.
+    uv : (24, 2) projected patch centres, px.
+    half_patch : (24,) projected half patch sizes, px.
+    """
+    r = np.arange(-CHART_SEARCH, CHART_SEARCH + 1)
+    shifts = np.stack(np.meshgrid(r, r, indexing="ij"), axis=-1).reshape(-1, 2)
+    shifts = shifts[np.argsort(np.abs(shifts).sum(axis=1), kind="stable")]
+    centres = np.rint(uv).astype(int)[None] + shifts[:, None]  # (S, 24, 2)
+    half = np.maximum(1, np.floor(half_patch * CHART_FIT)).astype(int)
+    sums, squares, n = _boxes(rgb, centres, half)
+    n = n[..., None]
+    variance = (squares / n - (sums / n) ** 2).sum(axis=(1, 2))
+    return shifts[int(np.argmin(variance))]
+
+
+def _boxes(rgb: np.ndarray, centres: np.ndarray, half: np.ndarray):
+    """Per-channel sums and sums of squares (S, 24, 3) and pixel counts
+    (S, 24) of the windows of half-width ``half`` (24,) around ``centres``
+    (S, 24, 2), clipped to the image, from integral images."""
+    import cv2
+
+    h, w = rgb.shape[:2]
+    u, v = centres[..., 0], centres[..., 1]
+    v0, v1 = np.clip(v - half, 0, h), np.clip(v + half + 1, 0, h)
+    u0, u1 = np.clip(u - half, 0, w), np.clip(u + half + 1, 0, w)
+    integral, squared = cv2.integral2(np.ascontiguousarray(rgb), sdepth=cv2.CV_64F)
+    box = lambda img: img[v1, u1] - img[v0, u1] - img[v1, u0] + img[v0, u0]  # noqa: E731
+    return box(integral), box(squared), np.maximum((v1 - v0) * (u1 - u0), 1)

@@ -9,6 +9,8 @@ __all__ = [
     "CALIBRATION_MARGIN",
     "CALIBRATION_WINDOW",
     "CANDIDATE_THRESHOLD",
+    "CHART_FIT",
+    "CHART_SEARCH",
     "CLUSTER_CORE_POINTS",
     "CLUSTER_EPS",
     "CLUSTER_MIN_POINTS",
@@ -84,6 +86,8 @@ SGBM_DISP12_MAX_DIFF = 1  # px, left-right consistency
 CALIBRATION = "linear"  # validated; texrel.colour.CALIBRATIONS: "paper" (eqs. 1, 2) or "linear"
 CALIBRATION_MARGIN = 10.0  # m of eq. (1): normalised values span [m, 255 - m]
 CALIBRATION_WINDOW = 0.5  # half-width of the averaged window, in projected half-patches
+CHART_SEARCH = 10  # px, largest shift per axis at which the checker is looked for
+CHART_FIT = 0.85  # half-width of the windows that locate it, in projected half-patches
 
 # Relations (§III-E) and their histogram ranges (§IV-C: distance 0-300 mm, angle 0-180 deg)
 RELATION_RANGES = {

@@ -64,6 +64,7 @@ from texrel.results import (
 from texrel.training import evaluate
 
 __all__ = [
+    "CONFIGURATIONS",
     "PAPER_SETTINGS",
     "check_disjoint",
     "departures",
@@ -72,6 +73,7 @@ __all__ = [
     "protocol_row",
     "protocol_splits",
     "run",
+    "run_rows",
     "validate",
     "view_subsets",
 ]
@@ -534,64 +536,45 @@ def _run(
     subsets = view_subsets(dataset)
     timed("features", lambda: _prefetch(cache, dataset, index, bases, subsets))
 
-    def protocol(settings=None, depth=FOREST_MAX_DEPTH, **kw):
-        settings = settings or Settings(**kw)
-        return _protocol(cache, index, settings, plan, plan.seeds, bases, depth)
-
-    def paper_config(**kw):
-        return protocol(replace(PAPER_SETTINGS, **kw), FOREST_PAPER_DEPTH)
-
-    paper_configuration = timed("paper_configuration", paper_config)
-    combined = timed("protocol", protocol)
-    paper_signature = timed("paper_signature", lambda: protocol(spec=PRESETS["paper"]))
-    paper = timed(
-        "paper", lambda: protocol(Settings(spec=PRESETS["paper"]), depth=FOREST_PAPER_DEPTH)
-    )
-    shape = timed("shape", lambda: protocol(spec=PRESETS["shape"]))
-    colour = timed("colour", lambda: protocol(spec=PRESETS["colour"]))
-    colour_raw = timed("colour_raw", lambda: protocol(calibrate=False, spec=PRESETS["colour"]))
-    colour_paper = timed(
-        "colour_paper", lambda: protocol(calibration="paper", spec=PRESETS["colour"])
-    )
+    keys_run = [k for k in CONFIGURATIONS if k != "stereo" or has_stereo(dataset)]
+    done = {k: timed(k, lambda k=k: _configuration(cache, index, plan, bases, k)) for k in keys_run}
     sweeps, best = timed("studies", lambda: _studies(cache, index, plan, bases))
     best_spec = FeatureSpec.from_dict(best.combined_spec)
-    best_combined = timed("best", lambda: paper_config(spec=best_spec))
+    best_combined = timed(
+        "best",
+        lambda: _protocol(
+            cache,
+            index,
+            replace(PAPER_SETTINGS, spec=best_spec),
+            plan,
+            plan.seeds,
+            bases,
+            FOREST_PAPER_DEPTH,
+        ),
+    )
     curves, pooled = timed("curves", lambda: _curves(cache, index, plan, bases, subsets))
     every, largest = str(len(subsets)), str(max(plan.curve))
     views_over = {
         f"{every}-{k}": paired(curves[every][largest], curves[str(k)][largest])
         for k in range(1, len(subsets))
     }
-    stereo = timed("stereo", lambda: paper_config(sensor="stereo")) if has_stereo(dataset) else None
-    named = [
-        ("paper", "paper configuration", paper_configuration, PAPER["combined"]),
-        ("combined", "combined (default)", combined, PAPER["combined"]),
-        ("paper_signature", "combined, the paper's signature", paper_signature, PAPER["combined"]),
-        ("combined_paper", "combined, the paper's signature and forest", paper, PAPER["combined"]),
-        ("best_combined", "best of the §IV-C studies", best_combined, PAPER["combined"]),
-        ("shape", "shape only", shape, PAPER["shape"]),
-        ("colour", "colour only", colour, PAPER["colour"]),
-        (
-            "colour_paper_calibration",
-            "colour only, the paper's calibration",
-            colour_paper,
-            PAPER["colour"],
-        ),
-        ("colour_uncalibrated", "colour only, uncalibrated", colour_raw, PAPER["colour"]),
+    rows = [
+        protocol_row(k, CONFIGURATIONS[k][0], done[k], CONFIGURATIONS[k][3], keys) for k in done
     ]
-    if stereo is not None:
-        stereo_figure = PAPER["combined"] - PAPER["kinect_vs_stereo"]
-        named.append(("stereo", "stereo, the paper's configuration", stereo, stereo_figure))
+    best_row = protocol_row(
+        "best_combined", "best of the §IV-C studies", best_combined, PAPER["combined"], keys
+    )
+    rows.insert(list(done).index("shape"), best_row)
     return ExperimentResults(
-        rows=[protocol_row(key, name, r, figure, keys) for key, name, r, figure in named],
+        rows=rows,
         plan=plan,
         samples=len(index),
         objects=len(objects),
-        protocol=paper_configuration,
+        protocol=done["paper"],
         calibration_by_held_out={
-            "calibrated": colour.by_preset(),
-            "paper_calibration": colour_paper.by_preset(),
-            "uncalibrated": colour_raw.by_preset(),
+            "calibrated": done["colour"].by_preset(),
+            "paper_calibration": done["colour_paper_calibration"].by_preset(),
+            "uncalibrated": done["colour_uncalibrated"].by_preset(),
         },
         sweep_config=SWEEP_CONFIG,
         sweeps=sweeps,
@@ -604,6 +587,66 @@ def _run(
         features_computed=cache.computed,
         seconds={**timings, "total": time.perf_counter() - t0},
     )
+
+
+def _configuration(cache, index, plan: Plan, bases, key: str) -> ProtocolResult:
+    """The §IV-B protocol of configuration ``key`` of :data:`CONFIGURATIONS`."""
+    _, settings, depth, _ = CONFIGURATIONS[key]
+    return _protocol(cache, index, settings, plan, plan.seeds, bases, depth)
+
+
+def run_rows(
+    dataset: BopDataset, cache_folder, plan: Plan, keys, jobs: int = 1, log=None
+) -> list[Row]:
+    """Only the configurations ``keys`` (of :data:`CONFIGURATIONS`) under the
+    §IV-B protocol, as :func:`run` reports them: for re-running, say, the
+    colour rows after a change to colour, without the studies and curves.
+
+    Parameters
+    ----------
+    dataset : BopDataset
+        A single-object set of ``texrel generate``.
+    cache_folder : path
+        The feature cache (shared with :func:`run`).
+    plan : Plan
+        Runs, seeds and objects of the protocol.
+    keys : sequence of str
+        Configuration keys, in the order the rows are wanted.
+    jobs : int
+        Feature extraction processes.
+    log : callable or None
+        Receives progress lines.
+
+    Returns
+    -------
+    list of Row
+        One per key, in order.
+
+    Raises
+    ------
+    TexrelError
+        For an empty or unknown key, or stereo on a dataset without stereo pairs.
+    """
+    keys = list(dict.fromkeys(keys))
+    unknown = [k for k in keys if k not in CONFIGURATIONS]
+    if not keys or unknown:
+        raise TexrelError(f"rows must be some of {list(CONFIGURATIONS)}, got {keys}")
+    if "stereo" in keys and not has_stereo(dataset):
+        raise TexrelError(f"{dataset.root}: no stereo pairs for the stereo row")
+    index = _index(dataset, plan.objects)
+    models = cue_keys({k: dataset.model(k) for k in sorted({r[2] for r in index})})
+    bases = _bases(plan)
+    with FeatureCache(cache_folder, dataset, jobs, log) as cache:
+        return [
+            protocol_row(
+                k,
+                CONFIGURATIONS[k][0],
+                _configuration(cache, index, plan, bases, k),
+                CONFIGURATIONS[k][3],
+                models,
+            )
+            for k in keys
+        ]
 
 
 def _bases(plan: Plan) -> dict:
@@ -624,6 +667,43 @@ def _bases(plan: Plan) -> dict:
 
 # what the paper ran (§III-H, §IV-B, C): its signature, eqs. (1, 2), all Kinect views
 PAPER_SETTINGS = Settings(spec=PRESETS["paper"], calibration="paper")
+# the configurations of §IV-B's rows, by key: name, settings, forest depth, paper's figure
+CONFIGURATIONS = {
+    "paper": ("paper configuration", PAPER_SETTINGS, FOREST_PAPER_DEPTH, PAPER["combined"]),
+    "combined": ("combined (default)", Settings(), FOREST_MAX_DEPTH, PAPER["combined"]),
+    "paper_signature": (
+        "combined, the paper's signature",
+        Settings(spec=PRESETS["paper"]),
+        FOREST_MAX_DEPTH,
+        PAPER["combined"],
+    ),
+    "combined_paper": (
+        "combined, the paper's signature and forest",
+        Settings(spec=PRESETS["paper"]),
+        FOREST_PAPER_DEPTH,
+        PAPER["combined"],
+    ),
+    "shape": ("shape only", Settings(spec=PRESETS["shape"]), FOREST_MAX_DEPTH, PAPER["shape"]),
+    "colour": ("colour only", Settings(spec=PRESETS["colour"]), FOREST_MAX_DEPTH, PAPER["colour"]),
+    "colour_paper_calibration": (
+        "colour only, the paper's calibration",
+        Settings(spec=PRESETS["colour"], calibration="paper"),
+        FOREST_MAX_DEPTH,
+        PAPER["colour"],
+    ),
+    "colour_uncalibrated": (
+        "colour only, uncalibrated",
+        Settings(spec=PRESETS["colour"], calibrate=False),
+        FOREST_MAX_DEPTH,
+        PAPER["colour"],
+    ),
+    "stereo": (
+        "stereo, the paper's configuration",
+        replace(PAPER_SETTINGS, sensor="stereo"),
+        FOREST_PAPER_DEPTH,
+        PAPER["combined"] - PAPER["kinect_vs_stereo"],
+    ),
+}
 PROTOCOL = "§IV-B: train on the other presets, test on the held-out one, each in turn"
 # what `validate` compares (None: no calibration)
 VALIDATION_SIGNATURES = ("paper", "texrel")

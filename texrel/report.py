@@ -13,7 +13,7 @@ from texrel.bop import write_bytes, write_json
 from texrel.dataset import BopDataset
 from texrel.defaults import CALIBRATION
 from texrel.experiment import DEFAULTS, LAB, SHAPE
-from texrel.results import PAPER, ExperimentResults, Row, SweepRow, Validation
+from texrel.results import PAPER, ExperimentResults, Plan, Row, SweepRow, Validation
 from texrel.training import NO_OBJECT
 
 __all__ = ["FIGURES", "write_report"]
@@ -349,11 +349,73 @@ def write_report(results: ExperimentResults, dataset: BopDataset, out: Path) -> 
     return out / "report.md"
 
 
+def _rows_table(rows: list[Row]) -> list[str]:
+    return [
+        "Each configuration under the §IV-B protocol (held-out lighting); each row "
+        "says where it departs from the paper's configuration (none for the "
+        "paper's own). Accuracy is the mean ± std over the runs; samples without an "
+        "object are wrong answers (test) or left out (training). The cue ceiling is "
+        "the best accuracy a signature can reach when objects that share every cue it "
+        "sees (shape, colour; from the dataset's models) cannot be told apart.",
+        "",
+        "| configuration | departs from the paper | ours | paper | difference | cue ceiling | runs "
+        "| no object (test / train) |",
+        "|---|---|---|---|---|---|---|---|",
+        *(_config_row(r) for r in rows),
+    ]
+
+
+def _generation(dataset: BopDataset) -> str:
+    manifest_path = dataset.root / "manifest.json"
+    manifest = json.loads(manifest_path.read_text()) if manifest_path.exists() else {}
+    return (
+        f"Generation: `{json.dumps(manifest.get('config', {}))}`; versions "
+        f"`{json.dumps(manifest.get('versions', {}))}`; "
+        f"this run on Python {platform.python_version()}."
+    )
+
+
+def write_rows(rows: list[Row], dataset: BopDataset, plan: Plan, seconds: float, out: Path) -> Path:
+    """Write ``OUT/rows.json`` and ``OUT/rows.md``.
+
+    Parameters
+    ----------
+    rows : list of Row
+        From :func:`texrel.experiment.run_rows`.
+    dataset : BopDataset
+        The set they ran on (its manifest is quoted).
+    plan : Plan
+        The protocol's plan.
+    seconds : float
+        Wall time of the run.
+    out : Path
+        The report folder (created).
+
+    Returns
+    -------
+    Path
+        ``OUT/rows.md``.
+    """
+    out.mkdir(parents=True, exist_ok=True)
+    write_json(out / "rows.json", {"plan": asdict(plan), "rows": [asdict(r) for r in rows]})
+    lines = [
+        "# texrel: configurations of the paper's §IV-B protocol",
+        "",
+        f"Dataset: `{dataset.root}`. Plan: `{json.dumps(asdict(plan))}`.",
+        "",
+        f"Wall time: {seconds:.0f} s.",
+        "",
+        _generation(dataset),
+        "",
+        *_rows_table(rows),
+    ]
+    write_bytes(out / "rows.md", ("\n".join(lines) + "\n").encode())
+    return out / "rows.md"
+
+
 def _markdown(results: ExperimentResults, dataset: BopDataset) -> str:
     mean = _means(results)
     curves = results.learning_curves
-    manifest_path = dataset.root / "manifest.json"
-    manifest = json.loads(manifest_path.read_text()) if manifest_path.exists() else {}
     pct = lambda v: None if v is None else 100.0 * v  # noqa: E731
     views = len(curves)  # the last curve uses every RGBD sensor (3 in the paper's cell)
     every = curves.get(str(views), {})
@@ -372,9 +434,7 @@ def _markdown(results: ExperimentResults, dataset: BopDataset) -> str:
         f"Dataset: `{dataset.root}` ({results.objects} objects, {results.samples} samples). "
         f"Plan: `{json.dumps(asdict(results.plan))}`.",
         "",
-        f"Generation: `{json.dumps(manifest.get('config', {}))}`; versions "
-        f"`{json.dumps(manifest.get('versions', {}))}`; "
-        f"this run on Python {platform.python_version()}.",
+        _generation(dataset),
         "",
         f"Wall time: {results.seconds['total']:.0f} s "
         f"({results.features_computed} texlet files and histogram rows computed, "
@@ -385,17 +445,7 @@ def _markdown(results: ExperimentResults, dataset: BopDataset) -> str:
         "",
         "## Our numbers next to the paper's",
         "",
-        "Each configuration under the §IV-B protocol (held-out lighting); the first "
-        "row is the paper's configuration, every other row says where it departs "
-        "from it. Accuracy is the mean ± std over the runs; samples without an "
-        "object are wrong answers (test) or left out (training). The cue ceiling is "
-        "the best accuracy a signature can reach when objects that share every cue it "
-        "sees (shape, colour; from the dataset's models) cannot be told apart.",
-        "",
-        "| configuration | departs from the paper | ours | paper | difference | cue ceiling | runs "
-        "| no object (test / train) |",
-        "|---|---|---|---|---|---|---|---|",
-        *(_config_row(r) for r in results.rows),
+        *_rows_table(results.rows),
         "",
         "| figure | ours | paper | difference |",
         "|---|---|---|---|",

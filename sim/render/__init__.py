@@ -21,6 +21,7 @@ import numpy as np
 
 from sim.config import CellSpec, LightingSpec
 from sim.objects import ObjectSpec
+from sim.spectra import WAVELENGTHS
 from texrel.camera import Camera, as_pose
 from texrel.errors import TexrelError
 
@@ -56,11 +57,20 @@ class SceneObject:
 @dataclass(frozen=True, eq=False)
 class RenderScene:
     """Everything a renderer needs: the cell (table, checker), a lighting preset
-    and the placed objects. Renderers may cache work per scene object."""
+    and the placed objects; ``chart`` (24, L), when given, replaces the
+    checker's patch reflectances (a test chart of other samples, in chart
+    order). Renderers may cache work per scene object."""
 
     cell: CellSpec
     lighting: LightingSpec
     objects: tuple[SceneObject, ...] = ()
+    chart: np.ndarray | None = None
+
+    def __post_init__(self):
+        if self.chart is not None and np.shape(self.chart) != (24, len(WAVELENGTHS)):
+            raise TexrelError(
+                f"chart: expected (24, {len(WAVELENGTHS)}) reflectances, got {np.shape(self.chart)}"
+            )
 
 
 @dataclass(frozen=True, eq=False)
@@ -70,7 +80,10 @@ class RenderOutput:
     Attributes
     ----------
     rgb : (H, W, 3) float32
-        Linear RGB radiance (0 where nothing is hit).
+        What the camera's three channels receive (0 where nothing is hit):
+        linear sRGB radiance in the RGB colour model; in the spectral model
+        radiance weighted by the camera's sensitivities (its raw signal
+        before exposure, :mod:`sim.spectra`).
     depth : (H, W) float32
         Planar depth z in metres, NaN where nothing is hit.
     normals : (H, W, 3) float32

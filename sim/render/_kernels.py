@@ -101,21 +101,28 @@ def shadow_rays(pts, n, which, light, offset):
 
 
 @njit(parallel=True, cache=True, fastmath=True)
-def shade(pts, n, view, albedo, spec, shine, lpos, linten, lnorm, visible, ambient):
-    """Ambient + Lambertian + normalised Blinn-Phong radiance.
+def shade(
+    pts, n, view, resp, white, spec, shine, lpos, lpower, lspec, lnorm, visible, ambient, aspec
+):
+    """Ambient + Lambertian + normalised Blinn-Phong signal in a camera's channels.
 
     Parameters
     ----------
-    pts, n, view, albedo : (k, 3) float32
+    pts, n, view : (k, 3) float32
+    resp : (k, S, 3) float32, what each point's albedo gives in each channel
+        under a unit light of each spectrum.
+    white : (S, 3) float32, the same for a perfect white (the specular colour).
     spec, shine : (k,) float32 specular weight and exponent.
-    lpos, linten, lnorm : (m, 3) float32 light positions, RGB intensities (W/sr)
-        and emitter normals (zero for point lights).
+    lpos, lnorm : (m, 3) float32 light positions and emitter normals (zero
+        for point lights).
+    lpower : (m,) float32 radiant intensities (W/sr); lspec : (m,) int64
+        their spectra.
     visible : (m, k) bool, each light's visibility from each point.
-    ambient : (3,) float32 ambient radiance.
+    ambient : float32 ambient radiance; aspec : int64 its spectrum.
 
     Returns
     -------
-    (k, 3) float32 linear radiance.
+    (k, 3) float32 linear signal.
     """
     k, m = len(pts), len(lpos)
     out = np.empty((k, 3), np.float32)
@@ -124,9 +131,9 @@ def shade(pts, n, view, albedo, spec, shine, lpos, linten, lnorm, visible, ambie
         vx, vy, vz = view[i, 0], view[i, 1], view[i, 2]
         vn = 1.0 / np.sqrt(vx * vx + vy * vy + vz * vz)
         vx, vy, vz = vx * vn, vy * vn, vz * vn
-        r = albedo[i, 0] * ambient[0]
-        g = albedo[i, 1] * ambient[1]
-        b = albedo[i, 2] * ambient[2]
+        r = resp[i, aspec, 0] * ambient
+        g = resp[i, aspec, 1] * ambient
+        b = resp[i, aspec, 2] * ambient
         for j in range(m):
             if not visible[j, i]:
                 continue
@@ -142,9 +149,8 @@ def shade(pts, n, view, albedo, spec, shine, lpos, linten, lnorm, visible, ambie
                 if emit >= 0:
                     continue  # behind an area light
                 cos *= -emit
-            e = cos / d2
-            f = inv_pi
-            diff = (albedo[i, 0] * f, albedo[i, 1] * f, albedo[i, 2] * f)
+            e = cos / d2 * lpower[j]
+            s = lspec[j]
             blinn = 0.0
             if spec[i] > 0:
                 hx, hy, hz = lx + vx, ly + vy, lz + vz
@@ -152,9 +158,9 @@ def shade(pts, n, view, albedo, spec, shine, lpos, linten, lnorm, visible, ambie
                 nh = (n[i, 0] * hx + n[i, 1] * hy + n[i, 2] * hz) * hn
                 if nh > 0:
                     blinn = spec[i] * (shine[i] + 8) / (8 * np.pi) * nh ** shine[i]
-            r += (diff[0] + blinn) * e * linten[j, 0]
-            g += (diff[1] + blinn) * e * linten[j, 1]
-            b += (diff[2] + blinn) * e * linten[j, 2]
+            r += (resp[i, s, 0] * inv_pi + blinn * white[s, 0]) * e
+            g += (resp[i, s, 1] * inv_pi + blinn * white[s, 1]) * e
+            b += (resp[i, s, 2] * inv_pi + blinn * white[s, 2]) * e
         out[i, 0], out[i, 1], out[i, 2] = r, g, b
     return out
 

@@ -1,30 +1,85 @@
 """The Mitsuba 3 backend: path-traced colour plus an AOV pass for ground truth.
 
-``llvm_ad_rgb`` when a usable libLLVM is present (LLVM 19; set
-``DRJIT_LIBLLVM_PATH`` to override), else ``scalar_rgb``. Colour: a path
-tracer with the preset's lights (point lights, area lights as emitting
-squares facing down, the ambient term as a constant environment), in
-Mitsuba's RGB mode so blackbody colours enter as linear sRGB. Ground truth:
-an AOV pass at one sample per pixel gives the world position (planar depth
-follows exactly, with no near-clip offset), the geometric normal and the
-shape index; shape indices differ between variants, so each is matched to
-its surface by where its hits lie.
+Variants follow the cell's colour model: ``llvm_ad_spectral`` (spectral
+model) or ``llvm_ad_rgb`` (RGB model) when a usable libLLVM is present
+(LLVM 19; set ``DRJIT_LIBLLVM_PATH`` to override), else ``scalar_spectral``
+or ``scalar_rgb``. Mitsuba's variant is global to the process, so every
+:meth:`MitsubaRenderer.prepare` sets it, and a scene is rebuilt when it
+changed.
+
+Colour: a path tracer (``MITSUBA_MAX_DEPTH``) with the preset's lights
+(point lights, area lights as emitting squares facing down, the ambient term
+as a constant environment), so unlike the raycast backend it has
+interreflections and occluded ambient light.
+
+- **Spectral model**: lights emit their illuminant spectra, constant
+  surfaces (the table, the checker, objects of one colour) reflect their
+  reflectance spectra (measured, or their linear sRGB albedo upsampled by
+  Mallett & Yuksel as in :func:`sim.lighting.channel_maps`), and the film is
+  a ``specfilm`` with one band per camera channel. Every spectrum is handed
+  over as a step function, constant across the ``Δλ`` bin around each
+  wavelength of :data:`sim.spectra.WAVELENGTHS`, so Mitsuba's wavelength
+  integral of a product of spectra is ``Δλ`` times the raycast's sum over the
+  grid. ``specfilm`` records ``∫ L(λ) b_c(λ) dλ`` in band ``b_c`` (it draws
+  wavelengths in proportion to the sum of its bands and divides by it). A
+  fluorescent tube's lines would make wavelengths drawn along the camera's
+  sensitivities alone very noisy, so the lights emit their spectra relative
+  to the preset's mean light ``Ē``, the bands are ``S_c · Ē`` (each of sum 1,
+  for an even share of samples per channel), and the channels are scaled
+  back: the product along every path, and so the signal, is unchanged, and
+  it equals the raycast's raw camera signal ``Σ ρ E S_c``. Surfaces coloured
+  on the surface (printed textures, part colours) carry linear sRGB vertex
+  colours, which Mitsuba upsamples its own way (Jakob & Hanika 2019), not by
+  Mallett & Yuksel: the two spectra of one sRGB colour are metamers under
+  D65 for the eye, not for a camera, so there colours differ from the
+  raycast's (for the ColorChecker's colours by up to 3 ΔE00 under D65, up
+  to 7 under FL11).
+- **RGB model**: linear sRGB albedo and each light's linear sRGB colour
+  (:func:`sim.spectra.spectrum_rgb`), as the raycast backend.
+
+Materials: diffuse; a part with a Blinn-Phong weight ``specular > 0`` is a
+blend of its diffuse (reflectance divided by ``1 - specular``, so its
+diffuse albedo stays exact) and, with weight ``specular``, a white rough
+mirror whose Beckmann roughness ``α = sqrt(2 / (n + 2))`` matches the lobe
+of exponent ``n = shininess`` (that lobe also mirrors the ambient light and
+other surfaces, which the raycast's does not). Vertex colours are sampled with
+:func:`sim.render.scene.albedo_at` at the corners of each face (faces split
+apart, so colours follow them) after splitting edges to at most
+``TEXTURE_EDGE_MM``.
+
+Ground truth: an AOV pass at one sample per pixel gives the world position
+(planar depth follows exactly, with no near-clip offset), the geometric
+normal and the shape index; shape indices differ between variants, so each
+is matched to its surface by where its hits lie.
 """
 
 from __future__ import annotations
 
 import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
 import trimesh
 
-from sim.defaults import LLVM_LIBRARY, MITSUBA_FAR, MITSUBA_MAX_DEPTH, MITSUBA_NEAR, MITSUBA_SPP
-from sim.lighting import kelvin_to_rgb
+from sim.config import LightingSpec
+from sim.defaults import (
+    LLVM_LIBRARY,
+    MITSUBA_FAR,
+    MITSUBA_MAX_DEPTH,
+    MITSUBA_NEAR,
+    MITSUBA_SPP,
+    MITSUBA_STEP_RAMP,
+    TEXTURE_EDGE_MM,
+)
 from sim.render import RenderOutput, RenderScene
-from sim.render.scene import Part, scene_parts
-from texrel.bop import write_model_ply
+from sim.render.scene import Part, albedo_at, scene_parts
+from sim.spectra import (
+    WAVELENGTHS,
+    camera_sensitivities,
+    illuminant,
+    mallett_basis,
+    spectrum_rgb,
+)
 from texrel.camera import Camera
 from texrel.errors import TexrelError
 
@@ -34,23 +89,216 @@ import mitsuba as mi
 __all__ = ["MitsubaRenderer", "choose_variant"]
 
 MI_FROM_CV = np.diag([-1.0, -1.0, 1.0, 1.0])  # Mitsuba cameras: x left, y up, z forward
+VARIANTS = {  # colour model -> (fast, fallback) variants
+    "spectral": ("llvm_ad_spectral", "scalar_spectral"),
+    "rgb": ("llvm_ad_rgb", "scalar_rgb"),
+}
+BANDS = ("band0_red", "band1_green", "band2_blue")  # specfilm channels sort by name
 
 
-def choose_variant() -> str:
-    """``llvm_ad_rgb`` if it initialises here, else ``scalar_rgb``."""
+def choose_variant(model: str) -> str:
+    """Set and return the fastest Mitsuba variant of colour ``model``
+    (``spectral`` or ``rgb``) that initialises here: LLVM, else scalar."""
+    fast, fallback = VARIANTS[model]
     if Path(os.environ["DRJIT_LIBLLVM_PATH"]).is_file():
         try:
-            mi.set_variant("llvm_ad_rgb")
-            return "llvm_ad_rgb"
+            mi.set_variant(fast)
+            return fast
         except (ImportError, RuntimeError):
             pass
-    mi.set_variant("scalar_rgb")
-    return "scalar_rgb"
+    mi.set_variant(fallback)
+    return fallback
 
 
-def _write_ply(path: Path, part: Part) -> None:
-    mesh = trimesh.Trimesh(part.vertices, part.faces, process=False)
-    write_model_ply(path, part.vertices, part.faces, mesh.vertex_normals)  # the BSDF colours it
+def _variant_model(variant: str) -> str:
+    """The colour model a Mitsuba variant renders."""
+    for model in VARIANTS:
+        if variant.endswith(f"_{model}"):
+            return model
+    raise TexrelError(
+        f"mitsuba variant {variant!r} renders neither rgb nor spectral colour;"
+        f" use one of {[v for pair in VARIANTS.values() for v in pair]}"
+    )
+
+
+def _step_spectrum(values) -> dict:
+    """A Mitsuba ``irregular`` spectrum of values (L,) on the spectral grid,
+    constant across the bin of width Δλ around each grid wavelength.
+
+    The steps rise over ``MITSUBA_STEP_RAMP`` nm, so ``∫ f g h dλ`` of such spectra
+    is ``Δλ · Σ f g h`` up to a relative ``MITSUBA_STEP_RAMP / Δλ``. An all-zero
+    spectrum is a ``uniform`` 0 (Mitsuba refuses a tabulated one).
+    """
+    values = np.asarray(values, np.float64)
+    if not values.any():
+        return {"type": "uniform", "value": 0.0}
+    half = (WAVELENGTHS[1] - WAVELENGTHS[0]) / 2
+    edges = np.append(WAVELENGTHS - half, WAVELENGTHS[-1] + half)
+    # each bin holds its value from just after its lower edge to its upper edge
+    ramp = MITSUBA_STEP_RAMP / 2
+    wavelengths = np.ravel([edges[:-1] + ramp, edges[1:] - ramp], order="F")
+    return {
+        "type": "irregular",
+        "wavelengths": ", ".join(f"{w:.6f}" for w in wavelengths),
+        "values": ", ".join(f"{v:.9g}" for v in np.repeat(values, 2)),
+    }
+
+
+def _mean_light(lighting: LightingSpec) -> np.ndarray:
+    """(L,) the mean of a preset's illuminant spectra (each of luminance 1)."""
+    return np.mean([illuminant(name) for name in lighting.spectra], axis=0)
+
+
+def _light(name: str, intensity: float, mean: np.ndarray | None) -> dict:
+    """A Mitsuba colour of a light of spectrum ``name``: linear sRGB (``mean``
+    None, the RGB model), else its illuminant relative to the preset's
+    ``mean`` (L,) (zero where the mean is)."""
+    if mean is None:
+        return {"type": "rgb", "value": (intensity * spectrum_rgb(name)).tolist()}
+    e = illuminant(name)
+    return _step_spectrum(intensity * np.divide(e, mean, out=np.zeros_like(e), where=mean > 0))
+
+
+def _emitters(lighting: LightingSpec, mean: np.ndarray | None) -> dict:
+    """The preset's lights as Mitsuba emitters (colours as :func:`_light`)."""
+    out = {
+        "ambient": {
+            "type": "constant",
+            "radiance": _light(lighting.ambient_spectrum, lighting.ambient_intensity, mean),
+        }
+    }
+    for j, light in enumerate(lighting.lights):
+        colour = _light(light.spectrum, light.intensity, mean)
+        if light.kind == "point":
+            out[f"light{j}"] = {
+                "type": "point",
+                "position": list(light.position),
+                "intensity": colour,
+            }
+        else:
+            h = light.size / 2
+            to_world = (
+                mi.ScalarTransform4f().translate(list(light.position))
+                @ mi.ScalarTransform4f().scale([h, h, 1.0])
+                @ mi.ScalarTransform4f().rotate([1, 0, 0], 180)
+            )  # face down
+            out[f"light{j}"] = {
+                "type": "rectangle",
+                "to_world": to_world,
+                "emitter": {"type": "area", "radiance": colour},
+            }
+    return out
+
+
+def _coloured_mesh(part: Part) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A part's mesh with its linear albedo as Mitsuba draws it.
+
+    Parameters
+    ----------
+    part : Part
+
+    Returns
+    -------
+    vertices : (n, 3) float64, world (m).
+    faces : (m, 3) int64.
+    albedo : (1, 3) float64 for a part of one colour (its own mesh), else
+        (n, 3) per vertex: the part's faces split to edges of at most
+        ``TEXTURE_EDGE_MM``, each with its own three corners, coloured
+        by :func:`albedo_at` with the face's normal.
+    """
+    if part.albedo is not None:
+        return part.vertices, part.faces, part.albedo[None]
+    v, f = trimesh.remesh.subdivide_to_size(part.vertices, part.faces, TEXTURE_EDGE_MM / 1000)
+    pts = v[f].reshape(-1, 3)
+    normals = np.repeat(trimesh.Trimesh(v, f, process=False).face_normals, 3, axis=0)
+    albedo = albedo_at(part, pts, normals)
+    if np.all(albedo == albedo[0]):
+        return part.vertices, part.faces, albedo[:1]
+    return pts, np.arange(len(pts)).reshape(-1, 3), albedo
+
+
+def _bsdf(part: Part, albedo: np.ndarray, spectral: bool) -> dict:
+    """The Mitsuba BSDF of a part whose albedo is ``albedo`` (1 or n, 3)
+    (:func:`_coloured_mesh`): diffuse, blended with a rough white mirror
+    when ``part.specular > 0``."""
+    gain = 1.0 / (1.0 - part.specular)  # the blend's diffuse weight is 1 - specular
+    if len(albedo) > 1:
+        reflectance = {"type": "mesh_attribute", "name": "vertex_color", "scale": gain}
+    elif not spectral:
+        reflectance = {"type": "rawconstant", "value": (gain * albedo[0]).tolist()}  # may pass 1
+    elif part.reflectance is not None:
+        reflectance = _step_spectrum(gain * part.reflectance)
+    else:
+        reflectance = _step_spectrum(gain * albedo[0] @ mallett_basis())
+    diffuse = {"type": "diffuse", "reflectance": reflectance}
+    if part.specular == 0:
+        return diffuse
+    return {
+        "type": "blendbsdf",
+        "weight": float(part.specular),
+        "bsdf_0": diffuse,
+        "bsdf_1": {
+            "type": "roughconductor",
+            "material": "none",
+            "distribution": "beckmann",
+            "alpha": float(np.sqrt(2.0 / (part.shininess + 2.0))),
+        },
+    }
+
+
+def _mesh(name: str, vertices, faces, bsdf_dict: dict | None = None, colours=None):
+    """A Mitsuba mesh (face normals) with an optional BSDF and vertex colours."""
+    props = mi.Properties()
+    if bsdf_dict is not None:
+        props["bsdf"] = mi.load_dict(bsdf_dict)
+    mesh = mi.Mesh(name, len(vertices), len(faces), props=props)
+    params = mi.traverse(mesh)
+    params["vertex_positions"] = np.ravel(vertices).astype(np.float32)
+    params["faces"] = np.ravel(faces).astype(np.uint32)
+    params.update()
+    if colours is not None:  # the spectral variants store their upsampling
+        mesh.add_attribute("vertex_color", 3, np.ravel(colours).astype(np.float32).tolist())
+    return mesh
+
+
+def _bands(sensitivities: np.ndarray, mean: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The specfilm bands of a camera under lights relative to ``mean``.
+
+    Parameters
+    ----------
+    sensitivities : (3, L) float, the camera's (:func:`camera_sensitivities`).
+    mean : (L,) float, the preset's mean light (:func:`_mean_light`).
+
+    Returns
+    -------
+    bands : (3, L) float64
+        ``S_c · mean``, each scaled to sum 1, so that each channel draws
+        its share of wavelength samples where it records the light.
+    gains : (3,) float64
+        What turns the film's channels into raw signals: ``Σ S_c · mean / Δλ``.
+    """
+    weighted = np.asarray(sensitivities) * mean
+    total = weighted.sum(axis=1)
+    return weighted / total[:, None], total / (WAVELENGTHS[1] - WAVELENGTHS[0])
+
+
+def _film(camera: Camera, spectral_bands: np.ndarray | None = None) -> dict:
+    """A film of the camera's size: linear RGB, or the three ``spectral_bands``
+    (3, L) of :func:`_bands`."""
+    film = {"width": camera.width, "height": camera.height, "rfilter": {"type": "box"}}
+    if spectral_bands is None:
+        return {"type": "hdrfilm", "pixel_format": "rgb", **film}
+    channels = dict(zip(BANDS, map(_step_spectrum, spectral_bands), strict=True))
+    return {"type": "specfilm", **film, **channels}
+
+
+def _sampler(spp: int) -> dict:
+    """One sample: the pixel centre, where the other backends sample too;
+    more: multi-jittered (Mitsuba 3.9's stratified sampler at 16 spp biases
+    spectral renders by about 10 %, seed or not)."""
+    if spp == 1:
+        return {"type": "stratified", "sample_count": 1, "jitter": False}
+    return {"type": "multijitter", "sample_count": spp}
 
 
 class MitsubaRenderer:
@@ -61,89 +309,82 @@ class MitsubaRenderer:
     spp : int
         Samples per pixel of the colour pass.
     variant : str or None
-        A Mitsuba variant; None picks :func:`choose_variant`.
+        A Mitsuba variant, rgb for cells of the RGB colour model and
+        spectral for the spectral one; None picks :func:`choose_variant`
+        for each cell's model.
+
+    Raises
+    ------
+    TexrelError
+        For a variant that is not available, or renders neither rgb nor
+        spectral colour.
     """
 
     name = "mitsuba"
 
     def __init__(self, spp: int = MITSUBA_SPP, variant: str | None = None):
-        if variant is None:
-            self.variant = choose_variant()
-        else:
+        if variant is not None:
+            _variant_model(variant)
             try:
                 mi.set_variant(variant)
             except (ImportError, AttributeError, RuntimeError) as exc:
                 raise TexrelError(f"mitsuba variant {variant!r} is not available ({exc})") from None
-            self.variant = variant
+        self.variant = variant
         self.spp = int(spp)
         self._scene: RenderScene | None = None
+        self._built: str | None = None
+        self._mean: np.ndarray | None = None  # the spectral model's mean light
+
+    def _set_variant(self, scene: RenderScene) -> str:
+        """Set (and return) the variant for the scene's colour model."""
+        model = scene.cell.colour.model
+        if self.variant is None:
+            return choose_variant(model)
+        if _variant_model(self.variant) != model:
+            raise TexrelError(
+                f"mitsuba variant {self.variant!r} cannot render the {model!r} colour model"
+            )
+        mi.set_variant(self.variant)
+        return self.variant
 
     def prepare(self, scene: RenderScene) -> None:
-        """Turn the scene's surfaces into Mitsuba shapes (done once per scene)."""
-        if scene is self._scene:
+        """Set the scene's variant and turn its surfaces into Mitsuba shapes
+        (done once per scene and variant)."""
+        variant = self._set_variant(scene)
+        if scene is self._scene and variant == self._built:
             return
+        spectral = _variant_model(variant) == "spectral"
+        self._mean = _mean_light(scene.lighting) if spectral else None
         self._parts = scene_parts(scene)
-        shapes, emitters = {}, {}
-        with tempfile.TemporaryDirectory(prefix="texrel-mitsuba-") as tmp:
-            for k, part in enumerate(self._parts):
-                path = Path(tmp) / f"part{k:04d}.ply"
-                _write_ply(path, part)
-                shapes[f"part{k:04d}"] = {
-                    "type": "ply",
-                    "filename": str(path),
-                    "face_normals": True,
-                    "bsdf": {
-                        "type": "diffuse",
-                        "reflectance": {"type": "rgb", "value": part.mean_albedo.tolist()},
-                    },
-                }
-            lighting = scene.lighting
-            ambient = lighting.ambient_intensity * kelvin_to_rgb(lighting.ambient_temperature)
-            emitters["ambient"] = {
-                "type": "constant",
-                "radiance": {"type": "rgb", "value": ambient.tolist()},
+        shapes, bare = {}, {}
+        for k, part in enumerate(self._parts):
+            vertices, faces, albedo = _coloured_mesh(part)
+            colours = albedo if len(albedo) > 1 else None
+            shapes[f"part{k:04d}"] = _mesh(
+                f"part{k:04d}", vertices, faces, _bsdf(part, albedo, spectral), colours
+            )
+            bare[f"part{k:04d}"] = _mesh(f"part{k:04d}", part.vertices, part.faces)
+        self._colour = mi.load_dict(
+            {
+                "type": "scene",
+                **shapes,
+                **_emitters(scene.lighting, self._mean),
+                "integrator": {"type": "path", "max_depth": MITSUBA_MAX_DEPTH},
             }
-            for j, light in enumerate(lighting.lights):
-                rgb = (light.intensity * kelvin_to_rgb(light.temperature)).tolist()
-                if light.kind == "point":
-                    emitters[f"light{j}"] = {
-                        "type": "point",
-                        "position": list(light.position),
-                        "intensity": {"type": "rgb", "value": rgb},
-                    }
-                else:
-                    h = light.size / 2
-                    to_world = (
-                        mi.ScalarTransform4f.translate(list(light.position))
-                        @ mi.ScalarTransform4f.scale([h, h, 1.0])
-                        @ mi.ScalarTransform4f.rotate([1, 0, 0], 180)
-                    )  # face down
-                    emitters[f"light{j}"] = {
-                        "type": "rectangle",
-                        "to_world": to_world,
-                        "emitter": {"type": "area", "radiance": {"type": "rgb", "value": rgb}},
-                    }
-            self._colour = mi.load_dict(
-                {
-                    "type": "scene",
-                    **shapes,
-                    **emitters,
-                    "integrator": {"type": "path", "max_depth": MITSUBA_MAX_DEPTH},
-                }
-            )
-            self._aov = mi.load_dict(
-                {
-                    "type": "scene",
-                    **shapes,
-                    "integrator": {
-                        "type": "aov",
-                        "aovs": "pos:position,nn:geo_normal,si:shape_index",
-                    },
-                }
-            )
-        self._scene = scene
+        )
+        self._aov = mi.load_dict(
+            {
+                "type": "scene",
+                **bare,
+                "integrator": {
+                    "type": "aov",
+                    "aovs": "pos:position,nn:geo_normal,si:shape_index",
+                },
+            }
+        )
+        self._scene, self._built = scene, variant
 
-    def _sensor(self, camera: Camera, spp: int):
+    def _sensor(self, camera: Camera, film: dict, spp: int):
         K, w, h = camera.K, camera.width, camera.height
         if not np.isclose(K[0, 0], K[1, 1]) or K[0, 1] != 0:
             raise TexrelError(
@@ -161,15 +402,8 @@ class MitsubaRenderer:
                 "near_clip": MITSUBA_NEAR,
                 "far_clip": MITSUBA_FAR,
                 "to_world": to_world,
-                "film": {
-                    "type": "hdrfilm",
-                    "width": w,
-                    "height": h,
-                    "pixel_format": "rgb",
-                    "rfilter": {"type": "box"},
-                },
-                # one sample: the pixel centre, where the other backends sample too
-                "sampler": {"type": "stratified", "sample_count": spp, "jitter": spp > 1},
+                "film": film,
+                "sampler": _sampler(spp),
             }
         )
 
@@ -210,8 +444,14 @@ class MitsubaRenderer:
         """Render ``scene`` as ``camera`` sees it."""
         self.prepare(scene)
         h, w = camera.height, camera.width
-        rgb = np.array(mi.render(self._colour, sensor=self._sensor(camera, self.spp)))
-        aov = np.array(mi.render(self._aov, sensor=self._sensor(camera, 1)))
+        film, gains = _film(camera), np.ones(3)
+        if self._mean is not None:
+            sens = camera_sensitivities(scene.cell.camera_model(camera.name))
+            spectral_bands, gains = _bands(sens, self._mean)
+            film = _film(camera, spectral_bands)
+        rgb = np.array(mi.render(self._colour, sensor=self._sensor(camera, film, self.spp)))
+        rgb = rgb[..., :3] * gains
+        aov = np.array(mi.render(self._aov, sensor=self._sensor(camera, _film(camera), 1)))
         pos, normal, index = aov[..., :3], aov[..., 3:6], np.rint(aov[..., 6]).astype(np.int64)
         hit = index > 0
         local = (pos - camera.centre) @ camera.world_from_camera[:3, :3]
@@ -221,7 +461,7 @@ class MitsubaRenderer:
         n[~hit] = 0.0
         rgb[~hit] = 0.0
         return RenderOutput(
-            rgb[..., :3].astype(np.float32).reshape(h, w, 3),
+            rgb.astype(np.float32).reshape(h, w, 3),
             depth,
             n.astype(np.float32),
             self._instances(pos, index),

@@ -5,7 +5,8 @@ flipped y axis accounted for), the depth buffer is linearised to planar z,
 and the segmentation buffer becomes the instance map. TinyRenderer has one
 directional light: the preset's strongest light gives its direction and
 colour, the ambient term the ambient coefficient. Surfaces are drawn in
-their part's mean colour (TinyRenderer has no per-pixel materials here), and
+their part's mean colour as the camera records it under that light, relative
+to a white (TinyRenderer has no per-pixel materials or spectra here), and
 normals come from the depth buffer by finite differences, as TinyRenderer
 returns none.
 """
@@ -16,9 +17,8 @@ import numpy as np
 import pybullet
 
 from sim.defaults import PYBULLET_DIFFUSE, PYBULLET_FAR, PYBULLET_NEAR, PYBULLET_SPECULAR
-from sim.lighting import kelvin_to_rgb
 from sim.render import RenderOutput, RenderScene
-from sim.render.scene import scene_parts
+from sim.render.scene import part_responses, scene_parts
 from texrel.camera import Camera
 from texrel.colour import linear_to_srgb, srgb_to_linear
 
@@ -77,6 +77,7 @@ class PybulletRenderer:
         self.shadows = shadows
         self._client = pybullet.connect(pybullet.DIRECT)
         self._scene: RenderScene | None = None
+        self._model: str | None = None
         self._body_instance: dict[int, int] = {}
 
     def close(self) -> None:
@@ -85,17 +86,27 @@ class PybulletRenderer:
             pybullet.disconnect(self._client)
             self._client = None
 
-    def prepare(self, scene: RenderScene) -> None:
-        """Load the scene's surfaces as visual shapes (done once per scene)."""
-        if scene is self._scene:
+    def prepare(self, scene: RenderScene, camera: str | None = None) -> None:
+        """Load the scene's surfaces as visual shapes, coloured as camera
+        ``camera`` (by default the first RGBD camera) records them under the
+        strongest light (done once per scene and camera make)."""
+        camera = camera or scene.cell.rgbd_cameras()[0].name
+        model = scene.cell.camera_model(camera)
+        if scene is self._scene and model == self._model:
             return
         cid = self._client
         pybullet.resetSimulation(physicsClientId=cid)
         self._body_instance = {}
-        for part in scene_parts(scene):
+        parts = scene_parts(scene)
+        lighting = scene.lighting
+        s = lighting.spectra.index(_strongest(lighting.lights).spectrum)
+        responses, maps = part_responses(parts, scene.cell, lighting.spectra, camera)
+        white = maps[s].sum(axis=0)
+        self._light_colour = white / white.max()
+        for part, response in zip(parts, responses[:, s], strict=True):
             # TinyRenderer colours are display (sRGB) values; flat faces need
             # their own vertices so that each carries its face's normal
-            rgb = linear_to_srgb(np.clip(part.mean_albedo, 0.0, 1.0))
+            rgb = linear_to_srgb(np.clip(response / white, 0.0, 1.0))
             tris = part.vertices[part.faces]
             normals = np.cross(tris[:, 1] - tris[:, 0], tris[:, 2] - tris[:, 0])
             normals /= np.linalg.norm(normals, axis=1, keepdims=True)
@@ -110,15 +121,13 @@ class PybulletRenderer:
             )
             body = pybullet.createMultiBody(baseVisualShapeIndex=shape, physicsClientId=cid)
             self._body_instance[body] = part.instance
-        self._scene = scene
+        self._scene, self._model = scene, model
 
     def _light(self, scene: RenderScene) -> dict:
-        lights = scene.lighting.lights
-        key = max(lights, key=lambda lt: lt.intensity * (lt.size**2 if lt.kind == "area" else 1))
-        rgb = kelvin_to_rgb(key.temperature)
+        key = _strongest(scene.lighting.lights)
         return {
             "lightDirection": list(key.position),  # towards the light from the origin
-            "lightColor": (rgb / rgb.max()).tolist(),
+            "lightColor": self._light_colour.tolist(),
             "lightDistance": float(np.linalg.norm(key.position)),
             "lightAmbientCoeff": float(np.clip(scene.lighting.ambient_intensity, 0.0, 1.0)),
             "lightDiffuseCoeff": PYBULLET_DIFFUSE,
@@ -128,7 +137,7 @@ class PybulletRenderer:
 
     def render(self, scene: RenderScene, camera: Camera) -> RenderOutput:
         """Render ``scene`` as ``camera`` sees it."""
-        self.prepare(scene)
+        self.prepare(scene, camera.name)
         w, h = camera.width, camera.height
         view = GL_FROM_CV @ camera.camera_from_world
         proj = opengl_projection(camera, PYBULLET_NEAR, PYBULLET_FAR)
@@ -157,3 +166,8 @@ class PybulletRenderer:
         return RenderOutput(
             rgb.astype(np.float32), depth, normals_from_depth(camera, depth), instances
         )
+
+
+def _strongest(lights):
+    """The light of most power (an area light's intensity is per unit area)."""
+    return max(lights, key=lambda lt: lt.intensity * (lt.size**2 if lt.kind == "area" else 1))

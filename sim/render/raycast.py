@@ -4,8 +4,11 @@ Primary rays give depth, normals and instances; colour is ambient plus, per
 light sample, Lambertian diffuse and a normalised Blinn-Phong specular term,
 masked by shadow rays (hard shadows by default, soft with ``soft_shadows``
 samples per side of an area light). Albedo comes from each surface's
-material, including printed textures. The same scene answers visibility
-queries (:meth:`RaycastRenderer.visible_from`),
+material, including printed textures. In the spectral colour model each
+(surface, light spectrum, camera channel) product is integrated over
+wavelength once (:func:`sim.render.scene.part_responses`), so direct light
+is exact per channel without rendering wavelength by wavelength. The same
+scene answers visibility queries (:meth:`RaycastRenderer.visible_from`),
 which the sensor models use for projector shadows and interference.
 """
 
@@ -20,7 +23,7 @@ from sim.defaults import LUMA, SHADOW_OFFSET, TABLE_THICKNESS
 from sim.lighting import light_samples
 from sim.render import RenderOutput, RenderScene
 from sim.render import _kernels as K
-from sim.render.scene import Part, albedo_at, scene_parts
+from sim.render.scene import Part, albedo_at, part_responses, scene_parts
 from texrel.camera import Camera
 
 __all__ = ["RaycastRenderer"]
@@ -133,7 +136,7 @@ class RaycastRenderer:
             gid[found],
             hits["primitive_normals"].numpy()[found],
         )
-        rgb, albedo = self._shade(pts, n, view, part)
+        rgb, albedo = self._shade(pts, n, view, part, camera.name)
         R = camera.camera_from_world[:3, :3].astype(np.float32)
         image, depth, normals, instances = K.scatter(
             h * w, hit, rgb, t, n, part, R, self._instances
@@ -150,17 +153,21 @@ class RaycastRenderer:
             specular.reshape(h, w),
         )
 
-    def _shade(self, pts, n, view, part) -> tuple[np.ndarray, np.ndarray]:
-        """(k, 3) float32 linear radiance at hit points ``pts`` with normals
-        ``n``, and (k, 3) float32 their albedo."""
+    def _shade(self, pts, n, view, part, camera: str) -> tuple[np.ndarray, np.ndarray]:
+        """(k, 3) float32 linear signal of camera ``camera`` at hit points
+        ``pts`` with normals ``n``, and (k, 3) float32 their albedo."""
+        lights = light_samples(self._scene.lighting, self.soft_shadows)
+        const, maps = part_responses(self._parts, self._scene.cell, lights.spectra, camera)
         albedo = self._albedo[part]
+        resp = const.astype(np.float32)[part]
         on_objects = np.flatnonzero(self._instances[part] > 0)
         order = on_objects[np.argsort(part[on_objects], kind="stable")]
         cuts = np.flatnonzero(np.diff(part[order])) + 1
         for sel in np.split(order, cuts) if len(order) else ():
             p = self._parts[part[sel[0]]]
-            albedo[sel] = albedo_at(p, pts[sel], n[sel])
-        lights = light_samples(self._scene.lighting, self.soft_shadows)
+            if p.albedo is None:
+                albedo[sel] = albedo_at(p, pts[sel], n[sel])
+                resp[sel] = np.einsum("kj,sjc->ksc", albedo[sel], maps)
         visible = np.ones((len(lights.positions), len(pts)), bool)
         if self.shadows:
             visible = self.visible_from(lights.positions, pts, n)
@@ -168,14 +175,17 @@ class RaycastRenderer:
             pts,
             n,
             view,
-            albedo,
+            resp,
+            maps.sum(axis=1).astype(np.float32),
             self._specular[part],
             self._shininess[part],
             lights.positions.astype(np.float32),
-            lights.intensities.astype(np.float32),
+            lights.power.astype(np.float32),
+            lights.spectrum,
             lights.normals.astype(np.float32),
             visible,
-            lights.ambient.astype(np.float32),
+            np.float32(lights.ambient),
+            lights.ambient_spectrum,
         ), albedo
 
 

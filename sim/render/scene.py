@@ -1,9 +1,11 @@
 """The surfaces of a render scene, in world metres, shared by every backend.
 
 The table top (z = 0), the ColorChecker (a black board with 24 patches whose
-reflectances are the chart's published values, §III-C) and the placed
-objects, each as a triangle mesh with its material: a constant linear albedo
-or, for objects, colours looked up on the surface (parts, printed textures).
+linear albedos are the chart's published values and whose reflectance
+spectra are Ohta's measurements, §III-C) and the placed objects, each as a
+triangle mesh with its material: a constant linear albedo (and, where one is
+known, a reflectance spectrum) or, for objects, colours looked up on the
+surface (parts, printed textures).
 """
 
 from __future__ import annotations
@@ -15,13 +17,15 @@ import numpy as np
 import trimesh
 
 from sim import defaults as D
+from sim.lighting import channel_maps, reflectance_response
 from sim.objects import ObjectSpec, build_mesh, surface_colour
 from sim.render import RenderScene
+from sim.spectra import reflectance, reflectance_rgb
 from sim.textures import hex_to_rgb
 from texrel.camera import invert_pose, transform_points
 from texrel.colour import checker_reference, srgb_to_linear
 
-__all__ = ["Part", "albedo_at", "scene_parts", "silhouettes"]
+__all__ = ["Part", "albedo_at", "part_responses", "scene_parts", "silhouettes"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -36,6 +40,8 @@ class Part:
     instance : int
         Object instance index, 0 for the table and the checker.
     albedo : (3,) float64 linear RGB, or None when ``spec`` colours the surface.
+    reflectance : (L,) float64 or None
+        The spectrum of a constant surface; None: its albedo's upsampled one.
     spec : ObjectSpec or None
     world_from_object : (4, 4) float64 or None
     specular, shininess : float
@@ -47,6 +53,7 @@ class Part:
     faces: np.ndarray
     instance: int = 0
     albedo: np.ndarray | None = None
+    reflectance: np.ndarray | None = None
     spec: ObjectSpec | None = None
     world_from_object: np.ndarray | None = None
     specular: float = 0.0
@@ -80,6 +87,34 @@ def albedo_at(part: Part, pts: np.ndarray, normals: np.ndarray) -> np.ndarray:
     return srgb_to_linear(surface_colour(part.spec, local, local_n))
 
 
+def part_responses(parts, cell, names, camera: str) -> tuple[np.ndarray, np.ndarray]:
+    """What camera ``camera`` records from each part under a unit light of each spectrum.
+
+    Parameters
+    ----------
+    parts : sequence of Part
+    cell : CellSpec
+    names : tuple of S spectrum names
+    camera : str
+
+    Returns
+    -------
+    responses : (P, S, 3) float64
+        Per part with a constant albedo, its channels; in the spectral model
+        from its reflectance spectrum where it has one. (Parts coloured on
+        the surface get ``albedo_at(...) @ maps`` per point.)
+    maps : (S, 3, 3) float64, :func:`sim.lighting.channel_maps`.
+    """
+    maps = channel_maps(cell, names, camera)
+    albedo = np.array([p.mean_albedo for p in parts])
+    out = np.einsum("pj,sjc->psc", albedo, maps)
+    if cell.colour.model == "spectral":
+        for k, part in enumerate(parts):
+            if part.reflectance is not None:
+                out[k] = reflectance_response(cell, names, camera, part.reflectance)
+    return out, maps
+
+
 def _box(size, centre_z=0.0) -> trimesh.Trimesh:
     mesh = trimesh.creation.box(size)
     mesh.apply_translation([0.0, 0.0, centre_z])
@@ -87,7 +122,9 @@ def _box(size, centre_z=0.0) -> trimesh.Trimesh:
 
 
 @lru_cache(maxsize=8)
-def _checker_parts(world_from_checker: tuple, scale: float, thickness: float) -> tuple[Part, ...]:
+def _checker_parts(
+    world_from_checker: tuple, scale: float, thickness: float, chart: bytes | None
+) -> tuple[Part, ...]:
     from texrel.capture import CheckerGeometry
 
     T = np.array(world_from_checker).reshape(4, 4)
@@ -103,14 +140,27 @@ def _checker_parts(world_from_checker: tuple, scale: float, thickness: float) ->
         )
     ]
     names, rgb = checker_reference()
+    spectra = [reflectance(f"{D.CHECKER_SPECTRA}/{name}") for name in names]
+    if chart is not None:
+        spectra = np.frombuffer(chart).reshape(24, -1)
+        names = [f"test sample {k}" for k in range(24)]
+        rgb = np.clip(reflectance_rgb(spectra), 0.0, 1.0)
     h = geom.patch_size / 2
     quad = np.array(
         [[-h, -h, D.PATCH_LIFT], [h, -h, D.PATCH_LIFT], [h, h, D.PATCH_LIFT], [-h, h, D.PATCH_LIFT]]
     )
     faces = np.array([[0, 1, 2], [0, 2, 3]])
-    for k, (centre, albedo) in enumerate(zip(geom.patch_centres_local(), rgb, strict=True)):
+    for k, centre in enumerate(geom.patch_centres_local()):
         verts = transform_points(T, quad + centre)
-        parts.append(Part(f"patch_{k:02d} {names[k]}", verts, faces, albedo=albedo.copy()))
+        parts.append(
+            Part(
+                f"patch_{k:02d} {names[k]}",
+                verts,
+                faces,
+                albedo=rgb[k].copy(),
+                reflectance=spectra[k],
+            )
+        )
     return tuple(parts)
 
 
@@ -126,24 +176,29 @@ def scene_parts(scene: RenderScene) -> list[Part]:
             table.vertices,
             table.faces,
             albedo=srgb_to_linear(hex_to_rgb(cell.table_colour)),
+            reflectance=reflectance(cell.table_spectrum) if cell.table_spectrum else None,
             specular=D.TABLE_SPECULAR,
             shininess=D.TABLE_SHININESS,
         )
     ]
     if cell.checker is not None:
         geom = cell.checker.geometry()
+        chart = None if scene.chart is None else np.asarray(scene.chart, np.float64).tobytes()
         parts += _checker_parts(
-            tuple(geom.world_from_checker.ravel()), geom.scale, cell.checker.thickness
+            tuple(geom.world_from_checker.ravel()), geom.scale, cell.checker.thickness, chart
         )
     for k, obj in enumerate(scene.objects, start=1):
         mesh = build_mesh(obj.spec)
         verts = transform_points(obj.world_from_object, mesh.vertices * 1e-3)
+        rho = reflectance(obj.spec.spectrum) if obj.spec.spectrum else None
         parts.append(
             Part(
                 f"object_{k} {obj.spec.name}",
                 verts,
                 np.asarray(mesh.faces),
                 instance=k,
+                albedo=None if rho is None else np.clip(reflectance_rgb(rho), 0.0, 1.0),
+                reflectance=rho,
                 spec=obj.spec,
                 world_from_object=obj.world_from_object,
                 specular=D.OBJECT_SPECULAR,

@@ -59,16 +59,21 @@ def raw_signal(rgb, mixing, electrons, gain, full_well, read_noise, noise, bayer
 
 
 @njit(parallel=True, cache=True, fastmath=True)
-def develop(raw, gains, top, srgb_lut):
-    """Raw codes (H, W, 3) to 8-bit sRGB: white-balance ``gains`` (3,), then
+def develop(raw, gains, matrix, top, srgb_lut):
+    """Raw codes (H, W, 3) to 8-bit sRGB as an image processor does:
+    white-balance ``gains`` (3,), the camera-to-sRGB ``matrix`` (3, 3), then
     the sRGB curve through ``srgb_lut`` (L,) uint8 of signal k / (L - 1)."""
     h, w = raw.shape[:2]
     last = len(srgb_lut) - 1
     out = np.empty((h, w, 3), np.uint8)
     for i in prange(h):
         for j in range(w):
+            r = raw[i, j, 0] * gains[0] / top
+            g = raw[i, j, 1] * gains[1] / top
+            b = raw[i, j, 2] * gains[2] / top
             for c in range(3):
-                s = min(raw[i, j, c] * gains[c] / top, 1.0)
+                s = matrix[c, 0] * r + matrix[c, 1] * g + matrix[c, 2] * b
+                s = min(max(s, 0.0), 1.0)
                 out[i, j, c] = srgb_lut[int(s * last + 0.5)]
     return out
 

@@ -1,17 +1,24 @@
 """Colour camera response (paper §III-C, §IV-C): from scene radiance to 8-bit sRGB.
 
 The lens blurs the image slightly (a Gaussian point-spread of σ px), distorts
-it (Brown–Conrady) and dims its corners (cos⁴ vignetting). Each camera mixes
-colours through its own 3×3 crosstalk matrix (the filters' overlap) and has
-its own white-balance error (so two sensors record the same surface
-differently, the reason for per-sensor calibration). Auto exposure aims the
-mean luma at a target number of electrons; the exposure time is capped at one
-frame time, and beyond that the analogue gain rises, so a dark scene collects
-fewer photons and is noisier. Then clipping at full well, shot and read noise
-(one Gaussian of variance e + read², in electrons), the gain, a 12-bit ADC on
-a Bayer mosaic (RGGB), OpenCV's demosaicing, white balance, the sRGB curve and
-8-bit quantisation. A vibrating Kinect's image is also blurred along a
-random direction.
+it (Brown–Conrady) and dims its corners (cos⁴ vignetting). Auto exposure aims
+the mean luma at a target number of electrons; the exposure time is capped at
+one frame time, and beyond that the analogue gain rises, so a dark scene
+collects fewer photons and is noisier. Then clipping at full well, shot and
+read noise (one Gaussian of variance e + read², in electrons), the gain, a
+12-bit ADC on a Bayer mosaic (RGGB) and OpenCV's demosaicing. The image
+processor then white-balances, applies the camera-to-sRGB matrix and the sRGB
+curve, and quantises to 8 bits. A vibrating Kinect's image is also blurred
+along a random direction.
+
+In the spectral colour model the renderer already gives each camera's raw
+channels (its sensitivities), the white balance is fixed for one illuminant
+or grey-world per image, and the matrix is the camera's own
+(:func:`sim.spectra.colour_matrix`). In the RGB model each camera mixes
+linear sRGB through its own 3×3 crosstalk (the filters' overlap) and the
+matrix is the identity. Either way each camera has its own white-balance
+error, so two sensors record the same surface differently, the reason for
+per-sensor calibration.
 """
 
 from __future__ import annotations
@@ -23,14 +30,23 @@ from functools import lru_cache
 import cv2
 import numpy as np
 
-from sim.config import EffectsSpec, SensorSpec
+from sim import spectra
+from sim.config import CellSpec, EffectsSpec, SensorSpec
 from sim.defaults import LUMA as _LUMA
 from sim.defaults import RAW_BITS, SRGB_LUT_SIZE
 from sim.sensors._kernels import develop, raw_signal
 from sim.sensors.lens import distort, vignetting
 from texrel.colour import linear_to_srgb
 
-__all__ = ["LUMA", "Exposure", "Response", "auto_exposure", "camera_response", "expose"]
+__all__ = [
+    "LUMA",
+    "Exposure",
+    "Response",
+    "auto_exposure",
+    "camera_response",
+    "expose",
+    "grey_world",
+]
 
 LUMA = np.array(_LUMA)
 TOP = 2**RAW_BITS - 1
@@ -38,20 +54,41 @@ TOP = 2**RAW_BITS - 1
 
 @dataclass(frozen=True)
 class Response:
-    """One camera's colour behaviour: ``mixing`` (3, 3) applied to linear RGB,
-    then per-channel white-balance ``gains`` (3,)."""
+    """One camera's colour behaviour: ``mixing`` (3, 3) applied to the
+    rendered signal before the sensor, then per-channel white-balance
+    ``gains`` (3,), or None for grey-world gains per image, times the
+    camera's white-balance ``error`` (3,), then the camera-to-sRGB
+    ``matrix`` (3, 3)."""
 
     mixing: np.ndarray
-    gains: np.ndarray
+    gains: np.ndarray | None
+    matrix: np.ndarray
+    error: np.ndarray
+
+    def white_balance(self, mean: np.ndarray) -> np.ndarray:
+        """(3,) white-balance gains for an image whose mean signal after the
+        mixing is ``mean`` (3,)."""
+        return (self.gains if self.gains is not None else grey_world(mean)) * self.error
 
 
-def camera_response(name: str, sensors: SensorSpec) -> Response:
-    """The response of camera ``name``, drawn from the cell's seed and the name."""
+def camera_response(cell: CellSpec, name: str) -> Response:
+    """The response of camera ``name`` of ``cell``; its crosstalk (RGB model)
+    and white-balance error are drawn from the cell's sensor seed and the name."""
+    sensors, colour = cell.sensors, cell.colour
     rng = np.random.default_rng([sensors.seed, zlib.crc32(name.encode())])
     mixing = np.eye(3) + sensors.mixing * np.abs(rng.standard_normal((3, 3))) * (1 - np.eye(3))
     mixing /= mixing.sum(axis=1, keepdims=True)  # a grey stays grey before white balance
-    gains = 1.0 + sensors.white_balance_error * rng.standard_normal(3)
-    return Response(mixing, gains / gains.mean())
+    error = 1.0 + sensors.white_balance_error * rng.standard_normal(3)
+    error /= error.mean()
+    if colour.model == "rgb":
+        return Response(mixing, np.ones(3), np.eye(3), error)
+    model = cell.camera_model(name)
+    matrix = spectra.colour_matrix(model)
+    if colour.white_balance == "grey_world":
+        return Response(np.eye(3), None, matrix, error)
+    return Response(
+        np.eye(3), spectra.white_balance(model, colour.white_balance_light), matrix, error
+    )
 
 
 def _motion_blur(rgb: np.ndarray, length: float, rng: np.random.Generator) -> np.ndarray:
@@ -115,11 +152,13 @@ def expose(
     lens=None,
     K=None,
 ) -> tuple[np.ndarray, Exposure]:
-    """Record linear radiance as a camera would.
+    """Record the ideal pinhole image as a camera would.
 
     Parameters
     ----------
-    rgb : (H, W, 3) float linear radiance of the ideal pinhole image.
+    rgb : (H, W, 3) float
+        What the camera's channels receive (:class:`sim.render.RenderOutput`'s
+        ``rgb``): linear sRGB radiance (RGB model) or raw signal (spectral).
     response : Response
     sensors : SensorSpec
         Optical blur, full well, read noise, photon rate, exposure limit and target.
@@ -135,6 +174,7 @@ def expose(
     -------
     image : (H, W, 3) uint8 sRGB.
     exposure : Exposure
+        Metered on the mean luma after white balance and the colour matrix.
     """
     h, w, _ = rgb.shape
     rgb = np.asarray(rgb, np.float32)
@@ -147,8 +187,11 @@ def expose(
         if K is not None:
             rgb = rgb * vignetting(K, w, h)[..., None]
     mixing = response.mixing.astype(np.float32)
-    mean_luma = float(LUMA @ mixing @ rgb.reshape(-1, 3).mean(axis=0))
-    exp = auto_exposure(mean_luma, sensors, effects.exposure_limit)
+    matrix = response.matrix.astype(np.float32)
+    mean = mixing @ rgb.reshape(-1, 3).mean(axis=0, dtype=np.float64)
+    gains = response.white_balance(mean)
+    # metered on the processed image, as a camera's statistics are (after white balance)
+    exp = auto_exposure(float(LUMA @ matrix @ (gains * mean)), sensors, effects.exposure_limit)
     noise = rng.standard_normal((h, w, 3), dtype=np.float32)
     raw = raw_signal(
         np.ascontiguousarray(rgb),
@@ -163,4 +206,10 @@ def expose(
     )
     if effects.bayer:
         raw = cv2.demosaicing(raw.sum(axis=2, dtype=np.uint16), cv2.COLOR_BayerRGGB2RGB)
-    return develop(raw, response.gains.astype(np.float32), TOP, _srgb_lut()), exp
+    return develop(raw, gains.astype(np.float32), matrix, TOP, _srgb_lut()), exp
+
+
+def grey_world(mean: np.ndarray) -> np.ndarray:
+    """(3,) gains that make an image's channel means ``mean`` (3,) equal (green 1)."""
+    mean = np.asarray(mean, np.float64)
+    return mean[1] / np.maximum(mean, 1e-12)

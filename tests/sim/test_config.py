@@ -62,9 +62,9 @@ def test_the_default_cell_matches_the_paper_set_up():
     assert g.board_size == (0.279, 0.216)
 
 
-def test_lighting_presets_differ_in_intensity_temperature_and_direction():
+def test_lighting_presets_differ_in_intensity_spectrum_and_direction():
     presets = load_cell(SCENE).lighting
-    temps = {n: p.lights[0].temperature for n, p in presets.items()}
+    temps = {n: p.lights[0].spectrum for n, p in presets.items()}
     # radiant intensity (W/sr): an area light's radiance times its area
     power = {
         n: sum(lt.intensity * (lt.size**2 if lt.kind == "area" else 1.0) for lt in p.lights)
@@ -75,6 +75,7 @@ def test_lighting_presets_differ_in_intensity_temperature_and_direction():
         for n, p in presets.items()
     }
     assert len(set(temps.values())) == 3
+    assert temps["standard"].startswith(("FL", "LED"))  # a hall's light
     assert power["dark"] < power["standard"] < power["bright"]
     for a, b in itertools.combinations(dirs, 2):
         assert np.degrees(np.arccos(np.clip(dirs[a] @ dirs[b], -1, 1))) > 10
@@ -108,6 +109,31 @@ def test_lighting_presets_differ_in_intensity_temperature_and_direction():
             "temperature = 200.0 }",
             "lighting.dark.ambient.temperature",
             "200.0",
+        ),
+        (
+            'spectrum = "FL11" }',
+            'spectrum = "FL99" }',
+            "lighting.standard.ambient.spectrum",
+            "'FL99'",
+        ),
+        (
+            'spectrum = "D65" }',
+            'spectrum = "D65", temperature = 5000.0 }',
+            "lighting.bright.ambient.spectrum",
+            "either spectrum or temperature",
+        ),
+        ('model = "spectral"', 'model = "xyz"', "colour.model", "'xyz'"),
+        (
+            'white_balance_light = "FL11"',
+            'white_balance_light = "missing.csv"',
+            "colour.white_balance_light",
+            "missing.csv",
+        ),
+        (
+            'name = "head1"\n',
+            'name = "head1"\ncamera = "Canon"\n',
+            "heads[0].camera",
+            "'Canon'",
         ),
         ("scale = 1.0", "scale = 0.0", "checker.scale", "0.0"),
         ("reach = 0.8", "reach = -1", "robot.reach", "-1"),

@@ -7,23 +7,17 @@ import numpy as np
 import pytest
 
 from sim.cell import workspace
-from sim.config import load_cell
-from sim.lighting import kelvin_to_rgb
 from sim.objects import build_mesh, load_objects
 from sim.placement import Placer, place_table
 from sim.render import RenderOutput, RenderScene, SceneObject, create_renderer
 from sim.render.scene import silhouettes
+from sim.spectra import spectrum_rgb
 from texrel.camera import Camera, transform_points
 from texrel.colour import checker_reference
 from texrel.errors import TexrelError
 
 ROOT = Path(__file__).parents[2]
 OBJECT_IDS = (1, 52, 60, 70, 75)  # block, printed block, tube... duck, lego
-
-
-@pytest.fixture(scope="module")
-def cell():
-    return load_cell(ROOT / "scenes" / "workcell.toml")
 
 
 @pytest.fixture(scope="module")
@@ -153,16 +147,18 @@ def test_lighting_presets_shift_the_colour_of_white(cell, backend):
 
 
 def test_neutral_patches_stay_neutral_under_a_white_light(cell):
-    """Under one light, a patch reflects its albedo times the light's colour;
-    divided by the light's colour (a white light) the grey patches keep their
-    published, near-neutral reflectance: shading adds no colour cast."""
+    """RGB colour model: under one light, a patch reflects its albedo times
+    the light's colour; divided by the light's colour (a white light) the
+    grey patches keep their published, near-neutral reflectance: shading
+    adds no colour cast."""
+    cell = cell.with_colour(model="rgb")
     preset = cell.lighting["bright"]
     one_light = dataclasses.replace(
-        preset, lights=preset.lights[:1], ambient_temperature=preset.lights[0].temperature
+        preset, lights=preset.lights[:1], ambient_spectrum=preset.lights[0].spectrum
     )
     cam = cell.rgbd_cameras()[1]
     out = create_renderer("raycast").render(RenderScene(cell, one_light), cam)
-    light = kelvin_to_rgb(one_light.lights[0].temperature)
+    light = spectrum_rgb(one_light.lights[0].spectrum)
     _, reference = checker_reference()
     for index in range(18, 24):
         rgb = patch_rgb(cell, out, cam, index) / light
@@ -191,13 +187,15 @@ def test_silhouettes_cover_the_visible_pixels(cell, scene, renders):
         assert np.mean(full[k][visible]) > 0.999
 
 
-def test_kelvin_follows_the_planckian_locus():
+def test_blackbodies_follow_the_planckian_locus():
     sRGB = colour.RGB_COLOURSPACES["sRGB"]
     for T in (2900.0, 4000.0, 5000.0, 6500.0, 9000.0):
-        xy = colour.XYZ_to_xy(colour.RGB_to_XYZ(kelvin_to_rgb(T), sRGB))
+        xy = colour.XYZ_to_xy(colour.RGB_to_XYZ(spectrum_rgb(f"blackbody:{T:g}"), sRGB))
         assert np.abs(xy - colour.temperature.CCT_to_xy_Kang2002(T)).max() < 3e-3, T
-    warm, cool = kelvin_to_rgb(2900), kelvin_to_rgb(9000)
+    warm, cool = spectrum_rgb("blackbody:2900"), spectrum_rgb("blackbody:9000")
     assert warm[0] > warm[2] and cool[2] > cool[0]
+    # the CIE D series at 6504 K is D65's white: linear sRGB (1, 1, 1)
+    assert spectrum_rgb("daylight:6504") == pytest.approx(np.ones(3), abs=0.01)
 
 
 def test_checker_reference_matches_published_srgb():

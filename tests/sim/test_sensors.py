@@ -8,7 +8,7 @@ from sim.calibration import DepthDistortion, depth_distortion, units
 from sim.cell import sense, workspace
 from sim.config import load_cell
 from sim.defaults import DISPARITY_STEP, IR_DETECTION, VIBRATION_CONTRAST
-from sim.objects import ObjectSpec, load_objects
+from sim.objects import ObjectSpec
 from sim.placement import Placer, place_table
 from sim.render import RenderScene, SceneObject, create_renderer
 from sim.sensors.kinect import (
@@ -25,16 +25,6 @@ from texrel.colour import srgb_to_linear
 from texrel.stereo import sgbm_depth
 
 ROOT = Path(__file__).parents[2]
-
-
-@pytest.fixture(scope="module")
-def cell():
-    return load_cell(ROOT / "scenes" / "workcell.toml")
-
-
-@pytest.fixture(scope="module")
-def objects():
-    return load_objects(ROOT / "scenes" / "objects100.toml")
 
 
 def place(cell, specs, seed):
@@ -396,9 +386,10 @@ def patch(cell, img, cam, index):
 
 
 def test_two_cameras_record_the_same_grey_differently(cell):
-    a, b = (camera_response(n, cell.sensors) for n in ("kinect1", "kinect2"))
+    a, b = (camera_response(cell, n) for n in ("kinect1", "kinect2"))
     grey = np.full((1, 1, 3), 0.2)
-    assert not np.allclose(grey @ a.mixing.T * a.gains, grey @ b.mixing.T * b.gains, rtol=0.01)
+    seen = [grey @ r.mixing.T * r.white_balance(grey @ r.mixing.T) for r in (a, b)]
+    assert not np.allclose(*seen, rtol=0.01)
     assert np.allclose(a.mixing.sum(axis=1), 1.0)
     renderer = create_renderer("raycast")
     cam = cell.rgbd_cameras()[0]
@@ -413,7 +404,7 @@ def test_two_cameras_record_the_same_grey_differently(cell):
 def test_auto_exposure_holds_luma_while_chroma_shifts(cell):
     renderer = create_renderer("raycast")
     for cam in cell.rgbd_cameras():
-        response = camera_response(cam.name, cell.sensors)
+        response = camera_response(cell, cam.name)
         luma, chroma = [], []
         for preset in cell.lighting.values():
             out = renderer.render(RenderScene(cell, preset), cam)
@@ -429,10 +420,11 @@ def test_vibration_blurs_the_colour_image(cell):
     renderer = create_renderer("raycast")
     cam = cell.rgbd_cameras()[0]
     out = renderer.render(RenderScene(cell, cell.lighting["standard"]), cam)
-    response = camera_response(cam.name, cell.sensors)
+    response = camera_response(cell, cam.name)
     quiet = dataclasses.replace(cell.sensors, read_noise=0.0, full_well=1e9, optical_blur=0.0)
-    sharp, _ = expose(out.rgb, response, quiet, cell.effects, np.random.default_rng(2))
-    blurred, _ = expose(out.rgb, response, quiet, cell.effects, np.random.default_rng(2), blur=1.5)
+    free = cell.effects.without(["exposure_limit"])  # 1e9 electrons: no noise to speak of
+    sharp, _ = expose(out.rgb, response, quiet, free, np.random.default_rng(2))
+    blurred, _ = expose(out.rgb, response, quiet, free, np.random.default_rng(2), blur=1.5)
 
     def sharpness(img):
         g = img.astype(float).mean(axis=2)
@@ -450,7 +442,9 @@ def _green_sites(img: np.ndarray) -> np.ndarray:
 def test_image_noise_follows_shot_noise_from_the_photon_count(cell):
     # Poisson photon counts: var(e) = e, so after analogue gain g and white
     # balance w the linear signal m has var = (w g / full_well) m + const
-    response = camera_response("kinect1", cell.sensors)
+    # (the RGB colour model: no colour matrix mixes the channels' noise)
+    cell = cell.with_colour(model="rgb")
+    response = camera_response(cell, "kinect1")
     sensors = dataclasses.replace(cell.sensors, optical_blur=0.0)
     levels = np.linspace(0.01, 0.05, 8)  # radiance of 8 grey bands: dim, the gain rises
     rgb = np.broadcast_to(np.repeat(levels, 80)[None, :, None], (480, 640, 3)).astype(np.float32)
@@ -466,7 +460,7 @@ def test_image_noise_follows_shot_noise_from_the_photon_count(cell):
         means.append(lin.mean())
         variances.append(lin.var() - step**2 / 12)  # less 8-bit rounding
     slope = np.polyfit(means, variances, 1)[0]
-    model = response.gains[1] * exposure.gain / sensors.full_well
+    model = response.white_balance(np.ones(3))[1] * exposure.gain / sensors.full_well
     assert slope == pytest.approx(model, rel=0.15)
 
 
@@ -479,9 +473,11 @@ def _patch_snr(cell, img, cam, index) -> float:
 
 
 def test_the_dark_preset_is_noisier_than_the_bright_one(cell):
+    # the RGB colour model: no colour matrix mixes the channels' noise
+    cell = cell.with_colour(model="rgb")
     renderer = create_renderer("raycast")
     cam = cell.rgbd_cameras()[0]
-    response = camera_response(cam.name, cell.sensors)
+    response = camera_response(cell, cam.name)
     sensors = dataclasses.replace(cell.sensors, optical_blur=0.0)
     snr = {}
     for effects in (cell.effects, cell.effects.without(["exposure_limit"])):
@@ -494,8 +490,28 @@ def test_the_dark_preset_is_noisier_than_the_bright_one(cell):
     assert snr[False, "dark"] == pytest.approx(snr[False, "bright"], rel=0.2)
 
 
+def test_the_warm_dark_preset_starves_the_blue_channel(cell):
+    # spectral model, white balance fixed for FL11: under 2900 K the blue raw signal
+    # is a fraction of the red, the gain rises and the balance multiplies the
+    # blue's few electrons, so the developed blue of a grey is the noisiest
+    renderer = create_renderer("raycast")
+    cam = cell.rgbd_cameras()[0]
+    response = camera_response(cell, cam.name)
+    sensors = dataclasses.replace(cell.sensors, optical_blur=0.0)
+    snr, gain = {}, {}
+    for preset in ("dark", "bright"):
+        out = renderer.render(RenderScene(cell, cell.lighting[preset]), cam)
+        img, exposure = expose(out.rgb, response, sensors, cell.effects, np.random.default_rng(8))
+        uv, _ = cam.project(cell.checker.geometry().centres[22:23])  # neutral 3.5
+        u, v = np.rint(uv[0]).astype(int)
+        lin = srgb_to_linear(img[v - 5 : v + 6, u - 5 : u + 6].reshape(-1, 3) / 255.0)
+        snr[preset], gain[preset] = lin.mean(axis=0) / lin.std(axis=0), exposure.gain
+    assert gain["dark"] > 1.5 * gain["bright"]
+    assert snr["dark"][2] < 0.8 * snr["bright"][2] and snr["dark"][2] == snr["dark"].min()
+
+
 def test_bayer_mosaic_is_demosaiced_by_opencv(cell):
-    response = camera_response("kinect1", cell.sensors)
+    response = camera_response(cell, "kinect1")
     sensors = dataclasses.replace(cell.sensors, read_noise=0.0, full_well=1e9, optical_blur=0.0)
     effects = cell.effects.without(["exposure_limit"])  # 1e9 electrons: no noise to speak of
     rgb = np.zeros((480, 640, 3), np.float32)

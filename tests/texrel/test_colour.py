@@ -9,6 +9,7 @@ from texrel.colour import (
     CALIBRATIONS,
     calibrate,
     calibration_from_params,
+    chart_offset,
     checker_reference,
     fit_calibration,
     fit_linear_calibration,
@@ -19,6 +20,7 @@ from texrel.colour import (
     srgb_to_lab,
     srgb_to_linear,
 )
+from texrel.defaults import CHART_FIT
 from texrel.errors import TexrelError
 
 D65 = colour.CCS_ILLUMINANTS["CIE 1931 2 Degree Standard Observer"]["D65"]
@@ -108,13 +110,40 @@ def test_read_patches_averages_each_patch_and_refuses_an_unseen_checker():
     rgb = np.zeros((480, 640, 3), np.uint8)
     uv, _ = cam.project(checker.centres)
     for k, (u, v) in enumerate(np.rint(uv).astype(int)):
-        rgb[v - 12 : v + 13, u - 12 : u + 13] = [k * 10, 255 - k * 10, 7]
+        rgb[v - 16 : v + 17, u - 16 : u + 17] = [k * 10, 255 - k * 10, 7]
     view = View(cam, rgb, np.ones((480, 640), np.float32))
     patches = read_patches(view, checker)
     assert np.allclose(patches[:, 0], np.arange(24) * 10) and np.allclose(patches[:, 2], 7)
     away = Camera("c", K, 640, 480, look_at([0.0, -0.05, 0.6], [0.5, 0.4, 0.0]))
     with pytest.raises(TexrelError, match="out of frame"):
         read_patches(View(away, rgb, np.ones((480, 640), np.float32)), checker)
+
+
+@pytest.mark.parametrize("shift", [(0, 0), (6, -5), (-9, 8)])
+def test_read_patches_finds_a_chart_off_its_projection(shift):
+    # a calibration error of a few mm moves the chart by pixels; its patches
+    # fill their squares edge to edge (dark gaps between), so a window at
+    # the projected centre would straddle two patches
+    T = np.eye(4)
+    T[:3, 3] = [0.0, 0.0, 0.003]
+    checker = CheckerGeometry(T)
+    K = np.array([[600.0, 0, 319.5], [0, 600.0, 239.5], [0, 0, 1]])
+    cam = Camera("c", K, 640, 480, look_at([0.0, -0.05, 0.9], [0.0, 0.0, 0.0]))
+    uv, _ = cam.project(checker.centres)
+    edge = cam.project(
+        checker.centres + checker.patch_size / 2 * checker.world_from_checker[:3, 0]
+    )[0]
+    half = int(np.floor(np.linalg.norm(edge - uv, axis=1).min()))
+    rgb = np.full((480, 640, 3), 20, np.uint8)
+    truth = np.random.default_rng(1).integers(40, 250, (24, 3))
+    for k, (u, v) in enumerate(np.rint(uv).astype(int) + shift):
+        rgb[v - half : v + half + 1, u - half : u + half + 1] = truth[k]
+    view = View(cam, rgb, np.ones((480, 640), np.float32))
+    # the smallest shift at which every locating window lies inside its patch
+    found = chart_offset(rgb, uv, np.linalg.norm(edge - uv, axis=1))
+    slack = half - np.floor(half * CHART_FIT)
+    assert np.all(np.abs(found - shift) <= slack), (found, shift)
+    assert np.array_equal(read_patches(view, checker), truth)
 
 
 @pytest.mark.parametrize("method", sorted(CALIBRATIONS))

@@ -21,6 +21,7 @@ from texrel.experiment import (
     learning_split,
     protocol_splits,
     run,
+    run_rows,
     validate,
     view_subsets,
 )
@@ -29,7 +30,7 @@ from texrel.features_cache import FeatureCache, feature_defaults
 from texrel.histograms import rebin
 from texrel.recognize import Settings, describe
 from texrel.relations import relation_histograms
-from texrel.report import FIGURES, _validation, write_report
+from texrel.report import FIGURES, _validation, write_report, write_rows
 from texrel.results import Plan, Validation
 
 ROOT = Path(__file__).parents[2]
@@ -256,6 +257,26 @@ def test_quick_experiment_writes_every_file_and_a_warm_rerun_computes_nothing(da
     warm = run(dataset, tmp_path / "cache", Plan.quick(), jobs=1)
     assert warm.features_computed == 0
     assert warm.rows == results.rows
+    assert [r.key for r in results.rows] == [
+        "paper",
+        "combined",
+        "paper_signature",
+        "combined_paper",
+        "best_combined",
+        "shape",
+        "colour",
+        "colour_paper_calibration",
+        "colour_uncalibrated",
+        "stereo",
+    ]
+    # some rows alone: the same figures as in the full run
+    only = run_rows(dataset, tmp_path / "cache", Plan.quick(), ["colour", "paper", "colour"])
+    assert only == [results.row("colour"), results.row("paper")]
+    table = write_rows(only, dataset, Plan.quick(), 1.0, tmp_path / "rows").read_text()
+    assert "| colour only | signature colour;" in table and "| paper configuration |" in table
+    for keys in ([], ["best_combined"]):  # studies' rows need the studies
+        with pytest.raises(TexrelError, match="rows must be some of"):
+            run_rows(dataset, tmp_path / "cache", Plan.quick(), keys)
 
 
 def test_validation_picks_the_best_candidate_and_never_the_reported_samples(dataset, tmp_path):
