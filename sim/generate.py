@@ -32,8 +32,9 @@ __all__ = ["EXECUTORS", "GenerateConfig", "Task", "Worker", "check_run", "genera
 MANIFEST = "manifest.json"
 # how a sample's seeds drive placement, rendering and sensing: a dataset made by
 # another generator version is not continued (2: one generator per sample, placement
-# first, then the sensors' seed; scipy's uniform rotations)
-GENERATOR_VERSION = 3
+# first, then the sensors' seed; scipy's uniform rotations; 3: sensor effects;
+# 4: spectral colour; 5: amodal masks)
+GENERATOR_VERSION = 5
 
 
 @dataclass(frozen=True)

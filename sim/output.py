@@ -133,12 +133,13 @@ def write_sample(folder: Path, im_id: int, shot: Shot) -> None:
         if view.depth is not None:
             write_depth(image_path(folder, "depth", s, im_id), view.depth)
         write_depth(image_path(folder, "depth_gt", s, im_id), distort(render.depth, maps, True))
-        for k in range(len(placed)):
-            write_png(mask_path(folder, s, im_id, k), (instances == k + 1).astype(np.uint8) * 255)
         depth = view.depth if view.depth is not None else distort(render.depth, maps, True)
         full = silhouettes(scene, true)
         if len(full):
             full = np.stack([distort(m, maps, True) for m in full])
+        for k in range(len(placed)):
+            write_png(mask_path(folder, s, im_id, k), (instances == k + 1).astype(np.uint8) * 255)
+            write_png(mask_path(folder, s, im_id, k, amodal=True), full[k].astype(np.uint8) * 255)
         entries[s] = {
             "camera": camera_entry(
                 view.camera, kind=view.kind, lighting=capture.lighting, **dict(view.metadata)

@@ -6,7 +6,8 @@ dataset has the same names without ``_<sensor>``)::
     models/obj_<id:06d>.ply, models/models_info.json
     <split>/<scene>/rgb_<sensor>/<im>.png          colour, 8-bit
     <split>/<scene>/depth_<sensor>/<im>.png        uint16, x depth_scale = mm, 0 invalid
-    <split>/<scene>/mask_visib_<sensor>/<im>_<k>.png
+    <split>/<scene>/mask_<sensor>/<im>_<k>.png         amodal: the whole silhouette, occluded or not
+    <split>/<scene>/mask_visib_<sensor>/<im>_<k>.png   the visible part
     <split>/<scene>/scene_camera_<sensor>.json     cam_K, depth_scale, cam_R_w2c, cam_t_w2c
     <split>/<scene>/scene_gt_<sensor>.json         obj_id, cam_R_m2c, cam_t_m2c
     <split>/<scene>/scene_gt_info_<sensor>.json    bbox_obj, bbox_visib, px_count_*, visib_fract
@@ -125,9 +126,11 @@ def image_path(folder, channel: str, sensor: str, im_id: int) -> Path:
     return Path(folder) / f"{channel}{_suffix(sensor)}" / f"{im_id:06d}.png"
 
 
-def mask_path(folder, sensor: str, im_id: int, k: int) -> Path:
-    """The visible mask of ground-truth instance ``k`` (0-based) of an image."""
-    return Path(folder) / f"mask_visib{_suffix(sensor)}" / f"{im_id:06d}_{k:06d}.png"
+def mask_path(folder, sensor: str, im_id: int, k: int, amodal: bool = False) -> Path:
+    """The visible mask of ground-truth instance ``k`` (0-based) of an image,
+    or with ``amodal`` its whole silhouette (BOP's ``mask``), occluded or not."""
+    channel = "mask" if amodal else "mask_visib"
+    return Path(folder) / f"{channel}{_suffix(sensor)}" / f"{im_id:06d}_{k:06d}.png"
 
 
 def model_path(root, obj_id: int) -> Path:

@@ -1,6 +1,7 @@
 import dataclasses
 import hashlib
 import json
+import shutil
 import signal
 import subprocess
 import sys
@@ -17,7 +18,7 @@ from sim.generate import GenerateConfig, generate, plan
 from sim.objects import load_objects
 from sim.output import assemble_scene, write_sample
 from sim.render import create_renderer
-from texrel.bop import DEPTH_SCALE, write_depth, write_json, write_png
+from texrel.bop import DEPTH_SCALE, mask_path, read_image, write_depth, write_json, write_png
 from texrel.camera import undistort
 from texrel.dataset import BopDataset
 from texrel.errors import TexrelError
@@ -165,7 +166,7 @@ def test_a_killed_run_resumes_to_the_same_files(reference, tmp_path):
 
 def test_other_arguments_are_refused_unless_overwrite(reference, tmp_path):
     out = tmp_path / "copy"
-    generate(TINY, out, log=lambda _: None)
+    shutil.copytree(reference, out)  # what generate(TINY, out) makes (see above)
     other = GenerateConfig(**{**TINY.__dict__, "seed": 4})
     with pytest.raises(TexrelError, match="other arguments"):
         generate(other, out, log=lambda _: None)
@@ -181,8 +182,6 @@ def test_ray_gives_the_same_files(reference, tmp_path):
 
 
 def test_reader_names_bad_files(reference, tmp_path):
-    import shutil
-
     data = tmp_path / "bad"
     shutil.copytree(reference, data)
     scene = data / "train" / "000004"
@@ -256,6 +255,16 @@ def test_tables_hold_separated_objects(tmp_path):
         xy = np.array([o.world_from_object[:2, 3] for o in sample.truth.objects])
         gaps = np.linalg.norm(xy[:, None] - xy[None], axis=2)[np.triu_indices(len(xy), 1)]
         assert gaps.min() > 0.03  # separated clusters (§V)
+    # every sensor's amodal masks (BOP's mask_<sensor>) contain its visible ones,
+    # and hold the pixels scene_gt_info counts as the whole silhouette
+    folder = tmp_path / "t" / "test" / "000000"
+    for sensor in data.sensors(0):
+        info = json.loads((folder / f"scene_gt_info_{sensor}.json").read_text())["0"]
+        for k, entry in enumerate(info):
+            visib = read_image(mask_path(folder, sensor, 0, k), False) > 0
+            whole = read_image(mask_path(folder, sensor, 0, k, amodal=True), False) > 0
+            assert not (visib & ~whole).any(), (sensor, k)
+            assert whole.sum() == entry["px_count_all"] and visib.sum() == entry["px_count_visib"]
 
 
 @pytest.mark.parametrize(
