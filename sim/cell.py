@@ -40,6 +40,7 @@ __all__ = [
     "capture",
     "check_cell",
     "check_lighting",
+    "photograph",
     "sense",
     "workspace",
 ]
@@ -220,7 +221,7 @@ def sense(scene, renders: dict, visibility, seed: int) -> tuple[Capture, GroundT
         maps = lens_maps(kin.K, unit.lens, kin.width, kin.height)
         blur = sensors.vibration_blur if head.kinect.vibration else 0.0
         rgb, exposure = expose(
-            out.rgb, camera_response(kin_name, sensors), sensors, effects, rng, blur, maps, kin.K
+            out.rgb, camera_response(cell, kin_name), sensors, effects, rng, blur, maps, kin.K
         )
         meta = exposure.metadata() | _lens_metadata(unit)
         views.append(View(unit.calibrated, rgb, distort(depth, maps, True), "rgbd", meta))
@@ -231,7 +232,7 @@ def sense(scene, renders: dict, visibility, seed: int) -> tuple[Capture, GroundT
             maps = lens_maps(cam.K, unit.lens, cam.width, cam.height)
             rgb, exposure = expose(
                 renders[name].rgb,
-                camera_response(name, sensors),
+                camera_response(cell, name),
                 sensors,
                 effects,
                 rngs[name],
@@ -309,6 +310,7 @@ def capture(
     renderer: Renderer,
     rng: np.random.Generator,
     placer: Placer | None = None,
+    at=None,
 ) -> Shot:
     """Place objects on the cell's table, render every camera and sense.
 
@@ -325,6 +327,8 @@ def capture(
         Drives the placement, then seeds the sensors' noise.
     placer : Placer, optional
         A physics session to reuse (one is opened and closed otherwise).
+    at : sequence of (x, y, yaw) or None, optional
+        Given spots (see :func:`sim.placement.place_table`).
 
     Returns
     -------
@@ -333,14 +337,20 @@ def capture(
     (preset,) = check_lighting(cell, [lighting])
     if placer is None:
         with Placer() as own:
-            return capture(cell, objects, lighting, renderer, rng, own)
+            return capture(cell, objects, lighting, renderer, rng, own, at)
     objects = tuple(objects)
-    poses, _ = place_table(placer, objects, workspace(cell), rng)
+    poses, _ = place_table(placer, objects, workspace(cell), rng, at=at)
     placed = tuple(SceneObject(s, p) for s, p in zip(objects, poses, strict=True))
     scene = RenderScene(cell, cell.lighting[preset], placed)
-    built = units(cell)
+    return photograph(scene, renderer, int(rng.integers(2**32)))
+
+
+def photograph(scene: RenderScene, renderer: Renderer, seed: int) -> Shot:
+    """Render every camera of the scene's cell with its true geometry and
+    sense, the sensors' noise seeded by ``seed``."""
+    built = units(scene.cell)
     renders = {name: renderer.render(scene, unit.true) for name, unit in built.items()}
     visibility = projector_renderer(renderer)
     visibility.prepare(scene)
-    sensed, truth = sense(scene, renders, visibility, int(rng.integers(2**32)))
+    sensed, truth = sense(scene, renders, visibility, seed)
     return Shot(scene, renders, sensed, truth, built)

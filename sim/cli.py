@@ -202,6 +202,19 @@ def _effects_off(args) -> tuple[str, ...]:
     return tuple(n for n in EFFECTS if n in off) + tuple(sorted(off - set(EFFECTS)))
 
 
+def _colour_check(args) -> int:
+    """measure the colour calibrations on the rendered cell
+    (every camera photographs the ColorChecker and charts of 29 held-out
+    reflectances under every lighting preset; each calibration is fitted on
+    the checker and scored in CIEDE2000 on both; writes OUT/colour.json and
+    OUT/colour.md)"""
+    from sim.colour_check import report, run
+    from sim.config import load_cell
+
+    print(report(run(load_cell(args.scene), args.out, args.model, args.seed)), end="")
+    return 0
+
+
 def _generate_tables(args) -> int:
     """make a multi-object pose dataset (BOP)
     (one scene per table of separated objects, paper §V; every sensor is
@@ -291,6 +304,14 @@ def register(verbs) -> None:
             action="store_true",
             help="take images with the calibrated geometry (as --off calibration_error)",
         )
+
+    colour = add_verb(verbs, "colour-check", _colour_check)
+    colour.add_argument(
+        "--scene", default=DEFAULT_SCENE, help=f"cell TOML (default {DEFAULT_SCENE})"
+    )
+    colour.add_argument("--model", help="spectral | rgb (default: the cell's)")
+    colour.add_argument("--seed", type=int, default=0, help="noise seed (default 0)")
+    colour.add_argument("--out", type=Path, required=True, help="report folder")
 
     demo = add_verb(verbs, "demo", _demo)
     demo.add_argument("--scene", type=Path, default=Path(DEFAULT_SCENE), help="cell TOML")

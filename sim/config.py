@@ -15,16 +15,22 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from sim.defaults import BLACKBODY_RANGE, COLOUR_CAMERA
 from sim.schema import NAME, Section, read_toml
+from sim.schema import spectrum_name as _spectrum
+from sim.spectra import camera_sensitivities, illuminant, reflectance
 from texrel.camera import Camera, look_at
 from texrel.capture import CheckerGeometry
-from texrel.errors import ConfigError
+from texrel.errors import ConfigError, TexrelError
 
 __all__ = [
+    "COLOUR_MODELS",
     "EFFECTS",
+    "WHITE_BALANCE",
     "CalibrationSpec",
     "CellSpec",
     "CheckerSpec",
+    "ColourSpec",
     "EffectsSpec",
     "HeadSpec",
     "Intrinsics",
@@ -76,7 +82,9 @@ class KinectSpec:
     axis; ``projector_baseline`` the IR projector's offset from the IR camera
     along the same axis (the triangulation baseline);
     ``active`` whether its projector is on (and so interferes with others);
-    ``vibration`` whether a vibration motor shakes it (Shake'n'Sense).
+    ``vibration`` whether a vibration motor shakes it (Shake'n'Sense);
+    ``camera`` the colour camera's spectral sensitivities (a name of
+    :func:`sim.spectra.camera_sensitivities`).
     """
 
     name: str
@@ -86,6 +94,7 @@ class KinectSpec:
     projector_baseline: float
     active: bool
     vibration: bool
+    camera: str
 
     @property
     def projector_offset(self) -> float:
@@ -233,12 +242,14 @@ class CalibrationSpec:
 class StereoSpec:
     """A rectified stereo pair: the right camera sits ``baseline`` metres along
     the left camera's x axis; ``offset`` places the left camera in the head
-    (Kinect) camera frame."""
+    (Kinect) camera frame; ``camera`` names both cameras' spectral
+    sensitivities."""
 
     name: str
     intrinsics: Intrinsics
     baseline: float
     offset: tuple[float, float, float]
+    camera: str
 
 
 @dataclass(frozen=True)
@@ -271,17 +282,22 @@ class HeadSpec:
             Camera(f"{s.name}_right", si.K, si.width, si.height, right),
         )
 
+    def camera_names(self) -> tuple[str, str, str]:
+        """The names of :meth:`cameras`, without building them."""
+        return (self.kinect.name, f"{self.stereo.name}_left", f"{self.stereo.name}_right")
+
 
 @dataclass(frozen=True)
 class LightSpec:
     """One light: ``kind`` point or area, world ``position`` (m), radiant
-    ``intensity`` (W/sr for a point, W/(m²·sr) for an area light), colour
-    ``temperature`` (K) and ``size`` (side in m, area lights only)."""
+    ``intensity`` (W/sr for a point, W/(m²·sr) for an area light; luminance
+    1 per unit), its ``spectrum`` (a name of :func:`sim.spectra.illuminant`)
+    and ``size`` (side in m, area lights only)."""
 
     kind: str
     position: tuple[float, float, float]
     intensity: float
-    temperature: float
+    spectrum: str
     size: float
 
 
@@ -291,8 +307,40 @@ class LightingSpec:
 
     name: str
     ambient_intensity: float
-    ambient_temperature: float
+    ambient_spectrum: str
     lights: tuple[LightSpec, ...]
+
+    @property
+    def spectra(self) -> tuple[str, ...]:
+        """The distinct spectra of the preset, ambient first."""
+        return tuple(dict.fromkeys((self.ambient_spectrum, *(lt.spectrum for lt in self.lights))))
+
+
+COLOUR_MODELS = ("spectral", "rgb")
+WHITE_BALANCE = ("fixed", "grey_world")
+
+
+@dataclass(frozen=True)
+class ColourSpec:
+    """How colour is formed.
+
+    Attributes
+    ----------
+    model : str
+        ``spectral``: surfaces, lights and cameras have spectra and each
+        camera's processor develops its raw signal (:mod:`sim.spectra`);
+        ``rgb``: linear sRGB albedo times the light's colour, and a 3×3
+        crosstalk per camera (the model before spectra, kept for comparison).
+    white_balance : str
+        ``fixed``: gains set once for ``white_balance_light``; ``grey_world``:
+        each image's channel means are made equal (spectral model only).
+    white_balance_light : str
+        The illuminant fixed white balance is set for.
+    """
+
+    model: str
+    white_balance: str
+    white_balance_light: str
 
 
 @dataclass(frozen=True)
@@ -331,8 +379,11 @@ class CellSpec:
         The cell is usable only if a disc of this radius (m) centred at the
         origin lies in the workspace.
     heads : tuple of HeadSpec
+    table_spectrum : str or None
+        The table's reflectance (None: its colour's upsampled spectrum).
     checker : CheckerSpec or None
     lighting : dict name -> LightingSpec
+    colour : ColourSpec
     sensors : SensorSpec
     calibration : CalibrationSpec
     effects : EffectsSpec
@@ -342,12 +393,14 @@ class CellSpec:
     file: str
     table_size: tuple[float, float]
     table_colour: str
+    table_spectrum: str | None
     reach_centre: tuple[float, float]
     reach_radius: float
     min_workspace_radius: float
     heads: tuple[HeadSpec, ...]
     checker: CheckerSpec | None
     lighting: dict[str, LightingSpec]
+    colour: ColourSpec
     sensors: SensorSpec
     calibration: CalibrationSpec
     effects: EffectsSpec
@@ -355,6 +408,41 @@ class CellSpec:
     def without(self, names) -> CellSpec:
         """The same cell with the effects ``names`` switched off."""
         return dataclasses.replace(self, effects=self.effects.without(names))
+
+    def with_kinects(self, off=(), vibrating=None) -> CellSpec:
+        """The same cell with the Kinects named in ``off`` switched off (no
+        projector: no depth, no interference) and, when ``vibrating`` is
+        given, exactly the Kinects it names shaken by their motors."""
+        names = [h.kinect.name for h in self.heads]
+        unknown = sorted((set(off) | set(vibrating or ())) - set(names))
+        if unknown:
+            raise TexrelError(f"unknown Kinects {unknown}; the cell has {names}")
+        heads = []
+        for h in self.heads:
+            k = h.kinect
+            shake = k.vibration if vibrating is None else k.name in vibrating
+            active = k.active and k.name not in off
+            heads.append(
+                dataclasses.replace(
+                    h, kinect=dataclasses.replace(k, active=active, vibration=shake)
+                )
+            )
+        return dataclasses.replace(self, heads=tuple(heads))
+
+    def with_colour(self, **changes) -> CellSpec:
+        """The same cell with ``changes`` to its :class:`ColourSpec` (``model=...``)."""
+        return dataclasses.replace(self, colour=dataclasses.replace(self.colour, **changes))
+
+    def camera_model(self, name: str) -> str:
+        """The spectral sensitivities of camera ``name``; a camera that is
+        not the cell's has the first Kinect's."""
+        for head in self.heads:
+            kin, left, right = head.camera_names()
+            if name == kin:
+                return head.kinect.camera
+            if name in (left, right):
+                return head.stereo.camera
+        return self.heads[0].kinect.camera
 
     def cameras(self) -> tuple[Camera, ...]:
         """Every camera of the cell, head by head: Kinect, stereo left, stereo right."""
@@ -365,7 +453,30 @@ class CellSpec:
         return tuple(head.cameras()[0] for head in self.heads)
 
 
-def _read_kinect(sec: Section) -> KinectSpec:
+def _camera(sec: Section, default: str) -> str:
+    return _spectrum(sec, "camera", camera_sensitivities, default)
+
+
+def _light_spectrum(sec: Section) -> str:
+    """``spectrum``, or ``temperature`` (K) as shorthand for a blackbody."""
+    if sec.has("temperature") == sec.has("spectrum"):
+        raise sec.error("spectrum", "give either spectrum or temperature (K)")
+    if sec.has("temperature"):
+        return f"blackbody:{sec.number('temperature', *BLACKBODY_RANGE):g}"
+    return _spectrum(sec, "spectrum", illuminant)
+
+
+def _read_colour(sec: Section) -> ColourSpec:
+    spec = ColourSpec(
+        model=sec.string("model", COLOUR_MODELS),
+        white_balance=sec.string("white_balance", WHITE_BALANCE),
+        white_balance_light=_spectrum(sec, "white_balance_light", illuminant),
+    )
+    sec.done()
+    return spec
+
+
+def _read_kinect(sec: Section, camera: str) -> KinectSpec:
     z_range = sec.vector("z_range", 2, 0.05, 20.0)
     if z_range[0] >= z_range[1]:
         raise sec.error("z_range", f"near must be below far, got {list(z_range)}")
@@ -377,29 +488,32 @@ def _read_kinect(sec: Section) -> KinectSpec:
         projector_baseline=sec.number("projector_baseline", 0, 0.5, lo_open=True),
         active=sec.boolean("active"),
         vibration=sec.boolean("vibration"),
+        camera=_camera(sec, camera),
     )
     sec.done()
     return spec
 
 
-def _read_stereo(sec: Section) -> StereoSpec:
+def _read_stereo(sec: Section, camera: str) -> StereoSpec:
     spec = StereoSpec(
         name=sec.name("name"),
         intrinsics=Intrinsics.read(sec),
         baseline=sec.number("baseline", 0, 1.0, lo_open=True),
         offset=sec.vector("offset", 3, -0.5, 0.5),
+        camera=_camera(sec, camera),
     )
     sec.done()
     return spec
 
 
 def _read_head(sec: Section, table_size) -> HeadSpec:
+    camera = _camera(sec, COLOUR_CAMERA)
     head = HeadSpec(
         name=sec.name("name"),
         position=sec.vector("position", 3, -10.0, 10.0),
         target=sec.vector("look_at", 3, -10.0, 10.0),
-        kinect=_read_kinect(sec.section("kinect")),
-        stereo=_read_stereo(sec.section("stereo")),
+        kinect=_read_kinect(sec.section("kinect"), camera),
+        stereo=_read_stereo(sec.section("stereo"), camera),
     )
     sec.done()
     if head.position[2] <= 0:
@@ -424,7 +538,7 @@ def _read_light(sec: Section) -> LightSpec:
         kind=kind,
         position=sec.vector("position", 3, -20.0, 20.0),
         intensity=sec.number("intensity", 0.0),
-        temperature=sec.number("temperature", 1000.0, 40000.0),
+        spectrum=_light_spectrum(sec),
         size=sec.number("size", 0, 10.0, lo_open=True) if kind == "area" else 0.0,
     )
     sec.done()
@@ -438,7 +552,7 @@ def _read_lighting(sec: Section, name: str) -> LightingSpec:
     spec = LightingSpec(
         name=name,
         ambient_intensity=ambient.number("intensity", 0.0),
-        ambient_temperature=ambient.number("temperature", 1000.0, 40000.0),
+        ambient_spectrum=_light_spectrum(ambient),
         lights=tuple(_read_light(s) for s in sec.sections("lights")),
     )
     ambient.done()
@@ -556,12 +670,16 @@ def load_cell(path) -> CellSpec:
         file=str(path),
         table_size=table_size,
         table_colour=table.colour("colour"),
+        table_spectrum=(
+            _spectrum(table, "spectrum", reflectance) if table.has("spectrum") else None
+        ),
         reach_centre=robot.vector("base", 2, -10.0, 10.0),
         reach_radius=robot.number("reach", 0, 10.0, lo_open=True),
         min_workspace_radius=workspace.number("min_radius", 0, 5.0, lo_open=True),
         heads=heads,
         checker=_read_checker(root.section("checker")) if root.has("checker") else None,
         lighting=lighting,
+        colour=_read_colour(root.section("colour")),
         sensors=_read_sensors(root.section("sensors")),
         calibration=_read_calibration(root.section("calibration")),
         effects=_read_effects(root.section("effects")),

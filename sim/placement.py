@@ -31,6 +31,7 @@ from texrel.errors import TexrelError
 from texrel.workspace import Workspace
 
 __all__ = [
+    "LAYOUTS",
     "Placer",
     "Rest",
     "footprint",
@@ -41,6 +42,8 @@ __all__ = [
 ]
 
 MM = 1e-3  # m per mm
+
+LAYOUTS = ("separated",)  # how a table's objects lie: apart by a least gap (§V)
 
 
 def random_rotation(rng: np.random.Generator) -> np.ndarray:
@@ -281,10 +284,12 @@ def _spots(ws: Workspace, rng: np.random.Generator, n: int) -> np.ndarray:
     return np.column_stack([ws.xs[j[k]], ws.ys[i[k]]]) + rng.uniform(-0.5, 0.5, (n, 2)) * ws.step
 
 
-def _arrange(rests, hulls, ws, rng, gap) -> list[np.ndarray] | None:
-    """One attempt at spots for resting objects, largest first; None if stuck."""
-    order = sorted(range(len(rests)), key=lambda k: -np.ptp(hulls[k][:, :2], axis=0).max())
-    placed: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+def _arrange(rests, hulls, ws, rng, gap, fixed) -> list[np.ndarray] | None:
+    """One attempt at spots for the resting objects not in ``fixed`` (index ->
+    (pose, footprint)), largest first; None if stuck."""
+    free = [k for k in range(len(rests)) if k not in fixed]
+    order = sorted(free, key=lambda k: -np.ptp(hulls[k][:, :2], axis=0).max())
+    placed: dict[int, tuple[np.ndarray, np.ndarray]] = dict(fixed)
     for k in order:
         yaws = rng.uniform(0, 2 * np.pi, D.PLACEMENT_ATTEMPTS)
         spots = _spots(ws, rng, D.PLACEMENT_ATTEMPTS)
@@ -299,6 +304,29 @@ def _arrange(rests, hulls, ws, rng, gap) -> list[np.ndarray] | None:
         else:
             return None
     return [placed[k][0] for k in range(len(rests))]
+
+
+def _fixed(specs, rests, hulls, ws, gap, at) -> dict[int, tuple[np.ndarray, np.ndarray]]:
+    """The objects given a spot: index -> (pose, footprint), each checked to
+    lie in the workspace and ``gap`` from the others given one."""
+    fixed: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+    for k, spot in enumerate(at):
+        if spot is None:
+            continue
+        x, y, yaw = spot
+        pose = _moved(rests[k].world_from_object, yaw, (x, y))
+        poly = footprint(transform_points(pose, hulls[k]))
+        name = f"object {specs[k].id} ({specs[k].name}) at ({x:+.3f}, {y:+.3f}) m"
+        if not ws.contains(poly).all():
+            raise TexrelError(f"{name}: its footprint leaves the workspace")
+        for j, (_, other) in fixed.items():
+            if polygon_distance(poly, other) < gap:
+                raise TexrelError(
+                    f"{name}: closer than {gap * 1000:.0f} mm to object {specs[j].id} "
+                    f"({specs[j].name})"
+                )
+        fixed[k] = (pose, poly)
+    return fixed
 
 
 def _rest(placer: Placer, spec: ObjectSpec, rng: np.random.Generator) -> Rest:
@@ -334,6 +362,7 @@ def place_table(
     ws: Workspace,
     rng: np.random.Generator,
     gap: float = D.TABLE_GAP,
+    at: Sequence | None = None,
 ) -> tuple[list[np.ndarray], list[Rest]]:
     """Random resting poses of several objects, pairwise at least ``gap`` apart.
 
@@ -345,6 +374,10 @@ def place_table(
     rng : numpy.random.Generator
     gap : float
         Least distance (m) between any two footprints.
+    at : sequence of (x, y, yaw) or None, optional
+        Per object, where its centre (the mean of its hull vertices) goes (m) and its turn about
+        the vertical (rad); None (or no ``at``): a random spot. Each object
+        still rests as physics left it.
 
     Returns
     -------
@@ -354,12 +387,17 @@ def place_table(
     Raises
     ------
     TexrelError
-        When the objects do not fit.
+        When the objects do not fit, or a given spot is off the workspace or
+        too close to another.
     """
+    at = [None] * len(specs) if at is None else list(at)
+    if len(at) != len(specs):
+        raise TexrelError(f"{len(at)} spots given for {len(specs)} objects")
     rests = [_rest(placer, spec, rng) for spec in specs]
     hulls = [placer.hull(spec) for spec in specs]
+    fixed = _fixed(specs, rests, hulls, ws, gap, at)
     for _ in range(D.TABLE_ATTEMPTS):
-        poses = _arrange(rests, hulls, ws, rng, gap)
+        poses = _arrange(rests, hulls, ws, rng, gap, fixed)
         if poses is not None:
             return poses, rests
     names = ", ".join(f"{s.id} ({s.name})" for s in specs)

@@ -337,6 +337,8 @@ def test_train_bad_arguments_exit_2(tmp_path):
         ("paper", ["--jobs", "-1"], "jobs must be at least 1, got -1"),
         ("paper", ["--validation", "VALIDATION"], "validation.json: not valid JSON"),
         ("paper", ["--validation", "MISSING"], "none.json: missing"),
+        ("rows", ["--rows", "colour,nonsense"], "rows must be some of ['paper', "),
+        ("rows", ["--rows", ","], "got []"),
     ],
 )
 def test_experiment_bad_arguments_exit_2_and_write_nothing(tmp_path, verb, extra, words):
@@ -349,6 +351,22 @@ def test_experiment_bad_arguments_exit_2_and_write_nothing(tmp_path, verb, extra
     extra = [names.get(e, e) for e in extra]
     out = tmp_path / "report"
     result = run("experiment", verb, "--data", str(tmp_path / "d"), "--out", str(out), *extra)
+    assert result.returncode == 2 and result.stdout == ""
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and words in lines[0], result.stderr
+    assert not out.exists()
+
+
+@pytest.mark.parametrize(
+    "extra, words",
+    [
+        (["--model", "cmyk"], "colour model must be one of ['spectral', 'rgb'], got 'cmyk'"),
+        (["--seed", "-1"], "seed must be >= 0, got -1"),
+    ],
+)
+def test_colour_check_bad_arguments_exit_2_and_write_nothing(tmp_path, extra, words):
+    out = tmp_path / "colour"
+    result = run("colour-check", "--scene", str(SCENE), "--out", str(out), *extra)
     assert result.returncode == 2 and result.stdout == ""
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and words in lines[0], result.stderr

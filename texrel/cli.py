@@ -180,6 +180,28 @@ def _experiment(args) -> int:
     return 0
 
 
+def _rows(args) -> int:
+    """only some configurations of experiment paper, under the §IV-B protocol
+    (no studies or curves: for re-running, say, the colour rows after a change
+    to colour; writes REPORT/rows.json and REPORT/rows.md)"""
+    import time
+
+    from texrel.dataset import BopDataset
+    from texrel.experiment import run_rows
+    from texrel.report import write_rows
+    from texrel.results import Plan
+
+    t0 = time.perf_counter()
+    data = BopDataset(args.data, args.split)
+    plan = Plan.quick() if args.quick else Plan()
+    log = lambda line: print(line, file=sys.stderr)  # noqa: E731
+    keys = [k for k in args.rows.split(",") if k]
+    rows = run_rows(data, args.cache or args.out / "cache", plan, keys, args.jobs, log)
+    report = write_rows(rows, data, plan, time.perf_counter() - t0, args.out)
+    print(", ".join(f"{r.key} {100 * r.mean:.1f} %" for r in rows) + f": {report}")
+    return 0
+
+
 def _read_validation(path: Path):
     """A ``validation.json`` of ``texrel experiment validate``."""
     from texrel.bop import read_json
@@ -304,12 +326,16 @@ def _parser() -> argparse.ArgumentParser:
     va.add_argument("--out", type=Path, required=True, help="folder for validation.json")
     va.add_argument("--train-per-object", type=int, metavar="N", help="(default 20, quick 4)")
     va.add_argument("--test-per-object", type=int, metavar="N", help="(default 10, quick 2)")
-    for study in (paper, va):
+    rows = add_verb(studies, "rows", _rows)
+    _add_dataset(rows, "train", "dataset from texrel generate")
+    rows.add_argument("--out", type=Path, required=True, help="report folder")
+    rows.add_argument("--rows", required=True, help="comma-separated, e.g. paper,combined,colour")
+    for study in (paper, va, rows):
         study.add_argument("--cache", type=Path, help="feature cache (default OUT/cache)")
     re_ = add_verb(studies, "realism", _realism)
     re_.add_argument("--data", type=Path, required=True, help="folder of variant datasets")
     re_.add_argument("--out", type=Path, required=True, help="report folder")
-    for study in (paper, va, re_):
+    for study in (paper, va, rows, re_):
         study.add_argument("--quick", action="store_true", help="a small subset (tests, demo)")
         study.add_argument("--jobs", type=int, default=1, help="feature extraction processes")
 

@@ -1,0 +1,86 @@
+"""The pytest plugin (sim.pytest_plugin), run as an integrator runs it: in a
+fresh folder outside the repository, with no conftest, through the plugin
+the installed package registers (pytester, each session in a subprocess)."""
+
+import re
+import shutil
+from pathlib import Path
+
+import numpy as np
+from PIL import Image
+
+ROOT = Path(__file__).parents[2]
+
+
+def _summary(result) -> str:
+    (line,) = [ln for ln in result.outlines if ln.startswith("texrel: ")]
+    return line
+
+
+BASELINES = """
+import numpy as np
+
+
+def test_accuracy(texrel_baseline):
+    texrel_baseline.figures(
+        {"recognised": 0.5, "median_te_mm": 1.2}, tolerances={"median_te_mm": {"atol": 0.5}}
+    )
+
+
+def test_render(texrel_baseline):
+    image = np.full((40, 60, 3), 100, np.uint8)
+    image[10:20, 10:30] = 250
+    texrel_baseline.render(image, max_difference=0.5)
+"""
+
+
+def test_baselines_not_reached_fail_naming_what_was_expected_and_found(pytester):
+    pytester.makepyfile(test_texrel_baselines=BASELINES)
+    folder = pytester.path / "test_texrel_baselines"
+    folder.mkdir()
+    (folder / "test_accuracy.csv").write_text(",recognised,median_te_mm\n0,1.0,1.0\n")
+    expected = np.full((40, 60, 3), 100, np.uint8)
+    Image.fromarray(expected).save(folder / "test_render.png")
+    result = pytester.runpytest_subprocess()
+    result.assert_outcomes(failed=2)
+    # the accuracy: obtained 0.5, expected 1.0; median_te_mm is within its tolerance
+    result.stdout.fnmatch_lines(
+        ["*recognised:", "*obtained_recognised*expected_recognised*diff", "*0*0.5*1.0*0.5"]
+    )
+    assert "median_te_mm:" not in result.stdout.str()
+    # the render: 200 of 2400 pixels differ by 150 of 255 in each channel
+    score = 100 * 200 * 150 / (2400 * 255)
+    result.stdout.fnmatch_lines(
+        [f"*render differs from its baseline by {score:.3f} %*(max 0.5 %)*"]
+    )
+    # named in the failure, and again in the short summary, which pytest leaves whole under CI
+    (diff,) = set(re.findall(r"diff: (\S+\.diff\.png)", result.stdout.str()))
+    stretched = np.asarray(Image.open(diff))
+    assert (stretched[10:20, 10:30] == 255).all() and stretched.sum() == 200 * 255
+    # baselines met (the render equal, the figures within their tolerances): both pass
+    (folder / "test_accuracy.csv").write_text(",recognised,median_te_mm\n0,0.5,1.6\n")
+    expected[10:20, 10:30] = 250
+    Image.fromarray(expected).save(folder / "test_render.png")
+    pytester.runpytest_subprocess().assert_outcomes(passed=2)
+
+
+CELL = """
+def test_cell(workcell):
+    print("CELL", workcell.scene)
+"""
+
+
+def test_the_cell_comes_from_the_options_and_a_bad_one_is_one_line(pytester):
+    pytester.makepyfile(test_texrel_cell=CELL)
+    bad = pytester.path / "bad.toml"
+    bad.write_text("[cell]\nname = 3\n")
+    result = pytester.runpytest_subprocess(f"--texrel-scene={bad}")
+    result.assert_outcomes(errors=1)
+    result.stdout.fnmatch_lines([f"*texrel workcell: {bad}: table: missing key"])
+    assert "Traceback" not in result.stdout.str() and "During handling" not in result.stdout.str()
+    (pytester.path / "cells").mkdir()
+    shutil.copy(ROOT / "scenes" / "workcell.toml", pytester.path / "cells" / "mine.toml")
+    pytester.makeini("[pytest]\ntexrel_scene = cells/mine.toml\n")  # relative to the ini file
+    result = pytester.runpytest_subprocess("-s")
+    result.assert_outcomes(passed=1)
+    result.stdout.fnmatch_lines([f"*CELL {pytester.path / 'cells' / 'mine.toml'}"])
