@@ -40,6 +40,7 @@ __all__ = [
     "capture",
     "check_cell",
     "check_lighting",
+    "hidden_workspace",
     "photograph",
     "sense",
     "workspace",
@@ -61,13 +62,16 @@ class SensorReport:
 
 @dataclass(frozen=True)
 class CellReport:
-    """Result of :func:`check_cell`; ``problems`` is empty when the cell is usable."""
+    """Result of :func:`check_cell`; ``problems`` is empty when the cell is usable.
+    ``hidden`` is, per Kinect, the share of the workspace that the cell's
+    fixtures hide from it."""
 
     spec: CellSpec
     sensors: tuple[SensorReport, ...]
     workspace: Workspace
     disc_radius: float
     checker_off_workspace: bool | None
+    hidden: dict[str, float]
     problems: tuple[str, ...]
 
     @property
@@ -92,6 +96,33 @@ def _sees_checker(cam: Camera, corners: np.ndarray, normal: np.ndarray) -> bool:
     uv, z = cam.project(corners)
     facing = np.all((cam.centre - corners) @ normal > 0)
     return bool(cam.in_image(uv).all() and np.all(z > 0) and facing)
+
+
+def hidden_workspace(spec: CellSpec, ws: Workspace) -> dict[str, float]:
+    """Per Kinect colour camera, the share of the workspace's grid samples
+    that a fixture of the cell stands between it and."""
+    import open3d as o3d
+
+    from sim.render.scene import fixture_mesh
+
+    i, j = np.nonzero(ws.mask)
+    pts = np.column_stack([ws.xs[j], ws.ys[i], np.zeros(len(i))])
+    if not spec.fixtures or not len(pts):
+        return {cam.name: 0.0 for cam in spec.rgbd_cameras()}
+    solids = o3d.t.geometry.RaycastingScene()
+    for fixture in spec.fixtures:
+        mesh = fixture_mesh(fixture)
+        solids.add_triangles(
+            o3d.core.Tensor(np.asarray(mesh.vertices, np.float32)),
+            o3d.core.Tensor(np.asarray(mesh.faces, np.uint32)),
+        )
+    out = {}
+    for cam in spec.rgbd_cameras():
+        # rays from the camera reaching each sample at t = 1
+        rays = np.hstack([np.broadcast_to(cam.centre, pts.shape), pts - cam.centre])
+        hit = solids.test_occlusions(o3d.core.Tensor(rays.astype(np.float32)), 0.0, 1.0).numpy()
+        out[cam.name] = float(hit.mean())
+    return out
 
 
 def check_cell(spec: CellSpec) -> CellReport:
@@ -147,7 +178,13 @@ def check_cell(spec: CellSpec) -> CellReport:
         off = not ws.contains(board[:, :2]).any()
         if not off:
             problems.append("colour checker overlaps the workspace")
-    return CellReport(spec, tuple(sensors), ws, radius, off, tuple(problems))
+    hidden = hidden_workspace(spec, ws)
+    problems += [
+        f"the cell's fixtures hide {100 * share:.1f} % of the workspace from {name}"
+        for name, share in hidden.items()
+        if share > 0
+    ]
+    return CellReport(spec, tuple(sensors), ws, radius, off, hidden, tuple(problems))
 
 
 def sense(scene, renders: dict, visibility, seed: int) -> tuple[Capture, GroundTruth]:

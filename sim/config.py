@@ -26,12 +26,14 @@ from texrel.errors import ConfigError, TexrelError
 __all__ = [
     "COLOUR_MODELS",
     "EFFECTS",
+    "FIXTURE_KINDS",
     "WHITE_BALANCE",
     "CalibrationSpec",
     "CellSpec",
     "CheckerSpec",
     "ColourSpec",
     "EffectsSpec",
+    "FixtureSpec",
     "HeadSpec",
     "Intrinsics",
     "KinectSpec",
@@ -363,6 +365,28 @@ class CheckerSpec:
         return CheckerGeometry(T, self.scale)
 
 
+FIXTURE_KINDS = ("box", "cylinder")
+
+
+@dataclass(frozen=True)
+class FixtureSpec:
+    """A static solid of the cell that the cameras see and that is no object
+    (paper Fig. 1a: the robot arms, the frame carrying the sensor heads).
+
+    A box is centred at ``a`` with extents ``b`` (x, y, z) turned by
+    ``yaw_deg`` about z; a cylinder of ``radius`` runs from ``a`` to ``b``.
+    World metres, sRGB ``colour``.
+    """
+
+    name: str
+    kind: str
+    colour: str
+    a: tuple[float, float, float]
+    b: tuple[float, float, float]
+    radius: float = 0.0
+    yaw_deg: float = 0.0
+
+
 @dataclass(frozen=True, eq=False)
 class CellSpec:
     """The work cell.
@@ -382,6 +406,7 @@ class CellSpec:
     table_spectrum : str or None
         The table's reflectance (None: its colour's upsampled spectrum).
     checker : CheckerSpec or None
+    fixtures : tuple of FixtureSpec
     lighting : dict name -> LightingSpec
     colour : ColourSpec
     sensors : SensorSpec
@@ -399,6 +424,7 @@ class CellSpec:
     min_workspace_radius: float
     heads: tuple[HeadSpec, ...]
     checker: CheckerSpec | None
+    fixtures: tuple[FixtureSpec, ...]
     lighting: dict[str, LightingSpec]
     colour: ColourSpec
     sensors: SensorSpec
@@ -617,6 +643,21 @@ def _read_checker(sec: Section) -> CheckerSpec:
     return spec
 
 
+def _read_fixture(sec: Section) -> FixtureSpec:
+    name, kind = sec.string("name"), sec.string("kind", FIXTURE_KINDS)
+    if kind == "box":
+        a, b = sec.vector("centre", 3, -10.0, 10.0), sec.vector("size", 3, 0.001, 10.0)
+        shape = {"yaw_deg": sec.number("yaw_deg", -360.0, 360.0, default=0.0)}
+    else:
+        a, b = sec.vector("start", 3, -10.0, 10.0), sec.vector("end", 3, -10.0, 10.0)
+        shape = {"radius": sec.number("radius", 0.0, 1.0, lo_open=True)}
+        if math.dist(a, b) < 1e-3:
+            raise sec.error("end", f"{list(b)} is where the cylinder starts")
+    spec = FixtureSpec(name, kind, sec.colour("colour"), a, b, **shape)
+    sec.done()
+    return spec
+
+
 def _check_unique_names(path, heads: tuple[HeadSpec, ...]) -> None:
     """Head names are unique among heads; camera names among all cameras."""
     seen: dict[tuple[str, str], str] = {}
@@ -678,6 +719,7 @@ def load_cell(path) -> CellSpec:
         min_workspace_radius=workspace.number("min_radius", 0, 5.0, lo_open=True),
         heads=heads,
         checker=_read_checker(root.section("checker")) if root.has("checker") else None,
+        fixtures=tuple(_read_fixture(s) for s in root.sections("fixtures", [], min_len=0)),
         lighting=lighting,
         colour=_read_colour(root.section("colour")),
         sensors=_read_sensors(root.section("sensors")),

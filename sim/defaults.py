@@ -18,6 +18,9 @@ __all__ = [
     "DISTORTION_GRID",
     "DROP_HEIGHT",
     "EDGE_SPLIT",
+    "FIXTURE_SECTIONS",
+    "FIXTURE_SHININESS",
+    "FIXTURE_SPECULAR",
     "FRICTION",
     "GEAR_TOOTH_FRACTION",
     "GRAVITY",
@@ -107,6 +110,8 @@ BOARD_ALBEDO = 0.02  # linear reflectance of the checker's black board
 PATCH_LIFT = 3e-4  # m, patches sit this far above the board's face
 OBJECT_SPECULAR, OBJECT_SHININESS = 0.04, 40.0  # Blinn-Phong: painted plastic and wood
 TABLE_SPECULAR, TABLE_SHININESS = 0.0, 1.0  # matte laminate
+FIXTURE_SPECULAR, FIXTURE_SHININESS = 0.1, 20.0  # powder-coated robot links, anodised profile
+FIXTURE_SECTIONS = 24  # facets around a cylindrical fixture
 SHADOW_OFFSET = 1e-4  # m along the normal where shadow rays start
 PYBULLET_NEAR, PYBULLET_FAR = 0.05, 10.0  # m, TinyRenderer clip planes
 LLVM_LIBRARY = "/usr/lib/x86_64-linux-gnu/libLLVM.so.19.1"  # Mitsuba's llvm variants need LLVM 19

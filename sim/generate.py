@@ -33,8 +33,8 @@ MANIFEST = "manifest.json"
 # how a sample's seeds drive placement, rendering and sensing: a dataset made by
 # another generator version is not continued (2: one generator per sample, placement
 # first, then the sensors' seed; scipy's uniform rotations; 3: sensor effects;
-# 4: spectral colour; 5: amodal masks)
-GENERATOR_VERSION = 5
+# 4: spectral colour; 5: amodal masks; 6: the cell's fixtures in view)
+GENERATOR_VERSION = 6
 
 
 @dataclass(frozen=True)

@@ -3,9 +3,10 @@
 The views' depth is lifted to world points; a RANSAC plane fit finds the
 table in each view (so that a few millimetres of calibration error between
 units leaves no strip of one unit's table standing above another's), and
-the points of every view more than a few millimetres above its table, off
-the colour checker lying on it and inside an optional crop box, are fused
-and clustered by Euclidean distance
+the points of every view more than a few millimetres above its table, over
+the workspace (the table that every RGBD camera sees, §III-B: the cell's
+robots and frame stand outside it), off the colour checker lying on it and
+inside an optional crop box, are fused and clustered by Euclidean distance
 (Open3D's DBSCAN on every few points of the dense cloud, the rest taking the
 label of their nearest clustered neighbour). Clusters with too few points
 are noise. Each cluster is
@@ -32,8 +33,9 @@ from texrel.defaults import (
     TABLE_CLEARANCE,
 )
 from texrel.errors import TexrelError
+from texrel.workspace import sees
 
-__all__ = ["Cluster", "cluster_labels", "fit_plane", "segment"]
+__all__ = ["Cluster", "cluster_labels", "fit_plane", "over_workspace", "segment"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -125,6 +127,28 @@ def _on_checker(cloud: np.ndarray, checker) -> np.ndarray:
         )
 
 
+def over_workspace(capture: Capture, pts: np.ndarray) -> np.ndarray:
+    """Which points stand over table seen by every RGBD camera of the capture.
+
+    This is the paper's workspace (§III-B) without the robot's reach, which
+    a dataset does not record.
+
+    Parameters
+    ----------
+    capture : Capture
+    pts : (n, 3) float, world.
+
+    Returns
+    -------
+    (n,) bool
+    """
+    foot = np.column_stack([pts[:, :2], np.zeros(len(pts))])
+    inside = np.ones(len(pts), bool)
+    for view in capture.rgbd_views:
+        inside &= sees(view.camera, foot, (0.0, np.inf))
+    return inside
+
+
 def segment(capture: Capture, views=None, crop=None, seed: int = 0, points=None) -> list[Cluster]:
     """Find the objects standing on the table.
 
@@ -170,6 +194,7 @@ def segment(capture: Capture, views=None, crop=None, seed: int = 0, points=None)
             with np.errstate(invalid="ignore"):
                 above &= (x >= x0) & (x <= x1) & (y >= y0) & (y <= y1) & (z <= z1)
         index = np.flatnonzero(above)
+        index = index[over_workspace(capture, cloud[index])]
         pts.append(cloud[index])
         owner.append(np.full(len(index), k))
         pixel.append(index)

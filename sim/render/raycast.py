@@ -72,7 +72,7 @@ class RaycastRenderer:
         self._shininess = np.array([p.shininess for p in self._parts], np.float32)
         # Bounding spheres of everything that can cast a shadow on the table top.
         # (The patches lie on the board, inside its sphere.)
-        casters = [p for p in self._parts if p.instance > 0 or p.name == "checker_board"]
+        casters = [p for p in self._parts if p.name != "table" and not p.name.startswith("patch_")]
         spheres = [_sphere(p.vertices) for p in casters]
         self._occ_centres = np.array([c for c, _ in spheres], np.float32).reshape(-1, 3)
         self._occ_radii = np.array([r for _, r in spheres], np.float32)

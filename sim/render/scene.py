@@ -1,11 +1,12 @@
 """The surfaces of a render scene, in world metres, shared by every backend.
 
-The table top (z = 0), the ColorChecker (a black board with 24 patches whose
-linear albedos are the chart's published values and whose reflectance
-spectra are Ohta's measurements, §III-C) and the placed objects, each as a
-triangle mesh with its material: a constant linear albedo (and, where one is
-known, a reflectance spectrum) or, for objects, colours looked up on the
-surface (parts, printed textures).
+The table top (z = 0), the cell's fixtures (robot arms and the frame that
+carries the sensor heads, Fig. 1a), the ColorChecker (a black board with 24
+patches whose linear albedos are the chart's published values and whose
+reflectance spectra are Ohta's measurements, §III-C) and the placed objects,
+each as a triangle mesh with its material: a constant linear albedo (and,
+where one is known, a reflectance spectrum) or, for objects, colours looked
+up on the surface (parts, printed textures).
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ import numpy as np
 import trimesh
 
 from sim import defaults as D
+from sim.config import FixtureSpec
 from sim.lighting import channel_maps, reflectance_response
 from sim.objects import ObjectSpec, build_mesh, surface_colour
 from sim.render import RenderScene
@@ -25,7 +27,7 @@ from sim.textures import hex_to_rgb
 from texrel.camera import invert_pose, transform_points
 from texrel.colour import checker_reference, srgb_to_linear
 
-__all__ = ["Part", "albedo_at", "part_responses", "scene_parts", "silhouettes"]
+__all__ = ["Part", "albedo_at", "fixture_mesh", "part_responses", "scene_parts", "silhouettes"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -121,6 +123,35 @@ def _box(size, centre_z=0.0) -> trimesh.Trimesh:
     return mesh
 
 
+def fixture_mesh(fixture: FixtureSpec) -> trimesh.Trimesh:
+    """A fixture's surface, world metres."""
+    if fixture.kind == "cylinder":
+        segment = np.array([fixture.a, fixture.b])
+        return trimesh.creation.cylinder(
+            fixture.radius, segment=segment, sections=D.FIXTURE_SECTIONS
+        )
+    yaw = np.radians(fixture.yaw_deg)
+    T = trimesh.transformations.rotation_matrix(yaw, [0.0, 0.0, 1.0])
+    T[:3, 3] = fixture.a
+    return trimesh.creation.box(fixture.b, transform=T)
+
+
+@lru_cache(maxsize=8)
+def _fixture_parts(fixtures: tuple[FixtureSpec, ...]) -> tuple[Part, ...]:
+    meshes = [fixture_mesh(f) for f in fixtures]
+    return tuple(
+        Part(
+            f"fixture {f.name}",
+            np.asarray(m.vertices),
+            np.asarray(m.faces),
+            albedo=srgb_to_linear(hex_to_rgb(f.colour)),
+            specular=D.FIXTURE_SPECULAR,
+            shininess=D.FIXTURE_SHININESS,
+        )
+        for f, m in zip(fixtures, meshes, strict=True)
+    )
+
+
 @lru_cache(maxsize=8)
 def _checker_parts(
     world_from_checker: tuple, scale: float, thickness: float, chart: bytes | None
@@ -165,7 +196,7 @@ def _checker_parts(
 
 
 def scene_parts(scene: RenderScene) -> list[Part]:
-    """The table, the checker's board and patches, and the objects of a scene."""
+    """The table, the fixtures, the checker's board and patches, and the objects of a scene."""
     cell = scene.cell
     table = _box(
         [cell.table_size[0], cell.table_size[1], D.TABLE_THICKNESS], -D.TABLE_THICKNESS / 2
@@ -181,6 +212,7 @@ def scene_parts(scene: RenderScene) -> list[Part]:
             shininess=D.TABLE_SHININESS,
         )
     ]
+    parts += _fixture_parts(cell.fixtures)
     if cell.checker is not None:
         geom = cell.checker.geometry()
         chart = None if scene.chart is None else np.asarray(scene.chart, np.float64).tobytes()

@@ -40,3 +40,29 @@ def test_a_short_reach_makes_the_cell_unusable(tmp_path):
     report = check_cell(load_cell(path))
     assert report.disc_radius < 0.1
     assert not report.usable and "min_radius" in report.problems[0]
+
+
+def test_the_default_fixtures_hide_nothing_and_a_pole_in_front_of_a_head_does(tmp_path):
+    assert check_cell(load_cell(SCENE)).hidden == {f"kinect{k}": 0.0 for k in (1, 2, 3)}
+    # a 1 m pole of 3 cm radius between head1 and the workspace centre
+    x0, y0, r, h = 0.0, 0.3, 0.03, 1.0
+    pole = (
+        f'\n[[fixtures]]\nname = "pole"\nkind = "cylinder"\nstart = [{x0}, {y0}, 0.0]\n'
+        f'end = [{x0}, {y0}, {h}]\nradius = {r}\ncolour = "#808080"\n'
+    )
+    path = tmp_path / "cell.toml"
+    path.write_text(SCENE.read_text() + pole)
+    report = check_cell(load_cell(path))
+    assert not report.usable and "hide" in " ".join(report.problems)
+    # reference: points along each ray from the camera to a workspace sample
+    # that fall inside the (round) pole
+    ws = report.workspace
+    i, j = np.nonzero(ws.mask)
+    pts = np.column_stack([ws.xs[j], ws.ys[i], np.zeros(len(i))])
+    t = np.linspace(0.0, 1.0, 2000)[:, None, None]
+    for cam in report.spec.rgbd_cameras():
+        along = cam.centre + t * (pts - cam.centre)  # (2000, n, 3)
+        inside = (np.hypot(along[..., 0] - x0, along[..., 1] - y0) < r) & (along[..., 2] < h)
+        expected = inside.any(axis=0).mean()
+        assert abs(report.hidden[cam.name] - expected) < 0.002, (cam.name, expected)
+    assert report.hidden["kinect1"] > 0.05

@@ -137,6 +137,10 @@ def test_lighting_presets_differ_in_intensity_spectrum_and_direction():
         ),
         ("scale = 1.0", "scale = 0.0", "checker.scale", "0.0"),
         ("reach = 0.8", "reach = -1", "robot.reach", "-1"),
+        ('kind = "box"', 'kind = "sphere"', "fixtures[3].kind", "'sphere'"),
+        ("radius = 0.075", "radius = 0.0", "fixtures[0].radius", "0.0"),
+        ("end = [0.0, 0.5, 0.12]", "end = [0.0, 0.5, 0.0]", "fixtures[0].end", "starts"),
+        ('colour = "#2e2e30"', 'colour = "dark"', "fixtures[3].colour", "'dark'"),
     ],
 )
 def test_bad_values_name_the_file_key_and_value(tmp_path, old, new, key, value):

@@ -10,7 +10,7 @@ from sim.cell import workspace
 from sim.objects import build_mesh, load_objects
 from sim.placement import Placer, place_table
 from sim.render import RenderOutput, RenderScene, SceneObject, create_renderer
-from sim.render.scene import silhouettes
+from sim.render.scene import fixture_mesh, silhouettes
 from sim.spectra import spectrum_rgb
 from texrel.camera import Camera, transform_points
 from texrel.colour import checker_reference
@@ -185,6 +185,31 @@ def test_silhouettes_cover_the_visible_pixels(cell, scene, renders):
     for k in range(len(scene.objects)):
         visible = out.instances == k + 1
         assert np.mean(full[k][visible]) > 0.999
+
+
+@pytest.mark.parametrize("group", ["robot", "frame"])
+def test_the_robots_and_the_frame_are_seen_and_in_no_object_mask(cell, scene, group):
+    """Fig. 1a: every Kinect sees the cell's robot arms and its frame; a pixel
+    whose depth is where a ray first meets those fixtures (cast at them
+    alone) belongs to no object."""
+    import open3d as o3d
+
+    alone = o3d.t.geometry.RaycastingScene()
+    for fixture in (f for f in cell.fixtures if f.name.startswith(group)):
+        mesh = fixture_mesh(fixture)
+        alone.add_triangles(
+            o3d.core.Tensor(np.asarray(mesh.vertices, np.float32)),
+            o3d.core.Tensor(np.asarray(mesh.faces, np.uint32)),
+        )
+    renderer = create_renderer("raycast")
+    for cam in cell.rgbd_cameras():
+        out = renderer.render(scene, cam)
+        dirs = cam.rays().reshape(-1, 3)  # camera z = 1: t is planar depth
+        rays = np.hstack([np.broadcast_to(cam.centre, dirs.shape), dirs]).astype(np.float32)
+        t = alone.cast_rays(o3d.core.Tensor(rays))["t_hit"].numpy().reshape(out.depth.shape)
+        seen = np.abs(t - out.depth) < 1e-4
+        assert seen.sum() > 1000, (cam.name, group, int(seen.sum()))
+        assert (out.instances[seen] == 0).all(), cam.name
 
 
 def test_blackbodies_follow_the_planckian_locus():

@@ -14,7 +14,7 @@ from texrel.capture import Capture, View
 from texrel.classifier import TexletForest
 from texrel.errors import TexrelError
 from texrel.recognize import Model, Recognition, Settings, describe, load_model, texlets_of
-from texrel.segmentation import cluster_labels, segment
+from texrel.segmentation import cluster_labels, over_workspace, segment
 from texrel.training import evaluate
 
 ROOT = Path(__file__).parents[2]
@@ -53,7 +53,8 @@ def test_clusters_are_dbscan_components():
 
 
 def test_segmentation_survives_calibration_error_between_the_units():
-    # each unit sees the table a few mm off: no strip of it may stand as an object
+    # each unit sees the table a few mm off: no strip of it may stand as an object;
+    # nor may the cell's fixtures
     cell = load_cell(ROOT / "scenes" / "workcell.toml")
     objects = load_objects(ROOT / "scenes" / "objects100.toml")
     renderer = create_renderer("raycast")
@@ -61,7 +62,12 @@ def test_segmentation_survives_calibration_error_between_the_units():
         for ids, seed in (((4,), 1), ((), 2)):
             specs = [objects.get(i) for i in ids]
             shot = shoot(cell, specs, "standard", renderer, np.random.default_rng(seed), placer)
-            assert len(segment(shot.capture.undistorted())) == len(ids)
+            capture = shot.capture.undistorted()
+            assert len(segment(capture)) == len(ids)
+            # the robots and the frame stand above the table in the views, off the workspace
+            pts = np.vstack([v.points().reshape(-1, 3) for v in capture.rgbd_views])
+            tall = pts[pts[:, 2] > 0.05]
+            assert (~over_workspace(capture, tall)).sum() > 10000
 
 
 def test_segmentation_finds_the_object_in_every_view(captures):
