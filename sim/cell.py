@@ -348,6 +348,7 @@ def capture(
     rng: np.random.Generator,
     placer: Placer | None = None,
     at=None,
+    layout: str = "separated",
 ) -> Shot:
     """Place objects on the cell's table, render every camera and sense.
 
@@ -366,6 +367,8 @@ def capture(
         A physics session to reuse (one is opened and closed otherwise).
     at : sequence of (x, y, yaw) or None, optional
         Given spots (see :func:`sim.placement.place_table`).
+    layout : str
+        How the objects lie, one of :data:`sim.placement.LAYOUTS`.
 
     Returns
     -------
@@ -374,9 +377,11 @@ def capture(
     (preset,) = check_lighting(cell, [lighting])
     if placer is None:
         with Placer() as own:
-            return capture(cell, objects, lighting, renderer, rng, own, at)
+            return capture(cell, objects, lighting, renderer, rng, own, at, layout)
     objects = tuple(objects)
-    poses, _ = place_table(placer, objects, workspace(cell), rng, at=at)
+    poses, _ = place_table(
+        placer, objects, workspace(cell), rng, at=at, layout=layout, cameras=cell.rgbd_cameras()
+    )
     placed = tuple(SceneObject(s, p) for s, p in zip(objects, poses, strict=True))
     scene = RenderScene(cell, cell.lighting[preset], placed)
     return photograph(scene, renderer, int(rng.integers(2**32)))

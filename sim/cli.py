@@ -177,6 +177,7 @@ def _generate(args) -> int:
         tables=args.tables if tables else 0,
         per_table=args.per_table if tables else (3, 6),
         effects_off=_effects_off(args),
+        layout=args.layout if tables else "separated",
     )
     counts = generate(
         config,
@@ -217,8 +218,9 @@ def _colour_check(args) -> int:
 
 def _generate_tables(args) -> int:
     """make a multi-object pose dataset (BOP)
-    (one scene per table of separated objects, paper §V; every sensor is
-    written, re-running the same command finishes an interrupted run)"""
+    (one scene per table of objects in a --layout, separated by default as
+    in paper §V; every sensor is written, re-running the same command
+    finishes an interrupted run)"""
     return _generate(args)
 
 
@@ -281,6 +283,12 @@ def register(verbs) -> None:
         if run is _generate_tables:
             gen.add_argument("--tables", type=int, required=True, help="number of tables")
             gen.add_argument("--per-table", type=_range, default=(3, 6), metavar="LO-HI")
+            gen.add_argument(
+                "--layout",
+                default="separated",
+                help="how a table's objects lie: separated (apart by 20 mm), touching (in "
+                "pairs, in contact), occluding (the shortest behind the tallest from one Kinect)",
+            )
         else:
             gen.add_argument("--samples", type=int, default=30, help="per object (default 30)")
         gen.add_argument("--lighting", default="standard,dark,bright", help="comma-separated")

@@ -9,6 +9,10 @@ __all__ = [
     "CHECKER_SPECTRA",
     "COLLISION_MARGIN",
     "COLOUR_CAMERA",
+    "CONTACT_EDGE",
+    "CONTACT_GAP",
+    "CONTACT_STEPS",
+    "CONTACT_TOLERANCE",
     "CORRELATION_WINDOW",
     "CORRUPT_DISPARITY_STD",
     "DAYLIGHT_RANGE",
@@ -49,6 +53,9 @@ __all__ = [
     "MITSUBA_STEP_RAMP",
     "OBJECT_SHININESS",
     "OBJECT_SPECULAR",
+    "OCCLUDED_VISIBLE",
+    "OCCLUDING_GAP",
+    "OCCLUDING_SPREAD",
     "PATCH_LIFT",
     "PLACEMENT_ATTEMPTS",
     "PREVIEW_WIDTH",
@@ -103,6 +110,13 @@ MAX_HULL_VERTICES = 256  # collision hull vertices kept per object
 PLACEMENT_ATTEMPTS = 200  # spots tried per object of a table before starting over
 TABLE_ATTEMPTS = 20  # fresh arrangements tried before a table is declared impossible
 TABLE_GAP = 0.02  # m, least gap between the footprints of two objects on a table
+# touching tables: surfaces subdivided to 1 mm edges, slid to within 0.2 mm (+ 1 mm
+# of measuring error), 0.05 mm tolerance, at most 60 sphere-tracing steps
+CONTACT_EDGE, CONTACT_GAP, CONTACT_TOLERANCE, CONTACT_STEPS = 1e-3, 2e-4, 5e-5, 60
+# occluding tables: the hidden object keeps less than 70 % of its silhouette (BOP's
+# visib_fract) from one Kinect; its footprint stays 3 mm from the occluder's; it
+# comes from within 20 degrees of straight behind
+OCCLUDED_VISIBLE, OCCLUDING_GAP, OCCLUDING_SPREAD = 0.7, 3e-3, 20.0
 
 # Rendering
 TABLE_THICKNESS = 0.03  # m, the table top is the plane z = 0

@@ -43,8 +43,9 @@ class GenerateConfig:
 
     ``kind`` is ``objects`` (one scene per object, ``samples`` images over the
     lighting presets) or ``tables`` (one scene per table of ``per_table``
-    separated objects, presets in turn). ``effects_off`` names the cell's
-    sensor effects (:data:`sim.config.EFFECTS`) switched off for this run.
+    objects in ``layout``, :data:`sim.placement.LAYOUTS`, presets in turn).
+    ``effects_off`` names the cell's sensor effects (:data:`sim.config.EFFECTS`)
+    switched off for this run.
     """
 
     scene: str
@@ -58,6 +59,7 @@ class GenerateConfig:
     tables: int = 0
     per_table: tuple[int, int] = (3, 6)
     effects_off: tuple[str, ...] = ()
+    layout: str = "separated"
 
 
 @dataclass(frozen=True)
@@ -78,6 +80,7 @@ def check_run(config: GenerateConfig, workers: int = 1, executor: str = "local")
     known kind, backend, executor and lighting presets of the cell, counts >= 1."""
     from sim.cell import check_lighting
     from sim.config import EFFECTS, load_cell
+    from sim.placement import LAYOUTS
     from sim.render import BACKENDS
 
     if config.kind not in ("objects", "tables"):
@@ -99,6 +102,13 @@ def check_run(config: GenerateConfig, workers: int = 1, executor: str = "local")
         raise TexrelError(
             f"tables must be >= 1 and objects per table 1 <= lo <= hi, "
             f"got {config.tables} tables of {lo}-{hi}"
+        )
+    if config.layout not in LAYOUTS:
+        raise TexrelError(f"layout must be one of {list(LAYOUTS)}, got {config.layout!r}")
+    if config.layout != "separated" and (config.kind != "tables" or lo < 2):
+        raise TexrelError(
+            f"a {config.layout} layout needs tables of at least 2 objects, got {config.kind} "
+            f"of {lo}-{hi}"
         )
 
 
@@ -168,7 +178,15 @@ class Worker:
 
         rng = np.random.default_rng(_seeds(self.config, task))
         specs = self.specs(task, rng)
-        shot = capture(self.cell, specs, task.lighting, self.renderer, rng, self.placer)
+        shot = capture(
+            self.cell,
+            specs,
+            task.lighting,
+            self.renderer,
+            rng,
+            self.placer,
+            layout=self.config.layout,
+        )
         write_sample(folder, task.im_id, shot)
 
 

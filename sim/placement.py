@@ -5,9 +5,18 @@ simulated with pybullet until it rests; the resting pose is then turned about
 z and moved on the table to a random spot where its footprint lies inside the
 workspace. On a flat table this is the same as dropping it there: the rest
 state does not depend on where, or at which yaw, the object lands. Tables of
-several objects are composed from single rests whose footprints (convex
-polygons) keep a least gap, so that no two objects touch (§V assumes
-separable clusters).
+several objects are composed from single rests. Layouts:
+
+- ``separated``: footprints (convex polygons) keep a least gap, so that no
+  two objects touch (§V assumes separable clusters);
+- ``touching``: objects in pairs, the second of each pair slid along the
+  table against the first until their surfaces are within a millimetre
+  (sphere tracing on the point-to-mesh distance of densely subdivided
+  surfaces, so they never interpenetrate): two resting objects in contact,
+  as a feeder leaves them;
+- ``occluding``: the shortest object set behind the tallest as one Kinect
+  sees it, close enough that less than ``OCCLUDED_VISIBLE`` of its
+  silhouette stays visible from that Kinect; the others separated.
 
 Collision shapes: Bullet primitives for boxes, spheres, cylinders and
 capsules, the convex hull otherwise. An object resting on a plane touches
@@ -18,6 +27,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from functools import lru_cache
 
 import numpy as np
 import trimesh
@@ -26,7 +36,7 @@ from shapely.geometry import Polygon
 
 from sim import defaults as D
 from sim.objects import ObjectSpec, build_mesh
-from texrel.camera import transform_points
+from texrel.camera import Camera, invert_pose, transform_points
 from texrel.errors import TexrelError
 from texrel.workspace import Workspace
 
@@ -39,11 +49,13 @@ __all__ = [
     "place_table",
     "polygon_distance",
     "random_rotation",
+    "surface_distance",
+    "visible_fraction",
 ]
 
 MM = 1e-3  # m per mm
 
-LAYOUTS = ("separated",)  # how a table's objects lie: apart by a least gap (§V)
+LAYOUTS = ("separated", "touching", "occluding")  # how a table's objects lie
 
 
 def random_rotation(rng: np.random.Generator) -> np.ndarray:
@@ -284,21 +296,197 @@ def _spots(ws: Workspace, rng: np.random.Generator, n: int) -> np.ndarray:
     return np.column_stack([ws.xs[j[k]], ws.ys[i[k]]]) + rng.uniform(-0.5, 0.5, (n, 2)) * ws.step
 
 
-def _arrange(rests, hulls, ws, rng, gap, fixed) -> list[np.ndarray] | None:
-    """One attempt at spots for the resting objects not in ``fixed`` (index ->
-    (pose, footprint)), largest first; None if stuck."""
-    free = [k for k in range(len(rests)) if k not in fixed]
-    order = sorted(free, key=lambda k: -np.ptp(hulls[k][:, :2], axis=0).max())
-    placed: dict[int, tuple[np.ndarray, np.ndarray]] = dict(fixed)
-    for k in order:
+@lru_cache(maxsize=256)
+def _solid(spec: ObjectSpec):
+    """An object's mesh for ray and distance queries, object frame (m):
+    (n, 3) float32 vertices and an Open3D RaycastingScene."""
+    import open3d as o3d
+
+    mesh = build_mesh(spec)
+    verts = (np.asarray(mesh.vertices) * MM).astype(np.float32)
+    scene = o3d.t.geometry.RaycastingScene()
+    scene.add_triangles(o3d.core.Tensor(verts), o3d.core.Tensor(np.asarray(mesh.faces, np.uint32)))
+    return verts, scene
+
+
+@lru_cache(maxsize=256)
+def _dense(spec: ObjectSpec) -> np.ndarray:
+    """(n, 3) float32 vertices of the object's mesh subdivided until no edge is
+    longer than ``CONTACT_EDGE`` (object frame, m): every surface point lies
+    within ``CONTACT_EDGE`` of one."""
+    mesh = build_mesh(spec)
+    dense, _ = trimesh.remesh.subdivide_to_size(
+        np.asarray(mesh.vertices) * MM, np.asarray(mesh.faces), D.CONTACT_EDGE
+    )
+    return dense.astype(np.float32)
+
+
+def surface_distance(a: ObjectSpec, pose_a, b: ObjectSpec, pose_b) -> float:
+    """Distance (m) between two posed objects' surfaces, measured from each
+    one's dense points to the other's mesh: at least the true distance and
+    at most ``CONTACT_EDGE`` more (0 where they cross)."""
+    import open3d as o3d
+
+    b_in_a = transform_points(invert_pose(pose_a) @ pose_b, _dense(b)).astype(np.float32)
+    a_in_b = transform_points(invert_pose(pose_b) @ pose_a, _dense(a)).astype(np.float32)
+    da = _solid(a)[1].compute_distance(o3d.core.Tensor(b_in_a)).numpy().min()
+    db = _solid(b)[1].compute_distance(o3d.core.Tensor(a_in_b)).numpy().min()
+    return float(min(da, db))
+
+
+def _shifted(pose: np.ndarray, xy) -> np.ndarray:
+    out = pose.copy()
+    out[:2, 3] += xy
+    return out
+
+
+def _footprints_meet(pose_a, hull_a, pose_b, hull_b, direction, clearance=0.0) -> np.ndarray:
+    """``pose_b`` moved along the table in ``direction`` (unit (2,), towards
+    ``a``) to where the footprints first come within ``clearance`` (m), by
+    bisection: they are convex, so their distance is convex in the travel.
+    The solids cannot cross before the footprints touch."""
+    poly_a = Polygon(footprint(transform_points(pose_a, hull_a)))
+    poly_b = footprint(transform_points(pose_b, hull_b))
+    lo, hi = 0.0, float(np.linalg.norm(poly_b.mean(axis=0) - np.asarray(poly_a.centroid.coords[0])))
+    while hi - lo > D.CONTACT_TOLERANCE:
+        mid = (lo + hi) / 2
+        if poly_a.distance(Polygon(poly_b + mid * direction)) > clearance:
+            lo = mid
+        else:
+            hi = mid
+    return _shifted(pose_b, lo * direction)
+
+
+def _close_in(a, pose_a, b, pose_b, direction) -> np.ndarray:
+    """``pose_b`` moved on in ``direction`` until its surface is within
+    ``CONTACT_GAP`` + ``CONTACT_EDGE`` of ``a``'s, each step the measured
+    distance less that margin, so that the surfaces never cross."""
+    travelled, stop = 0.0, D.CONTACT_GAP + D.CONTACT_EDGE
+    for _ in range(D.CONTACT_STEPS):
+        pose = _shifted(pose_b, travelled * direction)
+        gap = surface_distance(a, pose_a, b, pose) - stop
+        if gap < D.CONTACT_TOLERANCE:
+            break
+        travelled += gap
+    return pose
+
+
+def visible_fraction(camera: Camera, seen: tuple, occluders: list[tuple]) -> float:
+    """Share of an object's silhouette in ``camera`` that other objects leave visible.
+
+    Parameters
+    ----------
+    camera : Camera
+    seen : (ObjectSpec, (4, 4) world_from_object)
+    occluders : list of (ObjectSpec, (4, 4) world_from_object)
+
+    Returns
+    -------
+    float, 0 when the object is out of view.
+    """
+    import open3d as o3d
+
+    spec, pose = seen
+    pts, _ = _solid(spec)
+    uv, z = camera.project(transform_points(pose, pts))
+    ok = np.isfinite(uv).all(axis=1) & (z > 0)
+    if not ok.any():
+        return 0.0
+    lo = np.clip(np.floor(uv[ok].min(axis=0)).astype(int), 0, [camera.width - 1, camera.height - 1])
+    hi = np.clip(np.ceil(uv[ok].max(axis=0)).astype(int), 0, [camera.width - 1, camera.height - 1])
+    dirs = camera.rays()[lo[1] : hi[1] + 1, lo[0] : hi[0] + 1].reshape(-1, 3)
+
+    def hits(spec, pose) -> np.ndarray:
+        T = invert_pose(pose)  # rays into the object's frame: t is unchanged
+        origin = np.broadcast_to(transform_points(T, camera.centre[None]), dirs.shape)
+        rays = np.hstack([origin, dirs @ T[:3, :3].T]).astype(np.float32)
+        return _solid(spec)[1].cast_rays(o3d.core.Tensor(rays))["t_hit"].numpy()
+
+    t = hits(spec, pose)
+    front = np.full(len(dirs), np.inf)
+    for other in occluders:
+        front = np.minimum(front, hits(*other))
+    whole = np.isfinite(t)
+    return float((whole & (t < front)).sum() / max(whole.sum(), 1))
+
+
+def _pairs(specs, rests, hulls, layout) -> dict[int, int]:
+    """Second of each pair -> first: in order for ``touching``; for
+    ``occluding`` the shortest object behind the tallest."""
+    if layout == "separated":
+        return {}
+    if layout == "occluding":
+        tops = [
+            transform_points(r.world_from_object, h)[:, 2].max()
+            for r, h in zip(rests, hulls, strict=True)
+        ]
+        return {int(np.argmin(tops)): int(np.argmax(tops))} if len(specs) > 1 else {}
+    return {2 * i + 1: 2 * i for i in range(len(specs) // 2)}
+
+
+def _candidates(k, partner, placed, specs, rests, hulls, ws, rng, layout, cameras):
+    """Poses to try for object ``k``: random spots, or next to its partner;
+    each with the direction it still has to slide in to touch it (or None)."""
+    if partner is None:
         yaws = rng.uniform(0, 2 * np.pi, D.PLACEMENT_ATTEMPTS)
-        spots = _spots(ws, rng, D.PLACEMENT_ATTEMPTS)
-        for yaw, xy in zip(yaws, spots, strict=True):
-            pose = _moved(rests[k].world_from_object, yaw, xy)
-            poly = footprint(transform_points(pose, hulls[k]))
-            if not ws.contains(poly).all():
-                continue
-            if all(polygon_distance(poly, other) >= gap for _, other in placed.values()):
+        for yaw, xy in zip(yaws, _spots(ws, rng, D.PLACEMENT_ATTEMPTS), strict=True):
+            yield _moved(rests[k].world_from_object, yaw, xy), None
+        return
+    anchor, _ = placed[partner]
+    centre = transform_points(anchor, hulls[partner])[:, :2].mean(axis=0)
+    reach = np.ptp(hulls[partner][:, :2], axis=0).max() + np.ptp(hulls[k][:, :2], axis=0).max()
+    for _ in range(D.PLACEMENT_ATTEMPTS):
+        yaw = rng.uniform(0, 2 * np.pi)
+        if layout == "touching":  # from a random side until the footprints meet
+            angle = rng.uniform(0, 2 * np.pi)
+            direction = np.array([np.cos(angle), np.sin(angle)])
+            start = _moved(rests[k].world_from_object, yaw, centre + reach * direction)
+            yield _footprints_meet(anchor, hulls[partner], start, hulls[k], -direction), -direction
+        else:  # occluding: from behind the partner, as one camera sees it, up to it
+            camera = cameras[rng.integers(len(cameras))]
+            away = centre - camera.centre[:2]
+            angle = np.arctan2(away[1], away[0]) + np.radians(
+                rng.uniform(-1, 1) * D.OCCLUDING_SPREAD
+            )
+            direction = np.array([np.cos(angle), np.sin(angle)])
+            start = _moved(rests[k].world_from_object, yaw, centre + reach * direction)
+            pose = _footprints_meet(
+                anchor, hulls[partner], start, hulls[k], -direction, D.OCCLUDING_GAP
+            )
+            visible = visible_fraction(camera, (specs[k], pose), [(specs[partner], anchor)])
+            if visible < D.OCCLUDED_VISIBLE:
+                yield pose, None
+
+
+def _arrange(specs, rests, hulls, ws, rng, gap, fixed, layout, cameras) -> list[np.ndarray] | None:
+    """One attempt at spots for the resting objects not in ``fixed`` (index ->
+    (pose, footprint)), largest first, each second of a pair after its
+    partner; None if stuck."""
+    pairs = _pairs(specs, rests, hulls, layout)
+    free = [k for k in range(len(rests)) if k not in fixed]
+    size = {k: np.ptp(hulls[k][:, :2], axis=0).max() for k in free}
+    order = sorted((k for k in free if k not in pairs), key=lambda k: -size[k])
+    order += [k for k in free if k in pairs]
+    placed: dict[int, tuple[np.ndarray, np.ndarray]] = dict(fixed)
+
+    def fits(pose, partner) -> np.ndarray | None:
+        poly = footprint(transform_points(pose, hulls[k]))
+        if not ws.contains(poly).all():
+            return None
+        near = {j: polygon_distance(poly, other) for j, (_, other) in placed.items()}
+        if partner is not None and layout == "occluding" and near[partner] < D.OCCLUDING_GAP:
+            return None
+        return poly if all(d >= gap for j, d in near.items() if j != partner) else None
+
+    for k in order:
+        partner = pairs.get(k)
+        tries = _candidates(k, partner, placed, specs, rests, hulls, ws, rng, layout, cameras)
+        for pose, slide in tries:
+            poly = fits(pose, partner)
+            if poly is not None and slide is not None:  # checked first where it is cheap
+                pose = _close_in(specs[partner], placed[partner][0], specs[k], pose, slide)
+                poly = fits(pose, partner)
+            if poly is not None:
                 placed[k] = (pose, poly)
                 break
         else:
@@ -363,8 +551,11 @@ def place_table(
     rng: np.random.Generator,
     gap: float = D.TABLE_GAP,
     at: Sequence | None = None,
+    layout: str = "separated",
+    cameras: Sequence[Camera] = (),
 ) -> tuple[list[np.ndarray], list[Rest]]:
-    """Random resting poses of several objects, pairwise at least ``gap`` apart.
+    """Random resting poses of several objects, pairwise at least ``gap`` apart
+    but for the pairs that ``layout`` puts together.
 
     Parameters
     ----------
@@ -378,6 +569,10 @@ def place_table(
         Per object, where its centre (the mean of its hull vertices) goes (m) and its turn about
         the vertical (rad); None (or no ``at``): a random spot. Each object
         still rests as physics left it.
+    layout : str
+        One of :data:`LAYOUTS` (module docstring).
+    cameras : sequence of Camera
+        The Kinects an ``occluding`` layout hides objects from.
 
     Returns
     -------
@@ -393,15 +588,23 @@ def place_table(
     at = [None] * len(specs) if at is None else list(at)
     if len(at) != len(specs):
         raise TexrelError(f"{len(at)} spots given for {len(specs)} objects")
+    if layout not in LAYOUTS:
+        raise TexrelError(f"layout must be one of {list(LAYOUTS)}, got {layout!r}")
+    if layout != "separated" and any(spot is not None for spot in at):
+        raise TexrelError(f"objects are given spots only in a separated layout, not {layout!r}")
+    if layout == "occluding" and not cameras:
+        raise TexrelError("an occluding layout needs the cameras to hide objects from")
     rests = [_rest(placer, spec, rng) for spec in specs]
     hulls = [placer.hull(spec) for spec in specs]
     fixed = _fixed(specs, rests, hulls, ws, gap, at)
     for _ in range(D.TABLE_ATTEMPTS):
-        poses = _arrange(rests, hulls, ws, rng, gap, fixed)
+        poses = _arrange(specs, rests, hulls, ws, rng, gap, fixed, layout, tuple(cameras))
         if poses is not None:
             return poses, rests
+        if layout == "occluding":  # the pair may rest too alike in height: drop them again
+            rests = [_rest(placer, spec, rng) for spec in specs]
     names = ", ".join(f"{s.id} ({s.name})" for s in specs)
     raise TexrelError(
-        f"cannot place objects {names} in the workspace ({ws.area:.3f} m²) with a gap of "
-        f"{gap * 1000:.0f} mm after {D.TABLE_ATTEMPTS} attempts"
+        f"cannot place objects {names} in the workspace ({ws.area:.3f} m²) {layout} with a gap "
+        f"of {gap * 1000:.0f} mm after {D.TABLE_ATTEMPTS} attempts"
     )

@@ -116,6 +116,8 @@ def load_scenario(path, cell: CellSpec, objects: ObjectSet) -> Scenario:
             raise sec.error("id", f"object {obj_id} is not in {objects.file}")
         spot = None
         if sec.has("position"):
+            if layout != "separated":
+                raise sec.error("position", "objects are given spots only in a separated layout")
             x, y = sec.vector("position", 2)
             spot = (x, y, math.radians(sec.number("yaw_deg", -360.0, 360.0, default=0.0)))
         elif sec.has("yaw_deg"):

@@ -213,7 +213,8 @@ class Workcell:
             if backend not in self._renderers:
                 self._renderers[backend] = create_renderer(backend)
             rng = np.random.default_rng(seed)
-            shot = shoot(cell, specs, lighting, self._renderers[backend], rng, self._placer, at)
+            renderer = self._renderers[backend]
+            shot = shoot(cell, specs, lighting, renderer, rng, self._placer, at, layout)
             _publish(folder, lambda tmp: write_scene(tmp, self.objects, shot))
             self.rendered += 1
         sample = BopDataset(folder, "test").read(0, 0)

@@ -11,6 +11,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
+import trimesh
 
 from sim.cell import capture
 from sim.config import load_cell
@@ -18,7 +19,15 @@ from sim.generate import GenerateConfig, generate, plan
 from sim.objects import load_objects
 from sim.output import assemble_scene, write_sample
 from sim.render import create_renderer
-from texrel.bop import DEPTH_SCALE, mask_path, read_image, write_depth, write_json, write_png
+from texrel.bop import (
+    DEPTH_SCALE,
+    mask_path,
+    model_path,
+    read_image,
+    write_depth,
+    write_json,
+    write_png,
+)
 from texrel.camera import undistort
 from texrel.dataset import BopDataset
 from texrel.errors import TexrelError
@@ -265,6 +274,62 @@ def test_tables_hold_separated_objects(tmp_path):
             whole = read_image(mask_path(folder, sensor, 0, k, amodal=True), False) > 0
             assert not (visib & ~whole).any(), (sensor, k)
             assert whole.sum() == entry["px_count_all"] and visib.sum() == entry["px_count_visib"]
+
+
+def _apart(a: trimesh.Trimesh, b: trimesh.Trimesh) -> tuple[float, float]:
+    """Least distance and deepest penetration between two meshes, from each
+    one's vertices and 5000 points sampled on it to the other (trimesh's
+    signed distance, > 0 inside)."""
+    sd = []
+    for p, q in ((a, b), (b, a)):
+        pts = np.vstack([p.vertices, trimesh.sample.sample_surface(p, 5000, seed=0)[0]])
+        sd.append(trimesh.proximity.signed_distance(q, pts))
+    sd = np.concatenate(sd)
+    return float(-sd.max() if sd.max() <= 0 else 0.0), float(max(sd.max(), 0.0))
+
+
+@pytest.mark.parametrize("layout", ["touching", "occluding"])
+def test_touching_and_occluding_tables(tmp_path, layout):
+    config = GenerateConfig(
+        scene=str(SCENE),
+        objects=str(OBJECTS),
+        kind="tables",
+        seed=2,
+        lighting=("standard",),
+        tables=2,
+        per_table=(2, 3),
+        layout=layout,
+    )
+    root = tmp_path / "t"
+    generate(config, root, log=lambda _: None)
+    data = BopDataset(root, "test")
+    for scene in (0, 1):
+        folder = root / "test" / f"{scene:06d}"
+        gt = json.loads((folder / "scene_gt_kinect1.json").read_text())["0"]
+        meshes = []
+        for entry in gt:  # models (mm) in the camera frame
+            T = np.eye(4)
+            T[:3, :3] = np.reshape(entry["cam_R_m2c"], (3, 3))
+            T[:3, 3] = entry["cam_t_m2c"]
+            meshes.append(trimesh.load(model_path(root, entry["obj_id"])).apply_transform(T))
+        pairs = [(i, j) for i in range(len(gt)) for j in range(i + 1, len(gt))]
+        apart = {(i, j): _apart(meshes[i], meshes[j]) for i, j in pairs}
+        assert max(deep for _, deep in apart.values()) <= 1.0, apart  # mm
+        visib = [
+            entry["visib_fract"]
+            for sensor in data.sensors(scene)
+            for entry in json.loads((folder / f"scene_gt_info_{sensor}.json").read_text())["0"]
+        ]
+        if layout == "touching":
+            assert min(d for d, _ in apart.values()) <= 2.0, apart
+        else:
+            assert min(d for d, _ in apart.values()) > 2.0, apart
+            assert min(visib) < 0.7, visib
+        for sensor in data.sensors(scene):
+            for k in range(len(gt)):
+                visible = read_image(mask_path(folder, sensor, 0, k), False) > 0
+                whole = read_image(mask_path(folder, sensor, 0, k, amodal=True), False) > 0
+                assert not (visible & ~whole).any(), (sensor, k)
 
 
 @pytest.mark.parametrize(

@@ -71,7 +71,7 @@ def test_a_table_under_ambient_light_records_its_reflectance(cell, model):
     # a plane under a uniform surround of radiance L sends back ρ·L at any
     # path depth, so the signal follows from the spectra alone; a dark light
     # of another spectrum changes the preset's mean light, not the signal
-    cell = dataclasses.replace(cell.with_colour(model=model), checker=None)
+    cell = dataclasses.replace(cell.with_colour(model=model), checker=None, fixtures=())
     dark = LightSpec("point", (0.0, 0.0, 1.5), 0.0, "A", 0.0)
     scene = RenderScene(cell, lighting(cell, "FL11", [dark], ambient=0.5))
     out = mitsuba.MitsubaRenderer(spp=16).render(scene, down_camera(0.0, 0.0))
@@ -121,7 +121,7 @@ def objects_scene(cell, objects):
     """A plain red block (1), a striped can lying on its side (52) and a dark
     green ball (14) on the bare table, one point light up to the right, and
     both backends' renders in the spectral model."""
-    cell = dataclasses.replace(cell, checker=None)
+    cell = dataclasses.replace(cell, checker=None, fixtures=())
 
     def placed(obj_id, x, R=None):
         spec = objects.get(obj_id)
@@ -187,7 +187,7 @@ def test_a_specular_highlight_lies_where_the_raycast_puts_it(objects_scene):
 
 
 def test_the_variant_follows_the_colour_model(cell):
-    bare = dataclasses.replace(cell, checker=None)
+    bare = dataclasses.replace(cell, checker=None, fixtures=())
     scenes = {
         m: RenderScene(bare.with_colour(model=m), lighting(bare, "D65", ambient=0.5))
         for m in ("rgb", "spectral")

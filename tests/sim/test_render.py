@@ -43,7 +43,9 @@ def renders(cell, scene):
 
 
 def test_a_plane_at_known_distance(cell):
-    bare = RenderScene(dataclasses.replace(cell, checker=None), cell.lighting["standard"])
+    bare = RenderScene(
+        dataclasses.replace(cell, checker=None, fixtures=()), cell.lighting["standard"]
+    )
     T = np.eye(4)
     T[:3, :3] = np.diag([1.0, -1.0, -1.0])
     T[:3, 3] = [0.05, -0.02, 1.0]

@@ -64,6 +64,12 @@ def test_a_scenario_reads_its_values(tmp_path, cell, objects):
         ("position = [0.05, -0.03]\n", "", "objects[0].yaw_deg", "needs a position"),
         ("id = 1", "id = 1\ncolour = 'red'", "objects[1].colour", "unknown key"),
         ("position = [0.05, -0.03]", "position = [0.05]", "objects[0].position", "list of 2"),
+        (
+            "seed = 4",
+            'seed = 4\nlayout = "touching"',
+            "objects[0].position",
+            "only in a separated layout",
+        ),
     ],
 )
 def test_a_bad_scenario_is_one_error_naming_file_and_key(

@@ -163,7 +163,7 @@ def test_projector_shadows_lie_away_from_the_projector(cell):
     box = ObjectSpec(1, "box", "box", (("x", 80.0), ("y", 80.0), ("z", 120.0)))
     pose = np.eye(4)
     pose[:3, 3] = [0.0, 0.0, 0.06]
-    bare = dataclasses.replace(cell, checker=None)
+    bare = dataclasses.replace(cell, checker=None, fixtures=())
     scene = RenderScene(bare, cell.lighting["standard"], (SceneObject(box, pose),))
     renderer = create_renderer("raycast")
     head = bare.heads[0]

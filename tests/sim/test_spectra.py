@@ -61,7 +61,7 @@ def test_raw_of_a_flat_patch_is_the_spectral_integral(cell, light):
     unit = integral(sample, illuminant, camera) / integral(ones, illuminant, observer)[1]
     unit /= integral(ones, d65, camera)[1] / integral(ones, d65, observer)[1]
 
-    bare = dataclasses.replace(cell, checker=None, table_spectrum="TCS/TCS05")
+    bare = dataclasses.replace(cell, checker=None, fixtures=(), table_spectrum="TCS/TCS05")
     position, power = np.array([-0.3, 0.2, 1.5]), 2.0
     preset = LightingSpec(
         "one", 0.0, light, (LightSpec("point", tuple(position), power, light, 0.0),)
@@ -99,8 +99,9 @@ def test_the_white_patch_is_neutral_after_white_balance(cell, light):
 
 def test_grey_world_balances_a_grey_scene(cell):
     # the table and chart average near grey, so grey world lands near neutral
+    # (the cell's orange robot arms in view would pull it off, as in a real cell)
     ideal = dataclasses.replace(
-        cell, sensors=dataclasses.replace(cell.sensors, white_balance_error=0.0)
+        cell, fixtures=(), sensors=dataclasses.replace(cell.sensors, white_balance_error=0.0)
     )
     auto_cell = ideal.with_colour(white_balance="grey_world")
     cam = auto_cell.rgbd_cameras()[1]
