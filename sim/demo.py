@@ -1,9 +1,10 @@
 """The main job on a cell: generate, train, evaluate, pose, experiments, report.
 
 :func:`run_demo` generates a single-object set (objects 1..N, samples
-spread over the cell's lighting presets) and a few multi-object tables,
-trains on every preset but the cell's last, evaluates on the last, poses
-the tables (§V), validates the defaults on a small set of another seed
+spread over the cell's lighting presets), a few multi-object tables of
+separated objects and one table of each :data:`CLUTTER` layout, trains on
+every preset but the cell's last, evaluates on the last, poses the tables
+(§V), validates the defaults on a small set of another seed
 (``experiment validate --quick``), runs ``experiment paper --quick`` (§IV)
 with that validation and writes ``report.md`` with the demo's own runs
 appended.
@@ -31,30 +32,48 @@ from texrel.training import evaluate, extract_features, train
 __all__ = ["DemoResult", "run_demo"]
 
 STAGES = ("generate", "tables", "train", "evaluate", "pose", "validation", "experiment")
+CLUTTER = ("touching", "occluding")  # a table of each besides the separated ones
 
 
 @dataclass(frozen=True)
 class DemoResult:
     """What the demo wrote (``report``) and its figures: held-out accuracy
     ``scores`` (:func:`texrel.training.evaluate`), ``pose`` metrics
-    (:func:`texrel.pose_eval.run`) and its wall ``seconds``."""
+    (:func:`texrel.pose_eval.run`) on the separated tables and, per
+    :data:`CLUTTER` layout, on its table (``clutter``), and its wall ``seconds``."""
 
     report: Path
     trained_on: tuple[str, ...]
     held_out: str
     scores: dict
     pose: dict
+    clutter: dict
     seconds: float
 
     def summary(self) -> list[str]:
-        """Three lines: held-out recognition, pose recall, time."""
+        """A line each: held-out recognition, pose recall, that of each clutter table, time."""
         recall = self.pose["pose"].get("recall", 0)
         return [
             f"recognition accuracy {100 * self.scores['accuracy']:.1f} % "
             f"(held-out {self.held_out} light)",
             f"pose recall {100 * recall:.1f} % at 0.1 d ({self.pose['clusters']} clusters)",
+            *(
+                f"{layout} table: pose recall {100 * m['pose'].get('recall', 0):.1f} % at "
+                f"0.1 d ({m['clusters']} clusters)"
+                for layout, m in self.clutter.items()
+            ),
             f"time {self.seconds:.0f} s",
         ]
+
+
+def _segmented(layout: str, metrics: dict) -> str:
+    """A sentence on how the paper's Euclidean clustering segmented a table set."""
+    seg = metrics["segmentation"]
+    return (
+        f"Segmentation of the {layout} tables (Euclidean clustering, §III-A): "
+        f"{seg['correct']} of {seg['instances']} objects segmented correctly, "
+        f"{seg['clusters']} clusters, {seg['merged']} merged, {seg['split']} split objects."
+    )
 
 
 def _own_runs(result: DemoResult, out: Path) -> list[str]:
@@ -78,6 +97,17 @@ def _own_runs(result: DemoResult, out: Path) -> list[str]:
     ]
     for png in sorted((out / "pose" / "overlays").glob("*.png")):
         lines += [f"![{png.stem}](pose/overlays/{png.name})", ""]
+    lines += [_segmented("separated", pose), ""]
+    for layout, metrics in result.clutter.items():
+        q = metrics["pose"]
+        lines += [
+            f"A {layout} table: recognition {100 * (metrics['recognition_accuracy'] or 0):.1f} %, "
+            f"ADD(-S) recall at 0.1 d {100 * q.get('recall', 0):.1f} % "
+            f"(`pose-{layout}/metrics.json`). {_segmented(layout, metrics)}",
+            "",
+        ]
+        for png in sorted((out / f"pose-{layout}" / "overlays").glob("*.png")):
+            lines += [f"![{layout} {png.stem}](pose-{layout}/overlays/{png.name})", ""]
     return lines
 
 
@@ -133,8 +163,12 @@ def run_demo(
         generator) is replaced, a matching one finished or reused."""
         return generate(config, out / folder, workers, overwrite=True, log=quiet)
 
+    clutter = {c: replace(table_set, tables=1, layout=c) for c in CLUTTER}
     stage("generate", lambda: make(single, "data"))
-    stage("tables", lambda: make(table_set, "tables"))
+    stage(
+        "tables",
+        lambda: [make(table_set, "tables")] + [make(v, f"tables-{c}") for c, v in clutter.items()],
+    )
     data, settings = BopDataset(out / "data", "train"), Settings()
 
     def fit():
@@ -149,8 +183,14 @@ def run_demo(
         return evaluate(model, feats["X"], feats["y"])
 
     scores = stage("evaluate", test)
-    tables_data = BopDataset(out / "tables", "test")
-    pose = stage("pose", lambda: pose_run(tables_data, model, "training", out / "pose"))
+
+    def poses():
+        def posed(folder, into):
+            return pose_run(BopDataset(out / folder, "test"), model, "training", out / into)
+
+        return posed("tables", "pose"), {c: posed(f"tables-{c}", f"pose-{c}") for c in clutter}
+
+    pose, cluttered = stage("pose", poses)
 
     def validation():
         make(val_set, "validation-data")
@@ -164,7 +204,7 @@ def run_demo(
     )
     bar.close()
     report = write_report(results, data, out)
-    result = DemoResult(report, trained_on, held, scores, pose, time.perf_counter() - t0)
+    result = DemoResult(report, trained_on, held, scores, pose, cluttered, time.perf_counter() - t0)
     text = report.read_text() + "\n".join(_own_runs(result, out))
     write_bytes(report, text.encode())
     return result

@@ -51,6 +51,7 @@ __all__ = [
     "RECALL_FRACTION",
     "RELATION_RANGES",
     "ROTATION_TOL",
+    "SEGMENT_SHARE",
     "SEGMENT_STRIDE",
     "SGBM_BLOCK_SIZE",
     "SGBM_DISP12_MAX_DIFF",
@@ -116,6 +117,8 @@ CANDIDATE_THRESHOLD = 0.25  # vote share of a recognition candidate (§IV-F, §V
 
 # Segmentation (§III-A)
 SEGMENT_STRIDE = 16  # the table plane is fitted to every 16th point of the fused cloud
+# segmentation scores: a cluster counts for an instance (merged, split) from a fifth of it
+SEGMENT_SHARE = 0.2
 PLANE_DISTANCE = 0.005  # m, RANSAC inlier distance of the table plane
 PLANE_ITERATIONS = 500
 PLANE_SCORE_POINTS = 4000  # points each plane hypothesis is scored on

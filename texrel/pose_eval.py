@@ -44,6 +44,7 @@ from texrel.metrics import (
 )
 from texrel.pose import STAGES, Detection, estimate, mesh_cloud
 from texrel.recognize import Model
+from texrel.segmentation import segmentation_scores
 
 __all__ = ["bop_errors", "match", "overlay", "run"]
 _PURPLE, _GREEN, _RED = (170, 40, 200), (40, 220, 60), (230, 30, 30)
@@ -152,6 +153,7 @@ def run(
     known = {int(c) for c in model.classes}
     meshes = {o: cloud(o) for o in sorted(known & set(infos))} if source == "mesh" else None
     records, rows, images, overlays, targets, width = [], [], [], {}, [], 0
+    segmentation = []
     for scene_id in dataset.scene_ids():
         for im_id in dataset.image_ids(scene_id):
             sample = dataset.read(scene_id, im_id)
@@ -160,6 +162,7 @@ def run(
             seconds = time.perf_counter() - t0
             images.append(seconds)
             owners = match(detections, sample.truth.masks)
+            segmentation.append(_segmentation(detections, sample))
             view = sample.capture.view(frame)
             camera, rgb, width = view.camera, view.rgb, view.camera.width
             drawn, outlines = [], []
@@ -212,8 +215,33 @@ def run(
                 found = len(detections)
                 log(f"pose: scene {scene_id} image {im_id}: {found} clusters, {seconds:.2f} s")
     metrics = {"frame": frame, **_metrics(records, known, images, source, targets, width)}
+    totals = {k: sum(s[k] for s in segmentation) for k in ("clusters", "instances", "correct")}
+    totals |= {k: sum(s[k] for s in segmentation) for k in ("merged", "split")}
+    metrics["segmentation"] = totals | {
+        "precision": totals["correct"] / totals["clusters"] if totals["clusters"] else None,
+        "recall": totals["correct"] / totals["instances"] if totals["instances"] else None,
+    }
     _write(out, rows, metrics, overlays)
     return metrics
+
+
+def _segmentation(detections: list[Detection], sample) -> dict:
+    """:func:`texrel.segmentation.segmentation_scores` of one sample's
+    clusters, over the RGBD views, counting instance pixels with depth."""
+    n = len(sample.truth.objects)
+    overlap = np.zeros((len(detections), n), np.int64)
+    instance_px = np.zeros(n, np.int64)
+    for view in sample.capture.rgbd_views:
+        truth = sample.truth.masks.get(view.name)
+        if truth is None or view.depth is None:
+            continue
+        seen = np.where(np.isfinite(view.depth), truth, 0)
+        instance_px += np.bincount(seen.ravel(), minlength=n + 1)[1 : n + 1]
+        for d, det in enumerate(detections):
+            if view.name in det.cluster.masks:
+                overlap[d] += np.bincount(seen[det.cluster.masks[view.name]], minlength=n + 1)[1:]
+    cluster_px = np.array([sum(int(m.sum()) for m in d.cluster.masks.values()) for d in detections])
+    return segmentation_scores(overlap, cluster_px, instance_px)
 
 
 def bop_errors(T_est, T_gt, mesh, info: dict, view) -> dict:

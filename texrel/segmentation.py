@@ -29,13 +29,21 @@ from texrel.defaults import (
     PLANE_DISTANCE,
     PLANE_ITERATIONS,
     PLANE_SCORE_POINTS,
+    SEGMENT_SHARE,
     SEGMENT_STRIDE,
     TABLE_CLEARANCE,
 )
 from texrel.errors import TexrelError
 from texrel.workspace import sees
 
-__all__ = ["Cluster", "cluster_labels", "fit_plane", "over_workspace", "segment"]
+__all__ = [
+    "Cluster",
+    "cluster_labels",
+    "fit_plane",
+    "over_workspace",
+    "segment",
+    "segmentation_scores",
+]
 
 
 @dataclass(frozen=True, eq=False)
@@ -216,3 +224,44 @@ def segment(capture: Capture, views=None, crop=None, seed: int = 0, points=None)
             masks[view.name] = mask.reshape(view.depth.shape)
         clusters.append(Cluster(masks, pts[members].mean(axis=0), len(members)))
     return sorted(clusters, key=lambda c: -c.size)
+
+
+def segmentation_scores(
+    overlap: np.ndarray, cluster_px: np.ndarray, instance_px: np.ndarray, share=SEGMENT_SHARE
+) -> dict:
+    """Clusters scored against the ground-truth instances of one capture.
+
+    Parameters
+    ----------
+    overlap : (C, K) int
+        Pixels of cluster c on the visible mask of instance k, over the views.
+    cluster_px : (C,) int
+        Pixels of each cluster.
+    instance_px : (K,) int
+        Visible pixels of each instance that have a depth reading.
+    share : float
+        What part of an instance a cluster must hold to count for it in
+        ``merged`` and ``split``.
+
+    Returns
+    -------
+    dict of int
+        ``clusters``, ``instances``; ``correct``: clusters on which one
+        instance owns more than half the pixels and which hold more than half
+        of that instance's (one to one by construction); ``merged``: clusters
+        holding ``share`` or more of two or more instances; ``split``:
+        instances of which two or more clusters each hold ``share`` or more.
+    """
+    overlap = np.asarray(overlap, np.int64).reshape(len(cluster_px), len(instance_px))
+    cluster_px, instance_px = np.asarray(cluster_px), np.asarray(instance_px)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        of_cluster = overlap / cluster_px[:, None]
+        of_instance = np.where(instance_px > 0, overlap / instance_px, 0.0)
+    holds = of_instance >= share
+    return {
+        "clusters": len(cluster_px),
+        "instances": len(instance_px),
+        "correct": int(((of_cluster > 0.5) & (of_instance > 0.5)).any(axis=1).sum()),
+        "merged": int((holds.sum(axis=1) >= 2).sum()),
+        "split": int((holds.sum(axis=0) >= 2).sum()),
+    }

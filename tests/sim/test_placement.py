@@ -14,6 +14,7 @@ from sim.placement import (
     place_table,
     polygon_distance,
     random_rotation,
+    surface_distance,
 )
 from texrel.camera import as_pose, transform_points
 from texrel.errors import TexrelError
@@ -158,3 +159,20 @@ def test_polygon_distance_matches_shapely():
         A = np.array(pa.exterior.coords)[:-1]
         B = np.array(pb.exterior.coords)[:-1]
         assert polygon_distance(A, B) == pytest.approx(pa.distance(pb), abs=1e-9)
+
+
+@pytest.mark.parametrize(
+    "shift, expected",
+    [
+        ((0.0825, 0.01, 0.0), 0.0025),  # faces 2.5 mm apart
+        ((0.083, 0.064, 0.0), 0.005),  # vertical edges 3 mm and 4 mm off: 5 mm
+        ((0.07, 0.0, 0.0), 0.0),  # crossing
+    ],
+)
+def test_surface_distance_of_two_boxes_is_the_closed_form(shift, expected):
+    # two 80 x 60 x 40 mm boxes side by side: the measured distance is at
+    # least the true one and at most one subdivision edge more
+    moved = np.eye(4)
+    moved[:3, 3] = shift
+    d = surface_distance(BOX, np.eye(4), BOX, moved)
+    assert expected - 1e-6 <= d <= expected + D.CONTACT_EDGE

@@ -14,7 +14,7 @@ from texrel.capture import Capture, View
 from texrel.classifier import TexletForest
 from texrel.errors import TexrelError
 from texrel.recognize import Model, Recognition, Settings, describe, load_model, texlets_of
-from texrel.segmentation import cluster_labels, over_workspace, segment
+from texrel.segmentation import cluster_labels, over_workspace, segment, segmentation_scores
 from texrel.training import evaluate
 
 ROOT = Path(__file__).parents[2]
@@ -205,3 +205,16 @@ def test_ten_poses_of_an_object_stay_closer_than_other_objects(captures):
     within = max(np.abs(a - b).sum() for a in poses for b in poses)
     between = min(np.abs(a - b).sum() for a in poses for b in others)
     assert within * 1.2 < between, (within, between)
+
+
+def test_segmentation_scores_count_correct_merged_and_split_clusters():
+    # instances of 100, 100 and 50 px; cluster 0 takes all of instances 0 and
+    # 1 (merged), clusters 1 and 2 take 30 and 20 px of instance 2 (split; the
+    # first holds 60 % of it, so it is correct too), cluster 3 is 40 px of
+    # table and 10 of instance 2 (neither)
+    overlap = [[100, 100, 0], [0, 0, 30], [0, 0, 20], [0, 0, 10]]
+    scores = segmentation_scores(overlap, [200, 30, 20, 50], [100, 100, 50])
+    assert scores == {"clusters": 4, "instances": 3, "correct": 1, "merged": 1, "split": 1}
+    # one cluster per instance, each with a fringe of table: all correct
+    scores = segmentation_scores(np.diag([90, 80, 45]), [100, 100, 60], [100, 100, 50])
+    assert scores == {"clusters": 3, "instances": 3, "correct": 3, "merged": 0, "split": 0}
