@@ -54,15 +54,16 @@ def test_the_default_fixtures_hide_nothing_and_a_pole_in_front_of_a_head_does(tm
     path.write_text(SCENE.read_text() + pole)
     report = check_cell(load_cell(path))
     assert not report.usable and "hide" in " ".join(report.problems)
-    # reference: points along each ray from the camera to a workspace sample
-    # that fall inside the (round) pole
+    # closed form: the pole is taller than the heads, so the segment from a
+    # camera to a workspace sample meets the (round) pole iff its closest
+    # approach to the pole's axis, in the table plane, is within r
     ws = report.workspace
     i, j = np.nonzero(ws.mask)
-    pts = np.column_stack([ws.xs[j], ws.ys[i], np.zeros(len(i))])
-    t = np.linspace(0.0, 1.0, 2000)[:, None, None]
+    pts = np.column_stack([ws.xs[j], ws.ys[i]])
     for cam in report.spec.rgbd_cameras():
-        along = cam.centre + t * (pts - cam.centre)  # (2000, n, 3)
-        inside = (np.hypot(along[..., 0] - x0, along[..., 1] - y0) < r) & (along[..., 2] < h)
-        expected = inside.any(axis=0).mean()
+        c, d = cam.centre[:2], pts - cam.centre[:2]
+        t = np.clip(((np.array([x0, y0]) - c) @ d.T) / (d * d).sum(axis=1), 0.0, 1.0)
+        closest = c + t[:, None] * d
+        expected = (np.hypot(closest[:, 0] - x0, closest[:, 1] - y0) < r).mean()
         assert abs(report.hidden[cam.name] - expected) < 0.002, (cam.name, expected)
     assert report.hidden["kinect1"] > 0.05
