@@ -178,6 +178,7 @@ def _generate(args) -> int:
         per_table=args.per_table if tables else (3, 6),
         effects_off=_effects_off(args),
         layout=args.layout if tables else "separated",
+        distractors=args.distractors if tables else 0,
     )
     counts = generate(
         config,
@@ -283,6 +284,13 @@ def register(verbs) -> None:
         if run is _generate_tables:
             gen.add_argument("--tables", type=int, required=True, help="number of tables")
             gen.add_argument("--per-table", type=_range, default=(3, 6), metavar="LO-HI")
+            gen.add_argument(
+                "--distractors",
+                type=int,
+                default=0,
+                metavar="K",
+                help="add K objects from outside --objects-subset to each table (default 0)",
+            )
             gen.add_argument(
                 "--layout",
                 default="separated",

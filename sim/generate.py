@@ -43,9 +43,10 @@ class GenerateConfig:
 
     ``kind`` is ``objects`` (one scene per object, ``samples`` images over the
     lighting presets) or ``tables`` (one scene per table of ``per_table``
-    objects in ``layout``, :data:`sim.placement.LAYOUTS`, presets in turn).
-    ``effects_off`` names the cell's sensor effects (:data:`sim.config.EFFECTS`)
-    switched off for this run.
+    objects in ``layout``, :data:`sim.placement.LAYOUTS`, presets in turn,
+    plus ``distractors`` objects of the set outside ``subset``: parts a model
+    trained on ``subset`` has never seen). ``effects_off`` names the cell's
+    sensor effects (:data:`sim.config.EFFECTS`) switched off for this run.
     """
 
     scene: str
@@ -60,6 +61,7 @@ class GenerateConfig:
     per_table: tuple[int, int] = (3, 6)
     effects_off: tuple[str, ...] = ()
     layout: str = "separated"
+    distractors: int = 0
 
 
 @dataclass(frozen=True)
@@ -103,6 +105,10 @@ def check_run(config: GenerateConfig, workers: int = 1, executor: str = "local")
             f"tables must be >= 1 and objects per table 1 <= lo <= hi, "
             f"got {config.tables} tables of {lo}-{hi}"
         )
+    if config.distractors < 0 or (config.distractors and config.kind != "tables"):
+        raise TexrelError(
+            f"distractors must be >= 0 and on tables, got {config.distractors} on {config.kind}"
+        )
     if config.layout not in LAYOUTS:
         raise TexrelError(f"layout must be one of {list(LAYOUTS)}, got {config.layout!r}")
     if config.layout != "separated" and (config.kind != "tables" or lo < 2):
@@ -118,6 +124,11 @@ def plan(config: GenerateConfig, ids: list[int]) -> list[Task]:
     missing = sorted(set(config.subset) - set(ids))
     if missing:
         raise TexrelError(f"{config.objects}: no objects with ids {missing}")
+    if config.distractors and not set(ids) - set(config.subset or ids):
+        raise TexrelError(
+            f"distractors {config.distractors}: {config.objects} has no objects outside the "
+            "subset to draw them from"
+        )
     if config.kind == "objects":
         if config.samples % len(presets):
             raise TexrelError(
@@ -170,7 +181,12 @@ class Worker:
         ]
         lo, hi = self.config.per_table
         n = int(rng.integers(lo, hi + 1))
-        return [pool[i] for i in rng.choice(len(pool), size=min(n, len(pool)), replace=False)]
+        chosen = [pool[i] for i in rng.choice(len(pool), size=min(n, len(pool)), replace=False)]
+        if self.config.distractors:
+            others = [o for o in self.objects.objects if o not in pool]
+            k = min(self.config.distractors, len(others))
+            chosen += [others[i] for i in rng.choice(len(others), size=k, replace=False)]
+        return chosen
 
     def run(self, task: Task, folder: Path) -> None:
         """Make one sample and write it into ``folder`` (its scene folder)."""
@@ -394,6 +410,7 @@ def generate(
         progress.close()
     for scene_id in sorted({t.scene_id for t in tasks}):
         assemble_scene(folder / f"{scene_id:06d}")
-    used = [o for o in objects.objects if not config.subset or o.id in config.subset]
+    whole = config.distractors or not config.subset  # distractors: any object of the set
+    used = [o for o in objects.objects if whole or o.id in config.subset]
     export_models(ObjectSet(objects.name, objects.file, tuple(used)), out)
     return {"samples": len(tasks), "made": len(todo), "scenes": wanted["counts"]["scenes"]}

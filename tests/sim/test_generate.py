@@ -276,6 +276,25 @@ def test_tables_hold_separated_objects(tmp_path):
             assert whole.sum() == entry["px_count_all"] and visib.sum() == entry["px_count_visib"]
 
 
+def test_distractors_come_from_outside_the_subset(tmp_path):
+    config = GenerateConfig(
+        scene=str(SCENE),
+        objects=str(OBJECTS),
+        kind="tables",
+        seed=3,
+        lighting=("standard",),
+        tables=1,
+        per_table=(2, 2),
+        subset=(1, 2, 3, 4, 5),
+        distractors=2,
+    )
+    generate(config, tmp_path / "t", log=lambda _: None)
+    (sample,) = BopDataset(tmp_path / "t", "test")
+    ids = [o.obj_id for o in sample.truth.objects]
+    assert len(ids) == 4 and len(set(ids)) == 4 and sum(i > 5 for i in ids) == 2
+    assert all(model_path(tmp_path / "t", i).is_file() for i in ids)
+
+
 def _apart(a: trimesh.Trimesh, b: trimesh.Trimesh) -> tuple[float, float]:
     """Least distance and deepest penetration between two meshes, from each
     one's vertices and 5000 points sampled on it to the other (trimesh's
@@ -342,6 +361,27 @@ def test_touching_and_occluding_tables(tmp_path, layout):
         ({}, {"workers": 0}, "workers must be an integer >= 1, got 0"),
         ({}, {"executor": "slurm"}, "executor must be one of ['local', 'ray']"),
         ({"effects_off": ("lens", "fog")}, {}, "unknown effects ['fog']"),
+        ({"distractors": 2}, {}, "distractors must be >= 0 and on tables, got 2 on objects"),
+        (
+            {"kind": "tables", "tables": 1, "per_table": (2, 2), "layout": "pile"},
+            {},
+            "layout must be one of ['separated', 'touching', 'occluding'], got 'pile'",
+        ),
+        (
+            {"kind": "tables", "tables": 1, "per_table": (1, 2), "layout": "touching"},
+            {},
+            "a touching layout needs tables of at least 2 objects",
+        ),
+        (
+            {"kind": "tables", "tables": 1, "distractors": -1},
+            {},
+            "distractors must be >= 0",
+        ),
+        (
+            {"kind": "tables", "tables": 1, "subset": (), "distractors": 1},
+            {},
+            "has no objects outside the subset",
+        ),
     ],
 )
 def test_generate_from_python_checks_its_inputs(tmp_path, change, run, words):
