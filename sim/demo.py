@@ -99,9 +99,9 @@ def _own_runs(result: DemoResult, out: Path) -> list[str]:
         lines += [f"![{png.stem}](pose/overlays/{png.name})", ""]
     lines += [_segmented("separated", pose), ""]
     for layout, metrics in result.clutter.items():
-        q = metrics["pose"]
+        q, right = metrics["pose"], metrics["recognition_accuracy"] or 0
         lines += [
-            f"A {layout} table: recognition {100 * (metrics['recognition_accuracy'] or 0):.1f} %, "
+            f"The {layout} table: recognition {100 * right:.1f} %, "
             f"ADD(-S) recall at 0.1 d {100 * q.get('recall', 0):.1f} % "
             f"(`pose-{layout}/metrics.json`). {_segmented(layout, metrics)}",
             "",
