@@ -469,7 +469,8 @@ def _arrange(specs, rests, hulls, ws, rng, gap, fixed, layout, cameras) -> list[
     order += [k for k in free if k in pairs]
     placed: dict[int, tuple[np.ndarray, np.ndarray]] = dict(fixed)
 
-    def fits(pose, partner) -> np.ndarray | None:
+    def fits(k, pose, partner) -> np.ndarray | None:
+        """Object ``k``'s footprint at ``pose`` if it may lie there, else None."""
         poly = footprint(transform_points(pose, hulls[k]))
         if not ws.contains(poly).all():
             return None
@@ -482,10 +483,10 @@ def _arrange(specs, rests, hulls, ws, rng, gap, fixed, layout, cameras) -> list[
         partner = pairs.get(k)
         tries = _candidates(k, partner, placed, specs, rests, hulls, ws, rng, layout, cameras)
         for pose, slide in tries:
-            poly = fits(pose, partner)
+            poly = fits(k, pose, partner)
             if poly is not None and slide is not None:  # checked first where it is cheap
                 pose = _close_in(specs[partner], placed[partner][0], specs[k], pose, slide)
-                poly = fits(pose, partner)
+                poly = fits(k, pose, partner)
             if poly is not None:
                 placed[k] = (pose, poly)
                 break

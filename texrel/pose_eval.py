@@ -215,8 +215,8 @@ def run(
                 found = len(detections)
                 log(f"pose: scene {scene_id} image {im_id}: {found} clusters, {seconds:.2f} s")
     metrics = {"frame": frame, **_metrics(records, known, images, source, targets, width)}
-    totals = {k: sum(s[k] for s in segmentation) for k in ("clusters", "instances", "correct")}
-    totals |= {k: sum(s[k] for s in segmentation) for k in ("merged", "split")}
+    counts = ("clusters", "instances", "correct", "merged", "split")
+    totals = {k: sum(s[k] for s in segmentation) for k in counts}
     metrics["segmentation"] = totals | {
         "precision": totals["correct"] / totals["clusters"] if totals["clusters"] else None,
         "recall": totals["correct"] / totals["instances"] if totals["instances"] else None,
