@@ -4,10 +4,10 @@
 spread over the cell's lighting presets), a few multi-object tables of
 separated objects and one table of each :data:`CLUTTER` layout, trains on
 every preset but the cell's last, evaluates on the last, poses the tables
-(§V), validates the defaults on a small set of another seed
-(``experiment validate --quick``), runs ``experiment paper --quick`` (§IV)
-with that validation and writes ``report.md`` with the demo's own runs
-appended.
+(§V; the clutter tables with each segmentation method), validates the
+defaults on a small set of another seed (``experiment validate --quick``),
+runs ``experiment paper --quick`` (§IV) with that validation and writes
+``report.md`` with the demo's own runs appended.
 """
 
 from __future__ import annotations
@@ -21,6 +21,7 @@ from sim.config import load_cell
 from sim.generate import GenerateConfig, generate
 from texrel.bop import write_bytes, write_json
 from texrel.dataset import BopDataset
+from texrel.defaults import SEGMENTATION, SEGMENTATIONS
 from texrel.errors import TexrelError
 from texrel.experiment import run, validate
 from texrel.pose_eval import run as pose_run
@@ -40,7 +41,8 @@ class DemoResult:
     """What the demo wrote (``report``) and its figures: held-out accuracy
     ``scores`` (:func:`texrel.training.evaluate`), ``pose`` metrics
     (:func:`texrel.pose_eval.run`) on the separated tables and, per
-    :data:`CLUTTER` layout, on its table (``clutter``), and its wall ``seconds``."""
+    :data:`CLUTTER` layout and segmentation method, on its table
+    (``clutter``), and its wall ``seconds``."""
 
     report: Path
     trained_on: tuple[str, ...]
@@ -58,19 +60,21 @@ class DemoResult:
             f"(held-out {self.held_out} light)",
             f"pose recall {100 * recall:.1f} % at 0.1 d ({self.pose['clusters']} clusters)",
             *(
-                f"{layout} table: pose recall {100 * m['pose'].get('recall', 0):.1f} % at "
-                f"0.1 d ({m['clusters']} clusters)"
-                for layout, m in self.clutter.items()
+                f"{layout} table, {method} segmentation: pose recall "
+                f"{100 * m['pose'].get('recall', 0):.1f} % at 0.1 d ({m['clusters']} clusters)"
+                for layout, by_method in self.clutter.items()
+                for method, m in by_method.items()
             ),
             f"time {self.seconds:.0f} s",
         ]
 
 
 def _segmented(layout: str, metrics: dict) -> str:
-    """A sentence on how the paper's Euclidean clustering segmented a table set."""
+    """A sentence on how a segmentation method segmented a table set."""
     seg = metrics["segmentation"]
+    method = {"euclidean": "Euclidean clustering, §III-A", "regions": "colour regions"}
     return (
-        f"Segmentation of the {layout} tables (Euclidean clustering, §III-A): "
+        f"Segmentation of the {layout} tables ({method[seg['method']]}): "
         f"{seg['correct']} of {seg['instances']} objects segmented correctly, "
         f"{seg['clusters']} clusters, {seg['merged']} merged, {seg['split']} split objects."
     )
@@ -98,16 +102,18 @@ def _own_runs(result: DemoResult, out: Path) -> list[str]:
     for png in sorted((out / "pose" / "overlays").glob("*.png")):
         lines += [f"![{png.stem}](pose/overlays/{png.name})", ""]
     lines += [_segmented("separated", pose), ""]
-    for layout, metrics in result.clutter.items():
-        q, right = metrics["pose"], metrics["recognition_accuracy"] or 0
-        lines += [
-            f"The {layout} table: recognition {100 * right:.1f} %, "
-            f"ADD(-S) recall at 0.1 d {100 * q.get('recall', 0):.1f} % "
-            f"(`pose-{layout}/metrics.json`). {_segmented(layout, metrics)}",
-            "",
-        ]
-        for png in sorted((out / f"pose-{layout}" / "overlays").glob("*.png")):
-            lines += [f"![{layout} {png.stem}](pose-{layout}/overlays/{png.name})", ""]
+    for layout, by_method in result.clutter.items():
+        for method, metrics in by_method.items():
+            q, right = metrics["pose"], metrics["recognition_accuracy"] or 0
+            folder = f"pose-{layout}-{method}"
+            lines += [
+                f"The {layout} table, {method} segmentation: recognition {100 * right:.1f} %, "
+                f"ADD(-S) recall at 0.1 d {100 * q.get('recall', 0):.1f} % "
+                f"(`{folder}/metrics.json`). {_segmented(layout, metrics)}",
+                "",
+            ]
+            for png in sorted((out / folder / "overlays").glob("*.png")):
+                lines += [f"![{layout} {method} {png.stem}]({folder}/overlays/{png.name})", ""]
     return lines
 
 
@@ -185,10 +191,13 @@ def run_demo(
     scores = stage("evaluate", test)
 
     def poses():
-        def posed(folder, into):
-            return pose_run(BopDataset(out / folder, "test"), model, "training", out / into)
+        def posed(folder, into, method=SEGMENTATION):
+            data = BopDataset(out / folder, "test")
+            return pose_run(data, model, "training", out / into, segmentation=method)
 
-        return posed("tables", "pose"), {c: posed(f"tables-{c}", f"pose-{c}") for c in clutter}
+        return posed("tables", "pose"), {
+            c: {m: posed(f"tables-{c}", f"pose-{c}-{m}", m) for m in SEGMENTATIONS} for c in clutter
+        }
 
     pose, cluttered = stage("pose", poses)
 

@@ -307,6 +307,48 @@ def test_train_evaluate_recognize(tmp_path, capsys):
         R = np.array(fields[4].split(), float).reshape(3, 3)
         assert np.allclose(R @ R.T, np.eye(3), atol=1e-6) and len(fields[5].split()) == 3
     assert len(list((posed / "overlays").glob("*.png"))) == 1
+    instances = json.loads((posed / "instances.json").read_text())
+    info = {
+        sensor: json.loads(path.read_text())["0"]
+        for path in (tables / "test" / "000000").glob("scene_gt_info_kinect*.json")
+        for sensor in [path.stem.removeprefix("scene_gt_info_")]
+    }
+    assert sorted(i["obj_id"] for i in instances) == sorted(
+        g["obj_id"]
+        for g in json.loads(next((tables / "test" / "000000").glob("scene_gt_*.json")).read_text())[
+            "0"
+        ]
+    )
+    for i in instances:  # the smallest visible fraction over the Kinects, BOP's scene_gt_info
+        want = min(v[i["instance"] - 1]["visib_fract"] for v in info.values())
+        assert i["visib_fract"] == pytest.approx(want) and i["trained"]
+    rob = tmp_path / "rob"
+    capsys.readouterr()
+    assert (
+        main(
+            [
+                "experiment",
+                "robustness",
+                "--data",
+                str(tables),
+                "--model",
+                str(model),
+                "--out",
+                str(rob),
+            ]
+        )
+        == 0
+    )
+    report = json.loads((rob / "robustness.json").read_text())
+    assert report["methods"] == ["euclidean", "regions"] and list(report["groups"]) == ["t"]
+    for method in report["methods"]:
+        figures = report["groups"]["t"][method]
+        seg = json.loads((rob / "t" / method / "metrics.json").read_text())["segmentation"]
+        assert figures["segmentation"] == seg and seg["method"] == method
+        assert figures["pose_recall"]["n"] == 2 and figures["instances"] == 2
+        assert sum(b["recognised"]["n"] for b in report["visible"][method].values()) == 2
+    assert (rob / "robustness.png").stat().st_size > 0
+    assert "| t | regions |" in (rob / "robustness.md").read_text()
     result = run(
         "pose", "--data", str(tables), "--model", str(tmp_path / "none.npz"), "--out", str(posed)
     )
@@ -367,6 +409,27 @@ def test_experiment_bad_arguments_exit_2_and_write_nothing(tmp_path, verb, extra
 def test_colour_check_bad_arguments_exit_2_and_write_nothing(tmp_path, extra, words):
     out = tmp_path / "colour"
     result = run("colour-check", "--scene", str(SCENE), "--out", str(out), *extra)
+    assert result.returncode == 2 and result.stdout == ""
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and words in lines[0], result.stderr
+    assert not out.exists()
+
+
+@pytest.mark.parametrize(
+    "methods, words",
+    [
+        ("regions,nonsense", "segmentation must be one of euclidean, regions, got 'nonsense'"),
+        (",", "robustness needs at least one segmentation method"),
+    ],
+)
+def test_robustness_bad_methods_exit_2_and_write_nothing(tmp_path, methods, words):
+    from texrel.recognize import Model, Settings
+
+    Model(Settings(), np.array([1]), []).save(tmp_path / "m.npz")
+    (tmp_path / "d" / "test").mkdir(parents=True)
+    out = tmp_path / "report"
+    args = ["--data", str(tmp_path / "d"), "--model", str(tmp_path / "m.npz"), "--out", str(out)]
+    result = run("experiment", "robustness", *args, "--segmentation", methods)
     assert result.returncode == 2 and result.stdout == ""
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and words in lines[0], result.stderr

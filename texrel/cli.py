@@ -17,7 +17,7 @@ import sys
 from importlib.metadata import entry_points
 from pathlib import Path
 
-from texrel.defaults import CALIBRATION, SIGNATURE
+from texrel.defaults import CALIBRATION, SEGMENTATION, SEGMENTATIONS, SIGNATURE
 from texrel.errors import TexrelError
 
 __all__ = ["add_verb", "main"]
@@ -143,6 +143,7 @@ def _pose(args) -> int:
         args.out,
         log=lambda line: print(line, file=sys.stderr),
         frame=args.frame,
+        segmentation=args.segmentation,
     )
     pose = metrics["pose"]
     summary = {
@@ -261,6 +262,28 @@ def _realism(args) -> int:
     return 0
 
 
+def _robustness(args) -> int:
+    """segmentation, recognition, rejection and pose under clutter: every
+    table of DATA (a dataset of tables or a folder of them, one group each,
+    e.g. per layout) with each --segmentation method, per group, visible
+    fraction and condition (writes OUT/robustness.md, .json and .png)"""
+    from texrel.recognize import load_model
+    from texrel.robustness import run
+
+    methods = tuple(m for m in args.segmentation.split(",") if m)
+    model = load_model(args.model)
+    log = lambda line: print(line, file=sys.stderr)  # noqa: E731
+    result = run(args.data, model, args.out, methods, log)
+    for group, by_method in result["groups"].items():
+        line = ", ".join(
+            f"{m} {f['segmentation']['correct']}/{f['segmentation']['instances']} segmented"
+            for m, f in by_method.items()
+        )
+        print(f"{group}: {line}")
+    print(f"report: {args.out / 'robustness.md'}")
+    return 0
+
+
 def add_verb(verbs, name: str, run) -> argparse.ArgumentParser:
     """Add the sub-command ``name`` that calls ``run(args)``; the first line of
     ``run``'s docstring is its help, the whole docstring its description."""
@@ -314,6 +337,12 @@ def _parser() -> argparse.ArgumentParser:
     po.add_argument("--out", type=Path, required=True, help="output folder")
     po.add_argument("--model-source", choices=("training", "mesh"), default="training")
     po.add_argument("--frame", help="sensor of the results' camera frame (default: first RGBD)")
+    po.add_argument(
+        "--segmentation",
+        choices=SEGMENTATIONS,
+        default=SEGMENTATION,
+        help="euclidean (the paper's clustering) or regions (its clusters split by colour)",
+    )
 
     ex = verbs.add_parser("experiment", help="run the paper's experiments")
     studies = ex.add_subparsers(dest="experiment", required=True)
@@ -335,6 +364,15 @@ def _parser() -> argparse.ArgumentParser:
     re_ = add_verb(studies, "realism", _realism)
     re_.add_argument("--data", type=Path, required=True, help="folder of variant datasets")
     re_.add_argument("--out", type=Path, required=True, help="report folder")
+    ro = add_verb(studies, "robustness", _robustness)
+    ro.add_argument("--data", type=Path, required=True, help="tables, or a folder of table sets")
+    ro.add_argument("--model", type=Path, required=True, help="model from texrel train")
+    ro.add_argument("--out", type=Path, required=True, help="report folder")
+    ro.add_argument(
+        "--segmentation",
+        default=",".join(SEGMENTATIONS),
+        help=f"comma-separated methods (default {','.join(SEGMENTATIONS)})",
+    )
     for study in (paper, va, rows, re_):
         study.add_argument("--quick", action="store_true", help="a small subset (tests, demo)")
         study.add_argument("--jobs", type=int, default=1, help="feature extraction processes")

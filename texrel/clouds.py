@@ -143,6 +143,10 @@ class References:
         normals /= np.maximum(np.linalg.norm(normals, axis=1, keepdims=True), 1e-12)
         return Texlets(self.pts[rows].astype(np.float64), normals, self.rgb[rows] / 255.0)
 
+    def distance(self, x: np.ndarray) -> float:
+        """L1 distance from a signature (f,) to the nearest training signature."""
+        return float(np.abs(self.X.astype(np.float64) - x).sum(axis=1).min())
+
     def nearest(self, obj_id: int, x: np.ndarray, count: int = 1) -> np.ndarray:
         """The ``count`` training samples of ``obj_id`` whose signatures are
         nearest to ``x`` in L1 distance (twice the total variation between

@@ -160,6 +160,17 @@ class BopDataset:
         sensor = self.sensors(scene_id)[0]
         return self._entry(scene_id, "scene_camera", sensor, im_id).get("lighting", "unknown")
 
+    def visible_fractions(self, scene_id: int, im_id: int) -> dict[str, np.ndarray]:
+        """Per RGBD sensor, each instance's ``visib_fract`` (K,) from
+        ``scene_gt_info_<sensor>.json``; sensors without the file are left out."""
+        out = {}
+        for sensor in self.rgbd_sensors():
+            path = scene_json_path(self._scene(scene_id), "scene_gt_info", sensor)
+            if path.exists():
+                info = self._entry(scene_id, "scene_gt_info", sensor, im_id)
+                out[sensor] = np.array([float(g["visib_fract"]) for g in info])
+        return out
+
     def read(self, scene_id: int, im_id: int, kinds=None, masks: bool = True, names=None) -> Sample:
         """Read image ``im_id`` of scene ``scene_id``.
 

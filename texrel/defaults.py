@@ -51,6 +51,8 @@ __all__ = [
     "RECALL_FRACTION",
     "RELATION_RANGES",
     "ROTATION_TOL",
+    "SEGMENTATION",
+    "SEGMENTATIONS",
     "SEGMENT_SHARE",
     "SEGMENT_STRIDE",
     "SGBM_BLOCK_SIZE",
@@ -61,12 +63,20 @@ __all__ = [
     "SGBM_SPECKLE_WINDOW",
     "SGBM_UNIQUENESS",
     "SIGNATURE",
+    "SPLIT_ADJACENT",
+    "SPLIT_COLOUR",
+    "SPLIT_LIGHTNESS",
+    "SPLIT_MIN_VOXELS",
+    "SPLIT_SMOOTHING",
+    "SPLIT_VOXEL",
     "SYMMETRY_STEP",
     "TABLE_CLEARANCE",
     "TEXLET_FLATNESS",
     "TEXLET_MIN_POINTS",
     "TEXLET_RADIUS",
     "TEXLET_STRIDE",
+    "UNKNOWN_CONFIDENCE",
+    "UNKNOWN_DISTANCE",
 ]
 
 ROTATION_TOL = 1e-6  # |RᵀR − I| and bottom-row tolerance of a rigid transform
@@ -114,6 +124,12 @@ FOREST_MAX_DEPTH = 30  # validated; the paper's is 10
 FOREST_PAPER_DEPTH = 10  # the paper's depth, measured next to the default
 FOREST_MIN_SPLIT = 5  # nodes with fewer samples are leaves
 CANDIDATE_THRESHOLD = 0.25  # vote share of a recognition candidate (§IV-F, §V: unknown below)
+# Open-set rejection beyond the paper's threshold: a cluster is flagged unknown
+# below this vote share or farther than this L1 distance (default signature)
+# from every training signature; both chosen on tables of another seed than
+# any reported (README, Pose under clutter)
+UNKNOWN_CONFIDENCE = 0.4
+UNKNOWN_DISTANCE = 2.5
 
 # Segmentation (§III-A)
 SEGMENT_STRIDE = 16  # the table plane is fitted to every 16th point of the fused cloud
@@ -127,6 +143,17 @@ CLUSTER_EPS = 0.01  # m, DBSCAN neighbourhood
 CLUSTER_MIN_POINTS = 200  # smaller clusters are noise
 CLUSTER_STRIDE = 4  # DBSCAN runs on every 4th point (an object has hundreds within eps)
 CLUSTER_CORE_POINTS = 3  # neighbours within eps of a DBSCAN core point, among those
+# Segmentation methods: the paper's Euclidean clustering, or its clusters split
+# into regions of one colour (texrel.segmentation.split_labels); the split's
+# settings were chosen on tables of another seed than any reported (README)
+SEGMENTATIONS = ("euclidean", "regions")
+SEGMENTATION = "euclidean"  # the paper's
+SPLIT_VOXEL = 0.004  # m, the region graph's nodes are voxels of this size
+SPLIT_ADJACENT = 0.0065  # m, voxels closer than this are neighbours (just over 1.5 voxels)
+SPLIT_SMOOTHING = 2  # voxel colours are averaged with their neighbours' this many times
+SPLIT_COLOUR = 12.0  # CIELAB difference (L weighted by SPLIT_LIGHTNESS) below which regions merge
+SPLIT_LIGHTNESS = 0.5
+SPLIT_MIN_VOXELS = 40  # smaller regions join the neighbour they share most edges with
 
 # Texlets (§III-D)
 TEXLET_STRIDE = 3  # px between sampled image positions

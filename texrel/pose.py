@@ -59,6 +59,9 @@ from texrel.defaults import (
     POSE_TIE,
     POSE_TOP,
     POSE_TURN_STEP,
+    SEGMENTATION,
+    UNKNOWN_CONFIDENCE,
+    UNKNOWN_DISTANCE,
 )
 from texrel.errors import TexrelError
 from texrel.recognize import Model, signature, table_objects
@@ -86,6 +89,11 @@ class Detection:
     An object absent from training may be recognised as something, but its
     pose is then not verified.
     ``reference`` is the training sample aligned (None for a mesh).
+    ``novelty`` is the L1 distance of the cluster's signature to the nearest
+    training signature (inf without a signature); the cluster is ``known``
+    when it was recognised with a vote share of at least
+    ``UNKNOWN_CONFIDENCE`` and its novelty is at most ``UNKNOWN_DISTANCE``
+    (open-set rejection beyond the paper's threshold).
     ``seconds`` maps each of :data:`STAGES` to the time spent on this
     object (the table's segmentation shared out).
     """
@@ -99,6 +107,16 @@ class Detection:
     reference: int | None
     seconds: dict
     verified: bool
+    novelty: float = np.inf
+
+    @property
+    def known(self) -> bool:
+        """Recognised, confidently, and near a training signature."""
+        return (
+            self.obj_id is not None
+            and self.confidence >= UNKNOWN_CONFIDENCE
+            and self.novelty <= UNKNOWN_DISTANCE
+        )
 
 
 def mesh_cloud(model: MeshModel, count: int = POSE_MESH_POINTS, seed: int = 0) -> Texlets:
@@ -329,6 +347,7 @@ def estimate(
     meshes: dict | None = None,
     threshold: float = CANDIDATE_THRESHOLD,
     seed: int = 0,
+    segmentation: str = SEGMENTATION,
 ) -> list[Detection]:
     """Recognise and pose every object on a table.
 
@@ -346,6 +365,8 @@ def estimate(
     threshold : float
         Vote share below which a cluster is unknown.
     seed : int
+    segmentation : {"euclidean", "regions"}
+        How the table is segmented (:func:`texrel.segmentation.segment`).
 
     Returns
     -------
@@ -356,19 +377,29 @@ def estimate(
     if model.references is None:
         raise TexrelError("the model holds no training references; retrain it with texrel train")
     t0 = time.perf_counter()
-    objects = table_objects(capture, model.settings, clouds=True)
+    objects = table_objects(capture, model.settings, clouds=True, segmentation=segmentation)
     share = (time.perf_counter() - t0) / max(len(objects), 1)
     detections = []
     for found in objects:
         t1 = time.perf_counter()
         x = signature(found.texlets, model.settings)
         result = model.classify(x, threshold)
+        novelty = np.inf if x is None else model.references.distance(x)
         t2 = time.perf_counter()
         seconds = dict.fromkeys(STAGES, 0.0) | {"segment": share, "recognise": t2 - t1}
         if result.obj_id is None:
             detections.append(
                 Detection(
-                    None, result.confidence, None, 0.0, 0.0, found.cluster, None, seconds, False
+                    None,
+                    result.confidence,
+                    None,
+                    0.0,
+                    0.0,
+                    found.cluster,
+                    None,
+                    seconds,
+                    False,
+                    novelty,
                 )
             )
             continue
@@ -394,6 +425,7 @@ def estimate(
                     None,
                     seconds,
                     False,
+                    novelty,
                 )
             )
             continue
@@ -420,6 +452,7 @@ def estimate(
                 reference,
                 seconds,
                 verified,
+                novelty,
             )
         )
     return detections

@@ -19,7 +19,13 @@ time``, pose in the frame of one sensor, by default the dataset's first
 RGBD sensor in name order (:meth:`~texrel.dataset.BopDataset.rgbd_sensors`),
 t in mm, R row-major, time in seconds per image), ``metrics.json`` and
 ``overlays/*.png`` (the sensor's colour image, the aligned models in
-purple, the ground truth outlined in green, unknown clusters outlined in red).
+purple, the ground truth outlined in green, unknown clusters outlined in red)
+and ``instances.json``: per ground-truth instance its object, whether it was
+trained, the lighting, its smallest ``visib_fract`` over the RGBD sensors
+(BOP's ``scene_gt_info``), whether one cluster holds it (``segmented``: more
+than half of the cluster and of the instance), whether a cluster was matched
+to it, recognised it and found it ``known``, whether its pose is correct
+(ADD(-S) within 0.1 d) and its BOP average recall.
 """
 
 from __future__ import annotations
@@ -32,6 +38,7 @@ import numpy as np
 from texrel.bop import PoseRow, write_json, write_png, write_results
 from texrel.camera import invert_pose
 from texrel.dataset import BopDataset
+from texrel.defaults import SEGMENTATION
 from texrel.metrics import (
     bop_scores,
     model_depth,
@@ -44,7 +51,7 @@ from texrel.metrics import (
 )
 from texrel.pose import STAGES, Detection, estimate, mesh_cloud
 from texrel.recognize import Model
-from texrel.segmentation import segmentation_scores
+from texrel.segmentation import check_segmentation, segmentation_scores, segmented_instances
 
 __all__ = ["bop_errors", "match", "overlay", "run"]
 _PURPLE, _GREEN, _RED = (170, 40, 200), (40, 220, 60), (230, 30, 30)
@@ -113,7 +120,13 @@ def overlay(image: np.ndarray, camera, drawn: list, outlines: list) -> np.ndarra
 
 
 def run(
-    dataset: BopDataset, model: Model, source: str, out: Path, log=None, frame: str | None = None
+    dataset: BopDataset,
+    model: Model,
+    source: str,
+    out: Path,
+    log=None,
+    frame: str | None = None,
+    segmentation: str = SEGMENTATION,
 ) -> dict:
     """Estimate and score the poses of every table of a dataset.
 
@@ -131,11 +144,14 @@ def run(
     frame : str, optional
         The sensor whose camera frame the results use and whose image the
         overlays show; default the dataset's first RGBD sensor.
+    segmentation : {"euclidean", "regions"}
+        How each table is segmented (:func:`texrel.segmentation.segment`).
 
     Returns
     -------
     The metrics written to ``metrics.json``.
     """
+    check_segmentation(segmentation)
     frame = frame or dataset.rgbd_sensors()[0]
     infos = dataset.models_info()
     read, clouds = {}, {}
@@ -152,17 +168,18 @@ def run(
 
     known = {int(c) for c in model.classes}
     meshes = {o: cloud(o) for o in sorted(known & set(infos))} if source == "mesh" else None
-    records, rows, images, overlays, targets, width = [], [], [], {}, [], 0
-    segmentation = []
+    records, rows, images, overlays, targets, instances, width = [], [], [], {}, [], [], 0
+    segmented = []
     for scene_id in dataset.scene_ids():
         for im_id in dataset.image_ids(scene_id):
             sample = dataset.read(scene_id, im_id)
             t0 = time.perf_counter()
-            detections = estimate(sample.capture, model, source, meshes)
+            detections = estimate(sample.capture, model, source, meshes, segmentation=segmentation)
             seconds = time.perf_counter() - t0
             images.append(seconds)
             owners = match(detections, sample.truth.masks)
-            segmentation.append(_segmentation(detections, sample))
+            overlaps = _overlaps(detections, sample)
+            segmented.append(segmentation_scores(*overlaps))
             view = sample.capture.view(frame)
             camera, rgb, width = view.camera, view.rgb, view.camera.width
             drawn, outlines = [], []
@@ -178,6 +195,7 @@ def run(
                     "score": det.score,
                     "fit": det.fit,
                     "verified": det.verified,
+                    "known": det.known,
                     "seconds": det.seconds,
                 }
                 if det.world_from_object is not None:
@@ -204,9 +222,29 @@ def run(
                 elif det.obj_id is None and frame in det.cluster.masks:
                     outlines.append((det.cluster.masks[frame], _RED))
                 records.append(rec)
-            posed = {r["instance"]: r.get("bop") for r in records[len(records) - len(owners) :]}
+            mine = {r["instance"]: r for r in records[len(records) - len(owners) :]}
+            whole = segmented_instances(*overlaps)
+            fractions = list(dataset.visible_fractions(scene_id, im_id).values())
             for k, o in enumerate(sample.truth.objects, start=1):
-                targets.append((o.obj_id, posed.get(k)))
+                rec = mine.get(k, {})
+                targets.append((o.obj_id, rec.get("bop")))
+                instances.append(
+                    {
+                        "scene_id": scene_id,
+                        "im_id": im_id,
+                        "instance": k,
+                        "obj_id": o.obj_id,
+                        "trained": o.obj_id in known,
+                        "lighting": sample.capture.lighting,
+                        "visib_fract": min((float(f[k - 1]) for f in fractions), default=None),
+                        "segmented": bool(whole[k - 1]),
+                        "clustered": bool(rec),
+                        "recognised": bool(rec) and rec["obj_id"] == o.obj_id,
+                        "known": bool(rec.get("known")),
+                        "pose_correct": bool(rec.get("errors", {}).get("correct")),
+                        "ar": bop_scores([rec.get("bop")], width)["ar"],
+                    }
+                )
             truth_map = sample.truth.masks.get(frame)
             if truth_map is not None:
                 outlines += [(truth_map == k + 1, _GREEN) for k in range(len(sample.truth.objects))]
@@ -215,19 +253,31 @@ def run(
                 found = len(detections)
                 log(f"pose: scene {scene_id} image {im_id}: {found} clusters, {seconds:.2f} s")
     metrics = {"frame": frame, **_metrics(records, known, images, source, targets, width)}
+    # open-set rejection: distractors' clusters and the trained objects held
+    # whole by one cluster that the rule flags unknown (Detection.known)
+    distractors = [i for i in instances if not i["trained"] and i["clustered"]]
+    whole = [i for i in instances if i["trained"] and i["segmented"] and i["clustered"]]
+    metrics["distractors_flagged"] = _share([not i["known"] for i in distractors])
+    metrics["known_flagged"] = _share([not i["known"] for i in whole])
     counts = ("clusters", "instances", "correct", "merged", "split")
-    totals = {k: sum(s[k] for s in segmentation) for k in counts}
+    totals = {k: sum(s[k] for s in segmented) for k in counts}
     metrics["segmentation"] = totals | {
+        "method": segmentation,
         "precision": totals["correct"] / totals["clusters"] if totals["clusters"] else None,
         "recall": totals["correct"] / totals["instances"] if totals["instances"] else None,
     }
-    _write(out, rows, metrics, overlays)
+    _write(out, rows, metrics, overlays, instances)
     return metrics
 
 
-def _segmentation(detections: list[Detection], sample) -> dict:
-    """:func:`texrel.segmentation.segmentation_scores` of one sample's
-    clusters, over the RGBD views, counting instance pixels with depth."""
+def _share(flags: list[bool]) -> float | None:
+    return float(np.mean(flags)) if flags else None
+
+
+def _overlaps(detections: list[Detection], sample) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Pixels of each cluster on each instance (C, K), of each cluster (C,)
+    and of each instance with depth (K,), over the RGBD views
+    (:func:`texrel.segmentation.segmentation_scores`' inputs)."""
     n = len(sample.truth.objects)
     overlap = np.zeros((len(detections), n), np.int64)
     instance_px = np.zeros(n, np.int64)
@@ -241,7 +291,7 @@ def _segmentation(detections: list[Detection], sample) -> dict:
             if view.name in det.cluster.masks:
                 overlap[d] += np.bincount(seen[det.cluster.masks[view.name]], minlength=n + 1)[1:]
     cluster_px = np.array([sum(int(m.sum()) for m in d.cluster.masks.values()) for d in detections])
-    return segmentation_scores(overlap, cluster_px, instance_px)
+    return overlap, cluster_px.reshape(len(detections)), instance_px
 
 
 def bop_errors(T_est, T_gt, mesh, info: dict, view) -> dict:
@@ -343,7 +393,7 @@ def _metrics(
     }
 
 
-def _write(out: Path, rows: list, metrics: dict, overlays: dict) -> None:
+def _write(out: Path, rows: list, metrics: dict, overlays: dict, instances: list) -> None:
     out.mkdir(parents=True, exist_ok=True)
     (out / "overlays").mkdir(exist_ok=True)
     for old in (out / "overlays").glob("*.png"):  # a run's overlays are its own
@@ -352,3 +402,4 @@ def _write(out: Path, rows: list, metrics: dict, overlays: dict) -> None:
     for name, image in overlays.items():
         write_png(out / "overlays" / name, image)
     write_json(out / "metrics.json", metrics)
+    write_json(out / "instances.json", instances)

@@ -33,7 +33,7 @@ from texrel.colour import (
     read_patches,
     uncalibrated,
 )
-from texrel.defaults import CALIBRATION, CANDIDATE_THRESHOLD
+from texrel.defaults import CALIBRATION, CANDIDATE_THRESHOLD, SEGMENTATION
 from texrel.errors import TexrelError
 from texrel.features import DEFAULT, FeatureSpec
 from texrel.segmentation import Cluster, segment
@@ -192,7 +192,11 @@ class TableObject:
 
 
 def table_objects(
-    capture: Capture, settings: Settings, limit: int | None = None, clouds: bool = False
+    capture: Capture,
+    settings: Settings,
+    limit: int | None = None,
+    clouds: bool = False,
+    segmentation: str = SEGMENTATION,
 ) -> list[TableObject]:
     """Every object on the table with its calibrated, fused texlets: the
     recognition front end (§III-A, C, D), from a capture to texlets.
@@ -206,6 +210,8 @@ def table_objects(
         Keep only this many clusters, largest first.
     clouds : bool
         Also build each object's point cloud (for pose estimation).
+    segmentation : {"euclidean", "regions"}
+        How the table is segmented (:func:`texrel.segmentation.segment`).
 
     Returns
     -------
@@ -214,7 +220,7 @@ def table_objects(
     views = sensor_views(capture.undistorted(), settings)
     only = Capture(tuple(views), capture.lighting, capture.checker)
     points = {v.name: v.points() for v in views}
-    clusters = segment(only, points=points)[:limit]
+    clusters = segment(only, points=points, method=segmentation)[:limit]
     calibrations = dict.fromkeys((v.name for v in views), None)
     if settings.calibrate and clusters:
         if capture.checker is None:

@@ -21,6 +21,7 @@ import numpy as np
 
 from texrel.camera import invert_pose
 from texrel.capture import Capture
+from texrel.colour import srgb_to_lab
 from texrel.defaults import (
     CLUSTER_CORE_POINTS,
     CLUSTER_EPS,
@@ -31,6 +32,14 @@ from texrel.defaults import (
     PLANE_SCORE_POINTS,
     SEGMENT_SHARE,
     SEGMENT_STRIDE,
+    SEGMENTATION,
+    SEGMENTATIONS,
+    SPLIT_ADJACENT,
+    SPLIT_COLOUR,
+    SPLIT_LIGHTNESS,
+    SPLIT_MIN_VOXELS,
+    SPLIT_SMOOTHING,
+    SPLIT_VOXEL,
     TABLE_CLEARANCE,
 )
 from texrel.errors import TexrelError
@@ -38,11 +47,14 @@ from texrel.workspace import sees
 
 __all__ = [
     "Cluster",
+    "check_segmentation",
     "cluster_labels",
     "fit_plane",
     "over_workspace",
     "segment",
     "segmentation_scores",
+    "segmented_instances",
+    "split_labels",
 ]
 
 
@@ -121,6 +133,168 @@ def cluster_labels(pts: np.ndarray) -> np.ndarray:
     return labels
 
 
+def _voxels(pts: np.ndarray, labels: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Voxel of each point, voxels never shared by two labels.
+
+    Returns
+    -------
+    (n,) int voxel index of each point, (m,) int label of each voxel.
+    """
+    keys = np.column_stack([np.floor(pts / SPLIT_VOXEL).astype(np.int64), labels])
+    _, first, voxel = np.unique(keys, axis=0, return_index=True, return_inverse=True)
+    return voxel.ravel(), labels[first]
+
+
+def _means(voxel: np.ndarray, values: np.ndarray, m: int) -> np.ndarray:
+    """(m, d) mean of (n, d) values per voxel."""
+    count = np.bincount(voxel, minlength=m)[:, None]
+    return np.column_stack([np.bincount(voxel, v, m) for v in values.T]) / count
+
+
+def _components(m: int, edges: np.ndarray) -> np.ndarray:
+    """(m,) component of each of m nodes joined by (e, 2) edges."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    graph = coo_matrix((np.ones(len(edges)), (edges[:, 0], edges[:, 1])), shape=(m, m))
+    return connected_components(graph, directed=False)[1]
+
+
+def _smoothed(values: np.ndarray, edges: np.ndarray, times: int) -> np.ndarray:
+    """(m, d) values averaged ``times`` over each node and its neighbours
+    along (e, 2) edges."""
+    from scipy.sparse import coo_matrix, diags
+
+    m = len(values)
+    i, j = np.concatenate([edges.T, edges[:, ::-1].T, np.tile(np.arange(m), (2, 1))], axis=1)
+    graph = coo_matrix((np.ones(len(i)), (i, j)), shape=(m, m)).tocsr()
+    graph = diags(1.0 / np.asarray(graph.sum(axis=1)).ravel()) @ graph
+    for _ in range(times):
+        values = graph @ values
+    return values
+
+
+def _local(edges: np.ndarray, members: np.ndarray, m: int) -> np.ndarray:
+    """The (e', 2) edges among ``members`` of m nodes, renumbered 0..len(members)."""
+    index = np.full(m, -1)
+    index[members] = np.arange(len(members))
+    local = index[edges]
+    return local[(local >= 0).all(axis=1)]
+
+
+def _colour_regions(colours: np.ndarray, edges: np.ndarray) -> np.ndarray:
+    """Connected regions of one colour: average-linkage agglomeration of
+    (k, 3) node colours along (e, 2) edges, stopped at ``SPLIT_COLOUR``.
+
+    Returns
+    -------
+    (k,) int region of each node.
+    """
+    from scipy.sparse import coo_matrix
+    from sklearn.cluster import AgglomerativeClustering
+
+    k = len(colours)
+    if k < 2:
+        return np.zeros(k, np.int64)
+    graph = coo_matrix((np.ones(len(edges)), tuple(edges.T)), shape=(k, k))
+    cut = AgglomerativeClustering(
+        n_clusters=None,
+        distance_threshold=SPLIT_COLOUR,
+        linkage="average",
+        connectivity=graph,
+    )
+    return cut.fit_predict(colours)
+
+
+def _absorb_small(part: np.ndarray, edges: np.ndarray) -> np.ndarray:
+    """Parts of fewer than ``SPLIT_MIN_VOXELS`` voxels join the larger part
+    they share most edges with, until none can.
+
+    Parameters
+    ----------
+    part : (m,) int part of each voxel
+    edges : (e, 2) int voxel pairs that are neighbours
+
+    Returns
+    -------
+    (m,) int
+    """
+    while True:
+        size = np.bincount(part)
+        a, b = part[edges[:, 0]], part[edges[:, 1]]
+        across = a != b
+        a, b = np.concatenate([a[across], b[across]]), np.concatenate([b[across], a[across]])
+        # a small part may join a larger one (ties by index): no cycles
+        ok = (size[a] < SPLIT_MIN_VOXELS) & ((size[b] > size[a]) | ((size[b] == size[a]) & (b > a)))
+        if not ok.any():
+            return part
+        pairs, count = np.unique(np.column_stack([a[ok], b[ok]]), axis=0, return_counts=True)
+        order = np.lexsort((-count, pairs[:, 0]))
+        pairs = pairs[order]
+        first = np.r_[True, pairs[1:, 0] != pairs[:-1, 0]]
+        target = np.arange(len(size))
+        target[pairs[first, 0]] = pairs[first, 1]
+        part = target[part]
+
+
+def split_labels(pts: np.ndarray, rgb: np.ndarray, labels: np.ndarray) -> np.ndarray:
+    """Euclidean clusters split into regions of one colour.
+
+    The points are binned in voxels of ``SPLIT_VOXEL`` (never shared by two
+    clusters); voxels closer than ``SPLIT_ADJACENT`` are neighbours. Each
+    voxel's CIELAB colour (lightness weighted by ``SPLIT_LIGHTNESS``, so
+    that shading counts less than hue) is averaged with its neighbours'
+    ``SPLIT_SMOOTHING`` times, which blurs sensor noise and fine prints.
+    Within each connected set of voxels, neighbouring regions are merged by
+    average linkage while their colours differ by less than ``SPLIT_COLOUR``
+    (region merging on a graph, as Felzenszwalb & Huttenlocher 2004 do on
+    images); regions smaller than ``SPLIT_MIN_VOXELS`` then join the
+    neighbour they share most edges with or, touching none, the cluster's
+    largest region. Two touching objects of different colours come apart
+    where Euclidean clustering joins them; touching objects of one colour
+    stay joined.
+
+    Parameters
+    ----------
+    pts : (n, 3) float, world.
+    rgb : (n, 3) uint8 sRGB colour of each point.
+    labels : (n,) int Euclidean cluster of each point, -1 for noise.
+
+    Returns
+    -------
+    (n,) int labels, -1 for noise (where ``labels`` is -1).
+    """
+    from scipy.spatial import cKDTree
+
+    out = np.full(len(pts), -1)
+    keep = np.flatnonzero(labels >= 0)
+    if not len(keep):
+        return out
+    voxel, cluster = _voxels(pts[keep], labels[keep])
+    m = len(cluster)
+    centres = _means(voxel, pts[keep], m)
+    lab = srgb_to_lab(_means(voxel, rgb[keep] / 255.0, m)) * [SPLIT_LIGHTNESS, 1.0, 1.0]
+    edges = cKDTree(centres).query_pairs(SPLIT_ADJACENT, output_type="ndarray").reshape(-1, 2)
+    edges = edges[cluster[edges[:, 0]] == cluster[edges[:, 1]]]
+    smooth = _smoothed(lab, edges, SPLIT_SMOOTHING)
+    part = np.empty(m, np.int64)
+    connected = _components(m, edges)
+    for c in np.unique(connected):
+        members = np.flatnonzero(connected == c)
+        part[members] = _colour_regions(smooth[members], _local(edges, members, m)) + m * c
+    part = _absorb_small(np.unique(part, return_inverse=True)[1], edges)
+    # what is still small touches no larger region: it joins its cluster's largest
+    size = np.bincount(part)[part]
+    order = np.lexsort((-size, cluster))
+    first = order[np.r_[True, cluster[order][1:] != cluster[order][:-1]]]
+    largest = np.zeros(cluster.max() + 1, np.int64)
+    largest[cluster[first]] = part[first]
+    small = size < SPLIT_MIN_VOXELS
+    part[small] = largest[cluster[small]]
+    out[keep] = part[voxel]
+    return out
+
+
 def _on_checker(cloud: np.ndarray, checker) -> np.ndarray:
     """(n,) bool: points over the colour checker's board (a clearance around
     it) and within the table clearance of its face."""
@@ -157,7 +331,20 @@ def over_workspace(capture: Capture, pts: np.ndarray) -> np.ndarray:
     return inside
 
 
-def segment(capture: Capture, views=None, crop=None, seed: int = 0, points=None) -> list[Cluster]:
+def check_segmentation(method: str) -> None:
+    """Raise a TexrelError naming ``method`` unless it is one of ``SEGMENTATIONS``."""
+    if method not in SEGMENTATIONS:
+        raise TexrelError(f"segmentation must be one of {', '.join(SEGMENTATIONS)}, got {method!r}")
+
+
+def segment(
+    capture: Capture,
+    views=None,
+    crop=None,
+    seed: int = 0,
+    points=None,
+    method: str = SEGMENTATION,
+) -> list[Cluster]:
     """Find the objects standing on the table.
 
     Parameters
@@ -171,11 +358,15 @@ def segment(capture: Capture, views=None, crop=None, seed: int = 0, points=None)
         Seeds the RANSAC plane fit.
     points : dict view name -> (H, W, 3) world points, optional
         The views' back-projected depth, when the caller has it already.
+    method : {"euclidean", "regions"}
+        The paper's Euclidean clustering, or its clusters split into
+        regions of one colour (:func:`split_labels`).
 
     Returns
     -------
     list of Cluster, largest first; empty when nothing stands on the table.
     """
+    check_segmentation(method)
     chosen = [v for v in capture.rgbd_views if views is None or v.name in views]
     if not chosen:
         raise TexrelError(f"capture has no RGBD views named {list(views or [])}")
@@ -212,6 +403,11 @@ def segment(capture: Capture, views=None, crop=None, seed: int = 0, points=None)
     if len(pts) < CLUSTER_MIN_POINTS:
         return []
     labels = cluster_labels(pts)
+    if method == "regions":
+        rgb = np.empty((len(pts), 3), np.uint8)
+        for k, view in enumerate(chosen):
+            rgb[owner == k] = view.rgb.reshape(-1, 3)[pixel[owner == k]]
+        labels = split_labels(pts, rgb, labels)
     clusters = []
     for label in range(labels.max() + 1):
         members = np.flatnonzero(labels == label)
@@ -224,6 +420,20 @@ def segment(capture: Capture, views=None, crop=None, seed: int = 0, points=None)
             masks[view.name] = mask.reshape(view.depth.shape)
         clusters.append(Cluster(masks, pts[members].mean(axis=0), len(members)))
     return sorted(clusters, key=lambda c: -c.size)
+
+
+def segmented_instances(
+    overlap: np.ndarray, cluster_px: np.ndarray, instance_px: np.ndarray
+) -> np.ndarray:
+    """(K,) bool: instances held by one cluster, more than half of the
+    cluster's pixels and of the instance's (arguments as
+    :func:`segmentation_scores`; their number is its ``correct``)."""
+    overlap = np.asarray(overlap, np.int64).reshape(len(cluster_px), len(instance_px))
+    cluster_px, instance_px = np.asarray(cluster_px), np.asarray(instance_px)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        of_cluster = overlap / cluster_px[:, None]
+        of_instance = np.where(instance_px > 0, overlap / instance_px, 0.0)
+    return ((of_cluster > 0.5) & (of_instance > 0.5)).any(axis=0)
 
 
 def segmentation_scores(

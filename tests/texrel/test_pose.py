@@ -71,17 +71,35 @@ def test_known_objects_are_posed_and_the_absent_one_is_rejected_or_flagged(world
     detections = estimate(capture, model, source, meshes)
     owners = match(detections, truth.masks)
     assert sorted(o for o in owners if o) == [1, 2, 3]  # every object is one cluster
-    for det, owner in zip(detections, owners, strict=True):
+    found = table_objects(capture, model.settings)  # the same clusters, in the same order
+    for det, owner, obj in zip(detections, owners, found, strict=True):
         gt = truth.objects[owner - 1]
+        x = signature(obj.texlets, model.settings)
+        nearest = np.abs(model.references.X.astype(np.float64) - x).sum(axis=1)
+        assert det.novelty == pytest.approx(nearest.min())
         if gt.obj_id == ABSENT:
             assert det.obj_id is None or not det.verified, det
+            assert not det.known
             continue
-        assert det.obj_id == gt.obj_id and det.verified
+        assert det.obj_id == gt.obj_id and det.verified and det.known
         pts = models[gt.obj_id].pts / 1000.0
         e = pose_errors(det.world_from_object, gt.world_from_object, pts, infos[gt.obj_id])
         assert e["re_sym"] <= 3.0 and e["te_sym"] <= 3.0, (source, gt.obj_id, e)
         assert e["correct"] and 0.0 < det.score <= 1.0
         assert set(det.seconds) == {"segment", "recognise", "nearest", "hypotheses", "icp"}
+
+
+def test_colour_regions_leave_separated_objects_as_euclidean_clusters(world):
+    model, _, _, (capture, truth), _ = world
+    euclidean = estimate(capture, model, segmentation="euclidean")
+    regions = estimate(capture, model, segmentation="regions")
+    assert match(regions, truth.masks) == match(euclidean, truth.masks)
+    for a, b in zip(euclidean, regions, strict=True):
+        for view, mask in a.cluster.masks.items():  # the same pixels, bar isolated voxels
+            part = b.cluster.masks[view]
+            assert not (part & ~mask).any() and part.sum() >= 0.995 * mask.sum()
+    with pytest.raises(TexrelError, match="segmentation must be one of euclidean, regions"):
+        estimate(capture, model, segmentation="lccp")
 
 
 def test_an_empty_table_gives_no_detections(world):

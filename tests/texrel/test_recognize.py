@@ -14,7 +14,13 @@ from texrel.capture import Capture, View
 from texrel.classifier import TexletForest
 from texrel.errors import TexrelError
 from texrel.recognize import Model, Recognition, Settings, describe, load_model, texlets_of
-from texrel.segmentation import cluster_labels, over_workspace, segment, segmentation_scores
+from texrel.segmentation import (
+    cluster_labels,
+    over_workspace,
+    segment,
+    segmentation_scores,
+    split_labels,
+)
 from texrel.training import evaluate
 
 ROOT = Path(__file__).parents[2]
@@ -218,3 +224,56 @@ def test_segmentation_scores_count_correct_merged_and_split_clusters():
     # one cluster per instance, each with a fringe of table: all correct
     scores = segmentation_scores(np.diag([90, 80, 45]), [100, 100, 60], [100, 100, 50])
     assert scores == {"clusters": 3, "instances": 3, "correct": 3, "merged": 0, "split": 0}
+
+
+def _box_surface(lo, hi, step, rng):
+    """Points on the top and the four sides of an axis-aligned box, (n, 3)."""
+    (x0, y0, z0), (x1, y1, z1) = lo, hi
+    xs, ys, zs = (np.arange(a, b + 1e-9, step) for a, b in ((x0, x1), (y0, y1), (z0, z1)))
+    top = np.array([(x, y, z1) for x in xs for y in ys])
+    sides = [np.array([(x, y, z) for y in ys for z in zs]) for x in (x0, x1)]
+    sides += [np.array([(x, y, z) for x in xs for z in zs]) for y in (y0, y1)]
+    pts = np.vstack([top, *sides])
+    return pts + rng.normal(0, 0.001, pts.shape)  # Kinect-like noise at table range
+
+
+def _noisy(colour, n, rng, gain=1.0):
+    return np.clip(np.asarray(colour) * gain + rng.normal(0, 4, (n, 3)), 0, 255).astype(np.uint8)
+
+
+def test_colour_regions_split_touching_objects_of_two_colours():
+    rng = np.random.default_rng(3)
+    # a red and a blue block of the same height side by side, in contact:
+    # one Euclidean cluster, two objects (the faces in contact are unseen)
+    red = _box_surface((0.0, 0.0, 0.0), (0.05, 0.05, 0.04), 0.002, rng)
+    blue = _box_surface((0.0505, 0.0, 0.0), (0.1, 0.05, 0.04), 0.002, rng)
+    red = red[(red[:, 0] < 0.049) | (red[:, 2] > 0.039)]
+    blue = blue[(blue[:, 0] > 0.0515) | (blue[:, 2] > 0.039)]
+    pts = np.vstack([red, blue])
+    rgb = np.vstack([_noisy((184, 38, 43), len(red), rng), _noisy((31, 78, 156), len(blue), rng)])
+    assert len(set(cluster_labels(pts)) - {-1}) == 1
+    labels = split_labels(pts, rgb, np.zeros(len(pts), int))
+    a, b = labels[: len(red)], labels[len(red) :]
+    major_a, major_b = np.bincount(a[a >= 0]).argmax(), np.bincount(b[b >= 0]).argmax()
+    assert major_a != major_b
+    # the rest is the band of voxels straddling the contact, of mixed colour
+    assert (a == major_a).mean() > 0.85 and (b == major_b).mean() > 0.85
+
+
+def test_colour_regions_keep_a_shaded_one_coloured_object_whole_and_noise_out():
+    rng = np.random.default_rng(4)
+    # an L profile (two blocks in one colour, a concave crease between them)
+    # whose faces are shaded differently, and a noise cluster left as it was
+    low = _box_surface((0.0, 0.0, 0.0), (0.08, 0.03, 0.02), 0.002, rng)
+    high = _box_surface((0.0, 0.03, 0.0), (0.02, 0.05, 0.06), 0.002, rng)
+    pts = np.vstack([low, high, [[0.5, 0.5, 0.5]]])
+    rgb = np.vstack(
+        [
+            _noisy((31, 78, 156), len(low), rng),
+            _noisy((31, 78, 156), len(high), rng, gain=0.8),
+            [[0, 0, 0]],
+        ]
+    )
+    labels = split_labels(pts, rgb, np.r_[np.zeros(len(pts) - 1, int), -1])
+    assert labels[-1] == -1
+    assert len(set(labels[:-1])) == 1 and labels[0] >= 0

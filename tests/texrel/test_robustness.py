@@ -1,0 +1,30 @@
+import pytest
+
+from texrel.errors import TexrelError
+from texrel.robustness import groups, share, wilson
+
+
+def test_wilson_interval_matches_the_published_examples():
+    # Newcombe (1998), Statistics in Medicine 17:857, Table I: 81/263 -> 0.2553-0.3662,
+    # 15/148 -> 0.0624-0.1605, 0/20 -> 0-0.1611
+    assert wilson(81, 263) == pytest.approx((0.2553, 0.3662), abs=1e-4)
+    assert wilson(15, 148) == pytest.approx((0.0624, 0.1605), abs=1e-4)
+    assert wilson(0, 20) == pytest.approx((0.0, 0.1611), abs=1e-4)
+
+
+def test_share_counts_and_brackets_its_estimate():
+    s = share([True, False, True, True])
+    assert (s["k"], s["n"], s["share"]) == (3, 4, 0.75) and s["low"] < 0.75 < s["high"]
+    assert share([])["share"] is None
+
+
+def test_groups_are_the_dataset_or_its_sub_datasets(tmp_path):
+    for name in ("touching", "separated"):
+        (tmp_path / "sets" / name / "test").mkdir(parents=True)
+    (tmp_path / "sets" / "notes").mkdir()
+    assert list(groups(tmp_path / "sets")) == ["separated", "touching"]
+    assert groups(tmp_path / "sets" / "touching") == {"touching": tmp_path / "sets" / "touching"}
+    with pytest.raises(TexrelError, match="notes: no dataset of tables"):
+        groups(tmp_path / "sets" / "notes")
+    with pytest.raises(TexrelError, match="none: not a folder"):
+        groups(tmp_path / "none")
