@@ -13,16 +13,17 @@ training sample's signature and its cloud in the object's own frame.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
 from texrel.capture import View
 from texrel.colour import correct_colours
-from texrel.defaults import POSE_NORMAL_NEIGHBOURS, POSE_VOXEL
+from texrel.defaults import POSE_NORMAL_NEIGHBOURS, POSE_VOXEL, TOP_PERCENTILE
 from texrel.errors import TexrelError
 from texrel.texlets import Texlets, fuse
 
-__all__ = ["References", "fuse_clouds", "to_open3d", "view_cloud"]
+__all__ = ["References", "fuse_clouds", "to_open3d", "top", "view_cloud"]
 
 
 def to_open3d(cloud: Texlets):
@@ -77,6 +78,11 @@ def view_cloud(
     pc.estimate_normals(o3d.geometry.KDTreeSearchParamKNN(POSE_NORMAL_NEIGHBOURS))
     pc.orient_normals_towards_camera_location(view.camera.centre)
     return _texlets(pc)
+
+
+def top(cloud: Texlets) -> float:
+    """The ``TOP_PERCENTILE`` of a world-frame cloud's heights (m)."""
+    return float(np.percentile(cloud.pts[:, 2], TOP_PERCENTILE))
 
 
 def fuse_clouds(parts, voxel: float = POSE_VOXEL) -> Texlets:
@@ -142,6 +148,19 @@ class References:
         normals = self.normals[rows].astype(np.float64)
         normals /= np.maximum(np.linalg.norm(normals, axis=1, keepdims=True), 1e-12)
         return Texlets(self.pts[rows].astype(np.float64), normals, self.rgb[rows] / 255.0)
+
+    @cached_property
+    def tops(self) -> np.ndarray:
+        """(n,) float: each sample's top, the ``TOP_PERCENTILE`` of its
+        points' heights over the table as it rested (world z, m); NaN for a
+        sample without points."""
+        out = np.full(len(self.obj_ids), np.nan)
+        for k in range(len(out)):
+            rows = slice(self.offsets[k], self.offsets[k + 1])
+            if rows.stop > rows.start:
+                z = self.pts[rows].astype(np.float64) @ self.poses[k, 2, :3] + self.poses[k, 2, 3]
+                out[k] = np.percentile(z, TOP_PERCENTILE)
+        return out
 
     def distance(self, x: np.ndarray) -> float:
         """L1 distance from a signature (f,) to the nearest training signature."""

@@ -75,8 +75,11 @@ __all__ = [
     "TEXLET_MIN_POINTS",
     "TEXLET_RADIUS",
     "TEXLET_STRIDE",
+    "TOP_PERCENTILE",
     "UNKNOWN_CONFIDENCE",
     "UNKNOWN_DISTANCE",
+    "UNKNOWN_HEIGHT",
+    "UNKNOWN_SUPPORT",
 ]
 
 ROTATION_TOL = 1e-6  # |RᵀR − I| and bottom-row tolerance of a rigid transform
@@ -130,6 +133,12 @@ CANDIDATE_THRESHOLD = 0.25  # vote share of a recognition candidate (§IV-F, §V
 # any reported (README, Pose under clutter)
 UNKNOWN_CONFIDENCE = 0.4
 UNKNOWN_DISTANCE = 2.5
+# ... or, standing on the table (lowest points within UNKNOWN_SUPPORT of it),
+# its top is farther than UNKNOWN_HEIGHT from every top of the recognised
+# object's training samples (tops: the TOP_PERCENTILE of the points' heights)
+UNKNOWN_HEIGHT = 0.01  # m
+UNKNOWN_SUPPORT = 0.016  # m, twice the table clearance
+TOP_PERCENTILE = 98.0
 
 # Segmentation (§III-A)
 SEGMENT_STRIDE = 16  # the table plane is fitted to every 16th point of the fused cloud

@@ -35,7 +35,7 @@ from scipy.spatial.transform import Rotation
 from texrel.bop import MeshModel
 from texrel.camera import invert_pose
 from texrel.capture import Capture
-from texrel.clouds import fuse_clouds, to_open3d
+from texrel.clouds import References, fuse_clouds, to_open3d, top
 from texrel.colour import srgb_to_lab
 from texrel.defaults import (
     CANDIDATE_THRESHOLD,
@@ -60,15 +60,18 @@ from texrel.defaults import (
     POSE_TOP,
     POSE_TURN_STEP,
     SEGMENTATION,
+    TOP_PERCENTILE,
     UNKNOWN_CONFIDENCE,
     UNKNOWN_DISTANCE,
+    UNKNOWN_HEIGHT,
+    UNKNOWN_SUPPORT,
 )
 from texrel.errors import TexrelError
 from texrel.recognize import Model, signature, table_objects
 from texrel.segmentation import Cluster
 from texrel.texlets import Texlets
 
-__all__ = ["SOURCES", "STAGES", "Detection", "align", "estimate", "mesh_cloud"]
+__all__ = ["SOURCES", "STAGES", "Detection", "align", "estimate", "height_error", "mesh_cloud"]
 
 SOURCES = ("training", "mesh")
 STAGES = ("segment", "recognise", "nearest", "hypotheses", "icp")
@@ -90,10 +93,14 @@ class Detection:
     pose is then not verified.
     ``reference`` is the training sample aligned (None for a mesh).
     ``novelty`` is the L1 distance of the cluster's signature to the nearest
-    training signature (inf without a signature); the cluster is ``known``
-    when it was recognised with a vote share of at least
-    ``UNKNOWN_CONFIDENCE`` and its novelty is at most ``UNKNOWN_DISTANCE``
-    (open-set rejection beyond the paper's threshold).
+    training signature (inf without a signature); ``height_error`` the
+    distance (m) of the cluster's top to the nearest top of the recognised
+    object's training samples, None when the cluster does not stand on the
+    table (lying on another object, its top says nothing) or was not
+    recognised. The cluster is ``known`` when it was recognised with a vote
+    share of at least ``UNKNOWN_CONFIDENCE``, its novelty is at most
+    ``UNKNOWN_DISTANCE`` and its height error, if any, at most
+    ``UNKNOWN_HEIGHT`` (open-set rejection beyond the paper's threshold).
     ``seconds`` maps each of :data:`STAGES` to the time spent on this
     object (the table's segmentation shared out).
     """
@@ -108,15 +115,41 @@ class Detection:
     seconds: dict
     verified: bool
     novelty: float = np.inf
+    height_error: float | None = None
 
     @property
     def known(self) -> bool:
-        """Recognised, confidently, and near a training signature."""
+        """Recognised confidently, near a training signature, as tall as trained."""
         return (
             self.obj_id is not None
             and self.confidence >= UNKNOWN_CONFIDENCE
             and self.novelty <= UNKNOWN_DISTANCE
+            and (self.height_error is None or self.height_error <= UNKNOWN_HEIGHT)
         )
+
+
+def height_error(cloud: Texlets | None, refs: References, obj_id: int | None) -> float | None:
+    """How far (m) a cluster's top lies from the nearest top of ``obj_id``'s
+    training samples (:attr:`texrel.clouds.References.tops`); None when the
+    cluster does not stand on the table (its lowest points, the
+    100 - ``TOP_PERCENTILE`` percentile of its heights, above
+    ``UNKNOWN_SUPPORT``), is empty, or the object has no training sample.
+
+    Parameters
+    ----------
+    cloud : Texlets or None
+        The cluster's world-frame cloud.
+    refs : References
+    obj_id : int or None
+        The recognised object (None: nothing to compare with).
+    """
+    if obj_id is None or cloud is None or not len(cloud):
+        return None
+    if np.percentile(cloud.pts[:, 2], 100 - TOP_PERCENTILE) > UNKNOWN_SUPPORT:
+        return None
+    tops = refs.tops[refs.obj_ids == obj_id]
+    tops = tops[np.isfinite(tops)]
+    return float(np.abs(tops - top(cloud)).min()) if len(tops) else None
 
 
 def mesh_cloud(model: MeshModel, count: int = POSE_MESH_POINTS, seed: int = 0) -> Texlets:
@@ -385,6 +418,7 @@ def estimate(
         x = signature(found.texlets, model.settings)
         result = model.classify(x, threshold)
         novelty = np.inf if x is None else model.references.distance(x)
+        height = height_error(found.cloud, model.references, result.obj_id)
         t2 = time.perf_counter()
         seconds = dict.fromkeys(STAGES, 0.0) | {"segment": share, "recognise": t2 - t1}
         if result.obj_id is None:
@@ -426,6 +460,7 @@ def estimate(
                     seconds,
                     False,
                     novelty,
+                    height,
                 )
             )
             continue
@@ -453,6 +488,7 @@ def estimate(
                 seconds,
                 verified,
                 novelty,
+                height,
             )
         )
     return detections

@@ -10,11 +10,13 @@ from sim.placement import Placer
 from sim.render import create_renderer
 from texrel.bop import read_json, read_model_ply
 from texrel.classifier import TexletForest
+from texrel.defaults import UNKNOWN_CONFIDENCE, UNKNOWN_DISTANCE
 from texrel.errors import TexrelError
 from texrel.metrics import pose_errors
-from texrel.pose import estimate, mesh_cloud
+from texrel.pose import estimate, height_error, mesh_cloud
 from texrel.pose_eval import match
 from texrel.recognize import Model, Settings, signature, table_objects
+from texrel.texlets import Texlets
 from texrel.training import _object_frame
 
 ROOT = Path(__file__).parents[2]
@@ -81,7 +83,9 @@ def test_known_objects_are_posed_and_the_absent_one_is_rejected_or_flagged(world
             assert det.obj_id is None or not det.verified, det
             assert not det.known
             continue
-        assert det.obj_id == gt.obj_id and det.verified and det.known
+        assert det.obj_id == gt.obj_id and det.verified
+        # three training rests need not hold the table's: only the signature is held here
+        assert det.confidence >= UNKNOWN_CONFIDENCE and det.novelty <= UNKNOWN_DISTANCE
         pts = models[gt.obj_id].pts / 1000.0
         e = pose_errors(det.world_from_object, gt.world_from_object, pts, infos[gt.obj_id])
         assert e["re_sym"] <= 3.0 and e["te_sym"] <= 3.0, (source, gt.obj_id, e)
@@ -131,3 +135,49 @@ def test_mesh_cloud_lies_on_the_mesh(world):
     rows = np.arange(len(axis))
     along = cloud.normals[rows, axis] * np.sign(cloud.pts[rows, axis])
     assert np.mean(along > 0.99) > 0.85 and (along > 0).all()
+
+
+def _box_cloud(bottom, top, n=2000, seed=0):
+    """Points on the top face (at ``top``) and the sides (``bottom`` to ``top``)
+    of a 4 cm box, world frame; a tenth of them on the top face."""
+    rng = np.random.default_rng(seed)
+    xy = rng.uniform(-0.02, 0.02, (n, 2))
+    z = np.where(np.arange(n) < n // 10, top, rng.uniform(bottom, top, n))
+    pts = np.column_stack([xy, z])
+    return Texlets(pts, np.tile([0.0, 0.0, 1.0], (n, 1)), np.full((n, 3), 0.5))
+
+
+def test_height_error_compares_tops_of_objects_standing_on_the_table():
+    from texrel.clouds import References
+
+    # one training sample: the box's cloud in its own frame (top face at z = 0),
+    # resting with its top 47 mm over the table
+    sample = _box_cloud(-0.04, 0.0)
+    rest = np.eye(4)
+    rest[2, 3] = 0.047
+    refs = References.build(np.zeros((1, 4)), [5], [rest], [sample])
+    assert refs.tops == pytest.approx([0.047])
+    standing = _box_cloud(0.009, 0.05)  # seen from the table clearance up
+    assert height_error(standing, refs, 5) == pytest.approx(0.003)
+    assert height_error(standing, refs, 6) is None  # no sample of that object
+    assert height_error(standing, refs, None) is None
+    lying_on_another = _box_cloud(0.03, 0.07)
+    assert height_error(lying_on_another, refs, 5) is None
+
+
+@pytest.mark.parametrize(
+    "obj_id, confidence, novelty, height, known",
+    [
+        (5, 0.4, 2.5, 0.01, True),  # every limit reached, none passed
+        (5, 0.39, 1.0, 0.0, False),
+        (5, 0.9, 2.51, 0.0, False),
+        (5, 0.9, 1.0, 0.011, False),
+        (5, 0.9, 1.0, None, True),  # no height to compare: not held against it
+        (None, 0.9, 1.0, None, False),
+    ],
+)
+def test_known_needs_every_open_set_check(obj_id, confidence, novelty, height, known):
+    from texrel.pose import Detection
+
+    det = Detection(obj_id, confidence, None, 0.0, 0.0, None, None, {}, False, novelty, height)
+    assert det.known is known
