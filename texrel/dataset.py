@@ -160,6 +160,15 @@ class BopDataset:
         sensor = self.sensors(scene_id)[0]
         return self._entry(scene_id, "scene_camera", sensor, im_id).get("lighting", "unknown")
 
+    def read_conditions(self, scene_id: int, im_id: int) -> dict[str, float | str]:
+        """The conditions an image was taken under, when its camera entry
+        records them (``conditions``, a texrel extension of BOP that a
+        randomised dataset writes): nested keys joined by dots, scalars only
+        (lists left out); empty for a plain BOP dataset."""
+        sensor = self.sensors(scene_id)[0]
+        found = self._entry(scene_id, "scene_camera", sensor, im_id).get("conditions", {})
+        return dict(_scalars(found))
+
     def visible_fractions(self, scene_id: int, im_id: int) -> dict[str, np.ndarray]:
         """Per RGBD sensor, each instance's ``visib_fract`` (K,) from
         ``scene_gt_info_<sensor>.json``; sensors without the file are left out."""
@@ -228,3 +237,12 @@ class BopDataset:
                 )
         capture = Capture(tuple(views), lighting, read_checker(folder))
         return Sample(scene_id, im_id, capture, GroundTruth(objects or (), instances))
+
+
+def _scalars(tree: dict, prefix: str = ""):
+    """(dotted key, value) of every number or string in a nested dict."""
+    for key, value in tree.items():
+        if isinstance(value, dict):
+            yield from _scalars(value, f"{prefix}{key}.")
+        elif isinstance(value, (int, float, str)) and not isinstance(value, bool):
+            yield f"{prefix}{key}", value

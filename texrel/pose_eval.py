@@ -225,6 +225,7 @@ def run(
             mine = {r["instance"]: r for r in records[len(records) - len(owners) :]}
             whole = segmented_instances(*overlaps)
             fractions = list(dataset.visible_fractions(scene_id, im_id).values())
+            conditions = dataset.read_conditions(scene_id, im_id)
             for k, o in enumerate(sample.truth.objects, start=1):
                 rec = mine.get(k, {})
                 targets.append((o.obj_id, rec.get("bop")))
@@ -236,6 +237,7 @@ def run(
                         "obj_id": o.obj_id,
                         "trained": o.obj_id in known,
                         "lighting": sample.capture.lighting,
+                        "conditions": conditions,
                         "visib_fract": min((float(f[k - 1]) for f in fractions), default=None),
                         "segmented": bool(whole[k - 1]),
                         "clustered": bool(rec),

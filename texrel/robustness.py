@@ -19,8 +19,8 @@ ground-truth instance is scored. The report gives, per group and method:
 
 and, pooled over groups, the same per visible fraction (an instance's
 smallest ``visib_fract`` over the RGBD sensors) and per capture condition
-(the lighting, and every randomised quantity a dataset records, split at
-its terciles). Shares carry their count and a 95 % Wilson interval over
+(the lighting, and every randomised quantity a dataset records: texts by
+value, numbers split at their terciles). Shares carry their count and a 95 % Wilson interval over
 instances. Writes ``robustness.json``, ``robustness.md`` and
 ``robustness.png`` next to each run's ``texrel pose`` output.
 """
@@ -118,12 +118,18 @@ def _visible_bin(fraction) -> str:
 
 def _conditions(instances: list[dict]) -> dict[str, callable]:
     """Per condition, the function giving an instance's label: the lighting,
-    and each randomised quantity split at its terciles."""
+    each recorded text condition by value, and each numeric one split at its
+    terciles (``low``, ``middle``, ``high``); conditions that never vary are
+    left out."""
     out = {"lighting": lambda i: i["lighting"]}
-    names = sorted({k for i in instances for k in i.get("conditions", {})})
-    for name in names:
-        values = np.array([i["conditions"][name] for i in instances if name in i["conditions"]])
-        lo, hi = np.percentile(values, [100 / 3, 200 / 3])
+    for name in sorted({k for i in instances for k in i.get("conditions", {})}):
+        values = [i["conditions"][name] for i in instances if name in i.get("conditions", {})]
+        if len(set(values)) < 2:
+            continue
+        if all(isinstance(v, str) for v in values):
+            out[name] = lambda i, name=name: i.get("conditions", {}).get(name, "unknown")
+            continue
+        lo, hi = np.percentile(np.asarray(values, float), [100 / 3, 200 / 3])
 
         def label(i, name=name, lo=lo, hi=hi):
             v = i.get("conditions", {}).get(name)

@@ -28,3 +28,21 @@ def test_groups_are_the_dataset_or_its_sub_datasets(tmp_path):
         groups(tmp_path / "sets" / "notes")
     with pytest.raises(TexrelError, match="none: not a folder"):
         groups(tmp_path / "none")
+
+
+def test_conditions_group_texts_by_value_and_numbers_by_terciles():
+    from texrel.dataset import _scalars
+    from texrel.robustness import _conditions
+
+    recorded = {"spectrum": "FL11", "table_wear": {"amount": 0.2}, "lights": [1, 2], "on": True}
+    assert dict(_scalars(recorded)) == {"spectrum": "FL11", "table_wear.amount": 0.2}
+    instances = [
+        {"lighting": "standard", "conditions": {"spectrum": s, "t": t, "same": 1.0}}
+        for s, t in zip("ABABAB", (1.0, 2.0, 3.0, 4.0, 5.0, 6.0), strict=True)
+    ]
+    labels = _conditions(instances)
+    assert set(labels) == {"lighting", "spectrum", "t"}  # "same" never varies
+    assert [labels["spectrum"](i) for i in instances] == list("ABABAB")
+    # terciles of 1..6 are 2.67 and 4.33
+    assert [labels["t"](i) for i in instances] == ["low"] * 2 + ["middle"] * 2 + ["high"] * 2
+    assert labels["t"]({"lighting": "dark"}) == "unknown"
