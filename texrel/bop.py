@@ -33,6 +33,11 @@ through trimesh. Pose results are BOP's CSV
   OpenCV's order (k1, k2, p1, p2, k3); images, depth and masks are then as
   the lens delivered them, and the reader undistorts them (default: an ideal
   pinhole);
+- a camera entry's ``conditions``: what the image was taken under, as a
+  JSON object (a randomised simulated set records its drawn light,
+  spectrum, table and head jitter there); its numbers and texts, nested
+  keys joined by dots, group the robustness report
+  (:meth:`texrel.dataset.BopDataset.read_conditions`);
 - ``scene_checker.json`` in a scene folder: the ColorChecker's
   ``world_from_checker`` (16 floats, row-major, metres) and ``scale``; without
   it colours cannot be calibrated;
