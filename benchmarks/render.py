@@ -60,7 +60,7 @@ def main():
     hits = int(np.isfinite(out.depth).sum())
     lights = len(light_samples(scene.lighting).positions)
     # every pixel casts a primary ray; every hit answers one visibility query per
-    # light sample (most by the bounding-sphere test, the rest by a shadow ray)
+    # light sample (most by the culling-box test, the rest by a shadow ray)
     figures["raycast_primary_rays_per_view"] = cam.width * cam.height
     figures["raycast_shadow_queries_per_view"] = hits * lights
     figures["raycast_rays_per_s"] = round(

@@ -15,6 +15,7 @@ dataset workers, the tests that need whole captures) goes through it.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -24,6 +25,7 @@ from sim.calibration import Unit, depth_distortion, units
 from sim.config import CellSpec, KinectSpec
 from sim.defaults import CHECKER_SAMPLES
 from sim.placement import Placer, place_table
+from sim.randomise import Conditions
 from sim.render import Renderer, RenderOutput, RenderScene, SceneObject, create_renderer
 from sim.sensors.kinect import kinect_depth, pattern_ratio, projector_centre, projector_reach
 from sim.sensors.lens import distort, lens_maps
@@ -307,14 +309,16 @@ def _projector(camera: Camera, kinect: KinectSpec) -> Camera:
 class Shot:
     """One capture with what made it: the placed ``scene``, each camera's
     clean ``renders`` (ideal pinhole images of its true geometry), what the
-    sensors delivered (``capture``), its ``truth`` and the ``units`` (each
-    camera's true and calibrated geometry and lens)."""
+    sensors delivered (``capture``), its ``truth``, the ``units`` (each
+    camera's true and calibrated geometry and lens) and the randomised
+    ``conditions`` it was taken under (None: the cell's own)."""
 
     scene: RenderScene
     renders: dict[str, RenderOutput]
     capture: Capture
     truth: GroundTruth
     units: dict[str, Unit]
+    conditions: Conditions | None = None
 
 
 def check_lighting(cell: CellSpec, names) -> tuple[str, ...]:
@@ -349,6 +353,7 @@ def capture(
     placer: Placer | None = None,
     at=None,
     layout: str = "separated",
+    conditions: Conditions | None = None,
 ) -> Shot:
     """Place objects on the cell's table, render every camera and sense.
 
@@ -369,6 +374,10 @@ def capture(
         Given spots (see :func:`sim.placement.place_table`).
     layout : str
         How the objects lie, one of :data:`sim.placement.LAYOUTS`.
+    conditions : Conditions or None
+        Randomised conditions (:func:`sim.randomise.draw_conditions`) to take
+        it under: the objects are placed on the cell's own workspace, then
+        lit, coloured and seen as ``conditions`` make the cell and preset.
 
     Returns
     -------
@@ -377,14 +386,17 @@ def capture(
     (preset,) = check_lighting(cell, [lighting])
     if placer is None:
         with Placer() as own:
-            return capture(cell, objects, lighting, renderer, rng, own, at, layout)
+            return capture(cell, objects, lighting, renderer, rng, own, at, layout, conditions)
     objects = tuple(objects)
     poses, _ = place_table(
         placer, objects, workspace(cell), rng, at=at, layout=layout, cameras=cell.rgbd_cameras()
     )
     placed = tuple(SceneObject(s, p) for s, p in zip(objects, poses, strict=True))
-    scene = RenderScene(cell, cell.lighting[preset], placed)
-    return photograph(scene, renderer, int(rng.integers(2**32)))
+    seen, light = cell, cell.lighting[preset]
+    if conditions is not None:
+        seen, light = conditions.apply(cell, light)
+    shot = photograph(RenderScene(seen, light, placed), renderer, int(rng.integers(2**32)))
+    return shot if conditions is None else dataclasses.replace(shot, conditions=conditions)
 
 
 def photograph(scene: RenderScene, renderer: Renderer, seed: int) -> Shot:

@@ -179,6 +179,7 @@ def _generate(args) -> int:
         effects_off=_effects_off(args),
         layout=args.layout if tables else "separated",
         distractors=args.distractors if tables else 0,
+        randomise=args.randomise,
     )
     counts = generate(
         config,
@@ -295,7 +296,8 @@ def register(verbs) -> None:
                 "--layout",
                 default="separated",
                 help="how a table's objects lie: separated (apart by 20 mm), touching (in "
-                "pairs, in contact), occluding (the shortest behind the tallest from one Kinect)",
+                "pairs, in contact), occluding (the shortest behind the tallest from one "
+                "Kinect), pile (dropped onto each other)",
             )
         else:
             gen.add_argument("--samples", type=int, default=30, help="per object (default 30)")
@@ -314,6 +316,13 @@ def register(verbs) -> None:
             metavar="EFFECT",
             help="switch a sensor effect of the cell off (repeatable): calibration_error, "
             "structured_light, ir_dropout, exposure_limit, bayer, lens",
+        )
+        gen.add_argument(
+            "--randomise",
+            action="store_true",
+            help="draw each sample's light positions, intensities and spectrum, table colour "
+            "and finish and a small head jitter from the cell's [randomise] ranges (recorded "
+            "as 'conditions' in scene_camera)",
         )
         gen.add_argument(
             "--perfect-calibration",

@@ -16,9 +16,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from sim.defaults import BLACKBODY_RANGE, COLOUR_CAMERA
+from sim.randomise import RandomiseSpec, read_randomise
 from sim.schema import NAME, Section, read_toml
 from sim.schema import spectrum_name as _spectrum
 from sim.spectra import camera_sensitivities, illuminant, reflectance
+from sim.textures import TABLE_PATTERNS, Finish, TableTexture, Wear
 from texrel.camera import Camera, look_at
 from texrel.capture import CheckerGeometry
 from texrel.errors import ConfigError, TexrelError
@@ -405,6 +407,8 @@ class CellSpec:
     heads : tuple of HeadSpec
     table_spectrum : str or None
         The table's reflectance (None: its colour's upsampled spectrum).
+    table_finish : Finish or None
+        The table top's pattern and wear (None: plain).
     checker : CheckerSpec or None
     fixtures : tuple of FixtureSpec
     lighting : dict name -> LightingSpec
@@ -412,6 +416,9 @@ class CellSpec:
     sensors : SensorSpec
     calibration : CalibrationSpec
     effects : EffectsSpec
+    randomise : RandomiseSpec
+        The ranges ``--randomise`` draws from (the defaults where the file
+        has no ``[randomise]``).
     """
 
     name: str
@@ -419,6 +426,7 @@ class CellSpec:
     table_size: tuple[float, float]
     table_colour: str
     table_spectrum: str | None
+    table_finish: Finish | None
     reach_centre: tuple[float, float]
     reach_radius: float
     min_workspace_radius: float
@@ -430,6 +438,7 @@ class CellSpec:
     sensors: SensorSpec
     calibration: CalibrationSpec
     effects: EffectsSpec
+    randomise: RandomiseSpec
 
     def without(self, names) -> CellSpec:
         """The same cell with the effects ``names`` switched off."""
@@ -643,6 +652,30 @@ def _read_checker(sec: Section) -> CheckerSpec:
     return spec
 
 
+def _read_finish(table: Section) -> Finish | None:
+    """The table's optional ``texture`` and ``wear`` tables (None when neither is given)."""
+    texture = wear = None
+    if table.has("texture"):
+        sec = table.section("texture")
+        texture = TableTexture(
+            pattern=sec.string("pattern", TABLE_PATTERNS),
+            scale=sec.number("scale_mm", 0.1, 1000.0),
+            contrast=sec.number("contrast", 0.0, 0.5),
+            seed=sec.integer("seed", 0, 2**32 - 1, default=0),
+        )
+        sec.done()
+    if table.has("wear"):
+        sec = table.section("wear")
+        wear = Wear(
+            amount=sec.number("amount", 0.0, 1.0),
+            contrast=sec.number("contrast", -0.5, 0.5),
+            scale=sec.number("scale_mm", 1.0, 1000.0),
+            seed=sec.integer("seed", 0, 2**32 - 1, default=0),
+        )
+        sec.done()
+    return None if texture is None and wear is None else Finish(texture, wear)
+
+
 def _read_fixture(sec: Section) -> FixtureSpec:
     name, kind = sec.string("name"), sec.string("kind", FIXTURE_KINDS)
     if kind == "box":
@@ -714,6 +747,7 @@ def load_cell(path) -> CellSpec:
         table_spectrum=(
             _spectrum(table, "spectrum", reflectance) if table.has("spectrum") else None
         ),
+        table_finish=_read_finish(table),
         reach_centre=robot.vector("base", 2, -10.0, 10.0),
         reach_radius=robot.number("reach", 0, 10.0, lo_open=True),
         min_workspace_radius=workspace.number("min_radius", 0, 5.0, lo_open=True),
@@ -725,6 +759,7 @@ def load_cell(path) -> CellSpec:
         sensors=_read_sensors(root.section("sensors")),
         calibration=_read_calibration(root.section("calibration")),
         effects=_read_effects(root.section("effects")),
+        randomise=read_randomise(root.section("randomise", {}), lighting),
     )
     for sec in (cell, table, robot, workspace, lighting_sec, root):
         sec.done()

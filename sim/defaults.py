@@ -5,6 +5,7 @@ __all__ = [
     "ANGULAR_REST",
     "BLACKBODY_RANGE",
     "BOARD_ALBEDO",
+    "BOX_MARGIN",
     "CHECKER_SAMPLES",
     "CHECKER_SPECTRA",
     "COLLISION_MARGIN",
@@ -57,12 +58,18 @@ __all__ = [
     "OCCLUDING_GAP",
     "OCCLUDING_SPREAD",
     "PATCH_LIFT",
+    "PILE_ATTEMPTS",
+    "PILE_CONTACT",
+    "PILE_LIFT",
+    "PILE_SAMPLES",
+    "PILE_SPREAD",
     "PLACEMENT_ATTEMPTS",
     "PREVIEW_WIDTH",
     "PYBULLET_DIFFUSE",
     "PYBULLET_FAR",
     "PYBULLET_NEAR",
     "PYBULLET_SPECULAR",
+    "RANDOMISE",
     "RAW_BITS",
     "REST_STEPS",
     "ROLLING_FRICTION",
@@ -79,6 +86,7 @@ __all__ = [
     "TABLE_GAP",
     "TABLE_SHININESS",
     "TABLE_SPECULAR",
+    "TABLE_TEXEL",
     "TABLE_THICKNESS",
     "TEXTURE_EDGE_MM",
     "TIME_STEP",
@@ -117,6 +125,13 @@ CONTACT_EDGE, CONTACT_GAP, CONTACT_TOLERANCE, CONTACT_STEPS = 1e-3, 2e-4, 5e-5, 
 # visib_fract) from one Kinect; its footprint stays 3 mm from the occluder's; it
 # comes from within 20 degrees of straight behind
 OCCLUDED_VISIBLE, OCCLUDING_GAP, OCCLUDING_SPREAD = 0.7, 3e-3, 20.0
+# pile tables: each object dropped over a point within 0.2 of the smaller extent of
+# it and the one dropped before from that one's centre; a pile has an object whose
+# lowest point is over 2 mm up, and each such object lies within 2 mm of another's
+# surface (it rests on it), measured from 4000 points drawn on each surface besides
+# its vertices; 40 piles are dropped before giving up
+PILE_SPREAD, PILE_LIFT, PILE_CONTACT, PILE_SAMPLES = 0.2, 2e-3, 2e-3, 4000
+PILE_ATTEMPTS = 40
 
 # Rendering
 TABLE_THICKNESS = 0.03  # m, the table top is the plane z = 0
@@ -124,9 +139,11 @@ BOARD_ALBEDO = 0.02  # linear reflectance of the checker's black board
 PATCH_LIFT = 3e-4  # m, patches sit this far above the board's face
 OBJECT_SPECULAR, OBJECT_SHININESS = 0.04, 40.0  # Blinn-Phong: painted plastic and wood
 TABLE_SPECULAR, TABLE_SHININESS = 0.0, 1.0  # matte laminate
+TABLE_TEXEL = 1e-3  # m, texel of the table finish's bitmap in Mitsuba (about a pixel at 1 m)
 FIXTURE_SPECULAR, FIXTURE_SHININESS = 0.1, 20.0  # powder-coated robot links, anodised profile
 FIXTURE_SECTIONS = 24  # facets around a cylindrical fixture
 SHADOW_OFFSET = 1e-4  # m along the normal where shadow rays start
+BOX_MARGIN = 1e-5  # m, the raycast culling boxes reach beyond their part (< SHADOW_OFFSET)
 PYBULLET_NEAR, PYBULLET_FAR = 0.05, 10.0  # m, TinyRenderer clip planes
 LLVM_LIBRARY = "/usr/lib/x86_64-linux-gnu/libLLVM.so.19.1"  # Mitsuba's llvm variants need LLVM 19
 MITSUBA_SPP = 16  # samples per pixel of Mitsuba's colour pass
@@ -176,3 +193,23 @@ PYBULLET_DIFFUSE, PYBULLET_SPECULAR = 0.8, 0.1  # TinyRenderer's light coefficie
 GRAVITY = 9.81  # m/s²
 SETTLE_ATTEMPTS = 5  # drops tried before an object that never rests is an error
 TEXTURE_EDGE_MM = 4.0  # longest edge of a printed object's exported model
+
+# Randomised conditions (``--randomise``): the cell's [randomise] ranges, each
+# [min, max] and drawn uniformly per sample, where the file gives none
+RANDOMISE = {
+    "light_shift_m": (-0.3, 0.3),  # added to each light's x and to its y
+    "light_lift_m": (-0.2, 0.2),  # added to each light's z
+    "intensity_scale": (0.5, 1.5),  # each light's and the ambient's intensity times this
+    "spectra": ("blackbody", "daylight", "FL11", "LED-B3"),  # one for the sample's lights
+    "temperature_k": (2700.0, 6500.0),  # of a blackbody or daylight spectrum drawn
+    "table_lightness": (-8.0, 8.0),  # CIE L* added to the table's colour
+    "table_chroma": (0.0, 6.0),  # CIE C* of a tint of random hue added to it
+    "texture_patterns": ("speckle", "wood", "brushed"),
+    "texture_scale_mm": (2.0, 8.0),
+    "texture_contrast": (0.0, 0.06),
+    "wear_amount": (0.0, 0.1),
+    "wear_contrast": (-0.12, 0.04),
+    "wear_scale_mm": (30.0, 90.0),
+    "head_shift_mm": (-3.0, 3.0),  # each sensor head's position, per axis
+    "head_aim_mm": (-5.0, 5.0),  # the point it looks at, per axis (5 mm at 1 m: 0.3 deg)
+}

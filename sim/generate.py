@@ -5,7 +5,9 @@ spread evenly over the lighting presets (§IV-A: 30 per object, 10 per
 preset); ``tables`` sets hold one scene per table of separated objects
 (§V). Every sample has its own seed, derived from the dataset seed and the
 sample's (scene, image) ids, so the files are the same whatever the number
-of workers. A sample is complete once its entry file is written
+of workers; with ``randomise`` its conditions (:mod:`sim.randomise`) are
+drawn from a child of that seed (:func:`conditions_of`), so the rest of the
+sample draws as without. A sample is complete once its entry file is written
 (:mod:`sim.output`); a re-run of the same command makes only the missing
 ones, and a dataset's manifest refuses a re-run with other arguments.
 """
@@ -27,14 +29,24 @@ from sim.output import SAMPLES, assemble_scene, write_sample
 from texrel.bop import read_json, write_json
 from texrel.errors import TexrelError
 
-__all__ = ["EXECUTORS", "GenerateConfig", "Task", "Worker", "check_run", "generate", "plan"]
+__all__ = [
+    "EXECUTORS",
+    "GenerateConfig",
+    "Task",
+    "Worker",
+    "check_run",
+    "conditions_of",
+    "generate",
+    "plan",
+]
 
 MANIFEST = "manifest.json"
 # how a sample's seeds drive placement, rendering and sensing: a dataset made by
 # another generator version is not continued (2: one generator per sample, placement
 # first, then the sensors' seed; scipy's uniform rotations; 3: sensor effects;
-# 4: spectral colour; 5: amodal masks; 6: the cell's fixtures in view)
-GENERATOR_VERSION = 6
+# 4: spectral colour; 5: amodal masks; 6: the cell's fixtures in view; 7: the table's
+# finish, pile tables, randomised conditions)
+GENERATOR_VERSION = 7
 
 
 @dataclass(frozen=True)
@@ -46,7 +58,9 @@ class GenerateConfig:
     objects in ``layout``, :data:`sim.placement.LAYOUTS`, presets in turn,
     plus ``distractors`` objects of the set outside ``subset``: parts a model
     trained on ``subset`` has never seen). ``effects_off`` names the cell's
-    sensor effects (:data:`sim.config.EFFECTS`) switched off for this run.
+    sensor effects (:data:`sim.config.EFFECTS`) switched off for this run;
+    ``randomise`` draws each sample's conditions from the cell's
+    ``[randomise]`` ranges (:mod:`sim.randomise`).
     """
 
     scene: str
@@ -62,6 +76,7 @@ class GenerateConfig:
     effects_off: tuple[str, ...] = ()
     layout: str = "separated"
     distractors: int = 0
+    randomise: bool = False
 
 
 @dataclass(frozen=True)
@@ -149,6 +164,29 @@ def _seeds(config: GenerateConfig, task: Task) -> np.random.SeedSequence:
     return np.random.SeedSequence([config.seed, task.scene_id, task.im_id])
 
 
+def conditions_of(config: GenerateConfig, cell, task: Task):
+    """The randomised conditions of sample ``task`` (None unless
+    ``config.randomise``), drawn from the first child of its seed.
+
+    Parameters
+    ----------
+    config : GenerateConfig
+    cell : CellSpec
+        The run's cell (its ``randomise`` ranges and ``task.lighting`` preset).
+    task : Task
+
+    Returns
+    -------
+    Conditions or None
+    """
+    from sim.randomise import draw_conditions
+
+    if not config.randomise:
+        return None
+    rng = np.random.default_rng(_seeds(config, task).spawn(1)[0])
+    return draw_conditions(cell.randomise, cell, cell.lighting[task.lighting], rng)
+
+
 class Worker:
     """Makes samples in one process: the cell, the objects, a renderer and physics."""
 
@@ -202,6 +240,7 @@ class Worker:
             rng,
             self.placer,
             layout=self.config.layout,
+            conditions=conditions_of(self.config, self.cell, task),
         )
         write_sample(folder, task.im_id, shot)
 
@@ -377,8 +416,8 @@ def generate(
     from sim.objects import ObjectSet, export_models, load_objects
 
     out = Path(out)
+    check_run(config, workers, executor)  # the cell first: a bad one fails fast
     objects = load_objects(config.objects)
-    check_run(config, workers, executor)
     tasks = plan(config, [o.id for o in objects.objects])
     wanted = manifest(config, tasks)
     target = out / MANIFEST

@@ -6,7 +6,9 @@ camera of the cell, ``rgb_<sensor>/`` (the camera's colour image),
 clean planar depth), ``mask_visib_<sensor>/`` (one mask per object) and the
 three scene JSON files. Images, depth and masks are as the lens delivers
 them; ``scene_camera`` holds each camera's calibrated geometry (and its
-``dist_coeffs``), ``scene_gt`` the exact poses in the true camera frames.
+``dist_coeffs``; for a randomised sample, the ``conditions`` it was taken
+under, :meth:`sim.randomise.Conditions.record`), ``scene_gt`` the exact
+poses in the true camera frames.
 ``<root>/models/`` holds the objects' BOP models and ``<root>/preview.png``
 a contact sheet. Files are staged in a temporary
 folder inside ``<root>`` and moved into place only when all are written, so
@@ -140,10 +142,11 @@ def write_sample(folder: Path, im_id: int, shot: Shot) -> None:
         for k in range(len(placed)):
             write_png(mask_path(folder, s, im_id, k), (instances == k + 1).astype(np.uint8) * 255)
             write_png(mask_path(folder, s, im_id, k, amodal=True), full[k].astype(np.uint8) * 255)
+        extra = dict(view.metadata)
+        if shot.conditions is not None:
+            extra["conditions"] = shot.conditions.record(scene.cell, scene.lighting)
         entries[s] = {
-            "camera": camera_entry(
-                view.camera, kind=view.kind, lighting=capture.lighting, **dict(view.metadata)
-            ),
+            "camera": camera_entry(view.camera, kind=view.kind, lighting=capture.lighting, **extra),
             "gt": gt_entries(true, placed),
             "gt_info": gt_info_entries(full, instances, depth),
         }

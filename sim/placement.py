@@ -16,11 +16,20 @@ several objects are composed from single rests. Layouts:
   as a feeder leaves them;
 - ``occluding``: the shortest object set behind the tallest as one Kinect
   sees it, close enough that less than ``OCCLUDED_VISIBLE`` of its
-  silhouette stays visible from that Kinect; the others separated.
+  silhouette stays visible from that Kinect; the others separated;
+- ``pile``: the objects dropped one by one, largest first, each a little off
+  the one before and each as it would rest alone, the physics run after each
+  drop until everything rests (:meth:`Placer.pile`): some land on others,
+  some slide or roll off. A pile that leaves none up on another, or one
+  lying on the convex hull of another's hollow rather than on its surface
+  (see below), is dropped again, every other time in a random order (a ball
+  is no base).
 
 Collision shapes: Bullet primitives for boxes, spheres, cylinders and
 capsules, the convex hull otherwise. An object resting on a plane touches
-it only on its convex hull, so the rest pose is exact for any shape.
+it only on its convex hull, so the rest pose is exact for any shape; in a
+pile an object cannot enter another's hollows (a mug's inside, a tube's
+bore), as if each were wrapped tight in film.
 """
 
 from __future__ import annotations
@@ -28,6 +37,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from functools import lru_cache
+from itertools import pairwise
 
 import numpy as np
 import trimesh
@@ -55,7 +65,7 @@ __all__ = [
 
 MM = 1e-3  # m per mm
 
-LAYOUTS = ("separated", "touching", "occluding")  # how a table's objects lie
+LAYOUTS = ("separated", "touching", "occluding", "pile")  # how a table's objects lie
 
 
 def random_rotation(rng: np.random.Generator) -> np.ndarray:
@@ -166,6 +176,79 @@ class Placer:
         pts = transform_points(body.com_from_object, body.hull)
         return pb.createCollisionShape(pb.GEOM_MESH, vertices=pts.tolist(), physicsClientId=cid)
 
+    def _reset(self) -> int:
+        """An empty world with gravity and the table plane; returns the plane's id."""
+        pb, cid = self._pb, self._client
+        pb.resetSimulation(physicsClientId=cid)
+        pb.setGravity(0, 0, -D.GRAVITY, physicsClientId=cid)
+        pb.setTimeStep(D.TIME_STEP, physicsClientId=cid)
+        plane = pb.createCollisionShape(pb.GEOM_PLANE, physicsClientId=cid)
+        table = pb.createMultiBody(0, plane, physicsClientId=cid)
+        self._material(table)
+        return table
+
+    def _material(self, uid: int) -> None:
+        self._pb.changeDynamics(
+            uid,
+            -1,
+            lateralFriction=D.FRICTION,
+            rollingFriction=D.ROLLING_FRICTION,
+            spinningFriction=D.ROLLING_FRICTION,
+            restitution=0.0,
+            linearDamping=0.0,
+            angularDamping=D.ANGULAR_DAMPING,
+            collisionMargin=D.COLLISION_MARGIN,
+            physicsClientId=self._client,
+        )
+
+    def _spawn(self, body: _Body, world_from_object: np.ndarray) -> int:
+        """A dynamic body of ``body`` at rest at ``world_from_object``; its id."""
+        pb, cid = self._pb, self._client
+        world_from_com = world_from_object @ np.linalg.inv(body.com_from_object)
+        quat = trimesh.transformations.quaternion_from_matrix(world_from_com)  # w, x, y, z
+        uid = pb.createMultiBody(
+            body.mass,
+            self._shape(body),
+            basePosition=world_from_com[:3, 3].tolist(),
+            baseOrientation=[quat[1], quat[2], quat[3], quat[0]],
+            physicsClientId=cid,
+        )
+        pb.changeDynamics(uid, -1, localInertiaDiagonal=body.inertia, physicsClientId=cid)
+        self._material(uid)
+        return uid
+
+    def _pose(self, uid: int, body: _Body) -> np.ndarray:
+        """(4, 4) world_from_object of a body now."""
+        pos, q = self._pb.getBasePositionAndOrientation(uid, physicsClientId=self._client)
+        world_from_com = trimesh.transformations.quaternion_matrix([q[3], q[0], q[1], q[2]])
+        world_from_com[:3, 3] = pos
+        return world_from_com @ body.com_from_object
+
+    def _run(self, uids, max_time: float, track=None) -> tuple[bool, int]:
+        """Step until every body in ``uids`` is calm for ``REST_STEPS`` steps
+        (after ``MIN_SETTLE_TIME``) or ``max_time`` passes: (settled, steps).
+        ``track``, a list, gets (time, first body's height) per step."""
+        pb, cid = self._pb, self._client
+        still, steps = 0, 0
+        max_steps = round(max_time / D.TIME_STEP)
+        min_steps = round(D.MIN_SETTLE_TIME / D.TIME_STEP)
+        while steps < max_steps:
+            pb.stepSimulation(physicsClientId=cid)
+            steps += 1
+            if track is not None:
+                pos, _ = pb.getBasePositionAndOrientation(uids[0], physicsClientId=cid)
+                track.append((steps * D.TIME_STEP, pos[2]))
+            calm = True
+            for uid in uids:
+                lin, ang = pb.getBaseVelocity(uid, physicsClientId=cid)
+                if np.linalg.norm(lin) >= D.LINEAR_REST or np.linalg.norm(ang) >= D.ANGULAR_REST:
+                    calm = False
+                    break
+            still = still + 1 if calm else 0
+            if still >= D.REST_STEPS and steps >= min_steps:
+                return True, steps
+        return False, steps
+
     def settle(
         self,
         spec: ObjectSpec,
@@ -189,59 +272,15 @@ class Placer:
         -------
         Rest
         """
-        pb, cid = self._pb, self._client
         body = self._body(spec)
-        pb.resetSimulation(physicsClientId=cid)
-        pb.setGravity(0, 0, -D.GRAVITY, physicsClientId=cid)
-        pb.setTimeStep(D.TIME_STEP, physicsClientId=cid)
-        plane = pb.createCollisionShape(pb.GEOM_PLANE, physicsClientId=cid)
-        table = pb.createMultiBody(0, plane, physicsClientId=cid)
-
+        self._reset()
         start = np.eye(4)
         start[:3, :3] = rotation
         start[2, 3] = drop_height - (body.hull @ np.asarray(rotation).T)[:, 2].min()
-        world_from_com = start @ np.linalg.inv(body.com_from_object)
-        quat = trimesh.transformations.quaternion_from_matrix(world_from_com)  # w, x, y, z
-        obj = pb.createMultiBody(
-            body.mass,
-            self._shape(body),
-            basePosition=world_from_com[:3, 3].tolist(),
-            baseOrientation=[quat[1], quat[2], quat[3], quat[0]],
-            physicsClientId=cid,
-        )
-        pb.changeDynamics(obj, -1, localInertiaDiagonal=body.inertia, physicsClientId=cid)
-        for b in (table, obj):
-            pb.changeDynamics(
-                b,
-                -1,
-                lateralFriction=D.FRICTION,
-                rollingFriction=D.ROLLING_FRICTION,
-                spinningFriction=D.ROLLING_FRICTION,
-                restitution=0.0,
-                linearDamping=0.0,
-                angularDamping=D.ANGULAR_DAMPING,
-                collisionMargin=D.COLLISION_MARGIN,
-                physicsClientId=cid,
-            )
-        still, steps, settled, track = 0, 0, False, []
-        max_steps = round(D.MAX_SETTLE_TIME / D.TIME_STEP)
-        min_steps = round(D.MIN_SETTLE_TIME / D.TIME_STEP)
-        while steps < max_steps:
-            pb.stepSimulation(physicsClientId=cid)
-            steps += 1
-            lin, ang = pb.getBaseVelocity(obj, physicsClientId=cid)
-            if record:
-                pos, _ = pb.getBasePositionAndOrientation(obj, physicsClientId=cid)
-                track.append((steps * D.TIME_STEP, pos[2]))
-            calm = np.linalg.norm(lin) < D.LINEAR_REST and np.linalg.norm(ang) < D.ANGULAR_REST
-            still = still + 1 if calm else 0
-            if still >= D.REST_STEPS and steps >= min_steps:
-                settled = True
-                break
-        pos, q = pb.getBasePositionAndOrientation(obj, physicsClientId=cid)
-        world_from_com = trimesh.transformations.quaternion_matrix([q[3], q[0], q[1], q[2]])
-        world_from_com[:3, 3] = pos
-        pose = world_from_com @ body.com_from_object
+        obj = self._spawn(body, start)
+        track = [] if record else None
+        settled, steps = self._run([obj], D.MAX_SETTLE_TIME, track)
+        pose = self._pose(obj, body)
         # Put the footprint's centre at the origin: where it lands does not matter.
         hull_w = transform_points(pose, body.hull)
         pose[:2, 3] -= hull_w[:, :2].mean(axis=0)
@@ -252,6 +291,61 @@ class Placer:
             contact_gap=float(hull_w[:, 2].min()),
             trajectory=np.array(track) if record else np.empty((0, 2)),
         )
+
+    def pile(
+        self, specs: Sequence[ObjectSpec], rotations, offsets, gap: float = D.DROP_HEIGHT
+    ) -> list[Rest]:
+        """Drop objects one by one onto the ones before, each time simulating
+        until everything rests.
+
+        Object ``k`` is released at orientation ``rotations[k]`` with its
+        lowest point ``gap`` above the pile's highest point and the centre of
+        its hull's (x, y) box ``offsets[k]`` from that of object ``k - 1`` as
+        it then lies (the first: from the origin).
+
+        Parameters
+        ----------
+        specs : sequence of ObjectSpec
+        rotations : sequence of (3, 3) float
+        offsets : (n, 2) float, metres.
+        gap : float
+            Drop height (m) above the pile.
+
+        Returns
+        -------
+        list of Rest, in ``specs`` order; the centre of the pile's footprint is
+        at the origin, ``settled`` is False for every object when one drop ran
+        out of time, ``sim_time`` is the whole pile's and ``contact_gap`` each
+        object's lowest point above the table.
+        """
+        self._reset()
+        bodies = [self._body(spec) for spec in specs]
+        uids, settled, steps = [], True, 0
+        for body, R, xy in zip(bodies, rotations, np.asarray(offsets, float), strict=True):
+            hulls = [
+                transform_points(self._pose(u, b), b.hull)
+                for u, b in zip(uids, bodies[: len(uids)], strict=True)
+            ]
+            below = hulls[-1][:, :2] if hulls else np.zeros((1, 2))
+            top = max((h[:, 2].max() for h in hulls), default=0.0)
+            pts = body.hull @ np.asarray(R).T
+            start = np.eye(4)
+            start[:3, :3] = R
+            centre = (below.min(axis=0) + below.max(axis=0)) / 2 + xy
+            start[:2, 3] = centre - (pts[:, :2].min(axis=0) + pts[:, :2].max(axis=0)) / 2
+            start[2, 3] = top + gap - pts[:, 2].min()
+            uids.append(self._spawn(body, start))
+            calm, n = self._run(uids, D.MAX_SETTLE_TIME)
+            settled, steps = settled and calm, steps + n
+        poses = [self._pose(u, b) for u, b in zip(uids, bodies, strict=True)]
+        hulls = [transform_points(p, b.hull) for p, b in zip(poses, bodies, strict=True)]
+        centre = footprint(np.vstack(hulls)).mean(axis=0)
+        for pose in poses:
+            pose[:2, 3] -= centre
+        return [
+            Rest(pose, settled, steps * D.TIME_STEP, float(h[:, 2].min()))
+            for pose, h in zip(poses, hulls, strict=True)
+        ]
 
     def hull(self, spec: ObjectSpec) -> np.ndarray:
         """(k, 3) float64 convex hull vertices of the object in its frame (m)."""
@@ -329,6 +423,28 @@ def surface_distance(a: ObjectSpec, pose_a, b: ObjectSpec, pose_b) -> float:
 
     b_in_a = transform_points(invert_pose(pose_a) @ pose_b, _dense(b)).astype(np.float32)
     a_in_b = transform_points(invert_pose(pose_b) @ pose_a, _dense(a)).astype(np.float32)
+    da = _solid(a)[1].compute_distance(o3d.core.Tensor(b_in_a)).numpy().min()
+    db = _solid(b)[1].compute_distance(o3d.core.Tensor(a_in_b)).numpy().min()
+    return float(min(da, db))
+
+
+@lru_cache(maxsize=256)
+def _sampled(spec: ObjectSpec) -> np.ndarray:
+    """(n, 3) float32 vertices of the object's mesh and ``PILE_SAMPLES`` points
+    drawn on its surface (seeded), object frame (m)."""
+    mesh = build_mesh(spec)
+    drawn, _ = trimesh.sample.sample_surface(mesh, D.PILE_SAMPLES, seed=0)
+    return (np.vstack([mesh.vertices, drawn]) * MM).astype(np.float32)
+
+
+def _resting_distance(a: ObjectSpec, pose_a, b: ObjectSpec, pose_b) -> float:
+    """Distance (m) between two posed objects' surfaces measured from each
+    one's :func:`_sampled` points to the other's mesh: a quick upper bound,
+    close where the surfaces curve away slowly from the contact."""
+    import open3d as o3d
+
+    b_in_a = transform_points(invert_pose(pose_a) @ pose_b, _sampled(b)).astype(np.float32)
+    a_in_b = transform_points(invert_pose(pose_b) @ pose_a, _sampled(a)).astype(np.float32)
     da = _solid(a)[1].compute_distance(o3d.core.Tensor(b_in_a)).numpy().min()
     db = _solid(b)[1].compute_distance(o3d.core.Tensor(a_in_b)).numpy().min()
     return float(min(da, db))
@@ -530,6 +646,79 @@ def _rest(placer: Placer, spec: ObjectSpec, rng: np.random.Generator) -> Rest:
     )
 
 
+def _release(placer: Placer, specs, rng: np.random.Generator, shuffle: bool = False):
+    """The drop order (largest first, or random with ``shuffle``),
+    orientations and offsets for :meth:`Placer.pile`. Each object is dropped
+    as it comes to rest alone on the table (:func:`_rest`), turned about the
+    vertical at random, so that it lands flat rather than tumbling off; each
+    next one over a random point within ``PILE_SPREAD`` of the smaller extent
+    of it and the one dropped before."""
+    rotations = []
+    for spec in specs:
+        turn = _moved(np.eye(4), rng.uniform(0, 2 * np.pi), (0.0, 0.0))[:3, :3]
+        rotations.append(turn @ _rest(placer, spec, rng).world_from_object[:3, :3])
+    extents = [
+        float(np.ptp((placer.hull(s) @ R.T)[:, :2], axis=0).max())
+        for s, R in zip(specs, rotations, strict=True)
+    ]
+    order = sorted(range(len(specs)), key=lambda k: -extents[k])
+    if shuffle:
+        order = [int(k) for k in rng.permutation(len(specs))]
+    offsets = np.zeros((len(specs), 2))
+    for below, k in pairwise(order):
+        r = D.PILE_SPREAD * min(extents[below], extents[k]) * np.sqrt(rng.uniform())
+        angle = rng.uniform(0, 2 * np.pi)
+        offsets[k] = r * np.array([np.cos(angle), np.sin(angle)])
+    return order, [rotations[k] for k in order], offsets[order]
+
+
+def _supported(specs, poses, rests) -> bool:
+    """Whether a settled pile is one: some object lies more than ``PILE_LIFT``
+    above the table, and every such object's surface is within
+    ``PILE_CONTACT`` of another's (it rests on it, not on the convex hull of
+    another's hollow)."""
+    lifted = [k for k, r in enumerate(rests) if r.contact_gap > D.PILE_LIFT]
+    return bool(lifted) and all(
+        min(
+            _resting_distance(specs[k], poses[k], specs[j], poses[j])
+            for j in range(len(specs))
+            if j != k
+        )
+        <= D.PILE_CONTACT
+        for k in lifted
+    )
+
+
+def _pile(placer: Placer, specs, ws: Workspace, rng: np.random.Generator):
+    """A ``pile`` table: the objects dropped onto each other, then the pile
+    turned and moved as a whole to a random spot where every footprint lies in
+    the workspace (the table is flat: where it falls does not matter)."""
+    for attempt in range(D.PILE_ATTEMPTS):  # largest first, then in a random order
+        order, rotations, offsets = _release(placer, specs, rng, shuffle=attempt % 2 == 1)
+        stacked = [specs[k] for k in order]
+        rests = placer.pile(stacked, rotations, offsets)
+        if not rests[0].settled:
+            continue
+        poses = [r.world_from_object for r in rests]
+        if len(specs) > 1 and not _supported(stacked, poses, rests):
+            continue
+        hulls = [transform_points(p, placer.hull(s)) for p, s in zip(poses, stacked, strict=True)]
+        whole = footprint(np.vstack(hulls))
+        whole = np.column_stack([whole, np.zeros(len(whole))])
+        yaws = rng.uniform(0, 2 * np.pi, D.PLACEMENT_ATTEMPTS)
+        for yaw, xy in zip(yaws, _spots(ws, rng, D.PLACEMENT_ATTEMPTS), strict=True):
+            if ws.contains(transform_points(_moved(np.eye(4), yaw, xy), whole)[:, :2]).all():
+                placed: list = [None] * len(specs)
+                for k, pose in zip(order, poses, strict=True):
+                    placed[k] = _moved(pose, yaw, xy)
+                return placed, [rests[order.index(k)] for k in range(len(specs))]
+    names = ", ".join(f"{s.id} ({s.name})" for s in specs)
+    raise TexrelError(
+        f"cannot pile objects {names} in the workspace ({ws.area:.3f} m²) after "
+        f"{D.PILE_ATTEMPTS} drops: none settled as a pile inside it"
+    )
+
+
 def place_object(
     placer: Placer, spec: ObjectSpec, ws: Workspace, rng: np.random.Generator
 ) -> tuple[np.ndarray, Rest]:
@@ -595,6 +784,8 @@ def place_table(
         raise TexrelError(f"objects are given spots only in a separated layout, not {layout!r}")
     if layout == "occluding" and not cameras:
         raise TexrelError("an occluding layout needs the cameras to hide objects from")
+    if layout == "pile":
+        return _pile(placer, specs, ws, rng)
     rests = [_rest(placer, spec, rng) for spec in specs]
     hulls = [placer.hull(spec) for spec in specs]
     fixed = _fixed(specs, rests, hulls, ws, gap, at)

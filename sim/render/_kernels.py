@@ -11,7 +11,7 @@ from numba import njit, prange
 
 import texrel.jit  # noqa: F401  (numba's threading layer)
 
-__all__ = ["may_be_shadowed", "scatter", "shade", "shadow_rays", "surface", "table_hits"]
+__all__ = ["scatter", "shade", "shadow_candidates", "shadow_rays", "surface", "table_hits"]
 
 
 @njit(parallel=True, cache=True, fastmath=True)
@@ -71,10 +71,16 @@ def scatter(size, hit, rgb, t, n, part, camera_from_world, instance_of):
     image (size, 3) float32, depth (size,) float32, normals (size, 3) float32,
     instances (size,) int32.
     """
-    image = np.zeros((size, 3), np.float32)
-    depth = np.full(size, np.nan, np.float32)
-    normals = np.zeros((size, 3), np.float32)
-    instances = np.zeros(size, np.int32)
+    # np.empty and two loops: each np.zeros or np.full would be a parallel
+    # region of its own, and a region waits for the slowest thread on a busy host
+    image = np.empty((size, 3), np.float32)
+    depth = np.empty(size, np.float32)
+    normals = np.empty((size, 3), np.float32)
+    instances = np.empty(size, np.int32)
+    for p in prange(size):
+        depth[p], instances[p] = np.nan, 0
+        for c in range(3):
+            image[p, c], normals[p, c] = 0.0, 0.0
     R = camera_from_world
     for i in prange(len(hit)):
         p = hit[i]
@@ -87,16 +93,28 @@ def scatter(size, hit, rgb, t, n, part, camera_from_world, instance_of):
 
 
 @njit(parallel=True, cache=True, fastmath=True)
-def shadow_rays(pts, n, which, light, offset):
-    """(len(which), 6) float32 rays from just above points ``pts[which]`` to a
-    light, reaching it at t = 1."""
+def shadow_rays(pts, n, which, lights, offset):
+    """Shadow rays of (light, point) pairs.
+
+    Parameters
+    ----------
+    pts, n : (k, 3) float32 points and normals; lights : (m, 3) float32.
+    which : (r,) int64 flat indices into (m, k): pair j * k + i is light j
+        and point i.
+    offset : float32, how far along its normal a point's ray starts.
+
+    Returns
+    -------
+    (r, 6) float32 rays, origin and direction, reaching the light at t = 1.
+    """
+    k = len(pts)
     rays = np.empty((len(which), 6), np.float32)
-    for i in prange(len(which)):
-        w = which[i]
+    for r in prange(len(which)):
+        j, i = which[r] // k, which[r] % k
         for c in range(3):
-            start = pts[w, c] + offset * n[w, c]
-            rays[i, c] = start
-            rays[i, 3 + c] = light[c] - start
+            start = pts[i, c] + offset * n[i, c]
+            rays[r, c] = start
+            rays[r, 3 + c] = lights[j, c] - start
     return rays
 
 
@@ -165,93 +183,227 @@ def shade(
     return out
 
 
-@njit(parallel=True, cache=True, fastmath=True)
-def may_be_shadowed(pts, lights, centres, radii):
-    """(m, k) bool: whether the segment from each point to each light meets an
-    occluder's bounding sphere, or starts below the table top (z < 0).
+# Hit parameters beyond every box of a scene (m per unit of ray direction).
+FAR = 1e9
+# A direction component this small counts as parallel to a box's faces.
+PARALLEL = 1e-12
+# Consecutive points (pixels) culled together before one by one.
+GROUP = 32
 
-    Only these segments can be blocked, so only they need a shadow ray.
+
+@njit(cache=True, fastmath=True)
+def _meets(box, grow, ox, oy, oz, ex, ey, ez, reach):
+    """Whether the segment o + t·e, 0 <= t <= reach, meets a box grown by
+    ``grow`` on every side (slab test; o and e in the box's frame).
+
+    Parameters
+    ----------
+    box : (5, 3) float64, see :func:`shadow_candidates`.
+    grow, ox, oy, oz, ex, ey, ez, reach : float64
     """
-    k, m, s = len(pts), len(lights), len(radii)
-    out = np.zeros((m, k), np.bool_)
-    for i in prange(k):
-        below = pts[i, 2] < 0
-        for j in range(m):
-            if below:
-                out[j, i] = True
-                continue
-            dx, dy, dz = (
-                lights[j, 0] - pts[i, 0],
-                lights[j, 1] - pts[i, 1],
-                lights[j, 2] - pts[i, 2],
-            )
-            dd = dx * dx + dy * dy + dz * dz
-            for q in range(s):
-                cx, cy, cz = (
-                    centres[q, 0] - pts[i, 0],
-                    centres[q, 1] - pts[i, 1],
-                    centres[q, 2] - pts[i, 2],
-                )
-                t = min(max((cx * dx + cy * dy + cz * dz) / dd, 0.0), 1.0)
-                ex, ey, ez = cx - t * dx, cy - t * dy, cz - t * dz
-                if ex * ex + ey * ey + ez * ez <= radii[q] * radii[q]:
-                    out[j, i] = True
-                    break
-    return out
+    lo, hi = 0.0, reach
+    for o, e, h in (
+        (ox, ex, box[4, 0] + grow),
+        (oy, ey, box[4, 1] + grow),
+        (oz, ez, box[4, 2] + grow),
+    ):
+        if abs(e) <= PARALLEL:
+            if abs(o) > h:
+                return False
+        else:
+            t0, t1 = (-h - o) / e, (h - o) / e
+            lo, hi = max(lo, min(t0, t1)), min(hi, max(t0, t1))
+            if lo > hi:
+                return False
+    return True
+
+
+@njit(cache=True, fastmath=True)
+def _in_box(box, x, y, z):
+    """The point (x, y, z) in the frame of ``box``, three float64."""
+    x, y, z = x - box[0, 0], y - box[0, 1], z - box[0, 2]
+    return (
+        box[1, 0] * x + box[1, 1] * y + box[1, 2] * z,
+        box[2, 0] * x + box[2, 1] * y + box[2, 2] * z,
+        box[3, 0] * x + box[3, 1] * y + box[3, 2] * z,
+    )
+
+
+@njit(cache=True, fastmath=True)
+def _ball(ends):
+    """A ball around points, (cx, cy, cz, radius) float64: the centre and
+    half diagonal of their bounding box. ends : (g, 3) float64, g >= 1."""
+    lo0, lo1, lo2 = ends[0, 0], ends[0, 1], ends[0, 2]
+    hi0, hi1, hi2 = lo0, lo1, lo2
+    for i in range(1, len(ends)):
+        lo0, hi0 = min(lo0, ends[i, 0]), max(hi0, ends[i, 0])
+        lo1, hi1 = min(lo1, ends[i, 1]), max(hi1, ends[i, 1])
+        lo2, hi2 = min(lo2, ends[i, 2]), max(hi2, ends[i, 2])
+    r = np.sqrt((hi0 - lo0) ** 2 + (hi1 - lo1) ** 2 + (hi2 - lo2) ** 2) / 2
+    return (lo0 + hi0) / 2, (lo1 + hi1) / 2, (lo2 + hi2) / 2, r
 
 
 @njit(parallel=True, cache=True, fastmath=True)
-def table_hits(centre, dirs, half_x, half_y, thickness, centres, radii):
+def shadow_candidates(pts, n, lights, offset, boxes):
+    """Which segments from points to lights may be blocked.
+
+    A point's segment starts ``offset`` along its normal, where its shadow
+    ray starts, and ends at the light; only a segment that meets an
+    occluder's box can be blocked, and only a point that faces a light
+    (n · (light − point) > 0) is lit by it. Each ``GROUP`` consecutive
+    points are first tested together: their segments lie within the ball
+    around their starts of the segment from its centre, which misses a box
+    if it misses the box grown by the ball's radius.
+
+    Parameters
+    ----------
+    pts, n : (k, 3) float32 points and normals; lights : (m, 3) float32.
+    offset : float32
+    boxes : (s, 5, 3) float64 oriented boxes: per box its centre, its three
+        unit axes (rows) and its half extents along them.
+
+    Returns
+    -------
+    clear : (m, k) bool, the point faces the light and its segment meets no box.
+    test : (m, k) bool, it faces the light and its segment meets a box.
+    """
+    k, m, s = len(pts), len(lights), len(boxes)
+    lit = np.empty((s, m, 3))  # the lights in each box's frame
+    for q in range(s):
+        for j in range(m):
+            lit[q, j, 0], lit[q, j, 1], lit[q, j, 2] = _in_box(
+                boxes[q], lights[j, 0], lights[j, 1], lights[j, 2]
+            )
+    clear = np.empty((m, k), np.bool_)  # np.empty: see scatter
+    test = np.empty((m, k), np.bool_)
+    for g in prange((k + GROUP - 1) // GROUP):
+        i0, i1 = g * GROUP, min(k, (g + 1) * GROUP)
+        starts = np.empty((i1 - i0, 3))
+        for i in range(i0, i1):
+            for c in range(3):
+                starts[i - i0, c] = pts[i, c] + offset * n[i, c]
+            for j in range(m):
+                facing = 0.0
+                for c in range(3):
+                    facing += n[i, c] * (lights[j, c] - pts[i, c])
+                clear[j, i], test[j, i] = facing > 0, False
+        cx, cy, cz, r = _ball(starts)
+        for q in range(s):
+            box = boxes[q]
+            gx, gy, gz = _in_box(box, cx, cy, cz)
+            for j in range(m):
+                lx, ly, lz = lit[q, j, 0], lit[q, j, 1], lit[q, j, 2]
+                if not _meets(box, r, gx, gy, gz, lx - gx, ly - gy, lz - gz, 1.0):
+                    continue
+                for i in range(i0, i1):
+                    if not clear[j, i]:
+                        continue
+                    x, y, z = starts[i - i0, 0], starts[i - i0, 1], starts[i - i0, 2]
+                    ox, oy, oz = _in_box(box, x, y, z)
+                    if _meets(box, 0.0, ox, oy, oz, lx - ox, ly - oy, lz - oz, 1.0):
+                        clear[j, i], test[j, i] = False, True
+    return clear, test
+
+
+@njit(parallel=True, cache=True, fastmath=True)
+def table_hits(centre, dirs, half_x, half_y, thickness, boxes):
     """Rays settled without the general cast.
 
-    Returns (N,) float32: the hit parameter of rays that surely end on the
-    table top (they reach z = 0 inside the table without meeting any
-    occluder's bounding sphere), -1 for rays that surely hit nothing (they
-    miss the table's box and every sphere), NaN for the rest.
+    Each ray is followed to the table top where it reaches z = 0 over the
+    table, else to where it leaves the bounding box of all ``boxes``; each
+    ``GROUP`` consecutive rays are first tested together (as in
+    :func:`shadow_candidates`, with the ball around their ends).
+
+    Parameters
+    ----------
+    centre : (3,) float32 ray origin; dirs : (N, 3) float32 directions.
+    half_x, half_y : float, half sizes of the table top (centred on the
+        origin, at z = 0); thickness : float, the table's.
+    boxes : (s, 5, 3) float64 boxes around everything but the table, see
+        :func:`shadow_candidates`.
+
+    Returns
+    -------
+    (N,) float32: the hit parameter of rays that surely end on the table top
+    (they reach z = 0 inside the table without meeting any box), -1 for rays
+    that surely hit nothing (they miss the table's box and every box), NaN
+    for the rest.
     """
-    n, s = len(dirs), len(radii)
-    out = np.full(n, np.nan, np.float32)
-    for i in prange(n):
-        dx, dy, dz = dirs[i, 0], dirs[i, 1], dirs[i, 2]
-        dd = dx * dx + dy * dy + dz * dz
-        t = -centre[2] / dz if dz < 0 else np.inf
-        top = (
-            np.isfinite(t)
-            and abs(centre[0] + t * dx) <= half_x
-            and abs(centre[1] + t * dy) <= half_y
-        )
-        blocked = False
-        for q in range(s):
-            cx, cy, cz = (
-                centres[q, 0] - centre[0],
-                centres[q, 1] - centre[1],
-                centres[q, 2] - centre[2],
+    n, s = len(dirs), len(boxes)
+    eye = np.empty((s, 3))  # the ray origin in each box's frame
+    lo, hi = np.zeros(3), np.zeros(3)  # the bounding box of all boxes
+    for q in range(s):
+        eye[q, 0], eye[q, 1], eye[q, 2] = _in_box(boxes[q], centre[0], centre[1], centre[2])
+        for c in range(3):
+            extent = 0.0
+            for a in range(3):
+                extent += abs(boxes[q, 1 + a, c]) * boxes[q, 4, a]
+            low, high = boxes[q, 0, c] - extent, boxes[q, 0, c] + extent
+            lo[c], hi[c] = (low, high) if q == 0 else (min(lo[c], low), max(hi[c], high))
+    out = np.empty(n, np.float32)  # np.empty: see scatter
+    for g in prange((n + GROUP - 1) // GROUP):
+        i0, i1 = g * GROUP, min(n, (g + 1) * GROUP)
+        reach = np.empty(i1 - i0)
+        ends = np.empty((i1 - i0, 3))
+        top = np.zeros(i1 - i0, np.bool_)
+        blocked = np.zeros(i1 - i0, np.bool_)
+        for i in range(i0, i1):
+            d = dirs[i]
+            t = -centre[2] / d[2] if d[2] < 0 else 0.0
+            top[i - i0] = (
+                d[2] < 0
+                and abs(centre[0] + t * d[0]) <= half_x
+                and abs(centre[1] + t * d[1]) <= half_y
             )
-            u = max((cx * dx + cy * dy + cz * dz) / dd, 0.0)
-            if top:
-                u = min(u, t)
-            ex, ey, ez = cx - u * dx, cy - u * dy, cz - u * dz
-            if ex * ex + ey * ey + ez * ez <= radii[q] * radii[q]:
-                blocked = True
-                break
-        if blocked:
-            continue
-        if top:
-            out[i] = t
-            continue
-        # slab test against the table's box
-        lo, hi = 0.0, np.inf
-        for o, d, a, b in (
-            (centre[0], dx, -half_x, half_x),
-            (centre[1], dy, -half_y, half_y),
-            (centre[2], dz, -thickness, 0.0),
-        ):
-            if d == 0:
-                if o < a or o > b:
-                    hi = -1.0
-            else:
-                t0, t1 = (a - o) / d, (b - o) / d
-                lo, hi = max(lo, min(t0, t1)), min(hi, max(t0, t1))
-        if lo > hi:
-            out[i] = -1.0
+            if top[i - i0]:
+                reach[i - i0] = t
+            else:  # where the ray leaves the bounding box of the boxes (0: it misses it)
+                enter, leave = 0.0, FAR
+                for c in range(3):
+                    if abs(d[c]) <= PARALLEL:
+                        if centre[c] < lo[c] or centre[c] > hi[c]:
+                            leave = -1.0
+                    else:
+                        t0, t1 = (lo[c] - centre[c]) / d[c], (hi[c] - centre[c]) / d[c]
+                        enter, leave = max(enter, min(t0, t1)), min(leave, max(t0, t1))
+                reach[i - i0] = leave if enter <= leave else 0.0
+            for c in range(3):
+                ends[i - i0, c] = centre[c] + reach[i - i0] * d[c]
+        cx, cy, cz, r = _ball(ends)
+        for q in range(s):
+            box = boxes[q]
+            ex, ey, ez = _in_box(box, cx, cy, cz)
+            ox, oy, oz = eye[q, 0], eye[q, 1], eye[q, 2]
+            if not _meets(box, r, ox, oy, oz, ex - ox, ey - oy, ez - oz, 1.0):
+                continue
+            for i in range(i0, i1):
+                if blocked[i - i0]:
+                    continue
+                dx, dy, dz = dirs[i, 0], dirs[i, 1], dirs[i, 2]
+                e0 = box[1, 0] * dx + box[1, 1] * dy + box[1, 2] * dz
+                e1 = box[2, 0] * dx + box[2, 1] * dy + box[2, 2] * dz
+                e2 = box[3, 0] * dx + box[3, 1] * dy + box[3, 2] * dz
+                blocked[i - i0] = _meets(box, 0.0, ox, oy, oz, e0, e1, e2, reach[i - i0])
+        for i in range(i0, i1):
+            out[i] = np.nan
+            if blocked[i - i0]:
+                continue
+            if top[i - i0]:
+                out[i] = -centre[2] / dirs[i, 2]
+                continue
+            # slab test against the table's box
+            enter, leave = 0.0, FAR
+            for o, d, a, b in (
+                (centre[0], dirs[i, 0], -half_x, half_x),
+                (centre[1], dirs[i, 1], -half_y, half_y),
+                (centre[2], dirs[i, 2], -thickness, 0.0),
+            ):
+                if d == 0:
+                    if o < a or o > b:
+                        leave = -1.0
+                else:
+                    t0, t1 = (a - o) / d, (b - o) / d
+                    enter, leave = max(enter, min(t0, t1)), min(leave, max(t0, t1))
+            if enter > leave:
+                out[i] = -1.0
     return out

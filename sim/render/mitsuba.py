@@ -37,6 +37,13 @@ interreflections and occluded ambient light.
 - **RGB model**: linear sRGB albedo and each light's linear sRGB colour
   (:func:`sim.spectra.spectrum_rgb`), as the raycast backend.
 
+The table's finish (:class:`sim.textures.Finish`) scales its reflectance
+by a factor ``f`` over the top: its BSDF is a blend of two diffuse BSDFs of
+reflectance ``f_lo·ρ`` and ``f_hi·ρ`` (the factor's range) weighted by a
+bitmap of ``(f − f_lo) / (f_hi − f_lo)`` sampled every ``TABLE_TEXEL`` over
+the top (texture coordinates from world x, y), which is diffuse of
+reflectance ``f·ρ`` in both colour models.
+
 Materials: diffuse; a part with a Blinn-Phong weight ``specular > 0`` is a
 blend of its diffuse (reflectance divided by ``1 - specular``, so its
 diffuse albedo stays exact) and, with weight ``specular``, a white rough
@@ -56,6 +63,7 @@ is matched to its surface by where its hits lie.
 from __future__ import annotations
 
 import os
+from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
@@ -69,6 +77,7 @@ from sim.defaults import (
     MITSUBA_NEAR,
     MITSUBA_SPP,
     MITSUBA_STEP_RAMP,
+    TABLE_TEXEL,
     TEXTURE_EDGE_MM,
 )
 from sim.render import RenderOutput, RenderScene
@@ -80,6 +89,7 @@ from sim.spectra import (
     mallett_basis,
     spectrum_rgb,
 )
+from sim.textures import Finish, finish_factor
 from texrel.camera import Camera
 from texrel.errors import TexrelError
 
@@ -206,7 +216,7 @@ def _coloured_mesh(part: Part) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         ``TEXTURE_EDGE_MM``, each with its own three corners, coloured
         by :func:`albedo_at` with the face's normal.
     """
-    if part.albedo is not None:
+    if part.albedo is not None:  # one colour, or one under a finish (a bitmap, _bsdf)
         return part.vertices, part.faces, part.albedo[None]
     v, f = trimesh.remesh.subdivide_to_size(part.vertices, part.faces, TEXTURE_EDGE_MM / 1000)
     pts = v[f].reshape(-1, 3)
@@ -217,20 +227,64 @@ def _coloured_mesh(part: Part) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return pts, np.arange(len(pts)).reshape(-1, 3), albedo
 
 
-def _bsdf(part: Part, albedo: np.ndarray, spectral: bool) -> dict:
-    """The Mitsuba BSDF of a part whose albedo is ``albedo`` (1 or n, 3)
-    (:func:`_coloured_mesh`): diffuse, blended with a rough white mirror
-    when ``part.specular > 0``."""
-    gain = 1.0 / (1.0 - part.specular)  # the blend's diffuse weight is 1 - specular
+@lru_cache(maxsize=4)
+def _finish_map(finish: Finish, size: tuple[float, float]) -> tuple[np.ndarray, float, float]:
+    """The finish's factor over a table top of ``size`` (m) centred at the
+    origin, sampled at texel centres every ``TABLE_TEXEL``: the (rows along y,
+    columns along x) blend weights in [0, 1] and the factor's range."""
+    nx, ny = (max(2, int(np.ceil(s / TABLE_TEXEL))) for s in size)
+    x = ((np.arange(nx) + 0.5) / nx - 0.5) * size[0]
+    y = ((np.arange(ny) + 0.5) / ny - 0.5) * size[1]
+    xy = np.stack(np.meshgrid(x, y), axis=-1).reshape(-1, 2) * 1000.0
+    f = finish_factor(finish, xy).reshape(ny, nx)
+    lo, hi = float(f.min()), float(f.max())
+    weight = (f - lo) / (hi - lo) if hi > lo else np.zeros_like(f)
+    return weight.astype(np.float32), lo, hi
+
+
+def _table_uv(part: Part, size) -> np.ndarray:
+    """(n, 2) texture coordinates of a table's vertices: world x, y over the top."""
+    return part.vertices[:, :2] / np.asarray(size) + 0.5
+
+
+def _reflectance(part: Part, albedo: np.ndarray, spectral: bool, gain: float) -> dict:
     if len(albedo) > 1:
-        reflectance = {"type": "mesh_attribute", "name": "vertex_color", "scale": gain}
-    elif not spectral:
-        reflectance = {"type": "rawconstant", "value": (gain * albedo[0]).tolist()}  # may pass 1
-    elif part.reflectance is not None:
-        reflectance = _step_spectrum(gain * part.reflectance)
+        return {"type": "mesh_attribute", "name": "vertex_color", "scale": gain}
+    if not spectral:
+        return {"type": "rawconstant", "value": (gain * albedo[0]).tolist()}  # may pass 1
+    if part.reflectance is not None:
+        return _step_spectrum(gain * part.reflectance)
+    return _step_spectrum(gain * albedo[0] @ mallett_basis())
+
+
+def _bsdf(part: Part, albedo: np.ndarray, spectral: bool, size=None) -> dict:
+    """The Mitsuba BSDF of a part whose albedo is ``albedo`` (1 or n, 3)
+    (:func:`_coloured_mesh`): diffuse (under a finish, a blend of two
+    diffuse BSDFs; ``size`` is then the table's), blended with a rough white
+    mirror when ``part.specular > 0``."""
+    gain = 1.0 / (1.0 - part.specular)  # the blend's diffuse weight is 1 - specular
+    if part.finish is not None and len(albedo) == 1:
+        weight, lo, hi = _finish_map(part.finish, size)
+        diffuse = {
+            "type": "blendbsdf",
+            "weight": {
+                "type": "bitmap",
+                "bitmap": mi.Bitmap(weight[..., None]),
+                "raw": True,
+                "filter_type": "bilinear",
+                "wrap_mode": "clamp",
+            },
+            "bsdf_0": {
+                "type": "diffuse",
+                "reflectance": _reflectance(part, albedo, spectral, gain * lo),
+            },
+            "bsdf_1": {
+                "type": "diffuse",
+                "reflectance": _reflectance(part, albedo, spectral, gain * hi),
+            },
+        }
     else:
-        reflectance = _step_spectrum(gain * albedo[0] @ mallett_basis())
-    diffuse = {"type": "diffuse", "reflectance": reflectance}
+        diffuse = {"type": "diffuse", "reflectance": _reflectance(part, albedo, spectral, gain)}
     if part.specular == 0:
         return diffuse
     return {
@@ -246,15 +300,20 @@ def _bsdf(part: Part, albedo: np.ndarray, spectral: bool) -> dict:
     }
 
 
-def _mesh(name: str, vertices, faces, bsdf_dict: dict | None = None, colours=None):
-    """A Mitsuba mesh (face normals) with an optional BSDF and vertex colours."""
+def _mesh(name: str, vertices, faces, bsdf_dict: dict | None = None, colours=None, uv=None):
+    """A Mitsuba mesh (face normals) with an optional BSDF, vertex colours
+    and texture coordinates."""
     props = mi.Properties()
     if bsdf_dict is not None:
         props["bsdf"] = mi.load_dict(bsdf_dict)
-    mesh = mi.Mesh(name, len(vertices), len(faces), props=props)
+    mesh = mi.Mesh(
+        name, len(vertices), len(faces), props=props, has_vertex_texcoords=uv is not None
+    )
     params = mi.traverse(mesh)
     params["vertex_positions"] = np.ravel(vertices).astype(np.float32)
     params["faces"] = np.ravel(faces).astype(np.uint32)
+    if uv is not None:
+        params["vertex_texcoords"] = np.ravel(uv).astype(np.float32)
     params.update()
     if colours is not None:  # the spectral variants store their upsampling
         mesh.add_attribute("vertex_color", 3, np.ravel(colours).astype(np.float32).tolist())
@@ -357,11 +416,18 @@ class MitsubaRenderer:
         self._mean = _mean_light(scene.lighting) if spectral else None
         self._parts = scene_parts(scene)
         shapes, bare = {}, {}
+        size = scene.cell.table_size
         for k, part in enumerate(self._parts):
             vertices, faces, albedo = _coloured_mesh(part)
             colours = albedo if len(albedo) > 1 else None
+            finished = part.finish is not None and colours is None
             shapes[f"part{k:04d}"] = _mesh(
-                f"part{k:04d}", vertices, faces, _bsdf(part, albedo, spectral), colours
+                f"part{k:04d}",
+                vertices,
+                faces,
+                _bsdf(part, albedo, spectral, size),
+                colours,
+                _table_uv(part, size) if finished else None,
             )
             bare[f"part{k:04d}"] = _mesh(f"part{k:04d}", part.vertices, part.faces)
         self._colour = mi.load_dict(

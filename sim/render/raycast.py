@@ -18,8 +18,9 @@ import os
 
 import numpy as np
 import open3d as o3d
+from scipy.spatial import ConvexHull
 
-from sim.defaults import LUMA, SHADOW_OFFSET, TABLE_THICKNESS
+from sim.defaults import BOX_MARGIN, LUMA, SHADOW_OFFSET, TABLE_THICKNESS
 from sim.lighting import light_samples
 from sim.render import RenderOutput, RenderScene
 from sim.render import _kernels as K
@@ -70,12 +71,14 @@ class RaycastRenderer:
         self._albedo = np.array([p.mean_albedo for p in self._parts], np.float32)
         self._specular = np.array([p.specular for p in self._parts], np.float32)
         self._shininess = np.array([p.shininess for p in self._parts], np.float32)
-        # Bounding spheres of everything that can cast a shadow on the table top.
-        # (The patches lie on the board, inside its sphere.)
-        casters = [p for p in self._parts if p.name != "table" and not p.name.startswith("patch_")]
-        spheres = [_sphere(p.vertices) for p in casters]
-        self._occ_centres = np.array([c for c, _ in spheres], np.float32).reshape(-1, 3)
-        self._occ_radii = np.array([r for _, r in spheres], np.float32)
+        # A box around each part that can block a ray (the checker's patches
+        # in one), the table's first: primary rays meet all but the table's.
+        table = self._parts[self._table]
+        others = [p for p in self._parts if p is not table and not p.name.startswith("patch_")]
+        boxes = [_box(p.vertices, p.world_from_object) for p in [table, *others]]
+        patches = [p.vertices for p in self._parts if p.name.startswith("patch_")]
+        boxes += [_box(np.concatenate(patches))] if patches else []
+        self._boxes = np.array(boxes)
         self._scene = scene
 
     def visible_from(self, sources: np.ndarray, pts: np.ndarray, n: np.ndarray) -> np.ndarray:
@@ -88,17 +91,17 @@ class RaycastRenderer:
 
         Returns
         -------
-        (m, k) bool; a point's own facing is not tested.
+        (m, k) bool; a point facing away from a source (n · (source − point)
+        <= 0) does not see it.
         """
         sources = np.asarray(sources, np.float32).reshape(-1, 3)
         pts, n = np.asarray(pts, np.float32), np.asarray(n, np.float32)
-        visible = np.ones((len(sources), len(pts)), bool)
-        candidates = K.may_be_shadowed(pts, sources, self._occ_centres, self._occ_radii)
-        for j, src in enumerate(sources):
-            test = np.flatnonzero(candidates[j])
-            rays = K.shadow_rays(pts, n, test, src, np.float32(SHADOW_OFFSET))
-            hits = self._rays.test_occlusions(o3d.core.Tensor(rays), 0.0, 1.0, self.threads)
-            visible[j, test] = ~hits.numpy().astype(bool)
+        offset = np.float32(SHADOW_OFFSET)
+        visible, candidates = K.shadow_candidates(pts, n, sources, offset, self._boxes)
+        test = np.flatnonzero(candidates)  # all sources' rays in one cast
+        rays = K.shadow_rays(pts, n, test, sources, offset)
+        hits = self._rays.test_occlusions(o3d.core.Tensor(rays), 0.0, 1.0, self.threads)
+        visible.reshape(-1)[test] = ~hits.numpy().astype(bool)
         return visible
 
     def render(self, scene: RenderScene, camera: Camera) -> RenderOutput:
@@ -117,8 +120,7 @@ class RaycastRenderer:
             half[0] / 2,
             half[1] / 2,
             TABLE_THICKNESS,
-            self._occ_centres,
-            self._occ_radii,
+            self._boxes[1:],  # all but the table's
         )
         on_table = t_table > 0
         rest = np.flatnonzero(np.isnan(t_table))
@@ -160,14 +162,22 @@ class RaycastRenderer:
         const, maps = part_responses(self._parts, self._scene.cell, lights.spectra, camera)
         albedo = self._albedo[part]
         resp = const.astype(np.float32)[part]
-        on_objects = np.flatnonzero(self._instances[part] > 0)
-        order = on_objects[np.argsort(part[on_objects], kind="stable")]
+        from sim.render.scene import finish_at
+
+        # surfaces whose colour varies: objects coloured on the surface, a finished table
+        varies = np.array([p.albedo is None or p.finish is not None for p in self._parts])
+        on_patterns = np.flatnonzero(varies[part])
+        order = on_patterns[np.argsort(part[on_patterns], kind="stable")]
         cuts = np.flatnonzero(np.diff(part[order])) + 1
         for sel in np.split(order, cuts) if len(order) else ():
             p = self._parts[part[sel[0]]]
             if p.albedo is None:
                 albedo[sel] = albedo_at(p, pts[sel], n[sel])
                 resp[sel] = np.einsum("kj,sjc->ksc", albedo[sel], maps)
+            else:  # a constant material under a finish: its reflectance scaled per point
+                f = finish_at(p, pts[sel]).astype(np.float32)
+                albedo[sel] *= f[:, None]
+                resp[sel] *= f[:, None, None]
         visible = np.ones((len(lights.positions), len(pts)), bool)
         if self.shadows:
             visible = self.visible_from(lights.positions, pts, n)
@@ -189,10 +199,46 @@ class RaycastRenderer:
         ), albedo
 
 
-def _sphere(vertices: np.ndarray) -> tuple[np.ndarray, float]:
-    """A bounding sphere (centre, radius) of points: the box centre and its farthest point."""
-    c = (vertices.min(axis=0) + vertices.max(axis=0)) / 2
-    return c, float(np.linalg.norm(vertices - c, axis=1).max()) + 1e-4
+def _box(points: np.ndarray, pose: np.ndarray | None = None) -> np.ndarray:
+    """A tight oriented box around points, grown by ``BOX_MARGIN``.
+
+    The least of the boxes that have one of the points' principal axes, or
+    one axis of ``pose``, as an axis and, across it, the rectangle of least
+    area around their projection (it has a side along an edge of the
+    projection's convex hull). Extents are the points' own projections on
+    the axes, so a box holds every point whatever its axes.
+
+    Parameters
+    ----------
+    points : (n, 3) float
+    pose : (4, 4) float or None
+        The points' own frame (an object's ``world_from_object``): principal
+        axes are arbitrary where variances are nearly equal.
+
+    Returns
+    -------
+    (5, 3) float64: the centre, the three unit axes (rows), the half extents.
+    """
+    bases = [np.linalg.eigh(np.cov(points.T))[1].T]
+    bases += [pose[:3, :3].T] if pose is not None else []
+    boxes = [_box_along(points, b[a], np.delete(b, a, axis=0)) for b in bases for a in range(3)]
+    return min(boxes, key=lambda box: np.prod(box[4]))
+
+
+def _box_along(points: np.ndarray, axis: np.ndarray, across: np.ndarray) -> np.ndarray:
+    """:func:`_box` with ``axis`` (3,) as an axis; ``across`` (2, 3): unit
+    vectors orthogonal to it and to each other."""
+    flat = points @ across.T
+    ring = flat[ConvexHull(flat, qhull_options="QJ").vertices]  # joggled: flat sets too
+    edge = np.roll(ring, -1, axis=0) - ring
+    angle = np.arctan2(edge[:, 1], edge[:, 0])
+    c, s = np.cos(angle), np.sin(angle)
+    area = np.ptp(ring @ np.stack([c, s]), axis=0) * np.ptp(ring @ np.stack([-s, c]), axis=0)
+    best = np.argmin(area)
+    axes = np.stack([axis, [c[best], s[best]] @ across, [-s[best], c[best]] @ across])
+    local = points @ axes.T
+    lo, hi = local.min(axis=0), local.max(axis=0)
+    return np.vstack([(lo + hi) / 2 @ axes, axes, (hi - lo) / 2 + BOX_MARGIN])
 
 
 def _rays(origins: np.ndarray, directions: np.ndarray) -> o3d.core.Tensor:

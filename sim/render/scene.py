@@ -6,7 +6,9 @@ patches whose linear albedos are the chart's published values and whose
 reflectance spectra are Ohta's measurements, §III-C) and the placed objects,
 each as a triangle mesh with its material: a constant linear albedo (and,
 where one is known, a reflectance spectrum) or, for objects, colours looked
-up on the surface (parts, printed textures).
+up on the surface (parts, printed textures). The table's finish (pattern and
+wear, :class:`sim.textures.Finish`) scales its constant reflectance point by
+point (:func:`finish_at`).
 """
 
 from __future__ import annotations
@@ -23,11 +25,19 @@ from sim.lighting import channel_maps, reflectance_response
 from sim.objects import ObjectSpec, build_mesh, surface_colour
 from sim.render import RenderScene
 from sim.spectra import reflectance, reflectance_rgb
-from sim.textures import hex_to_rgb
+from sim.textures import Finish, finish_factor, hex_to_rgb
 from texrel.camera import invert_pose, transform_points
 from texrel.colour import checker_reference, srgb_to_linear
 
-__all__ = ["Part", "albedo_at", "fixture_mesh", "part_responses", "scene_parts", "silhouettes"]
+__all__ = [
+    "Part",
+    "albedo_at",
+    "finish_at",
+    "fixture_mesh",
+    "part_responses",
+    "scene_parts",
+    "silhouettes",
+]
 
 
 @dataclass(frozen=True, eq=False)
@@ -48,6 +58,9 @@ class Part:
     world_from_object : (4, 4) float64 or None
     specular, shininess : float
         Blinn-Phong specular weight and exponent.
+    finish : Finish or None
+        A pattern over world (x, y) that scales a constant albedo and
+        reflectance (the table's); None: none.
     """
 
     name: str
@@ -60,6 +73,7 @@ class Part:
     world_from_object: np.ndarray | None = None
     specular: float = 0.0
     shininess: float = 1.0
+    finish: Finish | None = None
 
     @property
     def mean_albedo(self) -> np.ndarray:
@@ -81,12 +95,22 @@ def albedo_at(part: Part, pts: np.ndarray, normals: np.ndarray) -> np.ndarray:
     -------
     (n, 3) float64
     """
+    if part.albedo is not None and part.finish is not None:
+        return part.albedo * finish_at(part, pts)[:, None]
     if part.albedo is not None:
         return np.broadcast_to(part.albedo, (len(pts), 3))
     object_from_world = invert_pose(part.world_from_object)
     local = transform_points(object_from_world, pts) * 1000.0
     local_n = normals @ object_from_world[:3, :3].T
     return srgb_to_linear(surface_colour(part.spec, local, local_n))
+
+
+def finish_at(part: Part, pts: np.ndarray) -> np.ndarray:
+    """(n,) float64 factor by which a part's finish scales its albedo and
+    reflectance at world points ``pts`` (n, 3); 1 without a finish."""
+    if part.finish is None:
+        return np.ones(len(pts))
+    return finish_factor(part.finish, np.asarray(pts)[:, :2] * 1000.0)
 
 
 def part_responses(parts, cell, names, camera: str) -> tuple[np.ndarray, np.ndarray]:
@@ -210,6 +234,7 @@ def scene_parts(scene: RenderScene) -> list[Part]:
             reflectance=reflectance(cell.table_spectrum) if cell.table_spectrum else None,
             specular=D.TABLE_SPECULAR,
             shininess=D.TABLE_SHININESS,
+            finish=cell.table_finish,
         )
     ]
     parts += _fixture_parts(cell.fixtures)

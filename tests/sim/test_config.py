@@ -141,6 +141,10 @@ def test_lighting_presets_differ_in_intensity_spectrum_and_direction():
         ("radius = 0.075", "radius = 0.0", "fixtures[0].radius", "0.0"),
         ("end = [0.0, 0.5, 0.12]", "end = [0.0, 0.5, 0.0]", "fixtures[0].end", "starts"),
         ('colour = "#2e2e30"', 'colour = "dark"', "fixtures[3].colour", "'dark'"),
+        ('pattern = "speckle"', 'pattern = "marble"', "table.texture.pattern", "'marble'"),
+        ("contrast = 0.04", "contrast = 0.9", "table.texture.contrast", "0.9"),
+        ("amount = 0.05", "amount = 1.5", "table.wear.amount", "1.5"),
+        ("scale_mm = 60.0", "scale_mm = 60.0, depth = 1", "table.wear.depth", "1"),
     ],
 )
 def test_bad_values_name_the_file_key_and_value(tmp_path, old, new, key, value):

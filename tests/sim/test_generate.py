@@ -351,6 +351,59 @@ def test_touching_and_occluding_tables(tmp_path, layout):
                 assert not (visible & ~whole).any(), (sensor, k)
 
 
+def _world_meshes(root: Path, folder: Path, sensor: str) -> list[trimesh.Trimesh]:
+    """The models (mm) in their ground-truth poses in the world, from one
+    sensor's scene_gt and its scene_camera (exact without calibration error)."""
+    gt = json.loads((folder / f"scene_gt_{sensor}.json").read_text())["0"]
+    cam = json.loads((folder / f"scene_camera_{sensor}.json").read_text())["0"]
+    cam_from_world = np.eye(4)
+    cam_from_world[:3, :3] = np.reshape(cam["cam_R_w2c"], (3, 3))
+    cam_from_world[:3, 3] = cam["cam_t_w2c"]
+    meshes = []
+    for entry in gt:
+        T = np.eye(4)
+        T[:3, :3] = np.reshape(entry["cam_R_m2c"], (3, 3))
+        T[:3, 3] = entry["cam_t_m2c"]
+        mesh = trimesh.load(model_path(root, entry["obj_id"]))
+        meshes.append(mesh.apply_transform(np.linalg.inv(cam_from_world) @ T))
+    return meshes
+
+
+def test_pile_tables_rest_objects_on_others(tmp_path):
+    config = GenerateConfig(
+        scene=str(SCENE),
+        objects=str(OBJECTS),
+        kind="tables",
+        seed=4,
+        lighting=("standard",),
+        tables=1,
+        per_table=(3, 3),
+        layout="pile",
+        effects_off=("calibration_error",),  # scene_camera is then the true geometry
+    )
+    root = tmp_path / "t"
+    generate(config, root, log=lambda _: None)
+    folder = root / "test" / "000000"
+    meshes = _world_meshes(root, folder, "kinect1")
+    assert min(m.vertices[:, 2].min() for m in meshes) > -1.0  # nothing sinks into the table
+    pairs = [(i, j) for i in range(3) for j in range(i + 1, 3)]
+    apart = {p: _apart(meshes[p[0]], meshes[p[1]]) for p in pairs}
+    assert max(deep for _, deep in apart.values()) <= 1.0, apart  # mm
+    resting = [
+        k
+        for k, m in enumerate(meshes)
+        if m.vertices[:, 2].min() > 2.0  # mm above the table ...
+        and min(apart[tuple(sorted((k, j)))][0] for j in range(3) if j != k) <= 2.0  # ... on one
+    ]
+    assert resting, [m.vertices[:, 2].min() for m in meshes]
+    # every sensor's amodal masks hold its visible ones
+    for sensor in BopDataset(root, "test").sensors(0):
+        for k in range(3):
+            visible = read_image(mask_path(folder, sensor, 0, k), False) > 0
+            whole = read_image(mask_path(folder, sensor, 0, k, amodal=True), False) > 0
+            assert not (visible & ~whole).any(), (sensor, k)
+
+
 @pytest.mark.parametrize(
     "change, run, words",
     [
@@ -363,9 +416,9 @@ def test_touching_and_occluding_tables(tmp_path, layout):
         ({"effects_off": ("lens", "fog")}, {}, "unknown effects ['fog']"),
         ({"distractors": 2}, {}, "distractors must be >= 0 and on tables, got 2 on objects"),
         (
-            {"kind": "tables", "tables": 1, "per_table": (2, 2), "layout": "pile"},
+            {"kind": "tables", "tables": 1, "per_table": (2, 2), "layout": "heap"},
             {},
-            "layout must be one of ['separated', 'touching', 'occluding'], got 'pile'",
+            "layout must be one of ['separated', 'touching', 'occluding', 'pile'], got 'heap'",
         ),
         (
             {"kind": "tables", "tables": 1, "per_table": (1, 2), "layout": "touching"},

@@ -2,6 +2,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import trimesh
 from shapely.geometry import Polygon
 
 from sim import defaults as D
@@ -176,3 +177,53 @@ def test_surface_distance_of_two_boxes_is_the_closed_form(shift, expected):
     moved[:3, 3] = shift
     d = surface_distance(BOX, np.eye(4), BOX, moved)
     assert expected - 1e-6 <= d <= expected + D.CONTACT_EDGE
+
+
+def test_a_box_dropped_on_a_box_rests_on_its_top(placer):
+    small = ObjectSpec(4, "small box", "box", (("x", 40.0), ("y", 30.0), ("z", 20.0)))
+    bottom, top = placer.pile([BOX, small], [np.eye(3), np.eye(3)], np.zeros((2, 2)))
+    assert bottom.settled and top.settled
+    # closed form: the bottom box on the table at half its height, the small
+    # one centred on its top face at 40 mm plus half its own height
+    assert bottom.world_from_object[2, 3] == pytest.approx(0.020, abs=1e-3)
+    assert top.world_from_object[2, 3] == pytest.approx(0.040 + 0.010, abs=1e-3)
+    assert top.contact_gap == pytest.approx(0.040, abs=1e-3)
+    assert np.allclose(top.world_from_object[:2, 3], bottom.world_from_object[:2, 3], atol=1e-3)
+    for rest in (bottom, top):  # upright, not turned
+        assert np.allclose(rest.world_from_object[:3, :3], np.eye(3), atol=1e-2)
+    # the pile's footprint (the bottom box's) is centred at the origin
+    assert np.allclose(bottom.world_from_object[:2, 3], 0.0, atol=1e-6)
+
+
+def _nearest(a: trimesh.Trimesh, b: trimesh.Trimesh) -> float:
+    """Least distance between two meshes from each one's vertices and 3000
+    points drawn on it to the other (trimesh's closest points)."""
+    out = []
+    for p, q in ((a, b), (b, a)):
+        pts = np.vstack([p.vertices, trimesh.sample.sample_surface(p, 3000, seed=0)[0]])
+        out.append(trimesh.proximity.closest_point(q, pts)[1].min())
+    return float(min(out))
+
+
+def test_pile_tables_rest_objects_on_each_other(placer, ws, objects100):
+    rng = np.random.default_rng(8)
+    for _ in range(2):
+        ids = rng.choice(len(objects100.objects), size=3, replace=False)
+        specs = [objects100.objects[i] for i in ids]
+        poses, rests = place_table(placer, specs, ws, rng, layout="pile")
+        assert all(r.settled for r in rests)
+        meshes = []
+        for spec, pose in zip(specs, poses, strict=True):
+            mesh = build_mesh(spec).copy().apply_scale(1e-3).apply_transform(pose)
+            assert ws.contains(mesh.vertices[:, :2]).all(), spec.name
+            assert mesh.vertices[:, 2].min() > -1e-3, spec.name  # nothing sinks into the table
+            meshes.append(mesh)
+        low = [m.vertices[:, 2].min() for m in meshes]
+        up = [k for k, z in enumerate(low) if z > D.PILE_LIFT]
+        assert up, low
+        for k in up:  # what is up rests on another object's surface
+            near = min(_nearest(meshes[k], meshes[j]) for j in range(3) if j != k)
+            assert near <= D.PILE_CONTACT, (specs[k].name, near)
+    again, _ = place_table(placer, specs, ws, np.random.default_rng(8), layout="pile")
+    first, _ = place_table(placer, specs, ws, np.random.default_rng(8), layout="pile")
+    assert all(np.abs(a - b).max() < 1e-9 for a, b in zip(again, first, strict=True))

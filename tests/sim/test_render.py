@@ -7,10 +7,13 @@ import numpy as np
 import pytest
 
 from sim.cell import workspace
+from sim.defaults import BOX_MARGIN, FIXTURE_SECTIONS, SHADOW_OFFSET, TABLE_THICKNESS
 from sim.objects import build_mesh, load_objects
 from sim.placement import Placer, place_table
 from sim.render import RenderOutput, RenderScene, SceneObject, create_renderer
-from sim.render.scene import fixture_mesh, silhouettes
+from sim.render import _kernels as K
+from sim.render.raycast import _box
+from sim.render.scene import fixture_mesh, scene_parts, silhouettes
 from sim.spectra import spectrum_rgb
 from texrel.camera import Camera, transform_points
 from texrel.colour import checker_reference
@@ -212,6 +215,122 @@ def test_the_robots_and_the_frame_are_seen_and_in_no_object_mask(cell, scene, gr
         seen = np.abs(t - out.depth) < 1e-4
         assert seen.sum() > 1000, (cam.name, group, int(seen.sum()))
         assert (out.instances[seen] == 0).all(), cam.name
+
+
+def _embree(parts):
+    """A ray-casting scene of ``parts`` alone, and the index of the table among them."""
+    import open3d as o3d
+
+    rays = o3d.t.geometry.RaycastingScene()
+    for part in parts:
+        rays.add_triangles(
+            o3d.core.Tensor(part.vertices.astype(np.float32)),
+            o3d.core.Tensor(part.faces.astype(np.uint32)),
+        )
+    return rays, [p.name for p in parts].index("table")
+
+
+def _segments(seed: int, k: int = 40000, m: int = 6):
+    """k random points with random unit normals and m random light positions
+    spread over the whole cell: the posts from the floor up, the tubes, the
+    robots, the table, the checker and the objects."""
+    rng = np.random.default_rng(seed)
+    lo, hi = np.array([-1.3, -1.0, -0.8]), np.array([1.3, 1.3, 1.1])
+    pts = rng.uniform(lo, hi, (k, 3)).astype(np.float32)
+    n = rng.normal(size=(k, 3))
+    n = (n / np.linalg.norm(n, axis=1, keepdims=True)).astype(np.float32)
+    return pts, n, rng.uniform(lo, hi, (m, 3)).astype(np.float32)
+
+
+def _blocked(rays, pts, n, sources):
+    """(m, k) bool: Embree finds something on the segment from each point
+    (moved SHADOW_OFFSET along its normal) to each source."""
+    import open3d as o3d
+
+    start = pts + np.float32(SHADOW_OFFSET) * n
+    out = []
+    for src in sources:
+        segments = np.hstack([start, src - start]).astype(np.float32)
+        out.append(rays.test_occlusions(o3d.core.Tensor(segments), 0.0, 1.0).numpy())
+    return np.array(out, bool)
+
+
+def test_culled_shadow_rays_are_the_unblocked_ones(cell, scene):
+    """visible_from casts shadow rays only where a segment meets a part's
+    culling box: on random segments through the whole cell, and from the
+    surface points of each Kinect's view to the lights (pixels culled in
+    groups), it answers exactly as Embree does with every segment cast
+    (conservative culling), and a point facing away from a source does not
+    see it."""
+    from sim.lighting import light_samples
+
+    renderer = create_renderer("raycast")
+    rays = _embree(scene_parts(scene))[0]
+    lights = light_samples(scene.lighting).positions.astype(np.float32)
+    sets = [_segments(seed=3)]
+    for cam in cell.rgbd_cameras():
+        out = renderer.render(scene, cam)
+        hit = np.isfinite(out.depth.ravel())
+        dirs = cam.rays().reshape(-1, 3)[hit]
+        pts = (cam.centre + dirs * out.depth.ravel()[hit, None]).astype(np.float32)
+        n = (out.normals.reshape(-1, 3)[hit] @ cam.camera_from_world[:3, :3]).astype(np.float32)
+        sets.append((pts, n, lights))
+    for pts, n, sources in sets:
+        blocked = _blocked(rays, pts, n, sources)
+        facing = np.einsum("kc,mkc->mk", n, sources[:, None] - pts[None]) > 0
+        assert 0.01 < blocked[facing].mean() < 0.6  # the test has power
+        assert np.array_equal(renderer.visible_from(sources, pts, n), facing & ~blocked)
+
+
+def test_culling_boxes_are_tight(cell, scene):
+    """The culling boxes: a box fixture's is the fixture's own box, a
+    cylinder's is as long as the cylinder and its facets wide (closed form);
+    on random segments through the cell nearly every segment that meets a
+    box is blocked (a part's bounding sphere, e.g. a post's 0.9 m one,
+    fails this); no primary ray is settled wrongly on the table top (the
+    analytic hit parameter within 1e-6 of Embree's, relative) or as a miss,
+    and nearly every ray that ends on the open table top is settled."""
+    import open3d as o3d
+
+    for fixture in cell.fixtures:
+        box = _box(np.asarray(fixture_mesh(fixture).vertices))
+        if fixture.kind == "box":
+            yaw = np.radians(fixture.yaw_deg)
+            axes = np.array([[np.cos(yaw), np.sin(yaw), 0], [-np.sin(yaw), np.cos(yaw), 0]])
+            assert np.allclose(box[0], fixture.a, atol=1e-9), fixture.name
+            # each box axis is one of the fixture's, with its half size
+            for axis, half in zip(box[1:4], box[4], strict=True):
+                side = np.argmax(np.abs(np.vstack([axes, [0, 0, 1]]) @ axis))
+                assert abs(half - fixture.b[side] / 2 - BOX_MARGIN) < 1e-9, fixture.name
+        else:
+            along = np.subtract(fixture.b, fixture.a)
+            length = np.linalg.norm(along)
+            long, *across = np.argsort(-np.abs(box[1:4] @ along))
+            assert abs(box[4, long] - length / 2 - BOX_MARGIN) < 1e-9, fixture.name
+            width = fixture.radius * np.cos(np.pi / FIXTURE_SECTIONS)  # facets' half width
+            for a in across:
+                assert width - 1e-9 < box[4, a] - BOX_MARGIN < fixture.radius + 1e-9, fixture.name
+    renderer = create_renderer("raycast")
+    renderer.prepare(scene)
+    pts, n, sources = _segments(seed=4)
+    rays, table = _embree(scene_parts(scene))
+    _, test = K.shadow_candidates(pts, n, sources, np.float32(SHADOW_OFFSET), renderer._boxes)
+    assert test.mean() > 0.1
+    assert _blocked(rays, pts, n, sources)[test].mean() > 0.95
+    for cam in cell.cameras():
+        centre, dirs = cam.centre.astype(np.float32), cam.rays(dtype=np.float32).reshape(-1, 3)
+        half = np.asarray(cell.table_size) / 2
+        boxes = renderer._boxes[1:]  # all but the table's
+        t = K.table_hits(centre, dirs, half[0], half[1], TABLE_THICKNESS, boxes)
+        cast = np.hstack([np.broadcast_to(centre, dirs.shape), dirs]).astype(np.float32)
+        hits = rays.cast_rays(o3d.core.Tensor(cast))
+        t_ref, part = hits["t_hit"].numpy(), hits["geometry_ids"].numpy()
+        settled = t > 0
+        assert (part[settled] == table).all(), cam.name
+        assert np.abs(t[settled] / t_ref[settled] - 1).max() < 1e-6, cam.name
+        assert np.isinf(t_ref[t == -1]).all(), cam.name
+        on_top = (part == table) & (np.abs(centre[2] + t_ref * dirs[:, 2]) < 1e-5)
+        assert settled.sum() > 0.95 * on_top.sum(), cam.name
 
 
 def test_blackbodies_follow_the_planckian_locus():

@@ -127,7 +127,7 @@ def test_a_scenario_switches_a_kinect_off(tmp_path):
         with pytest.raises(TexrelError, match="no object with id 999"):
             wc.capture([999])
         with pytest.raises(TexrelError, match="layout must be one of"):
-            wc.table([70], layout="pile")
+            wc.table([70], layout="heap")
         with pytest.raises(TexrelError, match="unknown Kinects"):
             wc.table([70], off=["kinect7"])
         with pytest.raises(TexrelError, match="objects is empty"):
