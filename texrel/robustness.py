@@ -206,6 +206,10 @@ def _pct(s: dict) -> str:
     return f"{100 * s['share']:.1f} % ({s['k']}/{s['n']}; {interval})"
 
 
+def _number(value) -> str:
+    return "–" if value is None else f"{value:.3f}"
+
+
 def _markdown(results: dict, tables) -> str:
     methods = results["methods"]
     lines = [
@@ -235,11 +239,10 @@ def _markdown(results: dict, tables) -> str:
                 f"| {seg['split']} | {_pct(f['recognition'])} "
                 f"| {'–' if threshold is None else f'{100 * threshold:.1f} %'} "
                 f"| {_pct(f['distractors_flagged'])} | {_pct(f['known_flagged'])} "
-                f"| {_pct(f['pose_recall'])} | {f['ar']:.3f} |"
+                f"| {_pct(f['pose_recall'])} | {_number(f['ar'])} |"
             )
-    for title, table in (("visible fraction", results["visible"]),):
-        lines += ["", f"## Per {title} (trained instances, all groups)", ""]
-        lines += _by_table(table, methods)
+    lines += ["", "## Per visible fraction (trained instances, all groups)", ""]
+    lines += _by_table(results["visible"], methods)
     for m in methods:
         for name, table in results["conditions"][m].items():
             lines += ["", f"## Per {name} ({m} segmentation, trained instances)", ""]

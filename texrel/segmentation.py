@@ -247,8 +247,7 @@ def split_labels(pts: np.ndarray, rgb: np.ndarray, labels: np.ndarray) -> np.nda
     ``SPLIT_SMOOTHING`` times, which blurs sensor noise and fine prints.
     Within each connected set of voxels, neighbouring regions are merged by
     average linkage while their colours differ by less than ``SPLIT_COLOUR``
-    (region merging on a graph, as Felzenszwalb & Huttenlocher 2004 do on
-    images); regions smaller than ``SPLIT_MIN_VOXELS`` then join the
+    (region merging on the voxel graph); regions smaller than ``SPLIT_MIN_VOXELS`` then join the
     neighbour they share most edges with or, touching none, the cluster's
     largest region. Two touching objects of different colours come apart
     where Euclidean clustering joins them; touching objects of one colour

@@ -331,16 +331,17 @@ def table_hits(centre, dirs, half_x, half_y, thickness, boxes):
     """
     n, s = len(dirs), len(boxes)
     eye = np.empty((s, 3))  # the ray origin in each box's frame
-    lo, hi = np.zeros(3), np.zeros(3)  # the bounding box of all boxes
     for q in range(s):
         eye[q, 0], eye[q, 1], eye[q, 2] = _in_box(boxes[q], centre[0], centre[1], centre[2])
-        for c in range(3):
+    lo, hi = np.empty(3), np.empty(3)  # the bounding box of all boxes (np.empty: see scatter)
+    for c in range(3):
+        lo[c], hi[c] = FAR, -FAR  # empty without boxes
+        for q in range(s):
             extent = 0.0
             for a in range(3):
                 extent += abs(boxes[q, 1 + a, c]) * boxes[q, 4, a]
-            low, high = boxes[q, 0, c] - extent, boxes[q, 0, c] + extent
-            lo[c], hi[c] = (low, high) if q == 0 else (min(lo[c], low), max(hi[c], high))
-    out = np.empty(n, np.float32)  # np.empty: see scatter
+            lo[c], hi[c] = min(lo[c], boxes[q, 0, c] - extent), max(hi[c], boxes[q, 0, c] + extent)
+    out = np.empty(n, np.float32)
     for g in prange((n + GROUP - 1) // GROUP):
         i0, i1 = g * GROUP, min(n, (g + 1) * GROUP)
         reach = np.empty(i1 - i0)

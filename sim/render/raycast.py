@@ -10,6 +10,10 @@ wavelength once (:func:`sim.render.scene.part_responses`), so direct light
 is exact per channel without rendering wavelength by wavelength. The same
 scene answers visibility queries (:meth:`RaycastRenderer.visible_from`),
 which the sensor models use for projector shadows and interference.
+Embree gets only the rays that may meet a part: a tight oriented box
+around each part culls the rest (conservatively; see ``_box``), and
+primary rays that surely end on the open table top are intersected
+analytically.
 """
 
 from __future__ import annotations
