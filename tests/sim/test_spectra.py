@@ -61,7 +61,9 @@ def test_raw_of_a_flat_patch_is_the_spectral_integral(cell, light):
     unit = integral(sample, illuminant, camera) / integral(ones, illuminant, observer)[1]
     unit /= integral(ones, d65, camera)[1] / integral(ones, d65, observer)[1]
 
-    bare = dataclasses.replace(cell, checker=None, fixtures=(), table_spectrum="TCS/TCS05")
+    bare = dataclasses.replace(
+        cell, checker=None, fixtures=(), table_spectrum="TCS/TCS05", table_finish=None
+    )
     position, power = np.array([-0.3, 0.2, 1.5]), 2.0
     preset = LightingSpec(
         "one", 0.0, light, (LightSpec("point", tuple(position), power, light, 0.0),)
