@@ -421,21 +421,21 @@ def estimate(
         height = height_error(found.cloud, model.references, result.obj_id)
         t2 = time.perf_counter()
         seconds = dict.fromkeys(STAGES, 0.0) | {"segment": share, "recognise": t2 - t1}
+        unposed = Detection(
+            result.obj_id,
+            result.confidence,
+            None,
+            0.0,
+            0.0,
+            found.cluster,
+            None,
+            seconds,
+            False,
+            novelty,
+            height,
+        )
         if result.obj_id is None:
-            detections.append(
-                Detection(
-                    None,
-                    result.confidence,
-                    None,
-                    0.0,
-                    0.0,
-                    found.cluster,
-                    None,
-                    seconds,
-                    False,
-                    novelty,
-                )
-            )
+            detections.append(unposed)
             continue
         refs = model.references
         if not (refs.obj_ids == result.obj_id).any():
@@ -448,21 +448,7 @@ def estimate(
             candidates = [(None, meshes[result.obj_id], rests)]
         else:  # recognised, but there is no mesh to align: no pose
             seconds["nearest"] = time.perf_counter() - t2
-            detections.append(
-                Detection(
-                    result.obj_id,
-                    result.confidence,
-                    None,
-                    0.0,
-                    0.0,
-                    found.cluster,
-                    None,
-                    seconds,
-                    False,
-                    novelty,
-                    height,
-                )
-            )
+            detections.append(unposed)
             continue
         seconds["nearest"] = time.perf_counter() - t2
         best = None
