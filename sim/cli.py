@@ -14,6 +14,7 @@ import argparse
 import sys
 from pathlib import Path
 
+from sim.defaults import RECYCLE_AFTER
 from texrel.cli import add_verb
 
 __all__ = ["DEFAULT_OBJECTS", "DEFAULT_SCENE", "register"]
@@ -127,6 +128,18 @@ def _range(text: str) -> tuple[int, int]:
     return ids[0], ids[-1]
 
 
+def _shard(text: str) -> tuple[int, int]:
+    """``2/8`` -> (2, 8): shard 2 of 8, counted from 0."""
+    index, slash, count = text.partition("/")
+    try:
+        shard = int(index), int(count)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"bad shard {text!r} (use I/N, e.g. 0/4)") from None
+    if not slash or shard[1] < 1 or not 0 <= shard[0] < shard[1]:
+        raise argparse.ArgumentTypeError(f"bad shard {text!r}: need 0 <= I < N")
+    return shard
+
+
 def _render(args) -> int:
     """place objects and render every camera of the cell
     (physics placement, rendering and the sensor models; writes what the
@@ -189,10 +202,28 @@ def _generate(args) -> int:
         args.ray_address,
         args.overwrite,
         log=lambda line: print(line, file=sys.stderr),
+        shard=args.shard,
+        recycle=args.recycle,
     )
+    part = f" of shard {args.shard[0]}/{args.shard[1]}" if args.shard[1] > 1 else ""
     print(
-        f"{counts['samples']} samples in {counts['scenes']} scenes in {args.out} "
+        f"{counts['samples']} samples{part} in {counts['scenes']} scenes in {args.out} "
         f"({counts['made']} made now)"
+    )
+    return 0
+
+
+def _merge_shards(args) -> int:
+    """join the shard folders of one dataset
+    (folders made by generate or generate-tables with --shard I/N and the same
+    other arguments; OUT gets the files one run makes)"""
+    from sim.generate import merge_shards
+
+    counts = merge_shards(args.shards, args.out, args.overwrite)
+    missing = f"; {counts['missing']} still missing" if counts["missing"] else ""
+    print(
+        f"merged {len(args.shards)} shards: {counts['samples']} samples in "
+        f"{counts['scenes']} scenes in {args.out}{missing}"
     )
     return 0
 
@@ -309,6 +340,21 @@ def register(verbs) -> None:
         gen.add_argument("--workers", type=int, default=1, help="parallel workers (default 1)")
         gen.add_argument("--executor", default="local", help="local (processes) or ray")
         gen.add_argument("--ray-address", help="address of a running Ray cluster")
+        gen.add_argument(
+            "--shard",
+            type=_shard,
+            default=(0, 1),
+            metavar="I/N",
+            help="make only shard I of N (0 <= I < N; every N-th sample from the I-th); "
+            "join the N folders with merge-shards",
+        )
+        gen.add_argument(
+            "--recycle",
+            type=int,
+            default=RECYCLE_AFTER,
+            metavar="K",
+            help=f"replace a worker process after K samples (default {RECYCLE_AFTER})",
+        )
         gen.add_argument("--overwrite", action="store_true", help="replace another dataset")
         gen.add_argument(
             "--off",
@@ -329,6 +375,11 @@ def register(verbs) -> None:
             action="store_true",
             help="take images with the calibrated geometry (as --off calibration_error)",
         )
+
+    merge = add_verb(verbs, "merge-shards", _merge_shards)
+    merge.add_argument("shards", type=Path, nargs="+", metavar="SHARD", help="shard folders")
+    merge.add_argument("--out", type=Path, required=True, help="merged dataset folder")
+    merge.add_argument("--overwrite", action="store_true", help="replace another dataset")
 
     colour = add_verb(verbs, "colour-check", _colour_check)
     colour.add_argument(

@@ -57,6 +57,7 @@ __all__ = [
     "OCCLUDED_VISIBLE",
     "OCCLUDING_GAP",
     "OCCLUDING_SPREAD",
+    "ORPHAN_POLL",
     "PATCH_LIFT",
     "PILE_ATTEMPTS",
     "PILE_CONTACT",
@@ -71,6 +72,7 @@ __all__ = [
     "PYBULLET_SPECULAR",
     "RANDOMISE",
     "RAW_BITS",
+    "RECYCLE_AFTER",
     "REST_STEPS",
     "ROLLING_FRICTION",
     "ROUND_SECTIONS",
@@ -193,6 +195,10 @@ PYBULLET_DIFFUSE, PYBULLET_SPECULAR = 0.8, 0.1  # TinyRenderer's light coefficie
 GRAVITY = 9.81  # m/s²
 SETTLE_ATTEMPTS = 5  # drops tried before an object that never rests is an error
 TEXTURE_EDGE_MM = 4.0  # longest edge of a printed object's exported model
+
+# Generation workers
+RECYCLE_AFTER = 100  # samples a worker process makes before a fresh one replaces it
+ORPHAN_POLL = 1.0  # s between a worker's checks that the run that started it still lives
 
 # Randomised conditions (``--randomise``): the cell's [randomise] ranges, each
 # [min, max] and drawn uniformly per sample, where the file gives none

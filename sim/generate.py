@@ -10,6 +10,15 @@ drawn from a child of that seed (:func:`conditions_of`), so the rest of the
 sample draws as without. A sample is complete once its entry file is written
 (:mod:`sim.output`); a re-run of the same command makes only the missing
 ones, and a dataset's manifest refuses a re-run with other arguments.
+
+A run can be split: ``shard=(i, n)`` makes every n-th sample of the plan from
+the i-th, so that a batch scheduler's array job makes a dataset in n
+folders, which :func:`merge_shards` joins into the files of one run. Worker
+processes are replaced after ``recycle`` samples and leave when the run
+that started them dies. Ray workers write nothing to the dataset's disk:
+each sample's files come back to the driver (:func:`sim.output.pack_sample`),
+so the nodes need the inputs (the cell and object files, at the same paths
+and with the same contents, which each worker checks) but no shared disk.
 """
 
 from __future__ import annotations
@@ -17,27 +26,35 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import resource
 import shutil
+import socket
 import sys
+import threading
 import time
+from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
 
-from sim.output import SAMPLES, assemble_scene, write_sample
+from sim.defaults import ORPHAN_POLL, RECYCLE_AFTER
+from sim.output import SAMPLES, assemble_scene, pack_sample, unpack_sample, write_sample
 from texrel.bop import read_json, write_json
 from texrel.errors import TexrelError
 
 __all__ = [
     "EXECUTORS",
     "GenerateConfig",
+    "Made",
     "Task",
     "Worker",
     "check_run",
     "conditions_of",
     "generate",
+    "merge_shards",
     "plan",
+    "shard_of",
 ]
 
 MANIFEST = "manifest.json"
@@ -89,12 +106,35 @@ class Task:
     obj_ids: tuple[int, ...] = ()  # objects of a single-object scene, else drawn per table
 
 
+@dataclass(frozen=True)
+class Made:
+    """A finished sample, where it was made and its worker's peak memory."""
+
+    scene_id: int
+    im_id: int
+    node: str  # the host, or the Ray node id
+    pid: int  # the worker process
+    peak_rss: int  # bytes, the worker process's peak resident set so far
+
+
 EXECUTORS = ("local", "ray")
 
 
-def check_run(config: GenerateConfig, workers: int = 1, executor: str = "local") -> None:
+def _check_int(name: str, value, least: int) -> None:
+    if isinstance(value, bool) or not isinstance(value, int) or value < least:
+        raise TexrelError(f"{name} must be an integer >= {least}, got {value!r}")
+
+
+def check_run(
+    config: GenerateConfig,
+    workers: int = 1,
+    executor: str = "local",
+    shard: tuple[int, int] = (0, 1),
+    recycle: int = RECYCLE_AFTER,
+) -> None:
     """Raise TexrelError, naming the bad value, unless the run can be made:
-    known kind, backend, executor and lighting presets of the cell, counts >= 1."""
+    known kind, backend, executor and lighting presets of the cell, counts >= 1,
+    a shard ``(i, n)`` with 0 <= i < n."""
     from sim.cell import check_lighting
     from sim.config import EFFECTS, load_cell
     from sim.placement import LAYOUTS
@@ -106,8 +146,13 @@ def check_run(config: GenerateConfig, workers: int = 1, executor: str = "local")
         raise TexrelError(f"unknown backend {config.backend!r}; choose from {list(BACKENDS)}")
     if executor not in EXECUTORS:
         raise TexrelError(f"executor must be one of {list(EXECUTORS)}, got {executor!r}")
-    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
-        raise TexrelError(f"workers must be an integer >= 1, got {workers!r}")
+    _check_int("workers", workers, 1)
+    _check_int("recycle", recycle, 1)
+    index, count = shard
+    _check_int("shard count", count, 1)
+    _check_int("shard index", index, 0)
+    if index >= count:
+        raise TexrelError(f"shard index must be below the shard count, got {index}/{count}")
     check_lighting(load_cell(config.scene), config.lighting)
     unknown = sorted(set(config.effects_off) - set(EFFECTS))
     if unknown:
@@ -158,6 +203,15 @@ def plan(config: GenerateConfig, ids: list[int]) -> list[Task]:
             for j in range(per)
         ]
     return [Task(t, 0, presets[t % len(presets)]) for t in range(config.tables)]
+
+
+def shard_of(tasks: list[Task], shard: tuple[int, int]) -> list[Task]:
+    """The samples of shard ``(i, n)``: every n-th of the plan from the i-th.
+
+    Each sample draws from its own seed, so the shards of a plan together make
+    the same files as one run, however they are scheduled."""
+    index, count = shard
+    return tasks[index::count]
 
 
 def _seeds(config: GenerateConfig, task: Task) -> np.random.SeedSequence:
@@ -226,13 +280,13 @@ class Worker:
             chosen += [others[i] for i in rng.choice(len(others), size=k, replace=False)]
         return chosen
 
-    def run(self, task: Task, folder: Path) -> None:
-        """Make one sample and write it into ``folder`` (its scene folder)."""
+    def make(self, task: Task):
+        """The sample's Shot: placed, rendered and sensed from its own seed."""
         from sim.cell import capture
 
         rng = np.random.default_rng(_seeds(self.config, task))
         specs = self.specs(task, rng)
-        shot = capture(
+        return capture(
             self.cell,
             specs,
             task.lighting,
@@ -242,7 +296,10 @@ class Worker:
             layout=self.config.layout,
             conditions=conditions_of(self.config, self.cell, task),
         )
-        write_sample(folder, task.im_id, shot)
+
+    def run(self, task: Task, folder: Path) -> None:
+        """Make one sample and write it into ``folder`` (its scene folder)."""
+        write_sample(folder, task.im_id, self.make(task))
 
 
 def _sha256(path) -> str:
@@ -293,17 +350,43 @@ def _done(folder: Path, task: Task) -> bool:
     return (folder / f"{task.scene_id:06d}" / SAMPLES / f"{task.im_id:06d}.json").exists()
 
 
+def _made(task: Task, node: str) -> Made:
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024  # Linux: KiB
+    return Made(task.scene_id, task.im_id, node, os.getpid(), peak)
+
+
 _WORKER: Worker | None = None
 
 
-def _init(config: GenerateConfig, threads: int) -> None:
+def _watch_parent(parent: int) -> None:
+    """Leave when the process that started this one is gone (a killed run)."""
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(ORPHAN_POLL)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="texrel-parent-watch", daemon=True).start()
+
+
+def _init(config: GenerateConfig, threads: int, parent: int) -> None:
     global _WORKER
+    _watch_parent(parent)
     _WORKER = Worker(config, threads)
 
 
-def _run(task: Task, folder: str) -> int:
+def _run(task: Task, folder: str) -> Made:
     _WORKER.run(task, Path(folder) / f"{task.scene_id:06d}")
-    return task.scene_id
+    return _made(task, socket.gethostname())
+
+
+def _check_inputs(config: GenerateConfig, hashes: dict[str, str], node: str) -> None:
+    for key in ("scene", "objects"):
+        path = getattr(config, key)
+        if not Path(path).is_file():
+            raise TexrelError(f"node {node}: {path}: missing (every node needs the inputs)")
+        if _sha256(path) != hashes[key]:
+            raise TexrelError(f"node {node}: {path}: differs from the driver's copy")
 
 
 class _Progress:
@@ -335,29 +418,31 @@ class _Progress:
             self.bar.close()
 
 
-def _execute(config, todo, folder, workers, executor, ray_address, progress) -> None:
+def _execute(config, todo, folder, workers, executor, ray_address, recycle, done) -> None:
     threads = max(1, len(os.sched_getaffinity(0)) // workers)
     if executor == "ray":
-        _execute_ray(config, todo, folder, workers, ray_address, progress, threads)
+        _execute_ray(config, todo, folder, workers, ray_address, recycle, threads, done)
     elif workers == 1:
         worker = Worker(config)
         for task in todo:
             worker.run(task, folder / f"{task.scene_id:06d}")
-            progress.step()
+            done(_made(task, socket.gethostname()))
     else:
         import multiprocessing
         from concurrent.futures import ProcessPoolExecutor, as_completed
 
-        ctx = multiprocessing.get_context("spawn")
         with ProcessPoolExecutor(
-            workers, mp_context=ctx, initializer=_init, initargs=(config, threads)
+            workers,
+            mp_context=multiprocessing.get_context("spawn"),
+            initializer=_init,
+            initargs=(config, threads, os.getpid()),
+            max_tasks_per_child=recycle,
         ) as pool:
             for future in as_completed([pool.submit(_run, t, str(folder)) for t in todo]):
-                future.result()
-                progress.step()
+                done(future.result())
 
 
-def _execute_ray(config, todo, folder, workers, address, progress, threads) -> None:
+def _execute_ray(config, todo, folder, workers, address, recycle, threads, done) -> None:
     try:
         import ray
     except ImportError:
@@ -366,60 +451,37 @@ def _execute_ray(config, todo, folder, workers, address, progress, threads) -> N
         ray.init(address=address, log_to_driver=False)
     else:
         ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)
+    hashes = {"scene": _sha256(config.scene), "objects": _sha256(config.objects)}
     try:
-
-        @ray.remote(max_retries=3, retry_exceptions=True, num_cpus=1)
-        def run(task: Task) -> int:
+        # a lost worker or node is retried; an error of the pipeline would only recur
+        @ray.remote(max_retries=3, num_cpus=1, max_calls=recycle)
+        def run(task: Task) -> tuple[Made, dict[str, bytes]]:
+            global _WORKER
+            node = ray.get_runtime_context().get_node_id()
             if _WORKER is None:
-                _init(config, threads)
-            return _run(task, str(folder))
+                _check_inputs(config, hashes, node)
+                _WORKER = Worker(config, threads)
+            files = pack_sample(task.im_id, _WORKER.make(task))
+            return _made(task, node), files
 
-        pending = [run.remote(t) for t in todo]
+        pending = {run.remote(t): t for t in todo}
         while pending:
-            ready, pending = ray.wait(pending, num_returns=1)
-            ray.get(ready)
-            progress.step()
+            ready, _ = ray.wait(list(pending), num_returns=1)
+            task = pending.pop(ready[0])
+            try:
+                made, files = ray.get(ready[0])
+            except ray.exceptions.RayTaskError as exc:
+                if isinstance(exc.cause, TexrelError):
+                    raise TexrelError(str(exc.cause)) from None
+                raise
+            unpack_sample(folder / f"{task.scene_id:06d}", files)
+            done(made)
     finally:
         ray.shutdown()
 
 
-def generate(
-    config: GenerateConfig,
-    out,
-    workers: int = 1,
-    executor: str = "local",
-    ray_address: str | None = None,
-    overwrite: bool = False,
-    log=print,
-) -> dict:
-    """Make (or finish) a dataset in ``out``.
-
-    Parameters
-    ----------
-    config : GenerateConfig
-    out : str or Path
-    workers : int
-        Processes (local) or Ray CPUs (a local Ray).
-    executor : str
-        ``local`` or ``ray``.
-    ray_address : str or None
-        A running Ray cluster to use.
-    overwrite : bool
-        Replace a dataset in ``out`` that was made with other arguments.
-    log : callable
-        Where progress lines go when not on a terminal.
-
-    Returns
-    -------
-    dict of counts: ``samples``, ``made`` (this run), ``scenes``.
-    """
-    from sim.objects import ObjectSet, export_models, load_objects
-
-    out = Path(out)
-    check_run(config, workers, executor)  # the cell first: a bad one fails fast
-    objects = load_objects(config.objects)
-    tasks = plan(config, [o.id for o in objects.objects])
-    wanted = manifest(config, tasks)
+def _prepare(out: Path, wanted: dict, overwrite: bool) -> None:
+    """Make ``out`` ready for the dataset ``wanted`` describes (its manifest)."""
     target = out / MANIFEST
     if target.exists():
         if _identity(read_json(target)) != _identity(wanted):
@@ -435,21 +497,131 @@ def generate(
         shutil.rmtree(out)
     out.mkdir(parents=True, exist_ok=True)
     write_json(target, wanted)
+
+
+def generate(
+    config: GenerateConfig,
+    out,
+    workers: int = 1,
+    executor: str = "local",
+    ray_address: str | None = None,
+    overwrite: bool = False,
+    log=print,
+    shard: tuple[int, int] = (0, 1),
+    recycle: int = RECYCLE_AFTER,
+    on_sample: Callable[[Made], None] | None = None,
+) -> dict:
+    """Make (or finish) a dataset, or one shard of it, in ``out``.
+
+    Parameters
+    ----------
+    config : GenerateConfig
+    out : str or Path
+    workers : int
+        Processes (local) or Ray CPUs (a local Ray).
+    executor : str
+        ``local`` or ``ray``.
+    ray_address : str or None
+        A running Ray cluster to use.
+    overwrite : bool
+        Replace a dataset in ``out`` that was made with other arguments.
+    log : callable
+        Where progress lines go when not on a terminal.
+    shard : (int, int)
+        ``(i, n)``: make only shard i of n (:func:`shard_of`); join the n
+        folders with :func:`merge_shards`.
+    recycle : int
+        Samples a worker process makes before a fresh one replaces it (with
+        more than one worker, or Ray).
+    on_sample : callable or None
+        Called with a :class:`Made` for every sample made, in completion order.
+
+    Returns
+    -------
+    dict of counts: ``samples`` (of this shard), ``made`` (this run), ``scenes``.
+    """
+    from sim.objects import ObjectSet, export_models, load_objects
+
+    out = Path(out)
+    check_run(config, workers, executor, shard, recycle)  # the cell first: a bad one fails fast
+    objects = load_objects(config.objects)
+    everything = plan(config, [o.id for o in objects.objects])
+    tasks = shard_of(everything, shard)
+    _prepare(out, manifest(config, everything), overwrite)
     folder = out / split_of(config)
     todo = [t for t in tasks if not _done(folder, t)]
+    part = f" (shard {shard[0]}/{shard[1]})" if shard[1] > 1 else ""
     log(
-        f"generate: {len(tasks)} samples in {wanted['counts']['scenes']} scenes, "
-        f"{len(tasks) - len(todo)} already done, {workers} worker(s), executor {executor}"
+        f"generate: {len(tasks)} samples{part}, {len(tasks) - len(todo)} already done, "
+        f"{workers} worker(s), executor {executor}"
     )
     progress = _Progress(len(todo), log)
+
+    def done(made: Made) -> None:
+        progress.step()
+        if on_sample is not None:
+            on_sample(made)
+
     try:
         if todo:
-            _execute(config, todo, folder, workers, executor, ray_address, progress)
+            _execute(config, todo, folder, workers, executor, ray_address, recycle, done)
     finally:
         progress.close()
-    for scene_id in sorted({t.scene_id for t in tasks}):
+    scenes = sorted({t.scene_id for t in tasks})
+    for scene_id in scenes:
         assemble_scene(folder / f"{scene_id:06d}")
     whole = config.distractors or not config.subset  # distractors: any object of the set
     used = [o for o in objects.objects if whole or o.id in config.subset]
     export_models(ObjectSet(objects.name, objects.file, tuple(used)), out)
-    return {"samples": len(tasks), "made": len(todo), "scenes": wanted["counts"]["scenes"]}
+    return {"samples": len(tasks), "made": len(todo), "scenes": len(scenes)}
+
+
+ASSEMBLED = ("scene_camera_", "scene_gt_")  # scene files built from the samples' entries
+
+
+def merge_shards(shards, out, overwrite: bool = False) -> dict:
+    """Join shard folders of one dataset into ``out``: the files one run makes.
+
+    Parameters
+    ----------
+    shards : sequence of str or Path
+        Folders made by :func:`generate` with ``shard=(i, n)`` for one config.
+    out : str or Path
+        The merged dataset (created; refused if it holds another dataset,
+        unless ``overwrite``).
+    overwrite : bool
+
+    Returns
+    -------
+    dict of counts: ``samples`` (in the merged folder), ``missing`` (of the
+    plan, still to make: re-run ``generate`` on ``out``), ``scenes``.
+    """
+    shards, out = [Path(f) for f in shards], Path(out)
+    if not shards:
+        raise TexrelError("merge-shards needs at least one shard folder")
+    manifests = [read_json(f / MANIFEST) for f in shards]
+    for f, m in zip(shards[1:], manifests[1:], strict=True):
+        if _identity(m) != _identity(manifests[0]):
+            raise TexrelError(f"{f}: a shard of another dataset than {shards[0]}")
+    if any(f.resolve() == out.resolve() for f in shards):
+        raise TexrelError(f"{out}: is one of the shards; merge into a new folder")
+    files: dict[Path, Path] = {}
+    for f in shards:
+        for path in sorted(f.rglob("*")):
+            rel = path.relative_to(f)
+            if not path.is_file() or rel.name == MANIFEST or rel.name.startswith(ASSEMBLED):
+                continue
+            if rel in files and files[rel].read_bytes() != path.read_bytes():
+                raise TexrelError(f"{path}: differs from {files[rel]}")
+            files.setdefault(rel, path)
+    _prepare(out, manifests[0], overwrite)
+    entries = [r for r in files if r.parent.name == SAMPLES]
+    for rel in sorted(files, key=lambda r: r in entries):  # a sample's entry goes last
+        target = out / rel
+        target.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copyfile(files[rel], target)
+    scenes = sorted({r.parent.parent for r in entries})
+    for scene in scenes:
+        assemble_scene(out / scene)
+    total = manifests[0]["counts"]["samples"]
+    return {"samples": len(entries), "missing": total - len(entries), "scenes": len(scenes)}

@@ -39,6 +39,7 @@ from texrel.bop import (
     mask_path,
     read_json,
     scene_json_path,
+    write_bytes,
     write_checker,
     write_depth,
     write_json,
@@ -53,7 +54,9 @@ __all__ = [
     "assemble_scene",
     "check_writable",
     "contact_sheet",
+    "pack_sample",
     "preview_rows",
+    "unpack_sample",
     "write_sample",
     "write_scene",
 ]
@@ -153,6 +156,26 @@ def write_sample(folder: Path, im_id: int, shot: Shot) -> None:
     if capture.checker is not None:
         write_checker(folder, capture.checker)
     write_json(folder / SAMPLES / f"{im_id:06d}.json", entries)
+
+
+def pack_sample(im_id: int, shot: Shot) -> dict[str, bytes]:
+    """The files :func:`write_sample` writes, by path relative to the scene
+    folder, made in a temporary folder: what a worker that cannot reach the
+    dataset's disk sends back (:func:`unpack_sample` writes them)."""
+    with tempfile.TemporaryDirectory(prefix="texrel-sample-") as tmp:
+        write_sample(Path(tmp), im_id, shot)
+        return {
+            p.relative_to(tmp).as_posix(): p.read_bytes()
+            for p in sorted(Path(tmp).rglob("*"))
+            if p.is_file()
+        }
+
+
+def unpack_sample(folder: Path, files: dict[str, bytes]) -> None:
+    """Write a packed sample into scene folder ``folder``: each file atomically,
+    the sample's entry under ``.samples/`` (which marks it complete) last."""
+    for name in sorted(files, key=lambda n: n.startswith(f"{SAMPLES}/")):
+        write_bytes(Path(folder) / name, files[name])
 
 
 def assemble_scene(folder: Path) -> None:

@@ -188,12 +188,24 @@ def test_render_to_an_unwritable_folder_exits_2(tmp_path):
         (["--objects-subset", "999"], "no objects with ids [999]"),
         (["--samples", "4"], "not a multiple of the 3 presets"),
         (["--workers", "0"], "workers must be an integer >= 1, got 0"),
+        (["--shard", "3/3"], "bad shard '3/3': need 0 <= I < N"),
+        (["--shard", "1of3"], "bad shard '1of3' (use I/N, e.g. 0/4)"),
+        (["--recycle", "0"], "recycle must be an integer >= 1, got 0"),
     ],
 )
 def test_generate_bad_arguments_exit_2(tmp_path, extra, words):
     result = run("generate", "--out", str(tmp_path / "d"), "--objects-subset", "1", *extra)
     assert result.returncode == 2 and "Traceback" not in result.stderr
     assert words in result.stderr.strip().splitlines()[-1]
+    assert not (tmp_path / "d").exists()
+
+
+def test_merge_shards_of_no_dataset_exits_2_and_writes_nothing(tmp_path):
+    (tmp_path / "s").mkdir()
+    result = run("merge-shards", str(tmp_path / "s"), "--out", str(tmp_path / "m"))
+    assert result.returncode == 2 and result.stdout == ""
+    assert result.stderr.strip() == f"texrel merge-shards: error: {tmp_path / 's' / 'manifest.json'}: missing"
+    assert not (tmp_path / "m").exists()
 
 
 def test_generate_refuses_a_foreign_folder(tmp_path):

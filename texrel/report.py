@@ -16,7 +16,7 @@ from texrel.experiment import DEFAULTS, LAB, SHAPE
 from texrel.results import PAPER, ExperimentResults, Plan, Row, SweepRow, Validation
 from texrel.training import NO_OBJECT
 
-__all__ = ["FIGURES", "write_report"]
+__all__ = ["FIGURES", "save_figure", "write_report"]
 
 FIGURES = {
     "fig09_colour_bins.png": "Fig. 9: CIELAB relation sets against bins per dimension (σ = 1)",
@@ -30,7 +30,7 @@ FIGURES = {
 }
 
 
-def _save(fig, path) -> None:
+def save_figure(fig, path) -> None:
     """Write a figure as PNG in one step, then close it."""
     import io
 
@@ -75,7 +75,7 @@ def _bins_plot(path, rows: list[SweepRow], sets: dict, title: str) -> None:
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7)
     fig.tight_layout()
-    _save(fig, path)
+    save_figure(fig, path)
 
 
 def _variant(r: SweepRow) -> str:
@@ -112,7 +112,7 @@ def _grouped_bars(path, rows: list[SweepRow], title: str) -> None:
     ax.grid(axis="y", alpha=0.3)
     ax.legend(fontsize=7)
     fig.tight_layout()
-    _save(fig, path)
+    save_figure(fig, path)
 
 
 def _bars(path, labels, rows: list[Row], title):
@@ -132,7 +132,7 @@ def _bars(path, labels, rows: list[Row], title):
     ax.set_title(title, fontsize=9)
     ax.grid(axis="y", alpha=0.3)
     fig.tight_layout()
-    _save(fig, path)
+    save_figure(fig, path)
 
 
 def _curves_plot(path, curves):
@@ -156,7 +156,7 @@ def _curves_plot(path, curves):
     ax.grid(alpha=0.3)
     ax.legend()
     fig.tight_layout()
-    _save(fig, path)
+    save_figure(fig, path)
 
 
 def _thumbnail(dataset: BopDataset, scene_id: int, im_id: int, size: int = 96) -> np.ndarray:
@@ -197,7 +197,7 @@ def _least_plot(path, dataset: BopDataset, least, index_of):
             axes[row, col].set_title(label, fontsize=8)
     fig.suptitle(FIGURES["fig16_least_recognised.png"], fontsize=9)
     fig.tight_layout()
-    _save(fig, path)
+    save_figure(fig, path)
 
 
 def _object(obj_id: int) -> str:

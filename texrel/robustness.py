@@ -35,6 +35,7 @@ import numpy as np
 from texrel.bop import read_json, write_bytes, write_json
 from texrel.dataset import BopDataset
 from texrel.errors import TexrelError
+from texrel.report import save_figure
 from texrel.segmentation import check_segmentation
 
 __all__ = ["VISIBLE_BINS", "groups", "run", "share", "wilson"]
@@ -266,8 +267,6 @@ def _by_table(table: dict, methods) -> list[str]:
 
 def _plot(path: Path, results: dict) -> None:
     """Correctly segmented share per group and pose recall per visible fraction."""
-    import io
-
     import matplotlib
 
     matplotlib.use("Agg")
@@ -299,7 +298,4 @@ def _plot(path: Path, results: dict) -> None:
     right.set_ylim(0, 1)
     right.legend()
     fig.tight_layout()
-    buffer = io.BytesIO()
-    fig.savefig(buffer, format="png", dpi=100)
-    plt.close(fig)
-    write_bytes(path, buffer.getvalue())
+    save_figure(fig, path)

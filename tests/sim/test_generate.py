@@ -1,6 +1,8 @@
 import dataclasses
 import hashlib
 import json
+import os
+import re
 import shutil
 import signal
 import subprocess
@@ -15,7 +17,7 @@ import trimesh
 
 from sim.cell import capture
 from sim.config import load_cell
-from sim.generate import GenerateConfig, generate, plan
+from sim.generate import GenerateConfig, _check_inputs, _sha256, generate, merge_shards, plan
 from sim.objects import load_objects
 from sim.output import assemble_scene, write_sample
 from sim.render import create_renderer
@@ -133,9 +135,68 @@ def test_write_then_read_round_trips(tmp_path):
     assert stereo.truth.masks == {} and len(stereo.truth.objects) == len(truth.objects)
 
 
-def test_files_do_not_depend_on_the_number_of_workers(reference, tmp_path):
-    generate(TINY, tmp_path / "two", workers=2, log=lambda _: None)
+def test_files_do_not_depend_on_the_number_of_workers_or_their_recycling(reference, tmp_path):
+    made = []
+    generate(
+        TINY, tmp_path / "two", workers=2, recycle=1, log=lambda _: None, on_sample=made.append
+    )
     assert hashes(tmp_path / "two") == hashes(reference)
+    # recycled after every sample: four samples, four worker processes
+    assert len({m.pid for m in made}) == 4 and os.getpid() not in {m.pid for m in made}
+
+
+def test_shards_merge_to_the_files_of_one_run(reference, tmp_path):
+    shards = [tmp_path / f"shard{i}" for i in range(3)]
+    for i, folder in enumerate(shards):
+        counts = generate(TINY, folder, shard=(i, 3), log=lambda _: None)
+        assert counts["samples"] == [2, 1, 1][i]
+    # a shard holds its own samples only: every third of the plan
+    entries = [sorted(p.name for p in f.glob("train/*/.samples/*.json")) for f in shards]
+    assert [len(e) for e in entries] == [2, 1, 1]
+    counts = merge_shards(shards[:2], tmp_path / "part")
+    assert counts == {"samples": 3, "missing": 1, "scenes": 2}
+    assert merge_shards(shards, tmp_path / "merged") == {"samples": 4, "missing": 0, "scenes": 2}
+    assert hashes(tmp_path / "merged") == hashes(reference)
+    other = tmp_path / "other"
+    shutil.copytree(shards[2], other)
+    manifest = json.loads((other / "manifest.json").read_text())
+    manifest["config"]["seed"] = 4
+    (other / "manifest.json").write_text(json.dumps(manifest))
+    with pytest.raises(TexrelError, match=f"{other}: a shard of another dataset"):
+        merge_shards([shards[0], other], tmp_path / "refused")
+    assert not (tmp_path / "refused").exists()
+
+
+def test_a_node_with_other_inputs_is_named(tmp_path):
+    hashes = {"scene": _sha256(SCENE), "objects": _sha256(OBJECTS)}
+    _check_inputs(TINY, hashes, "node-a")  # the same files: nothing to say
+    with pytest.raises(
+        TexrelError, match=re.escape(f"node node-b: {OBJECTS}: differs from the driver")
+    ):
+        _check_inputs(TINY, {**hashes, "objects": "0" * 64}, "node-b")
+    moved = GenerateConfig(**{**TINY.__dict__, "scene": str(tmp_path / "cell.toml")})
+    with pytest.raises(TexrelError, match=r"node node-c: .*cell\.toml: missing"):
+        _check_inputs(moved, hashes, "node-c")
+
+
+def _children(pid: int) -> set[int]:
+    found = set()
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except (OSError, IndexError):
+            continue
+        if int(fields[1]) == pid:
+            found.add(int(stat.parent.name))
+    return found
+
+
+def _alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except (OSError, IndexError):
+        return False
+    return state != "Z"
 
 
 def test_a_killed_run_resumes_to_the_same_files(reference, tmp_path):
@@ -157,6 +218,8 @@ def test_a_killed_run_resumes_to_the_same_files(reference, tmp_path):
         "standard,dark",
         "--seed",
         "3",
+        "--workers",
+        "2",
         "--out",
         str(out),
     ]
@@ -164,8 +227,14 @@ def test_a_killed_run_resumes_to_the_same_files(reference, tmp_path):
     deadline = time.time() + 120
     while time.time() < deadline and not list(out.glob("train/*/.samples/*.json")):
         time.sleep(0.05)
+    workers = _children(proc.pid)
     proc.send_signal(signal.SIGKILL)
     proc.wait()
+    # the workers of a killed run leave too, their samples unfinished
+    deadline = time.time() + 10
+    while time.time() < deadline and any(_alive(w) for w in workers):
+        time.sleep(0.1)
+    assert len(workers) >= 2 and not any(_alive(w) for w in workers)
     done = len(list(out.glob("train/*/.samples/*.json")))
     assert 1 <= done < 4
     counts = generate(TINY, out, workers=1, log=lambda _: None)
@@ -184,10 +253,32 @@ def test_other_arguments_are_refused_unless_overwrite(reference, tmp_path):
     assert json.loads((out / "manifest.json").read_text())["config"]["seed"] == 4
 
 
-def test_ray_gives_the_same_files(reference, tmp_path):
-    pytest.importorskip("ray")
-    generate(TINY, tmp_path / "ray", workers=2, executor="ray", log=lambda _: None)
-    assert hashes(tmp_path / "ray") == hashes(reference)
+def test_ray_on_two_nodes_without_a_shared_disk_gives_the_same_files(reference, tmp_path):
+    cluster_utils = pytest.importorskip("ray.cluster_utils")
+    # a head that runs no task and two worker nodes, each staging in its own folder;
+    # the workers are never told where the dataset is: their samples come back
+    nodes = [tmp_path / f"node{i}" for i in range(2)]
+    cluster = cluster_utils.Cluster(initialize_head=True, head_node_args={"num_cpus": 0})
+    try:
+        for folder in nodes:
+            folder.mkdir()
+            cluster.add_node(num_cpus=1, env_vars={"TMPDIR": str(folder)})
+        cluster.wait_for_nodes()
+        made = []
+        out = tmp_path / "ray"
+        generate(
+            TINY,
+            out,
+            executor="ray",
+            ray_address=cluster.address,
+            log=lambda _: None,
+            on_sample=made.append,
+        )
+    finally:
+        cluster.shutdown()
+    assert hashes(out) == hashes(reference)
+    assert len({m.node for m in made}) == 2 and len(made) == 4
+    assert all(not any(f.iterdir()) for f in nodes)  # no sample left behind on a node
 
 
 def test_reader_names_bad_files(reference, tmp_path):
@@ -413,6 +504,10 @@ def test_pile_tables_rest_objects_on_others(tmp_path):
         ({"samples": 0}, {}, "samples must be >= 1, got 0"),
         ({}, {"workers": 0}, "workers must be an integer >= 1, got 0"),
         ({}, {"executor": "slurm"}, "executor must be one of ['local', 'ray']"),
+        ({}, {"shard": (3, 3)}, "shard index must be below the shard count, got 3/3"),
+        ({}, {"shard": (-1, 3)}, "shard index must be an integer >= 0, got -1"),
+        ({}, {"shard": (0, 0)}, "shard count must be an integer >= 1, got 0"),
+        ({}, {"recycle": 0}, "recycle must be an integer >= 1, got 0"),
         ({"effects_off": ("lens", "fog")}, {}, "unknown effects ['fog']"),
         ({"distractors": 2}, {}, "distractors must be >= 0 and on tables, got 2 on objects"),
         (

@@ -1,0 +1,76 @@
+"""Generation soak: memory of the worker processes over a long run; prints JSON.
+
+Makes ``--samples`` single-object samples (default 1000: objects 1-100, ten
+each, over the standard and dark presets) with two workers recycled after
+``RECYCLE_AFTER`` samples, and records every sample's worker peak resident set
+(``ru_maxrss``, the process's peak so far). Target (issue: speed and scale):
+the peak RSS of the last 100 samples within 10 % of that of the first 100 in
+the same run, i.e. flat memory. Also prints the rate (samples/s).
+"""
+
+import argparse
+import json
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from sim.defaults import RECYCLE_AFTER
+from sim.generate import GenerateConfig, generate
+
+ROOT = Path(__file__).parents[1]
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--samples", type=int, default=1000, help="multiple of 200 (default 1000)")
+    parser.add_argument("--recycle", type=int, default=RECYCLE_AFTER)
+    args = parser.parse_args()
+    if args.samples < 200 or args.samples % 200:
+        parser.error(f"--samples must be a positive multiple of 200, got {args.samples}")
+    if args.recycle < 1:
+        parser.error(f"--recycle must be >= 1, got {args.recycle}")
+    per_object, objects = args.samples // 100, tuple(range(1, 101))
+    config = GenerateConfig(
+        scene=str(ROOT / "scenes" / "workcell.toml"),
+        objects=str(ROOT / "scenes" / "objects100.toml"),
+        kind="objects",
+        seed=0,
+        lighting=("standard", "dark"),
+        samples=per_object,
+        subset=objects,
+    )
+    made = []
+    with tempfile.TemporaryDirectory() as tmp:
+        t0 = time.perf_counter()
+        generate(
+            config,
+            Path(tmp) / "data",
+            workers=2,
+            recycle=args.recycle,
+            log=lambda _: None,
+            on_sample=made.append,
+        )
+        seconds = time.perf_counter() - t0
+    peak = np.array([m.peak_rss for m in made]) / 2**20
+    first, last = float(peak[:100].max()), float(peak[-100:].max())
+    print(
+        json.dumps(
+            {
+                "samples": len(made),
+                "recycle_after": args.recycle,
+                "worker_processes": len({m.pid for m in made}),
+                "peak_rss_mb_first_100": round(first, 1),
+                "peak_rss_mb_last_100": round(last, 1),
+                "last_over_first": round(last / first, 3),
+                "peak_rss_mb_max": round(float(peak.max()), 1),
+                "samples_per_s": round(len(made) / seconds, 3),
+                "target_last_over_first": 1.10,
+            }
+        )
+    )
+
+
+if __name__ == "__main__":
+    main()
