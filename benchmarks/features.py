@@ -4,10 +4,13 @@ Per 3-view object of a generated sample: colour calibration, segmentation
 and texlets, relations + histograms, and prediction with a trained model.
 Relation throughput: pairs per second of the default signature for 500,
 1000, 2000 and 4000 texlets on one core (numba set to one thread), and the
-exponent of time against texlet count (2 for all pairs). Targets (issue:
-recognition pipeline): <= 100 ms per 3-view object, >= 50 million relation
-pairs per second on one core. A texlet-free pass over the same samples
-(reading them) is the baseline.
+exponent of time against texlet count (2 for all pairs); the baseline is
+the pairwise kernel binning every histogram of the signature, colour ones
+included, over every pair (the path the sorted colour counting replaced),
+in the same run. Targets (issue: speed and scale): <= 60 ms per 3-view
+object, capture to label; >= 100 million relation pairs per second on one
+core. A texlet-free pass over the same samples (reading them) is the
+baseline of the per-object time.
 """
 
 import json
@@ -24,6 +27,7 @@ from texrel.colour import calibrate, read_patches
 from texrel.dataset import BopDataset
 from texrel.features import DEFAULT
 from texrel.recognize import Settings
+from texrel.relations import _colours, _pairwise
 from texrel.segmentation import segment
 from texrel.texlets import extract, fuse
 from texrel.training import extract_features, train
@@ -68,7 +72,8 @@ def main():
     med = np.median(np.array(times), axis=0)
     numba.set_num_threads(1)
     rng = np.random.default_rng(0)
-    rates, sizes, secs = {}, (500, 1000, 2000, 4000), []
+    rates, paired, sizes, secs = {}, {}, (500, 1000, 2000, 4000), []
+    groups = DEFAULT.groups()
     for n in sizes:
         pts = rng.normal(size=(n, 3)) * 0.05
         nrm = rng.normal(size=(n, 3))
@@ -78,6 +83,8 @@ def main():
         t = median_time(lambda p=pts, q=nrm, c=rgb: DEFAULT.signature(p, q, c), 3)
         secs.append(t)
         rates[str(n)] = round(n * (n - 1) / 2 / t)
+        t = median_time(lambda p=pts, q=nrm, c=rgb: _pairwise(p, q, _colours(c), groups, None), 3)
+        paired[str(n)] = round(n * (n - 1) / 2 / t)
     exponent = float(np.polyfit(np.log(sizes), np.log(secs), 1)[0])
     print(
         json.dumps(
@@ -90,9 +97,13 @@ def main():
                 "total_ms_per_object": round(med.sum() * 1000, 1),
                 "baseline_read_sample_ms": round(base * 1000, 1),
                 "relation_pairs_per_s_one_core": rates,
+                "baseline_every_pair_kernel_pairs_per_s": paired,
+                "speedup_over_every_pair_kernel": {
+                    k: round(rates[k] / paired[k], 2) for k in rates
+                },
                 "scaling_exponent": round(exponent, 2),
-                "target_ms_per_object": 100,
-                "target_pairs_per_s": 50_000_000,
+                "target_ms_per_object": 60,
+                "target_pairs_per_s": 100_000_000,
             }
         )
     )

@@ -204,7 +204,10 @@ def test_merge_shards_of_no_dataset_exits_2_and_writes_nothing(tmp_path):
     (tmp_path / "s").mkdir()
     result = run("merge-shards", str(tmp_path / "s"), "--out", str(tmp_path / "m"))
     assert result.returncode == 2 and result.stdout == ""
-    assert result.stderr.strip() == f"texrel merge-shards: error: {tmp_path / 's' / 'manifest.json'}: missing"
+    assert (
+        result.stderr.strip()
+        == f"texrel merge-shards: error: {tmp_path / 's' / 'manifest.json'}: missing"
+    )
     assert not (tmp_path / "m").exists()
 
 

@@ -11,7 +11,12 @@ For every pair of texlets i ≠ j:
 
 Every relation is symmetric in i and j, so each unordered pair is counted
 once; the ordered pairs of the paper give the same normalised histograms.
-Pairs are binned on the fly by a compiled kernel, never stored.
+Pairs are binned on the fly by a compiled kernel, never stored. A 1-D
+histogram of a colour relation needs no pair at all: a pair's mean lies
+below an edge e exactly when c_j < 2e - c_i, so counting, for every texlet,
+the sorted values below each such bound (and, for the hue, the arc of hues
+whose shorter-arc midpoint with it falls in a bin) gives its counts in
+O(n log n) per edge, equal to the pairwise kernel's (tested against it).
 """
 
 from __future__ import annotations
@@ -49,64 +54,171 @@ def _acos_degrees(c):
     return np.degrees(r if c >= 0 else np.pi - r)
 
 
+@njit(cache=True, inline="always")
+def _hue_mean(hi, hj):
+    """Circular mean of two hues (degrees): the midpoint of the shorter arc,
+    and of two opposite hues the point 90 degrees past the smaller."""
+    lo, delta = min(hi, hj), abs(hi - hj)
+    mean = lo + 0.5 * delta + (180.0 if delta > 180.0 else 0.0)
+    return mean - 360.0 if mean >= 360.0 else mean
+
+
 @njit(cache=True, fastmath=True, inline="always")
-def _relation(code, pi, ni, ci, pj, nj, cj):
+def _values(code, i, P, N, C, row):
+    """``row[t]`` = relation ``code`` of texlets i and j = i + 1 + t, for every
+    j > i (positions ``P``, normals ``N``: (3, n); colours ``C``: (6, n))."""
+    n = P.shape[1]
+    s = i + 1
     if code == _ANGLE:
-        return _acos_degrees(ni[0] * nj[0] + ni[1] * nj[1] + ni[2] * nj[2])
-    dx, dy, dz = pj[0] - pi[0], pj[1] - pi[1], pj[2] - pi[2]
-    if code == _DIST:
-        return 1000.0 * np.sqrt(dx * dx + dy * dy + dz * dz)
-    if code == _NDIST:
-        a = dx * ni[0] + dy * ni[1] + dz * ni[2]
-        b = -(dx * nj[0] + dy * nj[1] + dz * nj[2])
-        return 1000.0 * min(a, b)
-    if code == _H:  # circular mean of two hues (degrees) from their unit vectors
-        return np.degrees(np.arctan2(ci[7] + cj[7], ci[6] + cj[6])) % 360.0
-    k = code - _L
-    return 0.5 * (ci[k] + cj[k])
+        a, b, c = N[0, i], N[1, i], N[2, i]
+        for j in range(s, n):
+            row[j - s] = _acos_degrees(a * N[0, j] + b * N[1, j] + c * N[2, j])
+    elif code == _DIST:
+        x, y, z = P[0, i], P[1, i], P[2, i]
+        for j in range(s, n):
+            dx, dy, dz = P[0, j] - x, P[1, j] - y, P[2, j] - z
+            row[j - s] = 1000.0 * np.sqrt(dx * dx + dy * dy + dz * dz)
+    elif code == _NDIST:
+        x, y, z = P[0, i], P[1, i], P[2, i]
+        a, b, c = N[0, i], N[1, i], N[2, i]
+        for j in range(s, n):
+            dx, dy, dz = P[0, j] - x, P[1, j] - y, P[2, j] - z
+            inward_i = dx * a + dy * b + dz * c
+            inward_j = -(dx * N[0, j] + dy * N[1, j] + dz * N[2, j])
+            row[j - s] = 1000.0 * min(inward_i, inward_j)
+    elif code == _H:
+        h = C[3, i]
+        for j in range(s, n):
+            row[j - s] = _hue_mean(h, C[3, j])
+    else:
+        k = code - _L
+        v = C[k, i]
+        for j in range(s, n):
+            row[j - s] = 0.5 * (v + C[k, j])
 
 
 @njit(parallel=True, cache=True, fastmath=True)
 def _histograms(
-    pts, normals, colours, axis_codes, axis_bins, axes, dims, lows, highs, offsets, total, chunks
+    P, N, C, codes, axis_codes, axis_bins, axes, dims, lows, highs, offsets, total, chunks
 ):
-    """Pair counts of every histogram; an axis is a (relation, bins) pair that
-    is binned once per pair and shared by the histograms using it."""
-    n, m, count = len(pts), len(dims), len(axis_codes)
-    needed = np.zeros(9, np.bool_)
+    """Pair counts of every histogram. For each texlet i, the relations
+    ``codes`` to every j > i are computed into rows (loops the compiler
+    vectorises), then binned once per axis, a (relation, bins) pair shared by
+    the histograms using it, and counted."""
+    n, m, count = P.shape[1], len(dims), len(axis_codes)
     factor = np.zeros(count)  # bins per unit of each axis
     for a in range(count):
         r = axis_codes[a]
-        needed[r] = True
         factor[a] = axis_bins[a] / (highs[r] - lows[r])
     out = np.zeros((chunks, total), np.float64)
     for chunk in prange(chunks):
-        vals = np.empty(9)
-        cell = np.empty(count, np.int64)
+        vals = np.empty((9, n))
+        cell = np.empty((count, n), np.int64)
         for i in range(chunk, n, chunks):
-            pi, ni, ci = pts[i], normals[i], colours[i]
-            for j in range(i + 1, n):
-                pj, nj, cj = pts[j], normals[j], colours[j]
-                for r in range(9):
-                    if needed[r]:
-                        vals[r] = _relation(r, pi, ni, ci, pj, nj, cj)
-                for a in range(count):
-                    r, b = axis_codes[a], axis_bins[a]
-                    k = int(np.floor((vals[r] - lows[r]) * factor[a]))
-                    if k == b and vals[r] == highs[r]:
+            w = n - i - 1
+            for r in codes:
+                _values(r, i, P, N, C, vals[r])
+            for a in range(count):
+                r, b, f = axis_codes[a], axis_bins[a], factor[a]
+                lo, hi = lows[r], highs[r]
+                for t in range(w):
+                    v = vals[r, t]
+                    k = int(np.floor((v - lo) * f))
+                    if k == b and v == hi:
                         k -= 1  # the top edge belongs to the last bin
-                    cell[a] = k if 0 <= k < b else -1
-                for h in range(m):
-                    index, inside = 0, True
+                    cell[a, t] = k if 0 <= k < b else -1
+            for h in range(m):
+                o = offsets[h]
+                for t in range(w):
+                    index = 0
                     for d in range(dims[h]):
-                        k = cell[axes[h, d]]
+                        k = cell[axes[h, d], t]
                         if k < 0:
-                            inside = False
+                            index = -1
                             break
                         index = index * axis_bins[axes[h, d]] + k
-                    if inside:
-                        out[chunk, offsets[h] + index] += 1.0
+                    if index >= 0:
+                        out[chunk, o + index] += 1.0
     return out.sum(axis=0)
+
+
+def _edges(lo: float, hi: float, bins: int) -> np.ndarray:
+    return lo + (hi - lo) * np.arange(bins + 1) / bins
+
+
+def _mean_counts(values: np.ndarray, lo: float, hi: float, bins: int) -> np.ndarray:
+    """Unordered pairs i < j per bin of the mean (v_i + v_j) / 2 over [lo, hi]
+    (the top edge in the last bin, means outside not counted).
+
+    Parameters
+    ----------
+    values : (n,) float
+    lo, hi : float
+    bins : int
+
+    Returns
+    -------
+    (bins,) float64
+    """
+    v = np.sort(values)
+    edges = _edges(lo, hi, bins)
+    bound = (2.0 * edges[:, None] - v[None, :]).ravel()
+    below = np.searchsorted(v, bound, "left").reshape(len(edges), -1).sum(axis=1)
+    below[-1] = np.searchsorted(v, bound[-len(v) :], "right").sum()  # the top edge is in
+    self_below = np.searchsorted(v, edges, "left")
+    self_below[-1] = np.searchsorted(v, hi, "right")
+    pairs = (below - self_below) / 2  # ordered pairs i != j, each unordered one twice
+    return np.diff(pairs)
+
+
+def _circular_count(sorted_h, start, length, open_start) -> np.ndarray:
+    """How many of ``sorted_h`` (degrees in [0, 360)) lie on the arcs
+    [start, start + length), or (start, start + length) where ``open_start``;
+    start in [0, 360), 0 <= length <= 360."""
+    end = start + length
+    first = np.where(
+        open_start,
+        np.searchsorted(sorted_h, start, "right"),
+        np.searchsorted(sorted_h, start, "left"),
+    )
+    inside = np.searchsorted(sorted_h, np.minimum(end, 360.0), "left") - first
+    wrapped = np.searchsorted(sorted_h, np.maximum(end - 360.0, 0.0), "left")
+    return np.where(end > 360.0, inside + wrapped, inside)
+
+
+def _hue_mean_counts(hues: np.ndarray, bins: int) -> np.ndarray:
+    """Unordered pairs per bin of the circular mean of two hues (degrees,
+    :func:`_hue_mean`): ``h_i + d / 2`` with d = h_j - h_i wrapped into
+    (-180, 180), and for opposite hues the smaller plus 90.
+
+    Parameters
+    ----------
+    hues : (n,) float, degrees in [0, 360)
+    bins : int, over [0, 360)
+
+    Returns
+    -------
+    (bins,) float64
+    """
+    h = np.sort(np.mod(hues, 360.0))
+    width = 360.0 / bins
+    lows = _edges(0.0, 360.0, bins)[:-1]
+    rel = np.mod(lows[None, :] - h[:, None] + 180.0, 360.0) - 180.0  # (n, bins) in [-180, 180)
+    counts = np.zeros(bins)
+    for shift in (-360.0, 0.0, 360.0):  # a bin's arc relative to h_i, where it meets (-90, 90)
+        a = np.clip(rel + shift, -90.0, 90.0)
+        b = np.clip(rel + shift + width, -90.0, 90.0)
+        some = b > a
+        # the midpoint lies in [a, b) exactly when d lies in [2a, 2b); d = -180
+        # (an opposite hue) is left to the count below
+        start = np.mod(h[:, None] + 2.0 * a, 360.0)
+        found = _circular_count(h, start[some], 2.0 * (b - a)[some], a[some] == -90.0)
+        self_pair = (2.0 * a[some] <= 0.0) & (0.0 < 2.0 * b[some])
+        np.add.at(counts, np.nonzero(some)[1], found - self_pair)
+    low = h[h < 180.0]
+    opposite = np.searchsorted(h, low + 180.0, "right") - np.searchsorted(h, low + 180.0, "left")
+    where = np.minimum(np.floor((low + 90.0) * (bins / 360.0)).astype(np.int64), bins - 1)
+    return counts / 2 + np.bincount(where, opposite, bins)
 
 
 def _colours(rgb: np.ndarray) -> np.ndarray:
@@ -135,13 +247,29 @@ def relation_histograms(pts, normals, rgb, groups, threads: int | None = None) -
     Relations outside their range (:data:`texrel.defaults.RELATION_RANGES`)
     are not counted.
     """
+    colours = _colours(np.asarray(rgb, np.float64))
+    out = {}
+    for h, (rel, b) in enumerate(groups):
+        if len(rel) == 1 and rel[0] in COLOUR_RELATIONS:  # needs no pair (module notes)
+            values = colours[:, "LabHSV".index(rel[0])]
+            if rel[0] == "H":
+                out[h] = _hue_mean_counts(values, b)
+            else:
+                out[h] = _mean_counts(values, *RELATION_RANGES[rel[0]], b)
+    paired = [h for h in range(len(groups)) if h not in out]
+    if paired:
+        counts = _pairwise(pts, normals, colours, [groups[h] for h in paired], threads)
+        out.update(zip(paired, counts, strict=True))
+    return [out[h] for h in range(len(groups))]
+
+
+def _pairwise(pts, normals, colours, groups, threads):
+    """The pair counts of ``groups`` by the compiled kernel over every pair."""
     import numba
 
-    pts = np.ascontiguousarray(pts, np.float64)
-    normals = np.ascontiguousarray(normals, np.float64)
-    colours = _colours(np.asarray(rgb, np.float64))
-    hue = np.radians(colours[:, 3])
-    colours = np.ascontiguousarray(np.column_stack([colours, np.cos(hue), np.sin(hue)]))
+    P = np.ascontiguousarray(np.asarray(pts, np.float64).T)
+    N = np.ascontiguousarray(np.asarray(normals, np.float64).T)
+    C = np.ascontiguousarray(np.asarray(colours, np.float64).T)
     dims = np.array([len(rel) for rel, _ in groups], np.int64)
     axis_list = list(dict.fromkeys((RELATIONS.index(r), b) for rel, b in groups for r in rel))
     axes = np.zeros((len(groups), 3), np.int64)
@@ -153,10 +281,12 @@ def relation_histograms(pts, normals, rgb, groups, threads: int | None = None) -
     lows = np.array([RELATION_RANGES[r][0] for r in RELATIONS], np.float64)
     highs = np.array([RELATION_RANGES[r][1] for r in RELATIONS], np.float64)
     chunks = threads or numba.get_num_threads() * 4
+    codes = np.array(sorted({c for c, _ in axis_list}), np.int64)
     flat = _histograms(
-        pts,
-        normals,
-        colours,
+        P,
+        N,
+        C,
+        codes,
         np.array([c for c, _ in axis_list], np.int64),
         np.array([b for _, b in axis_list], np.int64),
         axes,
@@ -165,7 +295,7 @@ def relation_histograms(pts, normals, rgb, groups, threads: int | None = None) -
         highs,
         offsets,
         int(sizes.sum()),
-        max(1, min(chunks, len(pts))),
+        max(1, min(chunks, P.shape[1])),
     )
     return [
         flat[o : o + s].reshape((b,) * d)
@@ -193,9 +323,10 @@ def relation_values(name: str, pts, normals, rgb) -> np.ndarray:
         b = -np.einsum("ij,ij->i", d, normals[j])
         return 1000.0 * np.minimum(a, b)
     k = RELATIONS.index(name) - _L
-    if name == "H":
+    if name == "H":  # from the unit vectors; of opposite hues, 90 past the smaller
         h = np.radians(colours[:, 3])
-        return (
-            np.degrees(np.arctan2(np.sin(h[i]) + np.sin(h[j]), np.cos(h[i]) + np.cos(h[j]))) % 360
-        )
+        mean = np.degrees(np.arctan2(np.sin(h[i]) + np.sin(h[j]), np.cos(h[i]) + np.cos(h[j])))
+        opposite = np.abs(colours[i, 3] - colours[j, 3]) == 180.0
+        low = np.minimum(colours[i, 3], colours[j, 3])
+        return np.where(opposite, low + 90.0, mean % 360)
     return 0.5 * (colours[i, k] + colours[j, k])

@@ -6,7 +6,13 @@ from texrel.defaults import RELATION_RANGES
 from texrel.errors import TexrelError
 from texrel.features import DEFAULT, PRESETS, FeatureSpec, HistogramSpec
 from texrel.histograms import gaussian_kernel, normalise, smooth
-from texrel.relations import RELATIONS, relation_histograms, relation_values
+from texrel.relations import (
+    RELATIONS,
+    _colours,
+    _pairwise,
+    relation_histograms,
+    relation_values,
+)
 
 
 def plates(gap=0.15, n=20):
@@ -64,6 +70,48 @@ def test_histograms_equal_numpy_on_all_pair_values(names):
         values, bins=[7] * len(names), range=[RELATION_RANGES[r] for r in names]
     )
     assert np.array_equal(hist, ref)
+
+
+def _texlets(n, seed, clipped=False):
+    rng = np.random.default_rng(seed)
+    pts = rng.normal(size=(n, 3)) * 0.06
+    normals = rng.normal(size=(n, 3))
+    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+    rgb = rng.random((n, 3))
+    if clipped:  # a quarter saturated as calibration clips them: hues 0, 60, ..., greys
+        rgb[: n // 4] = np.clip(rgb[: n // 4] * 1.6 - 0.3, 0, 1)
+    return pts, normals, rgb
+
+
+@pytest.mark.parametrize("bins", [1, 2, 3, 7, 10, 60])
+@pytest.mark.parametrize("n", [2, 3, 400])
+def test_colour_means_counted_without_pairs_equal_every_pair(n, bins):
+    # the sorted counting of 1-D colour histograms against the pairwise kernel,
+    # with saturated colours (exact hues, opposite ones, means on bin edges) among
+    # them, and against numpy on every pair's value (whose arctan2 rounds a mean on
+    # an edge either way, so on colours with none there)
+    pts, normals, rgb = _texlets(n, n + bins, clipped=True)
+    for name in "LabHSV":
+        (fast,) = relation_histograms(pts, normals, rgb, [((name,), bins)])
+        (paired,) = _pairwise(pts, normals, _colours(rgb), [((name,), bins)], None)
+        assert np.array_equal(fast, paired), name
+    pts, normals, rgb = _texlets(n, n + bins)
+    for name in "LabHSV":
+        (fast,) = relation_histograms(pts, normals, rgb, [((name,), bins)])
+        values = relation_values(name, pts, normals, rgb)
+        ref, _ = np.histogram(values, bins, RELATION_RANGES[name])
+        assert np.array_equal(fast, ref), name
+
+
+def test_opposite_hues_average_to_90_degrees_past_the_smaller():
+    rgb = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 1.0], [0.0, 0.0, 1.0], [1.0, 1.0, 0.0]])
+    pts, normals = np.zeros((4, 3)), np.tile([0.0, 0.0, 1.0], (4, 1))
+    # hues 0, 180, 240, 60: pairs (0, 180) -> 90 and (60, 240) -> 150
+    values = relation_values("H", pts[:2], normals[:2], rgb[:2])
+    assert np.allclose(values, [90.0])
+    (h,) = relation_histograms(pts, normals, rgb, [(("H",), 12)])
+    (k,) = _pairwise(pts, normals, _colours(rgb), [(("H",), 12)], None)
+    assert np.array_equal(h, k) and h[3] == 1 and h[5] >= 1
 
 
 def test_values_just_outside_a_range_are_not_counted():
