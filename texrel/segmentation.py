@@ -383,15 +383,13 @@ def segment(
         if normal[2] < 0:  # the table's normal points up, towards the cameras
             normal, d = -normal, -d
         with np.errstate(invalid="ignore"):
-            above = cloud @ normal + d > TABLE_CLEARANCE  # NaN (no depth) is never above
+            index = np.flatnonzero(cloud @ normal + d > TABLE_CLEARANCE)  # NaN is never above
         if capture.checker is not None:  # the chart lies on the table: not an object
-            above &= ~_on_checker(cloud, capture.checker)
+            index = index[~_on_checker(cloud[index], capture.checker)]
         if crop is not None:
             x0, x1, y0, y1, z1 = crop
-            x, y, z = cloud.T
-            with np.errstate(invalid="ignore"):
-                above &= (x >= x0) & (x <= x1) & (y >= y0) & (y <= y1) & (z <= z1)
-        index = np.flatnonzero(above)
+            x, y, z = cloud[index].T
+            index = index[(x >= x0) & (x <= x1) & (y >= y0) & (y <= y1) & (z <= z1)]
         index = index[over_workspace(capture, cloud[index])]
         pts.append(cloud[index])
         owner.append(np.full(len(index), k))
