@@ -428,18 +428,32 @@ def _execute(config, todo, folder, workers, executor, ray_address, recycle, done
             worker.run(task, folder / f"{task.scene_id:06d}")
             done(_made(task, socket.gethostname()))
     else:
-        import multiprocessing
-        from concurrent.futures import ProcessPoolExecutor, as_completed
+        jobs = [(_run, (t, str(folder))) for t in todo]
+        for made in _recycled_pool(jobs, workers, recycle, _init, (config, threads, os.getpid())):
+            done(made)
 
+
+def _recycled_pool(jobs, workers: int, recycle: int, initializer=None, initargs=()):
+    """Results of ``fn(*args)`` for every (fn, args) of ``jobs``, in completion
+    order, from ``workers`` spawned processes that each run at most ``recycle``
+    jobs: a fresh pool per batch of ``workers * recycle`` jobs (the executor's
+    own replacement of retired workers can stall, CPython gh-115634; a batch
+    never needs one)."""
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+
+    batch = workers * recycle
+    for start in range(0, len(jobs), batch):
         with ProcessPoolExecutor(
             workers,
             mp_context=multiprocessing.get_context("spawn"),
-            initializer=_init,
-            initargs=(config, threads, os.getpid()),
+            initializer=initializer,
+            initargs=initargs,
             max_tasks_per_child=recycle,
         ) as pool:
-            for future in as_completed([pool.submit(_run, t, str(folder)) for t in todo]):
-                done(future.result())
+            futures = [pool.submit(fn, *args) for fn, args in jobs[start : start + batch]]
+            for future in as_completed(futures):
+                yield future.result()
 
 
 def _execute_ray(config, todo, folder, workers, address, recycle, threads, done) -> None:

@@ -7,7 +7,9 @@ import shutil
 import signal
 import subprocess
 import sys
+import threading
 import time
+from collections import Counter
 from pathlib import Path
 
 import cv2
@@ -17,7 +19,15 @@ import trimesh
 
 from sim.cell import capture
 from sim.config import load_cell
-from sim.generate import GenerateConfig, _check_inputs, _sha256, generate, merge_shards, plan
+from sim.generate import (
+    GenerateConfig,
+    _check_inputs,
+    _recycled_pool,
+    _sha256,
+    generate,
+    merge_shards,
+    plan,
+)
 from sim.objects import load_objects
 from sim.output import assemble_scene, write_sample
 from sim.render import create_renderer
@@ -143,6 +153,21 @@ def test_files_do_not_depend_on_the_number_of_workers_or_their_recycling(referen
     assert hashes(tmp_path / "two") == hashes(reference)
     # recycled after every sample: four samples, four worker processes
     assert len({m.pid for m in made}) == 4 and os.getpid() not in {m.pid for m in made}
+
+
+def test_recycled_workers_each_run_at_most_their_share():
+    # eleven jobs on two workers retired after three: ProcessPoolExecutor's own
+    # replacement of retired workers stalls here (CPython gh-115634)
+    result = {}
+    jobs = [(os.getpid, ())] * 11
+    run = threading.Thread(
+        target=lambda: result.update(pids=list(_recycled_pool(jobs, 2, 3))), daemon=True
+    )
+    run.start()
+    run.join(120)
+    assert not run.is_alive()
+    per_process = Counter(result["pids"])
+    assert sum(per_process.values()) == 11 and max(per_process.values()) <= 3
 
 
 def test_shards_merge_to_the_files_of_one_run(reference, tmp_path):
