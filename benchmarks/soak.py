@@ -1,11 +1,14 @@
 """Generation soak: memory of the worker processes over a long run; prints JSON.
 
-Makes ``--samples`` single-object samples (default 1000: objects 1-100, ten
-each, over the standard and dark presets) with two workers recycled after
-``RECYCLE_AFTER`` samples, and records every sample's worker peak resident set
-(``ru_maxrss``, the process's peak so far). Target (issue: speed and scale):
-the peak RSS of the last 100 samples within 10 % of that of the first 100 in
-the same run, i.e. flat memory. Also prints the rate (samples/s).
+Makes single-object samples of objects 1-100, ``--per-object`` each over the
+``--lighting`` presets (default 12 over standard, dark and bright: 1200
+samples, the paper's protocol at 12 instead of 30 samples per object), with
+two workers recycled after ``--recycle`` samples, and records every
+sample's worker peak resident set (``ru_maxrss``, the process's peak so
+far). Target (issue: speed and scale): the peak RSS of the last 100 samples
+within 10 % of that of the first 100 in the same run, i.e. flat memory.
+Also prints the rate (samples/s). ``--out`` keeps the dataset (e.g. to time
+``texrel experiment paper`` on it).
 """
 
 import argparse
@@ -24,29 +27,31 @@ ROOT = Path(__file__).parents[1]
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--samples", type=int, default=1000, help="multiple of 200 (default 1000)")
+    parser.add_argument("--per-object", type=int, default=12, help="samples (default 12)")
+    parser.add_argument("--lighting", default="standard,dark,bright")
     parser.add_argument("--recycle", type=int, default=RECYCLE_AFTER)
+    parser.add_argument("--out", type=Path, help="keep the dataset here")
     args = parser.parse_args()
-    if args.samples < 200 or args.samples % 200:
-        parser.error(f"--samples must be a positive multiple of 200, got {args.samples}")
+    lighting = tuple(args.lighting.split(","))
+    if args.per_object < 1 or args.per_object * 100 < 200:
+        parser.error(f"--per-object must give >= 200 samples, got {args.per_object}")
     if args.recycle < 1:
         parser.error(f"--recycle must be >= 1, got {args.recycle}")
-    per_object, objects = args.samples // 100, tuple(range(1, 101))
     config = GenerateConfig(
         scene=str(ROOT / "scenes" / "workcell.toml"),
         objects=str(ROOT / "scenes" / "objects100.toml"),
         kind="objects",
         seed=0,
-        lighting=("standard", "dark"),
-        samples=per_object,
-        subset=objects,
+        lighting=lighting,
+        samples=args.per_object,
+        subset=tuple(range(1, 101)),
     )
     made = []
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
         generate(
             config,
-            Path(tmp) / "data",
+            args.out or Path(tmp) / "data",
             workers=2,
             recycle=args.recycle,
             log=lambda _: None,

@@ -97,49 +97,53 @@ def _values(code, i, P, N, C, row):
             row[j - s] = 0.5 * (v + C[k, j])
 
 
+_OUTSIDE = -(1 << 40)  # an axis cell outside its range: any bin index it enters stays < 0
+
+
 @njit(parallel=True, cache=True, fastmath=True)
 def _histograms(
     P, N, C, codes, axis_codes, axis_bins, axes, dims, lows, highs, offsets, total, chunks
 ):
     """Pair counts of every histogram. For each texlet i, the relations
-    ``codes`` to every j > i are computed into rows (loops the compiler
-    vectorises), then binned once per axis, a (relation, bins) pair shared by
-    the histograms using it, and counted."""
+    ``codes`` to every j > i are computed into rows, binned once per axis (a
+    (relation, bins) pair shared by the histograms using it), combined into
+    each histogram's bin index, all in branch-free loops the compiler
+    vectorises, and only then counted."""
     n, m, count = P.shape[1], len(dims), len(axis_codes)
     factor = np.zeros(count)  # bins per unit of each axis
     for a in range(count):
         r = axis_codes[a]
         factor[a] = axis_bins[a] / (highs[r] - lows[r])
-    out = np.zeros((chunks, total), np.float64)
+    out = np.zeros((chunks, total), np.int64)
     for chunk in prange(chunks):
         vals = np.empty((9, n))
         cell = np.empty((count, n), np.int64)
+        index = np.empty(n, np.int64)
         for i in range(chunk, n, chunks):
             w = n - i - 1
             for r in codes:
                 _values(r, i, P, N, C, vals[r])
             for a in range(count):
                 r, b, f = axis_codes[a], axis_bins[a], factor[a]
-                lo, hi = lows[r], highs[r]
+                lo, hi, row, cells = lows[r], highs[r], vals[r], cell[a]
                 for t in range(w):
-                    v = vals[r, t]
-                    k = int(np.floor((v - lo) * f))
-                    if k == b and v == hi:
-                        k -= 1  # the top edge belongs to the last bin
-                    cell[a, t] = k if 0 <= k < b else -1
+                    v = row[t]
+                    k = np.int64(np.floor((v - lo) * f))
+                    k = b - 1 if (k == b and v == hi) else k  # the top edge: the last bin
+                    cells[t] = k if (k >= 0 and k < b) else _OUTSIDE
             for h in range(m):
+                first = cell[axes[h, 0]]
+                for t in range(w):
+                    index[t] = first[t]
+                for d in range(1, dims[h]):
+                    b, cells = axis_bins[axes[h, d]], cell[axes[h, d]]
+                    for t in range(w):
+                        index[t] = index[t] * b + cells[t]
                 o = offsets[h]
                 for t in range(w):
-                    index = 0
-                    for d in range(dims[h]):
-                        k = cell[axes[h, d], t]
-                        if k < 0:
-                            index = -1
-                            break
-                        index = index * axis_bins[axes[h, d]] + k
-                    if index >= 0:
-                        out[chunk, o + index] += 1.0
-    return out.sum(axis=0)
+                    if index[t] >= 0:
+                        out[chunk, o + index[t]] += 1
+    return out.sum(axis=0).astype(np.float64)
 
 
 def _edges(lo: float, hi: float, bins: int) -> np.ndarray:

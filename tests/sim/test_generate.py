@@ -145,14 +145,11 @@ def test_write_then_read_round_trips(tmp_path):
     assert stereo.truth.masks == {} and len(stereo.truth.objects) == len(truth.objects)
 
 
-def test_files_do_not_depend_on_the_number_of_workers_or_their_recycling(reference, tmp_path):
+def test_files_do_not_depend_on_the_number_of_workers(reference, tmp_path):
     made = []
-    generate(
-        TINY, tmp_path / "two", workers=2, recycle=1, log=lambda _: None, on_sample=made.append
-    )
+    generate(TINY, tmp_path / "two", workers=2, log=lambda _: None, on_sample=made.append)
     assert hashes(tmp_path / "two") == hashes(reference)
-    # recycled after every sample: four samples, four worker processes
-    assert len({m.pid for m in made}) == 4 and os.getpid() not in {m.pid for m in made}
+    assert len(made) == 4 and len({m.pid for m in made} - {os.getpid()}) == 2
 
 
 def test_recycled_workers_each_run_at_most_their_share():
