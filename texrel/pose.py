@@ -257,7 +257,7 @@ def _turns(scene: Texlets, model: Texlets, rests: np.ndarray) -> np.ndarray:
     Rz = np.zeros((len(angles), 3, 3))
     Rz[:, 0, 0], Rz[:, 0, 1], Rz[:, 1, 0], Rz[:, 1, 1], Rz[:, 2, 2] = c, -s, s, c, 1.0
     R = np.einsum("aij,rjk->arik", Rz, rests).reshape(-1, 3, 3)
-    posed = np.einsum("hij,nj->hni", R, model.pts)
+    posed = model.pts @ R.transpose(0, 2, 1)  # (k, n, 3): batched BLAS, not einsum
     lo, hi = posed.min(axis=1), posed.max(axis=1)
     scene_lo, scene_hi = scene.pts.min(axis=0), scene.pts.max(axis=0)
     T = np.tile(np.eye(4), (len(R), 1, 1))
@@ -270,7 +270,7 @@ def _turns(scene: Texlets, model: Texlets, rests: np.ndarray) -> np.ndarray:
 def _fits(tree: cKDTree, pts: np.ndarray, hypotheses: np.ndarray) -> np.ndarray:
     """Fraction of ``pts`` (world) within the inlier distance of the model
     under each world_from_object hypothesis (k, 4, 4)."""
-    local = np.einsum("hji,hnj->hni", hypotheses[:, :3, :3], pts[None] - hypotheses[:, None, :3, 3])
+    local = (pts[None] - hypotheses[:, None, :3, 3]) @ hypotheses[:, :3, :3]
     dist, _ = tree.query(local.reshape(-1, 3), distance_upper_bound=POSE_INLIER)
     return (dist.reshape(len(hypotheses), -1) <= POSE_INLIER).mean(axis=1)
 

@@ -2,6 +2,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from scipy.spatial import cKDTree
+from scipy.spatial.transform import Rotation
 
 from sim.cell import capture as shoot
 from sim.config import EFFECTS, load_cell
@@ -10,10 +12,10 @@ from sim.placement import Placer
 from sim.render import create_renderer
 from texrel.bop import read_json, read_model_ply
 from texrel.classifier import TexletForest
-from texrel.defaults import UNKNOWN_CONFIDENCE, UNKNOWN_DISTANCE
+from texrel.defaults import POSE_INLIER, POSE_TURN_STEP, UNKNOWN_CONFIDENCE, UNKNOWN_DISTANCE
 from texrel.errors import TexrelError
 from texrel.metrics import pose_errors
-from texrel.pose import estimate, height_error, mesh_cloud
+from texrel.pose import _fits, _turns, estimate, height_error, mesh_cloud
 from texrel.pose_eval import match
 from texrel.recognize import Model, Settings, signature, table_objects
 from texrel.texlets import Texlets
@@ -181,3 +183,34 @@ def test_known_needs_every_open_set_check(obj_id, confidence, novelty, height, k
 
     det = Detection(obj_id, confidence, None, 0.0, 0.0, None, None, {}, False, novelty, height)
     assert det.known is known
+
+
+def test_turn_hypotheses_and_their_fits_equal_a_loop_over_each_one():
+    # the batched hypotheses against their definition, one hypothesis and one point
+    # at a time: each resting orientation turned about the vertical in steps,
+    # centred on the cluster's footprint, its top at the cluster's top
+    rng = np.random.default_rng(3)
+    unit = rng.normal(size=(300, 3))
+    model = Texlets(
+        rng.normal(size=(300, 3)) * 0.03,
+        unit / np.linalg.norm(unit, axis=1)[:, None],
+        rng.random((300, 3)),
+    )
+    scene = Texlets(model.pts[:200] * 1.1 + [0.1, 0.2, 0.05], model.normals[:200], model.rgb[:200])
+    rests = Rotation.random(3, random_state=1).as_matrix()
+    T = _turns(scene, model, rests)
+    steps = round(360 / POSE_TURN_STEP)
+    assert T.shape == (steps * len(rests), 4, 4)
+    lo, hi = scene.pts.min(axis=0), scene.pts.max(axis=0)
+    for h, Th in enumerate(T):
+        turn = Rotation.from_euler("z", (h // len(rests)) * POSE_TURN_STEP, degrees=True)
+        assert np.allclose(Th[:3, :3], turn.as_matrix() @ rests[h % len(rests)], atol=1e-12)
+        posed = np.array([Th[:3, :3] @ q + Th[:3, 3] for q in model.pts])
+        centre = (posed.min(axis=0) + posed.max(axis=0)) / 2
+        assert np.allclose(centre[:2], (lo + hi)[:2] / 2, atol=1e-12)
+        assert abs(posed[:, 2].max() - hi[2]) < 1e-12
+    tree = cKDTree(model.pts)
+    fits = _fits(tree, scene.pts, T)
+    for h, Th in enumerate(T):
+        local = np.array([Th[:3, :3].T @ (q - Th[:3, 3]) for q in scene.pts])
+        assert fits[h] == np.mean(tree.query(local)[0] <= POSE_INLIER)
