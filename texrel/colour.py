@@ -396,13 +396,17 @@ def chart_offset(rgb: np.ndarray, uv: np.ndarray, half_patch: np.ndarray) -> np.
 def _boxes(rgb: np.ndarray, centres: np.ndarray, half: np.ndarray):
     """Per-channel sums and sums of squares (S, 24, 3) and pixel counts
     (S, 24) of the windows of half-width ``half`` (24,) around ``centres``
-    (S, 24, 2), clipped to the image, from integral images."""
+    (S, 24, 2), clipped to the image, from integral images of the part of
+    the image the windows cover (the sums are whole numbers: exact either way)."""
     import cv2
 
     h, w = rgb.shape[:2]
     u, v = centres[..., 0], centres[..., 1]
     v0, v1 = np.clip(v - half, 0, h), np.clip(v + half + 1, 0, h)
     u0, u1 = np.clip(u - half, 0, w), np.clip(u + half + 1, 0, w)
-    integral, squared = cv2.integral2(np.ascontiguousarray(rgb), sdepth=cv2.CV_64F)
+    top, left = int(v0.min()), int(u0.min())
+    crop = rgb[top : int(v1.max()), left : int(u1.max())]
+    v0, v1, u0, u1 = v0 - top, v1 - top, u0 - left, u1 - left
+    integral, squared = cv2.integral2(np.ascontiguousarray(crop), sdepth=cv2.CV_64F)
     box = lambda img: img[v1, u1] - img[v0, u1] - img[v1, u0] + img[v0, u0]  # noqa: E731
     return box(integral), box(squared), np.maximum((v1 - v0) * (u1 - u0), 1)

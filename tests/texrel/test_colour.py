@@ -7,6 +7,7 @@ from texrel.camera import Camera, look_at
 from texrel.capture import CheckerGeometry, View
 from texrel.colour import (
     CALIBRATIONS,
+    _boxes,
     calibrate,
     calibration_from_params,
     chart_offset,
@@ -99,6 +100,22 @@ def test_calibration_rejects_bad_patches():
             fit(np.full((24, 3), 80.0))
     with pytest.raises(TexrelError, match="calibration must be one of"):
         calibrate(reference_srgb8(), "gamma")
+
+
+def test_window_sums_equal_summing_each_window():
+    rng = np.random.default_rng(2)
+    rgb = rng.integers(0, 256, (480, 640, 3), dtype=np.uint8)
+    centres = rng.integers(-5, 650, (7, 24, 2))  # some windows cut by the border
+    half = rng.integers(1, 12, 24)
+    sums, squares, n = _boxes(rgb, centres, half)
+    for s in range(7):
+        for k in range(24):
+            (u, v), r = centres[s, k], half[k]
+            window = rgb[max(v - r, 0) : max(v + r + 1, 0), max(u - r, 0) : max(u + r + 1, 0)]
+            window = window.reshape(-1, 3).astype(np.float64)
+            assert np.array_equal(sums[s, k], window.sum(axis=0))
+            assert np.array_equal(squares[s, k], (window**2).sum(axis=0))
+            assert n[s, k] == max(len(window), 1)
 
 
 def test_read_patches_averages_each_patch_and_refuses_an_unseen_checker():
