@@ -15,7 +15,7 @@ import sys
 from pathlib import Path
 
 from sim.defaults import RECYCLE_AFTER
-from texrel.cli import add_verb
+from texrel.cli import add_verb, id_ranges
 
 __all__ = ["DEFAULT_OBJECTS", "DEFAULT_SCENE", "register"]
 
@@ -107,24 +107,9 @@ def _objects_export(args) -> int:
     return 0
 
 
-def _ids(text: str) -> tuple[int, ...]:
-    """``1-20,25`` -> (1, ..., 20, 25)."""
-    out = []
-    for part in text.split(","):
-        lo, _, hi = part.strip().partition("-")
-        try:
-            a, b = int(lo), int(hi or lo)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"bad id range {part!r} (use e.g. 1-20,25)") from None
-        if a < 1 or b < a:
-            raise argparse.ArgumentTypeError(f"bad id range {part!r}")
-        out += range(a, b + 1)
-    return tuple(out)
-
-
 def _range(text: str) -> tuple[int, int]:
     """``3-6`` -> (3, 6)."""
-    ids = _ids(text)
+    ids = id_ranges(text)
     return ids[0], ids[-1]
 
 
@@ -335,7 +320,7 @@ def register(verbs) -> None:
         gen.add_argument("--lighting", default="standard,dark,bright", help="comma-separated")
         gen.add_argument("--seed", type=int, default=0, help="dataset seed (default 0)")
         gen.add_argument("--out", type=Path, required=True, help="dataset folder")
-        gen.add_argument("--objects-subset", type=_ids, metavar="IDS", help="e.g. 1-20,25")
+        gen.add_argument("--objects-subset", type=id_ranges, metavar="IDS", help="e.g. 1-20,25")
         gen.add_argument("--backend", default="raycast", help="raycast | pybullet | mitsuba")
         gen.add_argument("--workers", type=int, default=1, help="parallel workers (default 1)")
         gen.add_argument("--executor", default="local", help="local (processes) or ray")

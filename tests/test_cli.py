@@ -268,6 +268,10 @@ def test_train_evaluate_recognize(tmp_path, capsys):
         == 0
     )
     assert "trained on 4 samples of 2 objects" in capsys.readouterr().out
+    one = tmp_path / "one.npz"
+    argv = ["train", "--data", str(data), "--out", str(one), "--lighting", "standard"]
+    assert main([*argv, "--objects", "4"]) == 0
+    assert "trained on 2 samples of 1 objects" in capsys.readouterr().out
     assert (
         main(
             [

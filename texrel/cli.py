@@ -20,7 +20,7 @@ from pathlib import Path
 from texrel.defaults import CALIBRATION, SEGMENTATION, SEGMENTATIONS, SIGNATURE
 from texrel.errors import TexrelError
 
-__all__ = ["add_verb", "main"]
+__all__ = ["add_verb", "id_ranges", "main"]
 
 VERB_PLUGINS = "texrel.verbs"  # entry point group of the verbs other packages add
 
@@ -34,6 +34,21 @@ def _settings(args):
     views = tuple(v.strip() for v in (args.views or "").split(",") if v.strip())
     spec = PRESETS[args.features]
     return Settings(args.sensor, views, not args.no_calibration, spec, args.calibration)
+
+
+def id_ranges(text: str) -> tuple[int, ...]:
+    """``1-20,25`` -> (1, ..., 20, 25)."""
+    out = []
+    for part in text.split(","):
+        lo, _, hi = part.strip().partition("-")
+        try:
+            a, b = int(lo), int(hi or lo)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"bad id range {part!r} (use e.g. 1-20,25)") from None
+        if a < 1 or b < a:
+            raise argparse.ArgumentTypeError(f"bad id range {part!r}")
+        out += range(a, b + 1)
+    return tuple(out)
 
 
 def _names(text):
@@ -57,6 +72,7 @@ def _train(args) -> int:
         log=lambda line: print(line, file=sys.stderr),
         keep_clouds=True,
         jobs=args.jobs,
+        objects=args.objects,
     )
     model = train(feats["X"], feats["y"], settings, args.seed, feats["clouds"], feats["poses"])
     model.save(args.out)
@@ -315,6 +331,9 @@ def _parser() -> argparse.ArgumentParser:
     tr.add_argument("--calibration", choices=("linear", "paper"), default=CALIBRATION)
     tr.add_argument("--lighting", help="train on these presets only, e.g. standard,dark")
     tr.add_argument("--samples-per-object", type=int, help="images per object (default all)")
+    tr.add_argument(
+        "--objects", type=id_ranges, metavar="IDS", help="train on these objects only, e.g. 1-20"
+    )
     tr.add_argument("--seed", type=int, default=0)
     tr.add_argument("--jobs", type=int, default=1, help="feature extraction processes")
 

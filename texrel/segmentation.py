@@ -18,7 +18,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
+import texrel.jit  # noqa: F401  (numba's threading layer)
 from texrel.camera import invert_pose
 from texrel.capture import Capture
 from texrel.colour import srgb_to_lab
@@ -67,6 +69,36 @@ class Cluster:
     size: int
 
 
+@njit(cache=True, fastmath=True)
+def _plane_inliers(probe, normals, offsets, limit):
+    """(k,) int64: for each plane ``normals[h] · p + offsets[h] = 0``, how many
+    of the points ``probe`` (3, n) lie within ``limit`` of it (one pass per
+    plane, no (n, k) table of distances)."""
+    counts = np.zeros(len(normals), np.int64)
+    x, y, z = probe[0], probe[1], probe[2]
+    for h in range(len(normals)):
+        a, b, c, d = normals[h, 0], normals[h, 1], normals[h, 2], offsets[h]
+        k = 0
+        for i in range(len(x)):
+            k += abs(x[i] * a + y[i] * b + z[i] * c + d) <= limit
+        counts[h] = k
+    return counts
+
+
+@njit(cache=True)  # no fastmath: NaN (no depth) must compare False
+def _above(cloud, normal, d, clearance):
+    """Indices of the points of ``cloud`` (n, 3) farther than ``clearance``
+    above the plane ``normal · p + d = 0``, in one pass."""
+    out = np.empty(len(cloud), np.int64)
+    k = 0
+    a, b, c = normal[0], normal[1], normal[2]
+    for i in range(len(cloud)):
+        if cloud[i, 0] * a + cloud[i, 1] * b + cloud[i, 2] * c + d > clearance:
+            out[k] = i
+            k += 1
+    return out[:k]
+
+
 def fit_plane(pts: np.ndarray, rng: np.random.Generator) -> tuple[np.ndarray, float]:
     """The dominant plane of a point set by RANSAC, refined by least squares.
 
@@ -92,11 +124,7 @@ def fit_plane(pts: np.ndarray, rng: np.random.Generator) -> tuple[np.ndarray, fl
     ok = length > 1e-12
     normals, a = normals[ok] / length[ok, None], a[ok]
     offsets = -np.einsum("ij,ij->i", normals, a)
-    # distances in float32 (sub-micrometre at table range), in place: the
-    # (probe points, hypotheses) table is the bulk of the cost
-    dist = probe.astype(np.float32) @ normals.T.astype(np.float32)
-    dist += offsets.astype(np.float32)
-    inliers = (np.abs(dist, out=dist) <= PLANE_DISTANCE).sum(axis=0)
+    inliers = _plane_inliers(np.ascontiguousarray(probe.T), normals, offsets, PLANE_DISTANCE)
     best = int(np.argmax(inliers))
     near = np.abs(pts @ normals[best] + offsets[best]) <= PLANE_DISTANCE
     centre = pts[near].mean(axis=0)
@@ -382,8 +410,7 @@ def segment(
         normal, d = fit_plane(sample, np.random.default_rng([seed, k]))
         if normal[2] < 0:  # the table's normal points up, towards the cameras
             normal, d = -normal, -d
-        with np.errstate(invalid="ignore"):
-            index = np.flatnonzero(cloud @ normal + d > TABLE_CLEARANCE)  # NaN is never above
+        index = _above(cloud, normal, d, TABLE_CLEARANCE)
         if capture.checker is not None:  # the chart lies on the table: not an object
             index = index[~_on_checker(cloud[index], capture.checker)]
         if crop is not None:

@@ -28,13 +28,22 @@ __all__ = ["NO_OBJECT", "evaluate", "extract_features", "sample_features", "sele
 NO_OBJECT = 0  # the confusion matrix's label for "no object found" (BOP ids start at 1)
 
 
-def select(dataset: BopDataset, lighting=None, per_object: int | None = None, seed: int = 0):
+def select(
+    dataset: BopDataset,
+    lighting=None,
+    per_object: int | None = None,
+    seed: int = 0,
+    objects=None,
+):
     """(scene_id, im_id) of the images kept: under ``lighting`` (any when
-    None), at most ``per_object`` per scene, drawn with ``seed``."""
+    None), of the ``objects`` ids only (any when None), at most
+    ``per_object`` per scene, drawn with ``seed``."""
     rng = np.random.default_rng(seed)
     chosen = []
     for scene_id in dataset.scene_ids():
         images = dataset.image_ids(scene_id)
+        if objects is not None:
+            images = [i for i in images if set(dataset.obj_ids(scene_id, i)) <= set(objects)]
         if lighting is not None:
             images = [i for i in images if dataset.read_lighting(scene_id, i) in lighting]
         if per_object is not None and len(images) > per_object:
@@ -70,6 +79,7 @@ def extract_features(
     log=None,
     keep_clouds: bool = False,
     jobs: int = 1,
+    objects=None,
 ) -> dict:
     """Signatures of the dataset's single-object samples.
 
@@ -88,6 +98,8 @@ def extract_features(
         pose references, see :mod:`texrel.clouds`).
     jobs : int
         Worker processes (the result does not depend on it).
+    objects : collection of int, optional
+        Keep only samples of these object ids.
 
     Returns
     -------
@@ -98,7 +110,7 @@ def extract_features(
     ``clouds``), and is counted in ``missed``: training skips it, evaluation
     counts it as a wrong answer.
     """
-    chosen = select(dataset, lighting, per_object, seed)
+    chosen = select(dataset, lighting, per_object, seed, objects)
     t0 = time.perf_counter()
     jobs_ = [(dataset.root, dataset.split, settings, s, i, keep_clouds) for s, i in chosen]
     if jobs > 1:
@@ -108,7 +120,7 @@ def extract_features(
     else:
         results = list(_logged(map(_work, jobs_), log))
     if not chosen:
-        raise TexrelError(f"{dataset.folder}: no samples (check --lighting)")
+        raise TexrelError(f"{dataset.folder}: no samples (check --lighting and --objects)")
     none = np.full(settings.spec.size, np.nan)
     out = {
         "X": np.array([none if r[1] is None else r[1] for r in results]),

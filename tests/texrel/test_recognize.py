@@ -15,7 +15,10 @@ from texrel.classifier import TexletForest
 from texrel.errors import TexrelError
 from texrel.recognize import Model, Recognition, Settings, describe, load_model, texlets_of
 from texrel.segmentation import (
+    _above,
+    _plane_inliers,
     cluster_labels,
+    fit_plane,
     over_workspace,
     segment,
     segmentation_scores,
@@ -277,3 +280,32 @@ def test_colour_regions_keep_a_shaded_one_coloured_object_whole_and_noise_out():
     labels = split_labels(pts, rgb, np.r_[np.zeros(len(pts) - 1, int), -1])
     assert labels[-1] == -1
     assert len(set(labels[:-1])) == 1 and labels[0] >= 0
+
+
+def test_plane_inlier_counts_and_points_above_equal_numpy():
+    rng = np.random.default_rng(5)
+    cloud = rng.normal(size=(5000, 3)) * 0.2
+    cloud[rng.random(5000) < 0.1] = np.nan  # pixels without depth
+    normals = rng.normal(size=(40, 3))
+    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+    offsets = rng.normal(size=40) * 0.05
+    finite = cloud[np.isfinite(cloud[:, 0])]
+    counts = _plane_inliers(np.ascontiguousarray(finite.T), normals, offsets, 0.01)
+    ref = (np.abs(finite @ normals.T + offsets) <= 0.01).sum(axis=0)
+    assert np.array_equal(counts, ref)
+    with np.errstate(invalid="ignore"):
+        above = np.flatnonzero(cloud @ normals[0] + offsets[0] > 0.005)
+    assert np.array_equal(_above(cloud, normals[0], offsets[0], 0.005), above)
+
+
+def test_the_plane_fit_finds_a_tilted_table_under_clutter():
+    rng = np.random.default_rng(6)
+    xy = rng.uniform(-0.4, 0.4, (20000, 2))
+    table = np.column_stack([xy, 0.02 * xy[:, 0] - 0.01 * xy[:, 1] + 0.003])
+    table[:, 2] += rng.normal(0, 0.001, len(table))  # 1 mm noise
+    clutter = np.column_stack([rng.uniform(-0.2, 0.2, (8000, 2)), rng.uniform(0.01, 0.2, 8000)])
+    normal, d = fit_plane(np.vstack([table, clutter]), np.random.default_rng(0))
+    truth = np.array([-0.02, 0.01, 1.0]) / np.linalg.norm([-0.02, 0.01, 1.0])
+    normal, d = (normal, d) if normal[2] > 0 else (-normal, -d)
+    assert np.degrees(np.arccos(min(1.0, normal @ truth))) < 0.2
+    assert abs(d + 0.003 * truth[2]) < 5e-4  # the plane passes 3 mm up at the origin
