@@ -13,7 +13,7 @@ from functools import lru_cache
 
 import cv2
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 import texrel.jit  # noqa: F401  (numba's threading layer)
 from texrel.defaults import ROTATION_TOL
@@ -138,13 +138,14 @@ def _pixel_rays(K: bytes, R: bytes, width: int, height: int, dtype: str) -> np.n
     return rays
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, parallel=True)
 def _lift_rays(origin, rays, depth):
-    """(H, W, 3) points origin + rays · depth: one pass, none of numpy's
-    (H, W, 3) temporaries (the same float64 operations, so the same values)."""
+    """(H, W, 3) points origin + rays · depth: one pass over the rows in
+    parallel, none of numpy's (H, W, 3) temporaries (the same float64
+    operations, so the same values)."""
     h, w = depth.shape
     out = np.empty((h, w, 3))
-    for i in range(h):
+    for i in prange(h):
         for j in range(w):
             z = np.float64(depth[i, j])
             for k in range(3):
