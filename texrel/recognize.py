@@ -20,7 +20,9 @@ from functools import cached_property
 from pathlib import Path
 
 import numpy as np
+from numba import njit
 
+import texrel.jit  # noqa: F401  (numba's threading layer)
 from texrel.bop import write_bytes
 from texrel.capture import Capture, View
 from texrel.classifier import TexletForest
@@ -292,6 +294,19 @@ class Recognition:
     candidates: tuple[tuple[int, float], ...]
 
 
+@njit(cache=True)  # no fastmath: a NaN feature goes right, as in scikit-learn
+def _tree_votes(X, left, right, feature, threshold, leaf, roots, classes):
+    """(n, classes) votes of the trees packed by :attr:`Model._packed`."""
+    out = np.zeros((len(X), classes), np.int64)
+    for s in range(len(X)):
+        for root in roots:
+            node = root
+            while left[node] >= 0:
+                node = left[node] if X[s, feature[node]] <= threshold[node] else right[node]
+            out[s, leaf[node]] += 1
+    return out
+
+
 class Model:
     """A trained recogniser: settings plus the forest's trees as node arrays."""
 
@@ -324,22 +339,29 @@ class Model:
             )
         return Model(settings, forest.classes_, trees, references)
 
+    @cached_property
+    def _packed(self) -> tuple[np.ndarray, ...]:
+        """The trees' node tables end to end (children as indices into them)
+        and each tree's root."""
+        sizes = [len(t["left"]) for t in self.trees]
+        roots = np.concatenate([[0], np.cumsum(sizes)[:-1]]).astype(np.int64)
+        children = [
+            np.concatenate(
+                [
+                    np.where(t[key] >= 0, t[key] + r, -1)
+                    for t, r in zip(self.trees, roots, strict=True)
+                ]
+            )
+            for key in ("left", "right")
+        ]
+        rest = [np.concatenate([t[key] for t in self.trees]) for key in ("feature", "threshold")]
+        leaf = np.concatenate([t["leaf"] for t in self.trees])
+        return (*children, *rest, leaf, roots)
+
     def votes(self, X: np.ndarray) -> np.ndarray:
         """(n, C) tree votes, the same as the forest's."""
-        X = np.atleast_2d(np.asarray(X, np.float64))
-        out = np.zeros((len(X), len(self.classes)), np.int64)
-        rows = np.arange(len(X))
-        for t in self.trees:
-            node = np.zeros(len(X), np.int64)
-            while True:
-                inner = t["left"][node] >= 0
-                if not inner.any():
-                    break
-                f = np.where(inner, t["feature"][node], 0)
-                go_left = X[rows, f] <= t["threshold"][node]
-                node = np.where(inner, np.where(go_left, t["left"][node], t["right"][node]), node)
-            out[rows, t["leaf"][node]] += 1
-        return out
+        X = np.ascontiguousarray(np.atleast_2d(np.asarray(X, np.float64)))
+        return _tree_votes(X, *self._packed, len(self.classes))
 
     def classify(self, x: np.ndarray | None, threshold: float = CANDIDATE_THRESHOLD) -> Recognition:
         """Identify a signature; None (no object) gives the "no object" result."""

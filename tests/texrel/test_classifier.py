@@ -100,3 +100,13 @@ def test_a_sample_without_an_object_is_left_out_of_training_and_wrong_in_evaluat
     assert scores["top_k_accuracy"] == pytest.approx(0.9)
     column = scores["labels"].index(NO_OBJECT)
     assert sum(row[column] for row in scores["confusion"]) == 12
+
+
+def test_model_votes_equal_the_forests(blobs):
+    # the compiled traversal of the packed node tables against scikit-learn's own
+    X, y = blobs
+    forest = TexletForest(random_state=3).fit(X, y)
+    model = Model.from_forest(Settings(), forest)
+    shifted = X + np.random.default_rng(4).normal(size=X.shape)  # off the training points too
+    for Z in (X, shifted):
+        assert np.array_equal(model.votes(Z), np.rint(forest.predict_proba(Z) * 100))
