@@ -277,14 +277,15 @@ def test_other_arguments_are_refused_unless_overwrite(reference, tmp_path):
 
 def test_ray_on_two_nodes_without_a_shared_disk_gives_the_same_files(reference, tmp_path):
     cluster_utils = pytest.importorskip("ray.cluster_utils")
-    # a head that runs no task and two worker nodes, each staging in its own folder;
-    # the workers are never told where the dataset is: their samples come back
+    # two nodes of one CPU, each staging in its own folder; the workers are never
+    # told where the dataset is: their samples come back
     nodes = [tmp_path / f"node{i}" for i in range(2)]
-    cluster = cluster_utils.Cluster(initialize_head=True, head_node_args={"num_cpus": 0})
+    for folder in nodes:
+        folder.mkdir()
+    head, other = ({"num_cpus": 1, "env_vars": {"TMPDIR": str(f)}} for f in nodes)
+    cluster = cluster_utils.Cluster(initialize_head=True, head_node_args=head)
     try:
-        for folder in nodes:
-            folder.mkdir()
-            cluster.add_node(num_cpus=1, env_vars={"TMPDIR": str(folder)})
+        cluster.add_node(**other)
         cluster.wait_for_nodes()
         made = []
         out = tmp_path / "ray"
