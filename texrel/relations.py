@@ -107,8 +107,8 @@ def _histograms(
     """Pair counts of every histogram. For each texlet i, the relations
     ``codes`` to every j > i are computed into rows, binned once per axis (a
     (relation, bins) pair shared by the histograms using it), combined into
-    each histogram's bin index, all in branch-free loops the compiler
-    vectorises, and only then counted."""
+    each histogram's bin index, each a branch-free loop over the row, and
+    only then counted."""
     n, m, count = P.shape[1], len(dims), len(axis_codes)
     factor = np.zeros(count)  # bins per unit of each axis
     for a in range(count):
