@@ -33,8 +33,8 @@ def main():
     parser.add_argument("--out", type=Path, help="keep the dataset here")
     args = parser.parse_args()
     lighting = tuple(args.lighting.split(","))
-    if args.per_object < 1 or args.per_object * 100 < 200:
-        parser.error(f"--per-object must give >= 200 samples, got {args.per_object}")
+    if args.per_object < 2:
+        parser.error(f"--per-object must be >= 2 (200 samples), got {args.per_object}")
     if args.recycle < 1:
         parser.error(f"--recycle must be >= 1, got {args.recycle}")
     config = GenerateConfig(

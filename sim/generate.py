@@ -630,7 +630,7 @@ def merge_shards(shards, out, overwrite: bool = False) -> dict:
             files.setdefault(rel, path)
     _prepare(out, manifests[0], overwrite)
     entries = [r for r in files if r.parent.name == SAMPLES]
-    for rel in sorted(files, key=lambda r: r in entries):  # a sample's entry goes last
+    for rel in sorted(files, key=lambda r: r.parent.name == SAMPLES):  # entries go last
         target = out / rel
         target.parent.mkdir(parents=True, exist_ok=True)
         shutil.copyfile(files[rel], target)
