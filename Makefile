@@ -4,12 +4,13 @@ PYTHON ?= python3
 VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
+JIT := $(VENV)/.compiled
 # open3d needs libusb at import; mitsuba's LLVM variant needs LLVM 19.
 DEBS := libusb-1.0-0 libllvm19
 
 .PHONY: setup debs demo test lint bench realism
 
-setup: debs $(STAMP)
+setup: debs $(STAMP) $(JIT)
 
 debs:
 	@missing=$$(for p in $(DEBS); do \
@@ -26,6 +27,12 @@ $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
 	$(PY) -m pip install -q -e '.[dev,ray]'
+	touch $@
+
+# numba kernels compiled once into their cache (sim/warmup.py), again after
+# any source change: not in every process that first calls them.
+$(JIT): $(STAMP) $(wildcard texrel/*.py sim/*.py sim/*/*.py)
+	$(PY) -m sim.warmup
 	touch $@
 
 # The main job on the default cell: check it, generate 20 objects x 9 samples
