@@ -14,9 +14,10 @@ once; the ordered pairs of the paper give the same normalised histograms.
 Pairs are binned on the fly by a compiled kernel, never stored. A 1-D
 histogram of a colour relation needs no pair at all: a pair's mean lies
 below an edge e exactly when c_j < 2e - c_i, so counting, for every texlet,
-the sorted values below each such bound (and, for the hue, the arc of hues
-whose shorter-arc midpoint with it falls in a bin) gives its counts in
-O(n log n) per edge, equal to the pairwise kernel's (tested against it).
+the sorted values below each such bound (one sweep over the sorted values
+per edge) and, for the hue, the arc of hues whose shorter-arc midpoint with
+it falls in a bin (binary searches) gives its counts in O(n) per edge and
+O(n log n) per hue bin, equal to the pairwise kernel's (tested against it).
 """
 
 from __future__ import annotations
@@ -146,17 +147,23 @@ def _histograms(
     return out.sum(axis=0).astype(np.float64)
 
 
-def _edges(lo: float, hi: float, bins: int) -> np.ndarray:
+@njit(cache=True)
+def _edges(lo, hi, bins):
     return lo + (hi - lo) * np.arange(bins + 1) / bins
 
 
-def _mean_counts(values: np.ndarray, lo: float, hi: float, bins: int) -> np.ndarray:
+@njit(cache=True)
+def _mean_counts(values, lo, hi, bins):
     """Unordered pairs i < j per bin of the mean (v_i + v_j) / 2 over [lo, hi]
     (the top edge in the last bin, means outside not counted).
 
+    For each edge e, the ordered pairs (self pairs included) with a mean below
+    it are those with v_j < 2e - v_i; over the sorted values that bound only
+    falls as i rises, so one pointer sweeps down once per edge.
+
     Parameters
     ----------
-    values : (n,) float
+    values : (n,) float64
     lo, hi : float
     bins : int
 
@@ -165,39 +172,46 @@ def _mean_counts(values: np.ndarray, lo: float, hi: float, bins: int) -> np.ndar
     (bins,) float64
     """
     v = np.sort(values)
-    edges = _edges(lo, hi, bins)
-    bound = (2.0 * edges[:, None] - v[None, :]).ravel()
-    below = np.searchsorted(v, bound, "left").reshape(len(edges), -1).sum(axis=1)
-    below[-1] = np.searchsorted(v, bound[-len(v) :], "right").sum()  # the top edge is in
-    self_below = np.searchsorted(v, edges, "left")
-    self_below[-1] = np.searchsorted(v, hi, "right")
-    pairs = (below - self_below) / 2  # ordered pairs i != j, each unordered one twice
+    n, edges = len(v), _edges(lo, hi, bins)
+    pairs = np.empty(bins + 1)
+    for e in range(bins + 1):
+        top = e == bins  # the top edge is in: v_j <= bound
+        below, j = 0, n
+        for i in range(n):
+            bound = 2.0 * edges[e] - v[i]
+            while j > 0 and (v[j - 1] > bound if top else v[j - 1] >= bound):
+                j -= 1
+            below += j
+        own = np.searchsorted(v, hi, side="right") if top else np.searchsorted(v, edges[e])
+        pairs[e] = (below - own) / 2  # ordered pairs i != j, each unordered one twice
     return np.diff(pairs)
 
 
-def _circular_count(sorted_h, start, length, open_start) -> np.ndarray:
-    """How many of ``sorted_h`` (degrees in [0, 360)) lie on the arcs
+@njit(cache=True, inline="always")
+def _circular_count(sorted_h, start, length, open_start):
+    """How many of ``sorted_h`` (degrees in [0, 360)) lie on the arc
     [start, start + length), or (start, start + length) where ``open_start``;
     start in [0, 360), 0 <= length <= 360."""
     end = start + length
-    first = np.where(
-        open_start,
-        np.searchsorted(sorted_h, start, "right"),
-        np.searchsorted(sorted_h, start, "left"),
-    )
-    inside = np.searchsorted(sorted_h, np.minimum(end, 360.0), "left") - first
-    wrapped = np.searchsorted(sorted_h, np.maximum(end - 360.0, 0.0), "left")
-    return np.where(end > 360.0, inside + wrapped, inside)
+    if open_start:
+        first = np.searchsorted(sorted_h, start, side="right")
+    else:
+        first = np.searchsorted(sorted_h, start)
+    inside = np.searchsorted(sorted_h, min(end, 360.0)) - first
+    if end > 360.0:
+        return inside + np.searchsorted(sorted_h, max(end - 360.0, 0.0))
+    return inside
 
 
-def _hue_mean_counts(hues: np.ndarray, bins: int) -> np.ndarray:
+@njit(cache=True)
+def _hue_mean_counts(hues, bins):
     """Unordered pairs per bin of the circular mean of two hues (degrees,
     :func:`_hue_mean`): ``h_i + d / 2`` with d = h_j - h_i wrapped into
     (-180, 180), and for opposite hues the smaller plus 90.
 
     Parameters
     ----------
-    hues : (n,) float, degrees in [0, 360)
+    hues : (n,) float64, degrees in [0, 360)
     bins : int, over [0, 360)
 
     Returns
@@ -205,24 +219,28 @@ def _hue_mean_counts(hues: np.ndarray, bins: int) -> np.ndarray:
     (bins,) float64
     """
     h = np.sort(np.mod(hues, 360.0))
-    width = 360.0 / bins
-    lows = _edges(0.0, 360.0, bins)[:-1]
-    rel = np.mod(lows[None, :] - h[:, None] + 180.0, 360.0) - 180.0  # (n, bins) in [-180, 180)
+    width, lows = 360.0 / bins, _edges(0.0, 360.0, bins)
     counts = np.zeros(bins)
-    for shift in (-360.0, 0.0, 360.0):  # a bin's arc relative to h_i, where it meets (-90, 90)
-        a = np.clip(rel + shift, -90.0, 90.0)
-        b = np.clip(rel + shift + width, -90.0, 90.0)
-        some = b > a
-        # the midpoint lies in [a, b) exactly when d lies in [2a, 2b); d = -180
-        # (an opposite hue) is left to the count below
-        start = np.mod(h[:, None] + 2.0 * a, 360.0)
-        found = _circular_count(h, start[some], 2.0 * (b - a)[some], a[some] == -90.0)
-        self_pair = (2.0 * a[some] <= 0.0) & (0.0 < 2.0 * b[some])
-        np.add.at(counts, np.nonzero(some)[1], found - self_pair)
-    low = h[h < 180.0]
-    opposite = np.searchsorted(h, low + 180.0, "right") - np.searchsorted(h, low + 180.0, "left")
-    where = np.minimum(np.floor((low + 90.0) * (bins / 360.0)).astype(np.int64), bins - 1)
-    return counts / 2 + np.bincount(where, opposite, bins)
+    for i in range(len(h)):
+        for k in range(bins):
+            rel = np.mod(lows[k] - h[i] + 180.0, 360.0) - 180.0  # in [-180, 180)
+            for shift in (-360.0, 0.0, 360.0):
+                # the bin's arc relative to h_i, where it meets (-90, 90): the
+                # midpoint lies in [a, b) exactly when d lies in [2a, 2b); d = -180
+                # (an opposite hue) is left to the count below
+                a = min(max(rel + shift, -90.0), 90.0)
+                b = min(max(rel + shift + width, -90.0), 90.0)
+                if b > a:
+                    start = np.mod(h[i] + 2.0 * a, 360.0)
+                    found = _circular_count(h, start, 2.0 * (b - a), a == -90.0)
+                    counts[k] += found - (2.0 * a <= 0.0 and 0.0 < 2.0 * b)
+    counts /= 2
+    for i in range(len(h)):
+        if h[i] < 180.0:
+            t = h[i] + 180.0
+            opposite = np.searchsorted(h, t, side="right") - np.searchsorted(h, t)
+            counts[min(int(np.floor((h[i] + 90.0) * (bins / 360.0))), bins - 1)] += opposite
+    return counts
 
 
 def _colours(rgb: np.ndarray) -> np.ndarray:
@@ -257,9 +275,10 @@ def relation_histograms(pts, normals, rgb, groups, threads: int | None = None) -
         if len(rel) == 1 and rel[0] in COLOUR_RELATIONS:  # needs no pair (module notes)
             values = colours[:, "LabHSV".index(rel[0])]
             if rel[0] == "H":
-                out[h] = _hue_mean_counts(values, b)
+                out[h] = _hue_mean_counts(np.ascontiguousarray(values), b)
             else:
-                out[h] = _mean_counts(values, *RELATION_RANGES[rel[0]], b)
+                lo, hi = RELATION_RANGES[rel[0]]
+                out[h] = _mean_counts(np.ascontiguousarray(values), float(lo), float(hi), b)
     paired = [h for h in range(len(groups)) if h not in out]
     if paired:
         counts = _pairwise(pts, normals, colours, [groups[h] for h in paired], threads)
