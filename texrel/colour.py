@@ -142,10 +142,15 @@ def srgb_to_hsv(rgb) -> np.ndarray:
     with np.errstate(invalid="ignore", divide="ignore"):
         s = np.where(v > 0, c / v, 0.0)
         r, g, b = np.moveaxis(rgb, -1, 0)
-        h = np.select(
-            [c == 0, v == r, v == g],
-            [0.0, np.mod((g - b) / c, 6.0), (b - r) / c + 2.0],
-            default=(r - g) / c + 4.0,
+        # the first case that holds, as np.select (several times slower here)
+        h = np.where(
+            c == 0,
+            0.0,
+            np.where(
+                v == r,
+                np.mod((g - b) / c, 6.0),
+                np.where(v == g, (b - r) / c + 2.0, (r - g) / c + 4.0),
+            ),
         )
     return np.stack([np.mod(60.0 * h, 360.0), s, v], axis=-1)
 

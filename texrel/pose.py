@@ -257,8 +257,10 @@ def _turns(scene: Texlets, model: Texlets, rests: np.ndarray) -> np.ndarray:
     Rz = np.zeros((len(angles), 3, 3))
     Rz[:, 0, 0], Rz[:, 0, 1], Rz[:, 1, 0], Rz[:, 1, 1], Rz[:, 2, 2] = c, -s, s, c, 1.0
     R = np.einsum("aij,rjk->arik", Rz, rests).reshape(-1, 3, 3)
-    posed = model.pts @ R.transpose(0, 2, 1)  # (k, n, 3): batched BLAS, not einsum
-    lo, hi = posed.min(axis=1), posed.max(axis=1)
+    # every posed coordinate of every hypothesis in one (n, 3k) matrix product:
+    # the same dot products as k small ones, several times faster
+    posed = model.pts @ R.reshape(-1, 3).T
+    lo, hi = posed.min(axis=0).reshape(-1, 3), posed.max(axis=0).reshape(-1, 3)
     scene_lo, scene_hi = scene.pts.min(axis=0), scene.pts.max(axis=0)
     T = np.tile(np.eye(4), (len(R), 1, 1))
     T[:, :3, :3] = R

@@ -22,6 +22,8 @@ O(n log n) per hue bin, equal to the pairwise kernel's (tested against it).
 
 from __future__ import annotations
 
+from functools import lru_cache
+
 import numpy as np
 from numba import njit, prange
 
@@ -286,13 +288,11 @@ def relation_histograms(pts, normals, rgb, groups, threads: int | None = None) -
     return [out[h] for h in range(len(groups))]
 
 
-def _pairwise(pts, normals, colours, groups, threads):
-    """The pair counts of ``groups`` by the compiled kernel over every pair."""
-    import numba
-
-    P = np.ascontiguousarray(np.asarray(pts, np.float64).T)
-    N = np.ascontiguousarray(np.asarray(normals, np.float64).T)
-    C = np.ascontiguousarray(np.asarray(colours, np.float64).T)
+@lru_cache(maxsize=32)
+def _layout(groups: tuple) -> tuple:
+    """The kernel's arguments that depend on the histograms only (read-only
+    arrays): relation codes, the (relation, bins) axes and each histogram's
+    axes, dimensions and offset into the flat counts."""
     dims = np.array([len(rel) for rel, _ in groups], np.int64)
     axis_list = list(dict.fromkeys((RELATIONS.index(r), b) for rel, b in groups for r in rel))
     axes = np.zeros((len(groups), 3), np.int64)
@@ -301,25 +301,32 @@ def _pairwise(pts, normals, colours, groups, threads):
     bins = np.array([b for _, b in groups], np.int64)
     sizes = bins**dims
     offsets = np.concatenate([[0], np.cumsum(sizes)[:-1]]).astype(np.int64)
-    lows = np.array([RELATION_RANGES[r][0] for r in RELATIONS], np.float64)
-    highs = np.array([RELATION_RANGES[r][1] for r in RELATIONS], np.float64)
-    chunks = threads or numba.get_num_threads() * 4
-    codes = np.array(sorted({c for c, _ in axis_list}), np.int64)
-    flat = _histograms(
-        P,
-        N,
-        C,
-        codes,
+    arrays = (
+        np.array(sorted({c for c, _ in axis_list}), np.int64),
         np.array([c for c, _ in axis_list], np.int64),
         np.array([b for _, b in axis_list], np.int64),
         axes,
         dims,
-        lows,
-        highs,
+        np.array([RELATION_RANGES[r][0] for r in RELATIONS], np.float64),
+        np.array([RELATION_RANGES[r][1] for r in RELATIONS], np.float64),
         offsets,
-        int(sizes.sum()),
-        max(1, min(chunks, P.shape[1])),
     )
+    for a in arrays:
+        a.setflags(write=False)
+    return arrays, int(sizes.sum()), bins.tolist(), dims.tolist(), sizes.tolist()
+
+
+def _pairwise(pts, normals, colours, groups, threads):
+    """The pair counts of ``groups`` by the compiled kernel over every pair."""
+    import numba
+
+    P = np.ascontiguousarray(np.asarray(pts, np.float64).T)
+    N = np.ascontiguousarray(np.asarray(normals, np.float64).T)
+    C = np.ascontiguousarray(np.asarray(colours, np.float64).T)
+    arrays, total, bins, dims, sizes = _layout(tuple((tuple(rel), int(b)) for rel, b in groups))
+    chunks = threads or numba.get_num_threads() * 4
+    flat = _histograms(P, N, C, *arrays, total, max(1, min(chunks, P.shape[1])))
+    offsets = arrays[-1]
     return [
         flat[o : o + s].reshape((b,) * d)
         for o, s, b, d in zip(offsets, sizes, bins, dims, strict=True)
