@@ -10,6 +10,7 @@ histogram is zero outside its range.
 from __future__ import annotations
 
 import numpy as np
+from scipy.ndimage import gaussian_filter1d
 
 from texrel.errors import TexrelError
 
@@ -75,9 +76,7 @@ def gaussian_kernel(sigma: float) -> np.ndarray:
 
 
 def smooth(hist: np.ndarray, sigma: float, batch: bool = False) -> np.ndarray:
-    """Gaussian smoothing of a D-dimensional histogram: along each axis, the
-    sum of the histogram shifted by each kernel offset times its weight
-    (elementwise, so a histogram smooths to the same bits alone or in a batch).
+    """Gaussian smoothing of a D-dimensional histogram.
 
     Parameters
     ----------
@@ -94,16 +93,6 @@ def smooth(hist: np.ndarray, sigma: float, batch: bool = False) -> np.ndarray:
     out = np.asarray(hist, dtype=np.float64)
     if sigma <= 0:
         return out.copy()
-    kernel = gaussian_kernel(sigma)
-    r = len(kernel) // 2
     for axis in range(int(batch), out.ndim):
-        b, lead = out.shape[axis], (slice(None),) * axis
-        acc = np.zeros_like(out)
-        for t, w in enumerate(kernel):
-            s = t - r  # acc[i] += w * out[i + s] wherever i + s is a bin
-            if abs(s) < b:
-                acc[(*lead, slice(max(-s, 0), b - max(s, 0)))] += (
-                    w * out[(*lead, slice(max(s, 0), b + min(s, 0)))]
-                )
-        out = acc
+        out = gaussian_filter1d(out, sigma, axis=axis, mode="constant", truncate=TRUNCATE)
     return out
