@@ -7,7 +7,9 @@ Relation throughput: pairs per second of the default signature for 500,
 exponent of time against texlet count (2 for all pairs); the baseline is
 the pairwise kernel binning every histogram of the signature, colour ones
 included, over every pair (the path the sorted colour counting replaced),
-in the same run. Targets (issue: speed and scale): <= 60 ms per 3-view
+in the same run. Capture to label is also timed whole, as a user calls it:
+``describe`` (undistortion, segmentation, texlets, calibration, signature)
+and the forest's vote. Targets (issue: speed and scale): <= 60 ms per 3-view
 object, capture to label; >= 100 million relation pairs per second on one
 core. A texlet-free pass over the same samples (reading them) is the
 baseline of the per-object time.
@@ -26,7 +28,7 @@ from sim.generate import generate
 from texrel.colour import calibrate, read_patches
 from texrel.dataset import BopDataset
 from texrel.features import DEFAULT
-from texrel.recognize import Settings
+from texrel.recognize import Settings, describe
 from texrel.relations import _colours, _pairwise
 from texrel.segmentation import segment
 from texrel.texlets import extract, fuse
@@ -61,13 +63,16 @@ def main():
         feats = extract_features(data, Settings())
         model = train(feats["X"], feats["y"], Settings())
         stages(samples[0])  # compile
-        times, counts = [], []
+        times, counts, whole = [], [], []
         for s in samples:
             x, n, t = stages(s)
             t0 = time.perf_counter()
             model.votes(x[None])
             times.append((*t, time.perf_counter() - t0))
             counts.append(n)
+            t0 = time.perf_counter()
+            model.classify(describe(s.capture, Settings()))
+            whole.append(time.perf_counter() - t0)
         base = median_time(lambda: [data.read(s.scene_id, s.im_id) for s in samples[:3]], 3) / 3
     med = np.median(np.array(times), axis=0)
     numba.set_num_threads(1)
@@ -95,6 +100,7 @@ def main():
                 "relations_histograms_ms": round(med[2] * 1000, 1),
                 "prediction_ms": round(med[3] * 1000, 2),
                 "total_ms_per_object": round(med.sum() * 1000, 1),
+                "capture_to_label_ms": round(float(np.median(whole)) * 1000, 1),
                 "baseline_read_sample_ms": round(base * 1000, 1),
                 "relation_pairs_per_s_one_core": rates,
                 "baseline_every_pair_kernel_pairs_per_s": paired,
