@@ -1,0 +1,22 @@
+"""Test order: the slowest modules first.
+
+pytest-xdist hands whole modules (``--dist loadfile``) to its two workers in
+collection order; a slow module collected late leaves one worker running it
+alone at the end. Starting the slowest ones first (longest processing time
+first) keeps both busy to the end. The list holds the modules that took a
+minute or more of one worker in a full run; the rest keep their order.
+"""
+
+SLOWEST_FIRST = (
+    "tests/texrel/test_experiment.py",
+    "tests/sim/test_plugin_example.py",
+    "tests/sim/test_generate.py",
+    "tests/test_cli.py",
+    "tests/texrel/test_recognize.py",
+    "tests/sim/test_tables.py",
+)
+
+
+def pytest_collection_modifyitems(items):
+    rank = {path: k for k, path in enumerate(SLOWEST_FIRST)}
+    items.sort(key=lambda item: rank.get(item.nodeid.split("::")[0], len(rank)))
