@@ -17,30 +17,18 @@ ROOT = Path(__file__).parents[2]
 SCENE, OBJECTS = ROOT / "scenes" / "workcell.toml", ROOT / "scenes" / "objects100.toml"
 
 
-def test_tables_hold_separated_objects(tmp_path):
-    config = GenerateConfig(
-        scene=str(SCENE),
-        objects=str(OBJECTS),
-        kind="tables",
-        seed=1,
-        lighting=("standard", "bright"),
-        tables=2,
-        per_table=(2, 3),
-    )
-    assert generate(config, tmp_path / "t", log=lambda _: None)["scenes"] == 2
-    data = BopDataset(tmp_path / "t", "test")
-    samples = list(data)
-    assert [s.scene_id for s in samples] == [0, 1]
-    assert [s.capture.lighting for s in samples] == ["standard", "bright"]
-    for sample in samples:
-        assert 2 <= len(sample.truth.objects) <= 3
-        xy = np.array([o.world_from_object[:2, 3] for o in sample.truth.objects])
-        gaps = np.linalg.norm(xy[:, None] - xy[None], axis=2)[np.triu_indices(len(xy), 1)]
-        assert gaps.min() > 0.03  # separated clusters (§V)
-    # every sensor's amodal masks (BOP's mask_<sensor>) contain its visible ones,
-    # and hold the pixels scene_gt_info counts as the whole silhouette
-    folder = tmp_path / "t" / "test" / "000000"
-    for sensor in data.sensors(0):
+def _tables(root: Path, seed: int, lighting=("standard",), **kw) -> BopDataset:
+    """Tables of the default cell and object set generated into ``root``."""
+    config = GenerateConfig(str(SCENE), str(OBJECTS), "tables", seed, lighting, **kw)
+    generate(config, root, log=lambda _: None)
+    return BopDataset(root, "test")
+
+
+def _amodal_masks_hold_visible_ones(data: BopDataset, scene: int) -> None:
+    """Every sensor's amodal masks (BOP's mask_<sensor>) contain its visible
+    ones, and hold the pixels scene_gt_info counts as the whole silhouette."""
+    folder = data.root / "test" / f"{scene:06d}"
+    for sensor in data.sensors(scene):
         info = json.loads((folder / f"scene_gt_info_{sensor}.json").read_text())["0"]
         for k, entry in enumerate(info):
             visib = read_image(mask_path(folder, sensor, 0, k), False) > 0
@@ -49,20 +37,25 @@ def test_tables_hold_separated_objects(tmp_path):
             assert whole.sum() == entry["px_count_all"] and visib.sum() == entry["px_count_visib"]
 
 
+def test_tables_hold_separated_objects(tmp_path):
+    data = _tables(tmp_path / "t", 1, ("standard", "bright"), tables=2, per_table=(2, 3))
+    samples = list(data)
+    assert [s.scene_id for s in samples] == [0, 1]
+    assert [s.capture.lighting for s in samples] == ["standard", "bright"]
+    for sample in samples:
+        assert 2 <= len(sample.truth.objects) <= 3
+        xy = np.array([o.world_from_object[:2, 3] for o in sample.truth.objects])
+        gaps = np.linalg.norm(xy[:, None] - xy[None], axis=2)[np.triu_indices(len(xy), 1)]
+        assert gaps.min() > 0.03  # separated clusters (§V)
+    for scene in (0, 1):
+        _amodal_masks_hold_visible_ones(data, scene)
+
+
 def test_distractors_come_from_outside_the_subset(tmp_path):
-    config = GenerateConfig(
-        scene=str(SCENE),
-        objects=str(OBJECTS),
-        kind="tables",
-        seed=3,
-        lighting=("standard",),
-        tables=1,
-        per_table=(2, 2),
-        subset=(1, 2, 3, 4, 5),
-        distractors=2,
+    data = _tables(
+        tmp_path / "t", 3, tables=1, per_table=(2, 2), subset=(1, 2, 3, 4, 5), distractors=2
     )
-    generate(config, tmp_path / "t", log=lambda _: None)
-    (sample,) = BopDataset(tmp_path / "t", "test")
+    (sample,) = data
     ids = [o.obj_id for o in sample.truth.objects]
     assert len(ids) == 4 and len(set(ids)) == 4 and sum(i > 5 for i in ids) == 2
     assert all(model_path(tmp_path / "t", i).is_file() for i in ids)
@@ -82,19 +75,8 @@ def _apart(a: trimesh.Trimesh, b: trimesh.Trimesh) -> tuple[float, float]:
 
 @pytest.mark.parametrize("layout", ["touching", "occluding"])
 def test_touching_and_occluding_tables(tmp_path, layout):
-    config = GenerateConfig(
-        scene=str(SCENE),
-        objects=str(OBJECTS),
-        kind="tables",
-        seed=2,
-        lighting=("standard",),
-        tables=2,
-        per_table=(2, 3),
-        layout=layout,
-    )
     root = tmp_path / "t"
-    generate(config, root, log=lambda _: None)
-    data = BopDataset(root, "test")
+    data = _tables(root, 2, tables=2, per_table=(2, 3), layout=layout)
     for scene in (0, 1):
         folder = root / "test" / f"{scene:06d}"
         gt = json.loads((folder / "scene_gt_kinect1.json").read_text())["0"]
@@ -117,11 +99,7 @@ def test_touching_and_occluding_tables(tmp_path, layout):
         else:
             assert min(d for d, _ in apart.values()) > 2.0, apart
             assert min(visib) < 0.7, visib
-        for sensor in data.sensors(scene):
-            for k in range(len(gt)):
-                visible = read_image(mask_path(folder, sensor, 0, k), False) > 0
-                whole = read_image(mask_path(folder, sensor, 0, k, amodal=True), False) > 0
-                assert not (visible & ~whole).any(), (sensor, k)
+        _amodal_masks_hold_visible_ones(data, scene)
 
 
 def _world_meshes(root: Path, folder: Path, sensor: str) -> list[trimesh.Trimesh]:
@@ -143,19 +121,10 @@ def _world_meshes(root: Path, folder: Path, sensor: str) -> list[trimesh.Trimesh
 
 
 def test_pile_tables_rest_objects_on_others(tmp_path):
-    config = GenerateConfig(
-        scene=str(SCENE),
-        objects=str(OBJECTS),
-        kind="tables",
-        seed=4,
-        lighting=("standard",),
-        tables=1,
-        per_table=(3, 3),
-        layout="pile",
-        effects_off=("calibration_error",),  # scene_camera is then the true geometry
-    )
     root = tmp_path / "t"
-    generate(config, root, log=lambda _: None)
+    data = _tables(  # without calibration error scene_camera is the true geometry
+        root, 4, tables=1, per_table=(3, 3), layout="pile", effects_off=("calibration_error",)
+    )
     folder = root / "test" / "000000"
     meshes = _world_meshes(root, folder, "kinect1")
     assert min(m.vertices[:, 2].min() for m in meshes) > -1.0  # nothing sinks into the table
@@ -169,9 +138,4 @@ def test_pile_tables_rest_objects_on_others(tmp_path):
         and min(apart[tuple(sorted((k, j)))][0] for j in range(3) if j != k) <= 2.0  # ... on one
     ]
     assert resting, [m.vertices[:, 2].min() for m in meshes]
-    # every sensor's amodal masks hold its visible ones
-    for sensor in BopDataset(root, "test").sensors(0):
-        for k in range(3):
-            visible = read_image(mask_path(folder, sensor, 0, k), False) > 0
-            whole = read_image(mask_path(folder, sensor, 0, k, amodal=True), False) > 0
-            assert not (visible & ~whole).any(), (sensor, k)
+    _amodal_masks_hold_visible_ones(data, 0)
