@@ -1,5 +1,6 @@
 """What the benchmarks share: the default scene of five placed objects, a
-small generation config and set, an experiment runner and a timer."""
+small generation config and set, an experiment runner and a timer. Every
+benchmark runs texrel's default library threads, as its CLI does."""
 
 import contextlib
 import io
@@ -16,8 +17,11 @@ from sim.objects import load_objects
 from sim.placement import Placer, place_table
 from sim.render import RenderScene, SceneObject
 from texrel.cli import main as texrel
+from texrel.defaults import THREADS
+from texrel.workers import limit_threads
 
 ROOT = Path(__file__).parents[1]
+limit_threads(THREADS)
 IDS = (1, 52, 60, 70, 75)  # block, striped can, printed tray, duck, lego brick
 
 

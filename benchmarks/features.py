@@ -3,7 +3,7 @@
 Per 3-view object of a generated sample: colour calibration, segmentation
 and texlets, relations + histograms, and prediction with a trained model.
 Relation throughput: pairs per second of the default signature for 500,
-1000, 2000 and 4000 texlets on one core (numba set to one thread), and the
+1000, 2000 and 4000 texlets on one core (the default thread), and the
 exponent of time against texlet count (2 for all pairs); the baseline is
 the pairwise kernel binning every histogram of the signature, colour ones
 included, over every pair (the path the sorted colour counting replaced),
@@ -20,7 +20,6 @@ import tempfile
 import time
 from pathlib import Path
 
-import numba
 import numpy as np
 from common import median_time, objects_config
 
@@ -75,7 +74,6 @@ def main():
             whole.append(time.perf_counter() - t0)
         base = median_time(lambda: [data.read(s.scene_id, s.im_id) for s in samples[:3]], 3) / 3
     med = np.median(np.array(times), axis=0)
-    numba.set_num_threads(1)
     rng = np.random.default_rng(0)
     rates, paired, sizes, secs = {}, {}, (500, 1000, 2000, 4000), []
     groups = DEFAULT.groups()

@@ -2,9 +2,9 @@
 
 Texlets (segmentation, texlets and colour calibrations per sample) of a
 small generated set, for the Kinect and the stereo sensor: samples per
-second computed in the calling process (the baseline, libraries on their
-default threads) and by a pool of two workers (one OpenMP, BLAS and numba
-thread each, see ``texrel.workers``), and the ratio. Each pool is started
+second computed in the calling process (the baseline, on texrel's default
+library threads) and by a pool of two workers (one library thread each, see
+``texrel.workers``), and the ratio. Each pool is started
 on a few samples first, so process start-up is not counted.
 """
 

@@ -42,6 +42,7 @@ from sim.defaults import ORPHAN_POLL, RECYCLE_AFTER
 from sim.output import SAMPLES, assemble_scene, pack_sample, unpack_sample, write_sample
 from texrel.bop import read_json, write_json
 from texrel.errors import TexrelError
+from texrel.workers import limit_threads
 
 __all__ = [
     "EXECUTORS",
@@ -250,20 +251,14 @@ class Worker:
         from sim.placement import Placer
         from sim.render import create_renderer
 
-        if threads:
-            import numba
-
-            numba.set_num_threads(threads)
+        if threads:  # the worker's share of the cores, at most its own node's
+            limit_threads(min(threads, len(os.sched_getaffinity(0))))
         self.config = config
         self.cell = load_cell(config.scene).without(config.effects_off)
         self.objects = load_objects(config.objects)
         options = {"threads": threads} if threads and config.backend == "raycast" else {}
         self.renderer = create_renderer(config.backend, **options)
         self.placer = Placer()
-        if threads:  # OpenMP and BLAS, loaded by now, get the worker's share of the cores too
-            from threadpoolctl import threadpool_limits
-
-            threadpool_limits(threads)
 
     def specs(self, task: Task, rng: np.random.Generator):
         if task.obj_ids:

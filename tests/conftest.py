@@ -1,4 +1,5 @@
-"""Test order: the slowest modules first.
+"""Test processes run texrel's default library threads, as its CLI does;
+test order: the slowest modules first.
 
 pytest-xdist hands whole modules (``--dist loadfile``) to its two workers in
 collection order (``--no-loadscope-reorder``: by default it orders them by
@@ -8,6 +9,9 @@ Starting the slowest ones first (longest processing time first) keeps both
 busy to the end. The list holds the modules that took a
 minute or more of one worker in a full run; the rest keep their order.
 """
+
+from texrel.defaults import THREADS
+from texrel.workers import limit_threads
 
 SLOWEST_FIRST = (
     "tests/texrel/test_experiment.py",
@@ -22,3 +26,7 @@ SLOWEST_FIRST = (
 def pytest_collection_modifyitems(items):
     rank = {path: k for k, path in enumerate(SLOWEST_FIRST)}
     items.sort(key=lambda item: rank.get(item.nodeid.split("::")[0], len(rank)))
+
+
+def pytest_configure(config):
+    limit_threads(THREADS)

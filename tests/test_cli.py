@@ -1,4 +1,5 @@
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -40,6 +41,24 @@ def test_a_bad_file_gives_one_line_and_exit_2(tmp_path):
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and "Traceback" not in result.stderr
     assert f"{path}: heads[0].kinect.fx: must be > 0, got 0.0" in lines[0]
+
+
+def test_threads_beyond_the_cpus_give_one_line_and_exit_2(tmp_path):
+    cpus = len(os.sched_getaffinity(0))
+    result = run(
+        "--threads",
+        str(cpus + 1),
+        "train",
+        "--data",
+        str(tmp_path),
+        "--out",
+        str(tmp_path / "m.npz"),
+    )
+    assert result.returncode == 2 and result.stdout == ""
+    assert result.stderr.strip() == (
+        f"texrel train: error: threads {cpus + 1}: must be 1 to {cpus}, the CPUs of this process"
+    )
+    assert not (tmp_path / "m.npz").exists()
 
 
 @pytest.mark.parametrize("args", [["--help"], ["check-cell", "--help"]])

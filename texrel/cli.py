@@ -17,8 +17,9 @@ import sys
 from importlib.metadata import entry_points
 from pathlib import Path
 
-from texrel.defaults import CALIBRATION, SEGMENTATION, SEGMENTATIONS, SIGNATURE
+from texrel.defaults import CALIBRATION, SEGMENTATION, SEGMENTATIONS, SIGNATURE, THREADS
 from texrel.errors import TexrelError
+from texrel.workers import limit_threads
 
 __all__ = ["add_verb", "id_ranges", "main"]
 
@@ -320,6 +321,12 @@ def _parser() -> argparse.ArgumentParser:
         description="Multi-view object instance recognition and pose estimation, "
         "with a simulated robot work cell.",
     )
+    parser.add_argument(
+        "--threads",
+        type=int,
+        default=THREADS,
+        help=f"library threads of this process (default {THREADS}; worker processes run one each)",
+    )
     verbs = parser.add_subparsers(dest="verb", metavar="VERB", required=True)
     tr = add_verb(verbs, "train", _train)
     _add_dataset(tr, "train")
@@ -405,6 +412,7 @@ def main(argv: list[str] | None = None) -> int:
     """Run the CLI; returns the exit status."""
     args = _parser().parse_args(argv)
     try:
+        limit_threads(args.threads)
         return args.run(args)
     except TexrelError as exc:
         print(f"texrel {args.verb}: error: {exc}", file=sys.stderr)

@@ -75,6 +75,7 @@ __all__ = [
     "TEXLET_MIN_POINTS",
     "TEXLET_RADIUS",
     "TEXLET_STRIDE",
+    "THREADS",
     "TOP_PERCENTILE",
     "UNKNOWN_CONFIDENCE",
     "UNKNOWN_DISTANCE",
@@ -202,3 +203,6 @@ BOP_VSD_DELTA = 15.0  # mm, VSD's visibility tolerance
 BOP_MSPD_PIXELS = tuple(5.0 * k for k in range(1, 11))  # MSPD thresholds for a 640 px image
 BOP_IMAGE_WIDTH = 640  # px, the width the MSPD thresholds are given for
 SYMMETRY_STEP = 0.01  # bop_toolkit's max_sym_disc_step for continuous symmetries
+# Library threads of a texrel process (numba, OpenMP, BLAS, Open3D's TBB;
+# texrel.workers.limit_threads): one, measured faster than two on 2 cores
+THREADS = 1

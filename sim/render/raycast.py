@@ -18,8 +18,7 @@ analytically.
 
 from __future__ import annotations
 
-import os
-
+import numba
 import numpy as np
 import open3d as o3d
 from scipy.spatial import ConvexHull
@@ -33,10 +32,6 @@ from texrel.camera import Camera
 
 __all__ = ["RaycastRenderer"]
 
-# Embree's default thread count follows the host, not this process's CPU
-# affinity, and oversubscribes a small container (4x slower here).
-THREADS = len(os.sched_getaffinity(0))
-
 
 class RaycastRenderer:
     """Raycasting renderer.
@@ -47,14 +42,18 @@ class RaycastRenderer:
         Cast shadow rays (off: every light reaches every surface).
     soft_shadows : int
         Samples per side of each area light; 1 gives hard shadows.
-    threads : int
-        Embree threads (default: the CPUs this process may use).
+    threads : int or None
+        Embree threads; None: numba's limit in this process
+        (:func:`texrel.workers.limit_threads`). Embree's own default follows
+        the host, not this process's CPU affinity, and oversubscribes a small
+        container (4x slower here).
     """
 
     name = "raycast"
 
-    def __init__(self, shadows: bool = True, soft_shadows: int = 1, threads: int = THREADS):
-        self.shadows, self.soft_shadows, self.threads = shadows, int(soft_shadows), int(threads)
+    def __init__(self, shadows: bool = True, soft_shadows: int = 1, threads: int | None = None):
+        self.shadows, self.soft_shadows = shadows, int(soft_shadows)
+        self.threads = int(threads or numba.get_num_threads())
         self._scene: RenderScene | None = None
         self._parts: list[Part] = []
         self._rays: o3d.t.geometry.RaycastingScene | None = None
