@@ -256,8 +256,7 @@ class Worker:
         self.config = config
         self.cell = load_cell(config.scene).without(config.effects_off)
         self.objects = load_objects(config.objects)
-        options = {"threads": threads} if threads and config.backend == "raycast" else {}
-        self.renderer = create_renderer(config.backend, **options)
+        self.renderer = create_renderer(config.backend)  # raycast: on the threads above
         self.placer = Placer()
 
     def specs(self, task: Task, rng: np.random.Generator):
