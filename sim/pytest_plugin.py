@@ -71,7 +71,8 @@ def workcell(request: pytest.FixtureRequest):
     from texrel.errors import TexrelError
 
     config = request.config
-    cache = config.cache.mkdir("texrel") if config.cache is not None else None
+    cache = getattr(config, "cache", None)  # absent under -p no:cacheprovider
+    cache = cache.mkdir("texrel") if cache is not None else None
     try:
         cell = Workcell(*(_path(config, n) for n in _OPTIONS), cache=cache)
     except TexrelError as exc:

@@ -84,3 +84,10 @@ def test_the_cell_comes_from_the_options_and_a_bad_one_is_one_line(pytester):
     result = pytester.runpytest_subprocess("-s")
     result.assert_outcomes(passed=1)
     result.stdout.fnmatch_lines([f"*CELL {pytester.path / 'cells' / 'mine.toml'}"])
+
+
+def test_the_cell_works_without_pytests_cache(pytester):
+    pytester.makepyfile(test_texrel_cell=CELL)
+    result = pytester.runpytest_subprocess("-s", "-p", "no:cacheprovider")
+    result.assert_outcomes(passed=1)
+    result.stdout.fnmatch_lines(["*CELL *workcell.toml"])
