@@ -12,6 +12,7 @@ __all__ = [
     "gather_columns",
     "in_view",
     "ir_mean",
+    "pattern_ratio",
     "raw_signal",
     "structured_light",
     "surface_angle",
@@ -312,4 +313,52 @@ def in_view(pts, n, camera_from_world, centres, K, width, height):
             for c in range(3):
                 facing += n[i, c] * (centres[q, c] - pts[i, c])
             out[q, i] = facing > 0
+    return out
+
+
+@njit(parallel=True, cache=True)
+def pattern_ratio(rays, depth, normals, world_from_camera, reach, centres, own):
+    """(H, W) float32: the other projectors' cos θ / r² at each pixel's surface
+    point over the own projector's; 0 where the own one gives none or
+    nothing is hit.
+
+    Parameters
+    ----------
+    rays : (H, W, 3) float32 camera-frame pixel rays (z = 1).
+    depth : (H, W) float32 planar depth, NaN where nothing is hit.
+    normals : (H, W, 3) float32 camera-frame normals.
+    world_from_camera : (4, 4) float64 camera pose.
+    reach : (m, H, W) bool, which projectors light each pixel's point.
+    centres : (m, 3) float64 projector positions, world; own : int, the unit's own.
+    """
+    h, w = depth.shape
+    R, t = world_from_camera[:3, :3], world_from_camera[:3, 3]
+    out = np.zeros((h, w), np.float32)
+    for i in prange(h):
+        for j in range(w):
+            d = depth[i, j]
+            if not np.isfinite(d):
+                continue
+            lx = np.float32(rays[i, j, 0] * d)
+            ly = np.float32(rays[i, j, 1] * d)
+            lz = np.float32(rays[i, j, 2] * d)
+            nx, ny, nz = normals[i, j, 0], normals[i, j, 1], normals[i, j, 2]
+            px = R[0, 0] * lx + R[0, 1] * ly + R[0, 2] * lz + t[0]
+            py = R[1, 0] * lx + R[1, 1] * ly + R[1, 2] * lz + t[1]
+            pz = R[2, 0] * lx + R[2, 1] * ly + R[2, 2] * lz + t[2]
+            wx = R[0, 0] * nx + R[0, 1] * ny + R[0, 2] * nz
+            wy = R[1, 0] * nx + R[1, 1] * ny + R[1, 2] * nz
+            wz = R[2, 0] * nx + R[2, 1] * ny + R[2, 2] * nz
+            mine, total = 0.0, 0.0
+            for q in range(len(centres)):
+                if not reach[q, i, j]:
+                    continue
+                tx, ty, tz = centres[q, 0] - px, centres[q, 1] - py, centres[q, 2] - pz
+                r2 = tx * tx + ty * ty + tz * tz
+                bright = max(tx * wx + ty * wy + tz * wz, 0.0) / r2**1.5
+                total += bright
+                if q == own:
+                    mine = bright
+            if mine > 0:
+                out[i, j] = (total - mine) / mine
     return out

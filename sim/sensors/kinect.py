@@ -143,23 +143,17 @@ def pattern_ratio(camera: Camera, depth, normals, reach: np.ndarray, centres, ow
     centres : (m, 3) world positions of the projectors.
     own : int or None, the unit's own projector among them.
     """
-    h, w = depth.shape
-    out = np.zeros((h, w), np.float32)
-    hit = np.flatnonzero(np.isfinite(depth.ravel()))
-    if own is None or not len(hit) or len(centres) < 2:
-        return out
-    R = camera.world_from_camera[:3, :3]
-    pts = (_rays(camera).reshape(-1, 3)[hit] * depth.ravel()[hit, None]) @ R.T + camera.centre
-    n = normals.reshape(-1, 3)[hit] @ R.T
-    to = np.asarray(centres)[:, None, :] - pts[None]
-    r2 = np.einsum("mkc,mkc->mk", to, to)
-    bright = np.maximum(np.einsum("mkc,kc->mk", to, n), 0.0) / r2**1.5
-    bright *= reach.reshape(len(centres), -1)[:, hit]
-    mine = bright[own]
-    others = bright.sum(axis=0) - mine
-    with np.errstate(divide="ignore", invalid="ignore"):
-        out.ravel()[hit] = np.where(mine > 0, others / mine, 0.0)
-    return out
+    if own is None or len(centres) < 2:
+        return np.zeros(depth.shape, np.float32)
+    return kern.pattern_ratio(
+        _rays(camera),
+        np.asarray(depth, np.float32),
+        np.asarray(normals, np.float32),
+        camera.world_from_camera.astype(np.float64),
+        np.asarray(reach, bool),
+        np.asarray(centres, np.float64).reshape(-1, 3),
+        int(own),
+    )
 
 
 def kinect_depth(

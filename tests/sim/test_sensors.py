@@ -68,6 +68,26 @@ def plane_depth(cell, z, seed, effects=None, albedo=0.8, step=None, normals=None
     )
 
 
+def test_pattern_ratio_of_a_plane_is_the_closed_form_cos_over_r_squared(cell):
+    # a fronto-parallel plane at 1 m, the own projector at the camera centre,
+    # two others beside it; a point source lights p with n · (c - p) / |c - p|^3
+    cam, _, depth, normals = plane_view(cell, 1.0)
+    centres = np.array([[0.0, 0.0, 0.0], [0.5, 0.0, 0.0], [0.0, -0.3, 0.2]])
+    reach = np.ones((3, 480, 640), bool)
+    reach[1, :, :320] = False  # the first other one lights the right half only
+    reach[0, :100] = False  # the own one misses the top rows
+    ratio = pattern_ratio(cam, depth, normals, reach, centres, 0)
+    v, u = np.mgrid[0:480, 0:640]
+    K = cam.K
+    p = np.stack([(u - K[0, 2]) / K[0, 0], (v - K[1, 2]) / K[1, 1], np.ones(u.shape)], -1)
+    to = centres[:, None, None, :] - p[None]
+    bright = (1.0 - centres[:, 2, None, None]) / np.linalg.norm(to, axis=-1) ** 3 * reach
+    expected = (bright[1] + bright[2]) / np.where(reach[0], bright[0], np.inf)
+    np.testing.assert_allclose(ratio, expected, rtol=1e-5)
+    assert (ratio[:100] == 0).all()
+    assert (pattern_ratio(cam, depth, normals, reach, centres, None) == 0).all()
+
+
 @pytest.mark.parametrize("z", [0.8, 1.2, 1.6, 2.0])
 def test_axial_noise_follows_nguyen_with_the_correlation_window(cell, z):
     # Nguyen, Izadi, Lovell 2012 (quantised Kinect output), with the 9x9 window on
