@@ -4,7 +4,8 @@ Samples per second with 1 and 2 workers (three Kinects and three stereo
 pairs, raycast backend, every file written), and the peak resident memory of
 the generating process. Target (issue: dataset generation): >= 2 samples/s
 with 2 workers, so that the paper-size set (100 objects x 30 samples) takes
-<= 25 minutes. The 1-worker run is the baseline of the speed-up.
+<= 25 minutes. The 1-worker run is the baseline of the speed-up; it runs in
+this process, on texrel's default library threads as the CLI does.
 """
 
 import json
@@ -14,8 +15,11 @@ import time
 from pathlib import Path
 
 from sim.generate import GenerateConfig, generate
+from texrel.defaults import THREADS
+from texrel.workers import limit_threads
 
 ROOT = Path(__file__).parents[1]
+limit_threads(THREADS)
 
 
 def rate(workers: int, samples_per_object: int, objects: tuple[int, ...]) -> float:
