@@ -6,9 +6,11 @@ starve the other workers (two Kinect texlet workers on two cores were 1.4x
 slower with them). The runtimes are numba's, OpenMP and BLAS (through
 threadpoolctl) and the TBB that Open3D's registration runs on; OpenCV keeps
 its threads, which SGBM gains from. On the 2-core machines measured, even a
-lone process is faster on one thread than on two (a capture of the default
-cell 4.3 s against 5.9 s, pose of one object 365 against 528 ms): waking a
-second thread for each small parallel loop costs more than the loop.
+lone process is mostly faster on one thread than on two (one and two in
+turns: pose of one object 363-393 against 446-539 ms, a raycast view 198-207
+against 229-234 ms): waking a second thread for each small parallel loop
+costs more than the loop. Recognition of one capture is the exception, 17 %
+faster on two (README, Speed and scale).
 """
 
 from __future__ import annotations
