@@ -118,40 +118,97 @@ def shadow_rays(pts, n, which, lights, offset):
     return rays
 
 
+@njit(cache=True, fastmath=True, inline="always")
+def _response(i, p, s, varies, point_albedo, const, factor, maps):
+    """What point ``i`` of part ``p`` gives in each channel under a unit
+    light of spectrum ``s`` (see :func:`shade`): three float32."""
+    if varies[p]:
+        a0, a1, a2 = point_albedo[i, 0], point_albedo[i, 1], point_albedo[i, 2]
+        return (
+            a0 * maps[s, 0, 0] + a1 * maps[s, 1, 0] + a2 * maps[s, 2, 0],
+            a0 * maps[s, 0, 1] + a1 * maps[s, 1, 1] + a2 * maps[s, 2, 1],
+            a0 * maps[s, 0, 2] + a1 * maps[s, 1, 2] + a2 * maps[s, 2, 2],
+        )
+    f = factor[i]
+    return const[p, s, 0] * f, const[p, s, 1] * f, const[p, s, 2] * f
+
+
 @njit(parallel=True, cache=True, fastmath=True)
 def shade(
-    pts, n, view, resp, white, spec, shine, lpos, lpower, lspec, lnorm, visible, ambient, aspec
+    pts,
+    n,
+    view,
+    part,
+    const,
+    albedo,
+    varies,
+    point_albedo,
+    factor,
+    maps,
+    spec,
+    shine,
+    lpos,
+    lpower,
+    lspec,
+    lnorm,
+    visible,
+    ambient,
+    aspec,
+    luma,
 ):
     """Ambient + Lambertian + normalised Blinn-Phong signal in a camera's channels.
+
+    A point's response to each light spectrum is its part's (``const``),
+    scaled by the point's ``factor`` (a table's finish), or, on a part
+    coloured on the surface, its own albedo through ``maps``.
 
     Parameters
     ----------
     pts, n, view : (k, 3) float32
-    resp : (k, S, 3) float32, what each point's albedo gives in each channel
-        under a unit light of each spectrum.
-    white : (S, 3) float32, the same for a perfect white (the specular colour).
-    spec, shine : (k,) float32 specular weight and exponent.
+    part : (k,) int64 part of each point.
+    const : (P, S, 3) float32, what each part gives in each channel under a
+        unit light of each spectrum; albedo : (P, 3) float32 the parts' albedo.
+    varies : (P,) bool, parts coloured on the surface (they use ``point_albedo``).
+    point_albedo : (k, 3) float32, the albedo of points on such parts
+        (others are not read).
+    factor : (k,) float32, scales ``const`` and ``albedo`` of the other points.
+    maps : (S, 3, 3) float32, albedo channel to camera channel per spectrum;
+        a perfect white (the specular colour) gives their sums over albedo channels.
+    spec, shine : (P,) float32 specular weight and exponent per part.
     lpos, lnorm : (m, 3) float32 light positions and emitter normals (zero
         for point lights).
     lpower : (m,) float32 radiant intensities (W/sr); lspec : (m,) int64
         their spectra.
     visible : (m, k) bool, each light's visibility from each point.
     ambient : float32 ambient radiance; aspec : int64 its spectrum.
+    luma : (3,) float32 luminance weights of the albedo channels.
 
     Returns
     -------
-    (k, 3) float32 linear signal.
+    (k, 3) float32 linear signal; (k,) float32 luminance of each point's albedo.
     """
-    k, m = len(pts), len(lpos)
+    k, m, S = len(pts), len(lpos), len(maps)
     out = np.empty((k, 3), np.float32)
+    luminance = np.empty(k, np.float32)
+    white = np.zeros((S, 3), np.float32)
+    for s in range(S):
+        for j in range(3):
+            for c in range(3):
+                white[s, c] += maps[s, j, c]
     inv_pi = np.float32(1.0 / np.pi)
     for i in prange(k):
+        p = part[i]
+        if varies[p]:
+            a0, a1, a2 = point_albedo[i, 0], point_albedo[i, 1], point_albedo[i, 2]
+        else:
+            f = factor[i]
+            a0, a1, a2 = albedo[p, 0] * f, albedo[p, 1] * f, albedo[p, 2] * f
+        luminance[i] = a0 * luma[0] + a1 * luma[1] + a2 * luma[2]
         vx, vy, vz = view[i, 0], view[i, 1], view[i, 2]
         vn = 1.0 / np.sqrt(vx * vx + vy * vy + vz * vz)
         vx, vy, vz = vx * vn, vy * vn, vz * vn
-        r = resp[i, aspec, 0] * ambient
-        g = resp[i, aspec, 1] * ambient
-        b = resp[i, aspec, 2] * ambient
+        r, g, b = _response(i, p, aspec, varies, point_albedo, const, factor, maps)
+        r, g, b = r * ambient, g * ambient, b * ambient
         for j in range(m):
             if not visible[j, i]:
                 continue
@@ -170,17 +227,18 @@ def shade(
             e = cos / d2 * lpower[j]
             s = lspec[j]
             blinn = 0.0
-            if spec[i] > 0:
+            if spec[p] > 0:
                 hx, hy, hz = lx + vx, ly + vy, lz + vz
                 hn = 1.0 / np.sqrt(hx * hx + hy * hy + hz * hz)
                 nh = (n[i, 0] * hx + n[i, 1] * hy + n[i, 2] * hz) * hn
                 if nh > 0:
-                    blinn = spec[i] * (shine[i] + 8) / (8 * np.pi) * nh ** shine[i]
-            r += (resp[i, s, 0] * inv_pi + blinn * white[s, 0]) * e
-            g += (resp[i, s, 1] * inv_pi + blinn * white[s, 1]) * e
-            b += (resp[i, s, 2] * inv_pi + blinn * white[s, 2]) * e
+                    blinn = spec[p] * (shine[p] + 8) / (8 * np.pi) * nh ** shine[p]
+            dr, dg, db = _response(i, p, s, varies, point_albedo, const, factor, maps)
+            r += (dr * inv_pi + blinn * white[s, 0]) * e
+            g += (dg * inv_pi + blinn * white[s, 1]) * e
+            b += (db * inv_pi + blinn * white[s, 2]) * e
         out[i, 0], out[i, 1], out[i, 2] = r, g, b
-    return out
+    return out, luminance
 
 
 # Hit parameters beyond every box of a scene (m per unit of ray direction).

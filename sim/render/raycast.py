@@ -27,7 +27,7 @@ from sim.defaults import BOX_MARGIN, LUMA, SHADOW_OFFSET, TABLE_THICKNESS
 from sim.lighting import light_samples
 from sim.render import RenderOutput, RenderScene
 from sim.render import _kernels as K
-from sim.render.scene import Part, albedo_at, part_responses, scene_parts
+from sim.render.scene import Part, albedo_at, finish_at, part_responses, scene_parts
 from texrel.camera import Camera
 
 __all__ = ["RaycastRenderer"]
@@ -74,6 +74,10 @@ class RaycastRenderer:
         self._albedo = np.array([p.mean_albedo for p in self._parts], np.float32)
         self._specular = np.array([p.specular for p in self._parts], np.float32)
         self._shininess = np.array([p.shininess for p in self._parts], np.float32)
+        self._patterned = np.array([p.albedo is None for p in self._parts])
+        self._varying = [
+            k for k, p in enumerate(self._parts) if p.albedo is None or p.finish is not None
+        ]
         # A box around each part that can block a ray (the checker's patches
         # in one), the table's first: primary rays meet all but the table's.
         table = self._parts[self._table]
@@ -141,13 +145,13 @@ class RaycastRenderer:
             gid[found],
             hits["primitive_normals"].numpy()[found],
         )
-        rgb, albedo = self._shade(pts, n, view, part, camera.name)
+        rgb, lum = self._shade(pts, n, view, part, camera.name)
         R = camera.camera_from_world[:3, :3].astype(np.float32)
         image, depth, normals, instances = K.scatter(
             h * w, hit, rgb, t, n, part, R, self._instances
         )
         luminance, specular = np.zeros((2, h * w), np.float32)
-        luminance[hit] = albedo @ np.array(LUMA, np.float32)
+        luminance[hit] = lum
         specular[hit] = self._specular[part]
         return RenderOutput(
             image.reshape(h, w, 3),
@@ -160,27 +164,20 @@ class RaycastRenderer:
 
     def _shade(self, pts, n, view, part, camera: str) -> tuple[np.ndarray, np.ndarray]:
         """(k, 3) float32 linear signal of camera ``camera`` at hit points
-        ``pts`` with normals ``n``, and (k, 3) float32 their albedo."""
+        ``pts`` with normals ``n``, and (k,) float32 the luminance of their albedo."""
         lights = light_samples(self._scene.lighting, self.soft_shadows)
         const, maps = part_responses(self._parts, self._scene.cell, lights.spectra, camera)
-        albedo = self._albedo[part]
-        resp = const.astype(np.float32)[part]
-        from sim.render.scene import finish_at
-
-        # surfaces whose colour varies: objects coloured on the surface, a finished table
-        varies = np.array([p.albedo is None or p.finish is not None for p in self._parts])
-        on_patterns = np.flatnonzero(varies[part])
-        order = on_patterns[np.argsort(part[on_patterns], kind="stable")]
-        cuts = np.flatnonzero(np.diff(part[order])) + 1
-        for sel in np.split(order, cuts) if len(order) else ():
-            p = self._parts[part[sel[0]]]
+        # surfaces whose colour varies: objects coloured on the surface (their
+        # albedo per point), a finished table (its reflectance scaled per point)
+        point_albedo = np.empty((len(pts), 3), np.float32)
+        factor = np.ones(len(pts), np.float32)
+        for q in self._varying:
+            sel = np.flatnonzero(part == q)
+            p = self._parts[q]
             if p.albedo is None:
-                albedo[sel] = albedo_at(p, pts[sel], n[sel])
-                resp[sel] = np.einsum("kj,sjc->ksc", albedo[sel], maps)
-            else:  # a constant material under a finish: its reflectance scaled per point
-                f = finish_at(p, pts[sel]).astype(np.float32)
-                albedo[sel] *= f[:, None]
-                resp[sel] *= f[:, None, None]
+                point_albedo[sel] = albedo_at(p, pts[sel], n[sel])
+            else:
+                factor[sel] = finish_at(p, pts[sel])
         visible = np.ones((len(lights.positions), len(pts)), bool)
         if self.shadows:
             visible = self.visible_from(lights.positions, pts, n)
@@ -188,10 +185,15 @@ class RaycastRenderer:
             pts,
             n,
             view,
-            resp,
-            maps.sum(axis=1).astype(np.float32),
-            self._specular[part],
-            self._shininess[part],
+            part,
+            const.astype(np.float32),
+            self._albedo,
+            self._patterned,
+            point_albedo,
+            factor,
+            maps.astype(np.float32),
+            self._specular,
+            self._shininess,
             lights.positions.astype(np.float32),
             lights.power.astype(np.float32),
             lights.spectrum,
@@ -199,7 +201,8 @@ class RaycastRenderer:
             visible,
             np.float32(lights.ambient),
             lights.ambient_spectrum,
-        ), albedo
+            np.array(LUMA, np.float32),
+        )
 
 
 def _box(points: np.ndarray, pose: np.ndarray | None = None) -> np.ndarray:
