@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from texrel.cli import main
+from texrel.defaults import UNKNOWN_CONFIDENCE, UNKNOWN_DISTANCE, UNKNOWN_HEIGHT
 
 SCENE = Path(__file__).parents[1] / "scenes" / "workcell.toml"
 OBJECTS = Path(__file__).parents[1] / "scenes" / "objects100.toml"
@@ -360,6 +361,14 @@ def test_train_evaluate_recognize(tmp_path, capsys):
     for i in instances:  # the smallest visible fraction over the Kinects, BOP's scene_gt_info
         want = min(v[i["instance"] - 1]["visib_fract"] for v in info.values())
         assert i["visib_fract"] == pytest.approx(want) and i["trained"]
+        if i["clustered"]:  # the open-set verdict follows from what it weighed
+            weighed = (
+                i["confidence"] >= UNKNOWN_CONFIDENCE
+                and i["novelty"] is not None
+                and i["novelty"] <= UNKNOWN_DISTANCE
+                and (i["height_error"] is None or i["height_error"] <= UNKNOWN_HEIGHT)
+            )
+            assert i["known"] == weighed
     rob = tmp_path / "rob"
     capsys.readouterr()
     assert (

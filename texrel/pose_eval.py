@@ -196,6 +196,8 @@ def run(
                     "fit": det.fit,
                     "verified": det.verified,
                     "known": det.known,
+                    "novelty": det.novelty if np.isfinite(det.novelty) else None,
+                    "height_error": det.height_error,
                     "seconds": det.seconds,
                 }
                 if det.world_from_object is not None:
@@ -243,6 +245,8 @@ def run(
                         "clustered": bool(rec),
                         "recognised": bool(rec) and rec["obj_id"] == o.obj_id,
                         "known": bool(rec.get("known")),
+                        # what the open-set rule weighed (Detection.known)
+                        **{k: rec.get(k) for k in ("confidence", "novelty", "height_error")},
                         "pose_correct": bool(rec.get("errors", {}).get("correct")),
                         "ar": bop_scores([rec.get("bop")], width)["ar"],
                     }
