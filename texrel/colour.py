@@ -413,5 +413,11 @@ def _boxes(rgb: np.ndarray, centres: np.ndarray, half: np.ndarray):
     crop = rgb[top : int(v1.max()), left : int(u1.max())]
     v0, v1, u0, u1 = v0 - top, v1 - top, u0 - left, u1 - left
     integral, squared = cv2.integral2(np.ascontiguousarray(crop), sdepth=cv2.CV_64F)
-    box = lambda img: img[v1, u1] - img[v0, u1] - img[v1, u0] + img[v0, u0]  # noqa: E731
+    w1 = integral.shape[1]  # the corners as rows of the flattened integral images
+    corners = (v1 * w1 + u1, v0 * w1 + u1, v1 * w1 + u0, v0 * w1 + u0)
+
+    def box(img):
+        a, b, c, d = (img.reshape(-1, 3).take(k, axis=0) for k in corners)
+        return a - b - c + d
+
     return box(integral), box(squared), np.maximum((v1 - v0) * (u1 - u0), 1)
