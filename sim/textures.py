@@ -217,21 +217,40 @@ def _octaves(uv: np.ndarray, lattice: np.ndarray) -> np.ndarray:
     return 0.65 * _value_noise(uv, lattice) + 0.35 * _value_noise(2.0 * uv + 17.0, lattice)
 
 
+def _grid_octaves(
+    uv_mm: np.ndarray, seed: int, scale, stretch: float = 1.0, shift: int = 0
+) -> np.ndarray:
+    """``_octaves(_grid(uv_mm, seed, scale, stretch, shift), lattice of seed)``
+    in one compiled pass (:func:`sim._noise.grid_octaves`; the same values to the bit)."""
+    from sim._noise import grid_octaves
+
+    angle, _, lattice = _pattern_params(seed)
+    phase = _pattern_params(seed + shift)[1]
+    return grid_octaves(
+        np.ascontiguousarray(uv_mm, dtype=np.float64).reshape(-1, 2),
+        np.cos(angle),
+        np.sin(angle),
+        scale * stretch,
+        scale,
+        phase[0] * _LATTICE,
+        phase[1] * _LATTICE,
+        lattice,
+    )
+
+
 def _table_pattern(texture: TableTexture, uv_mm: np.ndarray) -> np.ndarray:
     """(n,) float64 pattern value ``p`` in [-1, 1]."""
     lattice = _pattern_params(texture.seed)[2]
     if texture.pattern == "speckle":
-        return np.clip(
-            4.0 * (_octaves(_grid(uv_mm, texture.seed, texture.scale), lattice) - 0.5), -1, 1
-        )
+        return np.clip(4.0 * (_grid_octaves(uv_mm, texture.seed, texture.scale) - 0.5), -1, 1)
     if texture.pattern == "wood":
-        warp = _octaves(_grid(uv_mm, texture.seed, 4.0 * texture.scale, 6.0), lattice)
+        warp = _grid_octaves(uv_mm, texture.seed, 4.0 * texture.scale, 6.0)
         across = _grid(uv_mm, texture.seed, texture.scale)[:, 1]
         grain = np.sin(2 * np.pi * (across + 3.0 * warp))
         fibre = _grid(uv_mm, texture.seed, texture.scale / 4, 12.0, shift=1)
         fibre = 2.0 * _value_noise(fibre, lattice) - 1
         return np.clip(0.8 * grain + 0.2 * fibre, -1, 1)
-    streaks = 2.0 * _octaves(_grid(uv_mm, texture.seed, texture.scale, 40.0), lattice) - 1
+    streaks = 2.0 * _grid_octaves(uv_mm, texture.seed, texture.scale, 40.0) - 1
     lines = _value_noise(_grid(uv_mm, texture.seed, texture.scale / 2, 400.0, shift=7), lattice)
     scratches = np.clip((lines - 0.8) / 0.05, 0.0, 1.0)  # few, thin and long; lighter
     return np.clip(0.6 * streaks + scratches, -1, 1)
@@ -266,8 +285,7 @@ def finish_factor(finish: Finish, xy_mm: np.ndarray) -> np.ndarray:
         out *= 1.0 + finish.texture.contrast * _table_pattern(finish.texture, xy_mm)
     wear = finish.wear
     if wear is not None and wear.amount > 0 and wear.contrast:
-        lattice = _pattern_params(wear.seed)[2]
-        noise = _octaves(_grid(xy_mm, wear.seed, wear.scale / 4, 4.0), lattice)
+        noise = _grid_octaves(xy_mm, wear.seed, wear.scale / 4, 4.0)
         mask = np.clip((noise - _wear_threshold(wear.seed, wear.amount)) / 0.02 + 0.5, 0.0, 1.0)
         out *= 1.0 + wear.contrast * mask
     return out

@@ -17,6 +17,9 @@ from sim.textures import (
     Finish,
     TableTexture,
     Wear,
+    _grid,
+    _grid_octaves,
+    _octaves,
     _pattern_params,
     _value_noise,
     finish_factor,
@@ -57,6 +60,15 @@ def test_value_noise_is_the_numpy_formula_to_the_bit():
     # at the lattice's integer points the noise is the lattice itself
     pts = np.array([[3.0, 7.0], [-1.0, 300.0]])
     assert np.array_equal(_value_noise(pts, lattice), lattice[[3, 255], [7, 44]])
+
+
+@pytest.mark.parametrize(
+    ("seed", "scale", "stretch", "shift"), [(1, 3.0, 1.0, 0), (2, 15.0, 4.0, 7)]
+)
+def test_fused_grid_octaves_are_the_numpy_composition_to_the_bit(seed, scale, stretch, shift):
+    xy = np.random.default_rng(seed).uniform(-900, 900, (5000, 2))
+    ref = _octaves(_grid(xy, seed, scale, stretch, shift), _pattern_params(seed)[2])
+    assert np.array_equal(_grid_octaves(xy, seed, scale, stretch, shift), ref)
 
 
 @pytest.mark.parametrize("pattern", ["speckle", "wood", "brushed"])
