@@ -172,6 +172,32 @@ def gather_columns(field, src, fill):
 
 
 @njit(parallel=True, cache=True, fastmath=True)
+def _window_range(depth, ok, fb, half):
+    """(H, W) float64 smallest and largest disparity ``fb / depth`` of the
+    detected pixels (``ok``) in the window of half side ``half`` around each
+    pixel (clipped to the image; +inf and -inf where it holds none), in two
+    separable passes."""
+    h, w = depth.shape
+    row_lo, row_hi = np.empty((h, w)), np.empty((h, w))
+    for i in prange(h):
+        for j in range(w):
+            a, b = np.inf, -np.inf
+            for t in range(max(j - half, 0), min(j + half, w - 1) + 1):
+                if ok[i, t]:
+                    dk = fb / depth[i, t]
+                    a, b = min(a, dk), max(b, dk)
+            row_lo[i, j], row_hi[i, j] = a, b
+    lo, hi = np.empty((h, w)), np.empty((h, w))
+    for i in prange(h):
+        for j in range(w):
+            a, b = np.inf, -np.inf
+            for t in range(max(i - half, 0), min(i + half, h - 1) + 1):
+                a, b = min(a, row_lo[t, j]), max(b, row_hi[t, j])
+            lo[i, j], hi[i, j] = a, b
+    return lo, hi
+
+
+@njit(parallel=True, cache=True, fastmath=True)
 def structured_light(
     depth,
     theta,
@@ -230,6 +256,7 @@ def structured_light(
     h, w = depth.shape
     out = np.full((h, w), np.nan, np.float32)
     root12 = np.sqrt(12.0)
+    lo, hi = _window_range(depth, ok, fb, half)
     for i in prange(h):
         for j in range(w):
             t0 = min(theta[i, j], grazing)
@@ -245,7 +272,9 @@ def structured_light(
                         sw += weight[a, b]
                         sd += weight[a, b] * fb / depth[a, b]
             d = sd / sw
-            if half > 0:
+            # the two groups' means lie within the window's disparity range:
+            # only a wider range can split them by more than ``edge``
+            if half > 0 and hi[r, c] - lo[r, c] > edge - 1e-6:
                 wl, dl, wh, dh = 0.0, 0.0, 0.0, 0.0
                 for a in range(max(r - half, 0), min(r + half, h - 1) + 1):
                     for b in range(max(c - half, 0), min(c + half, w - 1) + 1):
