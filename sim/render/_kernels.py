@@ -302,7 +302,7 @@ def _ball(ends):
 
 
 @njit(parallel=True, cache=True, fastmath=True)
-def shadow_candidates(pts, n, lights, offset, boxes):
+def shadow_candidates(pts, n, lights, offset, boxes, among):
     """Which segments from points to lights may be blocked.
 
     A point's segment starts ``offset`` along its normal, where its shadow
@@ -319,6 +319,7 @@ def shadow_candidates(pts, n, lights, offset, boxes):
     offset : float32
     boxes : (s, 5, 3) float64 oriented boxes: per box its centre, its three
         unit axes (rows) and its half extents along them.
+    among : (m, k) bool, the pairs asked about; the others are neither.
 
     Returns
     -------
@@ -344,7 +345,7 @@ def shadow_candidates(pts, n, lights, offset, boxes):
                 facing = 0.0
                 for c in range(3):
                     facing += n[i, c] * (lights[j, c] - pts[i, c])
-                clear[j, i], test[j, i] = facing > 0, False
+                clear[j, i], test[j, i] = facing > 0 and among[j, i], False
         cx, cy, cz, r = _ball(starts)
         for q in range(s):
             box = boxes[q]

@@ -88,13 +88,17 @@ class RaycastRenderer:
         self._boxes = np.array(boxes)
         self._scene = scene
 
-    def visible_from(self, sources: np.ndarray, pts: np.ndarray, n: np.ndarray) -> np.ndarray:
+    def visible_from(
+        self, sources: np.ndarray, pts: np.ndarray, n: np.ndarray, among=None
+    ) -> np.ndarray:
         """Which surface points each source point sees (lights, projectors).
 
         Parameters
         ----------
         sources : (m, 3) float, world.
         pts, n : (k, 3) float32 surface points and their normals, world.
+        among : (m, k) bool, optional
+            The pairs to test (default all); the others are False.
 
         Returns
         -------
@@ -104,7 +108,9 @@ class RaycastRenderer:
         sources = np.asarray(sources, np.float32).reshape(-1, 3)
         pts, n = np.asarray(pts, np.float32), np.asarray(n, np.float32)
         offset = np.float32(SHADOW_OFFSET)
-        visible, candidates = K.shadow_candidates(pts, n, sources, offset, self._boxes)
+        if among is None:
+            among = np.ones((len(sources), len(pts)), bool)
+        visible, candidates = K.shadow_candidates(pts, n, sources, offset, self._boxes, among)
         test = np.flatnonzero(candidates)  # all sources' rays in one cast
         rays = K.shadow_rays(pts, n, test, sources, offset)
         hits = self._rays.test_occlusions(o3d.core.Tensor(rays), 0.0, 1.0, self.threads)

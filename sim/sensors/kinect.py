@@ -267,8 +267,9 @@ def projector_reach(
     projectors : sequence of Camera
         Each projector as a camera at its position (its field of view); all
         share one intrinsic matrix and image size.
-    visible_from : callable (sources (m, 3), pts (k, 3), normals (k, 3)) -> (m, k) bool
-        Line-of-sight test through the scene, e.g. ``RaycastRenderer.visible_from``.
+    visible_from : callable (sources (m, 3), pts (k, 3), normals (k, 3), among (m, k))
+        Line-of-sight test through the scene of the pairs ``among``, (m, k)
+        bool, e.g. ``RaycastRenderer.visible_from``.
 
     Returns
     -------
@@ -287,8 +288,5 @@ def projector_reach(
     centres = np.array([p.centre for p in projectors])
     first = projectors[0]
     candidates = kern.in_view(pts, n, poses, centres, first.K, first.width, first.height)
-    for j, proj in enumerate(projectors):
-        test = np.flatnonzero(candidates[j])
-        seen = visible_from(proj.centre[None], pts[test], n[test])[0]
-        out[j].reshape(-1)[hit[test[seen]]] = True
+    out.reshape(len(projectors), -1)[:, hit] = visible_from(centres, pts, n, candidates)
     return out

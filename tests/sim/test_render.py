@@ -260,8 +260,8 @@ def test_culled_shadow_rays_are_the_unblocked_ones(cell, scene):
     culling box: on random segments through the whole cell, and from the
     surface points of each Kinect's view to the lights (pixels culled in
     groups), it answers exactly as Embree does with every segment cast
-    (conservative culling), and a point facing away from a source does not
-    see it."""
+    (conservative culling), a point facing away from a source does not
+    see it, and pairs not asked about are False."""
     from sim.lighting import light_samples
 
     renderer = create_renderer("raycast")
@@ -280,6 +280,10 @@ def test_culled_shadow_rays_are_the_unblocked_ones(cell, scene):
         facing = np.einsum("kc,mkc->mk", n, sources[:, None] - pts[None]) > 0
         assert 0.01 < blocked[facing].mean() < 0.6  # the test has power
         assert np.array_equal(renderer.visible_from(sources, pts, n), facing & ~blocked)
+        among = np.random.default_rng(len(pts)).random(facing.shape) < 0.5  # only these asked
+        assert np.array_equal(
+            renderer.visible_from(sources, pts, n, among), facing & ~blocked & among
+        )
 
 
 def test_culling_boxes_are_tight(cell, scene):
@@ -314,7 +318,10 @@ def test_culling_boxes_are_tight(cell, scene):
     renderer.prepare(scene)
     pts, n, sources = _segments(seed=4)
     rays, table = _embree(scene_parts(scene))
-    _, test = K.shadow_candidates(pts, n, sources, np.float32(SHADOW_OFFSET), renderer._boxes)
+    among = np.ones((len(sources), len(pts)), bool)
+    _, test = K.shadow_candidates(
+        pts, n, sources, np.float32(SHADOW_OFFSET), renderer._boxes, among
+    )
     assert test.mean() > 0.1
     assert _blocked(rays, pts, n, sources)[test].mean() > 0.95
     for cam in cell.cameras():
