@@ -8,6 +8,7 @@ from numba import njit, prange
 import texrel.jit  # noqa: F401  (numba's threading layer)
 
 __all__ = [
+    "channel_means",
     "develop",
     "gather_columns",
     "in_view",
@@ -57,6 +58,22 @@ def raw_signal(rgb, mixing, electrons, gain, full_well, read_noise, noise, bayer
                 s = min(max(gain * e / full_well, 0.0), 1.0)
                 out[i, j, c] = np.uint16(s * top + 0.5)
     return out
+
+
+@njit(cache=True)
+def channel_means(rgb):
+    """(3,) float64 mean of each channel of ``rgb`` (H, W, 3) float32, summed
+    pixel by pixel in row-major order: numpy's
+    ``rgb.reshape(-1, 3).mean(axis=0, dtype=np.float64)`` to the bit."""
+    h, w = rgb.shape[:2]
+    s0, s1, s2 = 0.0, 0.0, 0.0
+    for i in range(h):
+        for j in range(w):
+            s0 += rgb[i, j, 0]
+            s1 += rgb[i, j, 1]
+            s2 += rgb[i, j, 2]
+    n = h * w
+    return np.array([s0 / n, s1 / n, s2 / n])
 
 
 @njit(parallel=True, cache=True, fastmath=True)

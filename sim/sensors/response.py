@@ -34,7 +34,7 @@ from sim import spectra
 from sim.config import CellSpec, EffectsSpec, SensorSpec
 from sim.defaults import LUMA as _LUMA
 from sim.defaults import RAW_BITS, SRGB_LUT_SIZE
-from sim.sensors._kernels import develop, raw_signal
+from sim.sensors._kernels import channel_means, develop, raw_signal
 from sim.sensors.lens import distort, vignetting
 from texrel.colour import linear_to_srgb
 
@@ -188,13 +188,14 @@ def expose(
             rgb = rgb * vignetting(K, w, h)[..., None]
     mixing = response.mixing.astype(np.float32)
     matrix = response.matrix.astype(np.float32)
-    mean = mixing @ rgb.reshape(-1, 3).mean(axis=0, dtype=np.float64)
+    rgb = np.ascontiguousarray(rgb)
+    mean = mixing @ channel_means(rgb)
     gains = response.white_balance(mean)
     # metered on the processed image, as a camera's statistics are (after white balance)
     exp = auto_exposure(float(LUMA @ matrix @ (gains * mean)), sensors, effects.exposure_limit)
     noise = rng.standard_normal((h, w, 3), dtype=np.float32)
     raw = raw_signal(
-        np.ascontiguousarray(rgb),
+        rgb,
         mixing,
         exp.electrons,
         exp.gain,
@@ -205,7 +206,8 @@ def expose(
         TOP,
     )
     if effects.bayer:
-        raw = cv2.demosaicing(raw.sum(axis=2, dtype=np.uint16), cv2.COLOR_BayerRGGB2RGB)
+        mosaic = raw[..., 0] + raw[..., 1] + raw[..., 2]  # one channel filled per pixel
+        raw = cv2.demosaicing(mosaic, cv2.COLOR_BayerRGGB2RGB)
     return develop(raw, gains.astype(np.float32), matrix, TOP, _srgb_lut()), exp
 
 

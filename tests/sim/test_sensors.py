@@ -601,3 +601,14 @@ def test_sense_is_deterministic_and_complete(cell, cluttered):
         assert np.allclose(
             transform_points(pose.world_from_object, [[0, 0, 0]]), obj.world_from_object[:3, 3]
         )
+
+
+def test_channel_means_are_numpys_to_the_bit():
+    """The exposure meter's channel means (a compiled pass) equal numpy's
+    float64 mean over the pixels, bit for bit, on skewed radiance."""
+    from sim.sensors._kernels import channel_means
+
+    rng = np.random.default_rng(4)
+    for scale in (1e-3, 0.02, 5.0):
+        rgb = (rng.random((480, 640, 3)) ** 3 * scale).astype(np.float32)
+        assert np.array_equal(channel_means(rgb), rgb.reshape(-1, 3).mean(axis=0, dtype=np.float64))
