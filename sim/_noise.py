@@ -11,14 +11,16 @@ __all__ = ["grid_octaves", "value_noise"]
 
 @njit(cache=True, inline="always")
 def _value(u, v, lattice):
-    """Bilinear value noise with a smoothstep fade at one point (u, v)."""
-    size = lattice.shape[0]
+    """Bilinear value noise with a smoothstep fade at one point (u, v); the
+    lattice's side is a power of two (the index wraps by masking, which for
+    negative indices too is Python's modulo)."""
+    mask = lattice.shape[0] - 1
     iu, iv = np.floor(u), np.floor(v)
     fu, fv = u - iu, v - iv
     fu = fu * fu * (3 - 2 * fu)
     fv = fv * fv * (3 - 2 * fv)
-    u0, v0 = np.int64(iu) % size, np.int64(iv) % size
-    u1, v1 = (np.int64(iu) + 1) % size, (np.int64(iv) + 1) % size
+    u0, v0 = np.int64(iu) & mask, np.int64(iv) & mask
+    u1, v1 = (np.int64(iu) + 1) & mask, (np.int64(iv) + 1) & mask
     a, b = lattice[u0, v0], lattice[u1, v0]
     c, d = lattice[u0, v1], lattice[u1, v1]
     return (a * (1 - fu) + b * fu) * (1 - fv) + (c * (1 - fu) + d * fu) * fv
@@ -31,7 +33,8 @@ def value_noise(uv: np.ndarray, lattice: np.ndarray) -> np.ndarray:
     Parameters
     ----------
     uv : (n, 2) float64, lattice units.
-    lattice : (L, L) float64 values at the integer points (it repeats).
+    lattice : (L, L) float64 values at the integer points (it repeats), L a
+        power of two.
     """
     out = np.empty(uv.shape[0])
     for k in prange(uv.shape[0]):
@@ -50,7 +53,7 @@ def grid_octaves(xy, c, s, along, across, shift_u, shift_v, lattice):
     c, s : float, cosine and sine of the grid's angle.
     along, across : float, the grid's cell size along and across its direction.
     shift_u, shift_v : float, the grid's shift in lattice units.
-    lattice : (L, L) float64.
+    lattice : (L, L) float64, L a power of two.
     """
     out = np.empty(xy.shape[0])
     for k in prange(xy.shape[0]):

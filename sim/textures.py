@@ -36,7 +36,7 @@ __all__ = [
 
 PATTERNS = ("noise", "stripes", "checker", "dots", "image")
 TABLE_PATTERNS = ("speckle", "wood", "brushed")
-_LATTICE = 256  # noise lattice cells before the pattern repeats
+_LATTICE = 256  # noise lattice cells before the pattern repeats (a power of two)
 
 
 def hex_to_rgb(colour: str) -> np.ndarray:
