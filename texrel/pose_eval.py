@@ -246,7 +246,10 @@ def run(
                         "recognised": bool(rec) and rec["obj_id"] == o.obj_id,
                         "known": bool(rec.get("known")),
                         # what the open-set rule weighed (Detection.known)
-                        **{k: rec.get(k) for k in ("confidence", "novelty", "height_error")},
+                        **{
+                            k: rec.get(k)
+                            for k in ("confidence", "novelty", "height_error", "fit", "score")
+                        },
                         "pose_correct": bool(rec.get("errors", {}).get("correct")),
                         "ar": bop_scores([rec.get("bop")], width)["ar"],
                     }
