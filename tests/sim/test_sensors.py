@@ -612,3 +612,27 @@ def test_channel_means_are_numpys_to_the_bit():
     for scale in (1e-3, 0.02, 5.0):
         rgb = (rng.random((480, 640, 3)) ** 3 * scale).astype(np.float32)
         assert np.array_equal(channel_means(rgb), rgb.reshape(-1, 3).mean(axis=0, dtype=np.float64))
+
+
+def test_window_disparity_range_is_the_brute_force_one():
+    """The correlation window's smallest and largest disparity (two separable
+    passes) equal those of every clipped window taken whole, ±inf where a
+    window holds no detected pixel."""
+    from numpy.lib.stride_tricks import sliding_window_view
+
+    from sim.sensors._kernels import _window_range
+
+    rng = np.random.default_rng(5)
+    depth = rng.uniform(0.5, 1.5, (40, 50)).astype(np.float32)
+    ok = rng.random((40, 50)) < 0.3
+    ok[:12, :12] = False  # windows with nothing detected
+    fb, half = 580.0 * 0.075, 4
+    disparity = fb / depth.astype(np.float64)
+    lo, hi = _window_range(depth, ok, fb, half)
+    pad = lambda a, v: np.pad(a, half, constant_values=v)  # noqa: E731
+    want_lo = sliding_window_view(pad(np.where(ok, disparity, np.inf), np.inf), (9, 9)).min((2, 3))
+    want_hi = sliding_window_view(pad(np.where(ok, disparity, -np.inf), -np.inf), (9, 9)).max(
+        (2, 3)
+    )
+    assert np.array_equal(lo, want_lo) and np.array_equal(hi, want_hi)
+    assert np.isinf(lo[:8, :8]).all()
