@@ -245,7 +245,7 @@ def run(
                         "clustered": bool(rec),
                         "recognised": bool(rec) and rec["obj_id"] == o.obj_id,
                         "known": bool(rec.get("known")),
-                        # what the open-set rule weighed (Detection.known)
+                        # what the open-set rule weighed (Detection.known), the pose's fit and score
                         **{
                             k: rec.get(k)
                             for k in ("confidence", "novelty", "height_error", "fit", "score")
