@@ -56,20 +56,23 @@ def surface(centre, dirs, table_px, t_table, table_id, rest_px, t_rest, gid_rest
 
 
 @njit(parallel=True, cache=True, fastmath=True)
-def scatter(size, hit, rgb, t, n, part, camera_from_world, instance_of):
+def scatter(size, hit, rgb, t, n, luminance, part, camera_from_world, instance_of, specular_of):
     """Full images from per-hit values.
 
     Parameters
     ----------
     size : int, pixels in the image.
-    hit : (k,) int64 pixel of each hit; rgb, n : (k, 3) float32; t : (k,) float32.
+    hit : (k,) int64 pixel of each hit; rgb, n : (k, 3) float32; t, luminance :
+        (k,) float32.
     part : (k,) int64; camera_from_world : (3, 3) float32 rotation.
-    instance_of : (parts,) int32 instance index of each part.
+    instance_of : (parts,) int32 instance index of each part; specular_of :
+        (parts,) float32 its specular weight.
 
     Returns
     -------
     image (size, 3) float32, depth (size,) float32, normals (size, 3) float32,
-    instances (size,) int32.
+    instances (size,) int32, albedo luminance and specular weight (size,)
+    float32 (0 where nothing is hit).
     """
     # np.empty and two loops: each np.zeros or np.full would be a parallel
     # region of its own, and a region waits for the slowest thread on a busy host
@@ -77,8 +80,9 @@ def scatter(size, hit, rgb, t, n, part, camera_from_world, instance_of):
     depth = np.empty(size, np.float32)
     normals = np.empty((size, 3), np.float32)
     instances = np.empty(size, np.int32)
+    albedo, specular = np.empty(size, np.float32), np.empty(size, np.float32)
     for p in prange(size):
-        depth[p], instances[p] = np.nan, 0
+        depth[p], instances[p], albedo[p], specular[p] = np.nan, 0, 0.0, 0.0
         for c in range(3):
             image[p, c], normals[p, c] = 0.0, 0.0
     R = camera_from_world
@@ -86,10 +90,11 @@ def scatter(size, hit, rgb, t, n, part, camera_from_world, instance_of):
         p = hit[i]
         depth[p] = t[i]
         instances[p] = instance_of[part[i]]
+        albedo[p], specular[p] = luminance[i], specular_of[part[i]]
         for c in range(3):
             image[p, c] = rgb[i, c]
             normals[p, c] = R[c, 0] * n[i, 0] + R[c, 1] * n[i, 1] + R[c, 2] * n[i, 2]
-    return image, depth, normals, instances
+    return image, depth, normals, instances, albedo, specular
 
 
 @njit(parallel=True, cache=True, fastmath=True)

@@ -153,12 +153,9 @@ class RaycastRenderer:
         )
         rgb, lum = self._shade(pts, n, view, part, camera.name)
         R = camera.camera_from_world[:3, :3].astype(np.float32)
-        image, depth, normals, instances = K.scatter(
-            h * w, hit, rgb, t, n, part, R, self._instances
+        image, depth, normals, instances, luminance, specular = K.scatter(
+            h * w, hit, rgb, t, n, lum, part, R, self._instances, self._specular
         )
-        luminance, specular = np.zeros((2, h * w), np.float32)
-        luminance[hit] = lum
-        specular[hit] = self._specular[part]
         return RenderOutput(
             image.reshape(h, w, 3),
             depth.reshape(h, w),
