@@ -177,10 +177,10 @@ class RaycastRenderer:
         for q in self._varying:
             sel = np.flatnonzero(part == q)
             p = self._parts[q]
-            if p.albedo is None:
-                point_albedo[sel] = albedo_at(p, pts[sel], n[sel])
+            if p.albedo is None:  # (take: a row gather several times faster than indexing)
+                point_albedo[sel] = albedo_at(p, pts.take(sel, axis=0), n.take(sel, axis=0))
             else:
-                factor[sel] = finish_at(p, pts[sel])
+                factor[sel] = finish_at(p, pts.take(sel, axis=0))
         visible = np.ones((len(lights.positions), len(pts)), bool)
         if self.shadows:
             visible = self.visible_from(lights.positions, pts, n)
