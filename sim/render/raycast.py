@@ -137,7 +137,7 @@ class RaycastRenderer:
         )
         on_table = t_table > 0
         rest = np.flatnonzero(np.isnan(t_table))
-        hits = self._rays.cast_rays(_rays(centre, dirs[rest]), nthreads=self.threads)
+        hits = self._rays.cast_rays(_rays(centre, dirs.take(rest, axis=0)), nthreads=self.threads)
         gid = hits["geometry_ids"].numpy()
         found = gid != o3d.t.geometry.RaycastingScene.INVALID_ID
         pts, n, view, part, t, hit = K.surface(

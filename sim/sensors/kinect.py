@@ -281,9 +281,9 @@ def projector_reach(
     if not len(projectors) or not len(hit):
         return out
     R = camera.world_from_camera[:3, :3].astype(np.float32)
-    local = _rays(camera).reshape(-1, 3)[hit] * depth.ravel()[hit, None]
+    local = _rays(camera).reshape(-1, 3).take(hit, axis=0) * depth.ravel()[hit, None]
     pts = local @ R.T + camera.centre.astype(np.float32)
-    n = normals.reshape(-1, 3)[hit] @ R.T
+    n = normals.reshape(-1, 3).take(hit, axis=0) @ R.T
     poses = np.array([p.camera_from_world for p in projectors])
     centres = np.array([p.centre for p in projectors])
     first = projectors[0]
