@@ -40,6 +40,7 @@ __all__ = [
     "POSE_NORMAL_NEIGHBOURS",
     "POSE_RANSAC_CONFIDENCE",
     "POSE_RANSAC_ITERATIONS",
+    "POSE_RANSAC_SKIP",
     "POSE_RANSAC_VOXEL",
     "POSE_REFERENCES",
     "POSE_REST_TOLERANCE",
@@ -177,11 +178,14 @@ TEXLET_FLATNESS = (
 POSE_INLIER = 0.005  # m, RANSAC inlier distance and the score's "within" distance
 POSE_VOXEL = 0.004  # m, object clouds keep one point per voxel
 POSE_NORMAL_NEIGHBOURS = 16  # points a cloud's normal is fitted to
-POSE_RANSAC_VOXEL = 0.006  # m, clouds are thinned further for FPFH matching
+POSE_RANSAC_VOXEL = 0.006  # m, clouds are thinned further for FPFH matching and the first ICP round
 POSE_FPFH_RADIUS = 0.03  # m, FPFH neighbourhood
 POSE_COLOUR_WEIGHT = 1.0  # weight of CIELAB (L in 0-100) next to the FPFH bins (thirds sum to 100)
 POSE_RANSAC_ITERATIONS = 5000
 POSE_RANSAC_CONFIDENCE = 0.999
+# RANSAC runs only when no resting turn fits this share of the scored cluster
+# points (chosen on dev tables, seed 7: as many correct poses, RANSAC for 4 objects in 10)
+POSE_RANSAC_SKIP = 0.7
 POSE_EDGE_LENGTH = 0.9  # pre-rejection: edge lengths of the two triangles agree to 10 %
 POSE_NORMAL_ANGLE = 30.0  # degrees, pre-rejection: matched normals agree after the turn
 POSE_REST_TOLERANCE = 10.0  # degrees between up directions of two distinct resting orientations
@@ -191,7 +195,7 @@ POSE_TOP = 3  # best-scored distinct hypotheses refined by ICP
 POSE_DISTINCT = 20.0  # degrees between two refined hypotheses
 POSE_FIT_MARGIN = 0.15  # refined hypotheses fit at most this much worse than the best
 POSE_TIE = 0.02  # refined fits this close to the best are told apart by colour
-POSE_ICP_ITERATIONS = 15  # per ICP round (10 mm, then 5 mm correspondences)
+POSE_ICP_ITERATIONS = 15  # per ICP round (10 mm on the thinned cluster, then 5 mm on all of it)
 POSE_MIN_FIT = 0.9  # a mesh pose fitting fewer cluster points within POSE_INLIER is unverified
 POSE_MIN_SCORE = 0.7  # a training-sample pose matching fewer of its points is unverified
 POSE_REFERENCES = 2  # nearest training samples aligned with source "training"

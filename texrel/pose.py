@@ -7,17 +7,20 @@
    object (L1 distance between signatures, :meth:`References.nearest`; the
    ``POSE_REFERENCES`` nearest are tried), its cloud in the object's frame;
    or, with ``source="mesh"``, points sampled on the object's mesh.
-4. Pose hypotheses come from pre-rejective RANSAC on local features (Open3D's
-   feature-matching RANSAC; FPFH histograms with the points' CIELAB colour
-   appended; edge-length, distance and normal checkers reject a sampled
-   triple before it is scored) and, because objects rest on the table
-   (world z up), from the resting orientations seen in training turned
-   about the vertical in ``POSE_TURN_STEP`` steps. Each is scored on a
-   sample of the cluster's points; the best few distinct ones are refined
-   by point-to-plane ICP, and the one that fits most cluster points wins (ties
-   go to the best colour correlation, which tells the turns of a printed
-   object apart). The cluster is aligned to the model, not the model to the
-   cluster, so the model's unseen side cannot attract correspondences.
+4. Pose hypotheses come, because objects rest on the table (world z up),
+   from the resting orientations seen in training turned about the vertical
+   in ``POSE_TURN_STEP`` steps, each scored on a sample of the cluster's
+   points. When no turn fits ``POSE_RANSAC_SKIP`` of that sample (an object
+   leaning or lying on another), pre-rejective RANSAC on local features
+   adds one (Open3D's feature-matching RANSAC; FPFH histograms with the
+   points' CIELAB colour appended; edge-length, distance and normal
+   checkers reject a sampled triple before it is scored). The best few
+   distinct hypotheses are refined by point-to-plane ICP, coarse to fine
+   (the first round on the cluster thinned to ``POSE_RANSAC_VOXEL``), and
+   the one that fits most cluster points wins (ties go to the best colour
+   correlation, which tells the turns of a printed object apart). The
+   cluster is aligned to the model, not the model to the cluster, so the
+   model's unseen side cannot attract correspondences.
 5. Each detection carries obj_id, confidence, world_from_object, the score
    (fraction of model points within ``POSE_INLIER`` of the cluster) and the
    seconds spent per stage.
@@ -52,6 +55,7 @@ from texrel.defaults import (
     POSE_NORMAL_ANGLE,
     POSE_RANSAC_CONFIDENCE,
     POSE_RANSAC_ITERATIONS,
+    POSE_RANSAC_SKIP,
     POSE_RANSAC_VOXEL,
     POSE_REFERENCES,
     POSE_REST_TOLERANCE,
@@ -318,8 +322,9 @@ def align(
     rests : (r, 3, 3) float
         Orientations (world from object) the object was seen resting in.
     broad : bool
-        Add the feature-matching RANSAC hypothesis and the six axis-up
-        resting orientations.
+        Add the six axis-up resting orientations and, when no turn fits
+        ``POSE_RANSAC_SKIP`` of the scored points, the feature-matching
+        RANSAC hypothesis.
     seed : int
         Seeds the RANSAC sampling and the scoring sample.
 
@@ -336,19 +341,23 @@ def align(
     t0 = time.perf_counter()
     source, target = to_open3d(scene), to_open3d(model)
     hypotheses = _turns(scene, model, _rests(rests, broad))
-    if broad:
-        hypotheses = np.concatenate([invert_pose(_ransac(source, target, seed))[None], hypotheses])
     tree = cKDTree(model.pts)
     rng = np.random.default_rng(seed)
     probe = scene.pts[rng.choice(len(scene), min(POSE_SCORE_POINTS, len(scene)), replace=False)]
-    best = _distinct(hypotheses, _fits(tree, probe, hypotheses))
+    fits = _fits(tree, probe, hypotheses)
+    if broad and fits.max() < POSE_RANSAC_SKIP:
+        found = invert_pose(_ransac(source, target, seed))[None]
+        hypotheses = np.concatenate([found, hypotheses])
+        fits = np.concatenate([_fits(tree, probe, found), fits])
+    best = _distinct(hypotheses, fits)
     t1 = time.perf_counter()
+    coarse = source.voxel_down_sample(POSE_RANSAC_VOXEL)
     refined = []
     for k in best:
         T = invert_pose(hypotheses[k])
-        for distance in (2.0 * POSE_INLIER, POSE_INLIER):
+        for cloud, distance in ((coarse, 2.0 * POSE_INLIER), (source, POSE_INLIER)):
             T = reg.registration_icp(
-                source,
+                cloud,
                 target,
                 distance,
                 T,

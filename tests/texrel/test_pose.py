@@ -5,6 +5,7 @@ import pytest
 from scipy.spatial import cKDTree
 from scipy.spatial.transform import Rotation
 
+import texrel.pose
 from sim.cell import capture as shoot
 from sim.config import EFFECTS, load_cell
 from sim.objects import ObjectSet, export_models, load_objects
@@ -15,7 +16,7 @@ from texrel.classifier import TexletForest
 from texrel.defaults import POSE_INLIER, POSE_TURN_STEP, UNKNOWN_CONFIDENCE, UNKNOWN_DISTANCE
 from texrel.errors import TexrelError
 from texrel.metrics import pose_errors
-from texrel.pose import _fits, _turns, estimate, height_error, mesh_cloud
+from texrel.pose import _fits, _turns, align, estimate, height_error, mesh_cloud
 from texrel.pose_eval import match
 from texrel.recognize import Model, Settings, signature, table_objects
 from texrel.texlets import Texlets
@@ -214,3 +215,34 @@ def test_turn_hypotheses_and_their_fits_equal_a_loop_over_each_one():
     for h, Th in enumerate(T):
         local = np.array([Th[:3, :3].T @ (q - Th[:3, 3]) for q in scene.pts])
         assert fits[h] == np.mean(tree.query(local)[0] <= POSE_INLIER)
+
+
+@pytest.mark.parametrize("tilt, ransac", [(0.0, 0), (55.0, 1)])
+def test_ransac_poses_an_object_no_resting_turn_fits(world, monkeypatch, tilt, ransac):
+    # the upper half (what cameras above see) of the duck's mesh cloud standing
+    # as in a rest, turned by a multiple of the turn step, needs no RANSAC;
+    # tilted 55 degrees about x no turn of a rest fits, and RANSAC's hypothesis
+    # (counted through to Open3D) gives the pose, which ICP from the six
+    # axis-up turns alone misses by 176 degrees
+    _, models, infos, _, _ = world
+    model = mesh_cloud(models[70], count=6000)
+    calls = []
+
+    def counted(*args):
+        calls.append(1)
+        return ransac_of(*args)
+
+    ransac_of = texrel.pose._ransac
+    monkeypatch.setattr(texrel.pose, "_ransac", counted)
+    turn = Rotation.from_euler("z", 4 * POSE_TURN_STEP, degrees=True)
+    T = np.eye(4)
+    T[:3, :3] = (turn * Rotation.from_euler("x", tilt, degrees=True)).as_matrix()
+    T[:3, 3] = [0.05, -0.02, 0.04]
+    normals = model.normals @ T[:3, :3].T
+    up = normals[:, 2] > 0.0
+    scene = Texlets((model.pts @ T[:3, :3].T + T[:3, 3])[up], normals[up], model.rgb[up])
+    pose, fit, _, _ = align(scene, model, np.eye(3)[None])
+    e = pose_errors(pose, T, models[70].pts / 1000.0, infos[70])
+    assert len(calls) == ransac
+    assert e["re_sym"] <= 2.0 and e["te_sym"] <= 2.0, e
+    assert fit > 0.95
