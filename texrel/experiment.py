@@ -781,6 +781,7 @@ def _prefetch(cache: FeatureCache, dataset: BopDataset, index, bases: dict, subs
 
     every = list(bases.items())
     colour = [(r, b) for r, b in every if COLOUR_RELATIONS & set(r)]
+    cache.texlets_of_choices(ids, "kinect", [(), *subsets[:-1]])  # one read for every choice
     cache.counts(ids, "kinect", (), "paper", every)
     cache.counts(ids, "kinect", (), None, colour)
     cache.counts(ids, "kinect", (), CALIBRATION, groups(DEFAULT, PRESETS["colour"]))

@@ -9,7 +9,8 @@ hash of everything it depends on:
   :data:`texrel.colour.CALIBRATIONS`, one ``.npz`` per sample. A stored
   object is read back as the front end's :class:`~texrel.recognize.TableObject`
   with the calibration asked for, so one extraction serves the raw and
-  every calibrated experiment.
+  every calibrated experiment; several choices of views are made in one
+  read of the sample (:meth:`FeatureCache.texlets_of_choices`).
 - counts: per (sensor, views, calibration, histogram group), the pair counts
   of every sample, one ``.npz`` per key; shape groups do not depend on
   calibration and share one key. Signatures are made from counts by
@@ -39,7 +40,14 @@ from texrel.colour import CALIBRATIONS, calibration_from_params, uncalibrated
 from texrel.dataset import BopDataset
 from texrel.errors import TexrelError
 from texrel.features import FeatureSpec
-from texrel.recognize import Settings, TableObject, ViewTexlets, table_objects, view_calibration
+from texrel.recognize import (
+    Settings,
+    TableObject,
+    ViewTexlets,
+    sensor_views,
+    view_calibration,
+    view_objects,
+)
 from texrel.relations import COLOUR_RELATIONS, relation_histograms
 from texrel.texlets import Texlets
 from texrel.workers import process_pool
@@ -122,29 +130,43 @@ def _dataset(root: str, split: str, key: str) -> BopDataset:
 
 
 def _texlet_job(job) -> None:
-    """Store the front end's largest object of one sample, raw, with every
-    view's calibrations (absent where the checker is not in frame)."""
-    root, split, key, sensor, views, scene_id, im_id, path = job
-    settings = Settings(sensor=sensor, views=views, calibrate=False)
-    dataset = _dataset(root, split, key)
-    sample = dataset.read(scene_id, im_id, settings.kinds, False, settings.view_names())
-    found = table_objects(sample.capture, settings, limit=1)
-    names = [v.name for v in found[0].views] if found else []
-    out = {"views": np.array(names, dtype=str)}
-    for k, part in enumerate(found[0].views if found else ()):
-        out[f"pts{k}"], out[f"normals{k}"], out[f"rgb{k}"] = (
-            part.raw.pts,
-            part.raw.normals,
-            part.raw.rgb,
-        )
-        view = sample.capture.view(part.name)
-        for method in CALIBRATIONS:
-            cal = view_calibration(view, sample.capture.checker, method)
-            if cal is not None:
-                out[f"cal_{method}{k}"] = cal.params
-    tmp = path.with_suffix(".tmp.npz")
-    np.savez(tmp, **out)
-    tmp.replace(path)
+    """Store the front end's largest object of one sample for each of the
+    sensor's view choices, raw, with every view's calibrations (absent where
+    the checker is not in frame); the sample is read, and each view lifted
+    and calibrated, once for all the choices."""
+    root, split, key, sensor, choices, scene_id, im_id, paths = job
+    chosen = [Settings(sensor=sensor, views=views, calibrate=False) for views in choices]
+    names = [s.view_names() for s in chosen]
+    read = None if None in names else set().union(*names)
+    sample = _dataset(root, split, key).read(scene_id, im_id, chosen[0].kinds, False, read)
+    capture = sample.capture.undistorted()
+    points, calibrations = {}, {}
+    for settings, path in zip(chosen, paths, strict=True):
+        views = sensor_views(capture, settings)
+        for v in views:
+            if v.name not in points:
+                points[v.name] = v.points()
+        mine = {v.name: points[v.name] for v in views}
+        found = view_objects(capture, views, mine, settings, limit=1)
+        parts = found[0].views if found else ()
+        out = {"views": np.array([v.name for v in parts], dtype=str)}
+        for k, part in enumerate(parts):
+            out[f"pts{k}"], out[f"normals{k}"], out[f"rgb{k}"] = (
+                part.raw.pts,
+                part.raw.normals,
+                part.raw.rgb,
+            )
+            if part.name not in calibrations:
+                view = sample.capture.view(part.name)
+                calibrations[part.name] = {
+                    m: view_calibration(view, sample.capture.checker, m) for m in CALIBRATIONS
+                }
+            for method, cal in calibrations[part.name].items():
+                if cal is not None:
+                    out[f"cal_{method}{k}"] = cal.params
+        tmp = path.with_suffix(".tmp.npz")
+        np.savez(tmp, **out)
+        tmp.replace(path)
 
 
 def _stored_object(data, calibration: str | None) -> TableObject | None:
@@ -234,22 +256,37 @@ class FeatureCache:
     def texlets(self, ids, sensor: str, views=()) -> list[Path]:
         """The texlet files of samples ``ids`` ((scene, image) pairs) for the
         sensor's ``views`` (empty: all), made if missing."""
-        folder = self._texlet_folder(sensor, views)
-        folder.mkdir(exist_ok=True)
-        paths = [folder / f"{s:06d}_{i:06d}.npz" for s, i in ids]
+        return self.texlets_of_choices(ids, sensor, [tuple(views)])[tuple(views)]
+
+    def texlets_of_choices(self, ids, sensor: str, choices) -> dict:
+        """The texlet files of samples ``ids`` for each choice of the sensor's
+        views (a list of view tuples, empty: all), made if missing, each
+        sample read once for every choice it misses.
+
+        Returns
+        -------
+        dict views -> list of Path, in the order of ``ids``.
+        """
+        choices = list(dict.fromkeys(tuple(v) for v in choices))
+        out = {}
+        for views in choices:
+            folder = self._texlet_folder(sensor, views)
+            folder.mkdir(exist_ok=True)
+            out[views] = [folder / f"{s:06d}_{i:06d}.npz" for s, i in ids]
         root, split, key = str(self.dataset.root), self.dataset.split, self.dataset_key
-        missing = [
-            (root, split, key, sensor, tuple(views), s, i, p)
-            for (s, i), p in zip(ids, paths, strict=True)
-            if not p.exists()
-        ]
+        missing = []
+        for k, (s, i) in enumerate(ids):
+            todo = [v for v in choices if not out[v][k].exists()]
+            if todo:
+                paths = [out[v][k] for v in todo]
+                missing.append((root, split, key, sensor, tuple(todo), s, i, paths))
         if missing:
             if self.log:
-                what = f"{sensor}, views {list(views) or 'all'}"
-                self.log(f"texlets ({what}): {len(missing)} samples")
+                what = ", ".join(f"views {list(v) or 'all'}" for v in choices)
+                self.log(f"texlets ({sensor}, {what}): {len(missing)} samples")
             self._map(_texlet_job, missing)
-            self.computed += len(missing)
-        return paths
+            self.computed += sum(len(m[4]) for m in missing)
+        return out
 
     def _count_path(self, sensor, views, calibration, group) -> Path:
         relations, bins = group

@@ -57,6 +57,7 @@ __all__ = [
     "table_objects",
     "texlets_of",
     "view_calibration",
+    "view_objects",
 ]
 
 
@@ -220,8 +221,24 @@ def table_objects(
     list of TableObject, largest cluster first; empty for an empty table.
     """
     views = sensor_views(capture.undistorted(), settings)
-    only = Capture(tuple(views), capture.lighting, capture.checker)
     points = {v.name: v.points() for v in views}
+    return view_objects(capture, views, points, settings, limit, clouds, segmentation)
+
+
+def view_objects(
+    capture: Capture,
+    views: list[View],
+    points: dict,
+    settings: Settings,
+    limit: int | None = None,
+    clouds: bool = False,
+    segmentation: str = SEGMENTATION,
+) -> list[TableObject]:
+    """:func:`table_objects` from the chosen views, undistorted (with stereo
+    depth), and their ``points`` (view name -> :meth:`View.points`), so that
+    one read and lift serve several choices of views; ``capture`` gives the
+    lighting and the checker."""
+    only = Capture(tuple(views), capture.lighting, capture.checker)
     clusters = segment(only, points=points, method=segmentation)[:limit]
     calibrations = dict.fromkeys((v.name for v in views), None)
     if settings.calibrate and clusters:

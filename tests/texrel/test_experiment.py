@@ -118,6 +118,23 @@ def test_cached_signatures_equal_the_live_front_end(dataset, tmp_path, views):
     assert np.array_equal(X, live)
 
 
+def test_texlets_of_several_view_choices_in_one_read_equal_one_choice_at_a_time(dataset, tmp_path):
+    ids = [(s, i) for s in dataset.scene_ids() for i in dataset.image_ids(s)][::5]
+    choices = [(), ("kinect1",), ("kinect1", "kinect2")]
+    shared = FeatureCache(tmp_path / "shared", dataset, jobs=1)
+    together = shared.texlets_of_choices(ids, "kinect", choices)
+    assert shared.computed == len(ids) * len(choices)
+    alone = FeatureCache(tmp_path / "alone", dataset, jobs=1)
+    for views in choices:
+        for a, b in zip(together[views], alone.texlets(ids, "kinect", views), strict=True):
+            with np.load(a) as x, np.load(b) as y:
+                assert sorted(x.files) == sorted(y.files)
+                assert all(np.array_equal(x[k], y[k]) for k in x.files), (views, a.name)
+    # made once: asking again computes nothing
+    shared.texlets_of_choices(ids, "kinect", choices)
+    assert shared.computed == len(ids) * len(choices)
+
+
 def test_a_one_view_ablation_never_reads_the_other_views_files(dataset, tmp_path):
     import shutil
 
