@@ -202,11 +202,17 @@ class Capture:
         Name of the lighting condition (``standard``, ``dark``, ``bright``, ...).
     checker : CheckerGeometry or None
         The colour checker in the scene, if any.
+    workspace : tuple of Camera or None
+        The depth cameras whose common view of the table is the workspace
+        (§III-B), when it is not that of the capture's RGBD views: a capture
+        of some of a cell's views (an ablation, a read of a few sensors)
+        keeps its cell's workspace.
     """
 
     views: tuple[View, ...]
     lighting: str
     checker: CheckerGeometry | None = None
+    workspace: tuple[Camera, ...] | None = None
 
     def __post_init__(self):
         views = tuple(self.views)
@@ -227,7 +233,8 @@ class Capture:
 
     def undistorted(self) -> Capture:
         """Every view undistorted (:meth:`View.undistorted`)."""
-        return Capture(tuple(v.undistorted() for v in self.views), self.lighting, self.checker)
+        views = tuple(v.undistorted() for v in self.views)
+        return Capture(views, self.lighting, self.checker, self.workspace)
 
     def view(self, name: str) -> View:
         """The view of camera ``name``."""

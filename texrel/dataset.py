@@ -202,12 +202,16 @@ class BopDataset:
         folder = self._scene(scene_id)
         views, instances, objects = [], {}, None
         lighting = "unknown"
+        bounds: list | None = []  # every depth camera of the kinds read: the workspace
         for sensor in self.sensors(scene_id):
             entry = self._entry(scene_id, "scene_camera", sensor, im_id)
             kind = entry.get("kind", "rgbd")
-            if (kinds is not None and kind not in kinds) or (
-                names is not None and (sensor or CLASSIC_SENSOR) not in names
-            ):
+            if kinds is not None and kind not in kinds:
+                continue
+            if names is not None and (sensor or CLASSIC_SENSOR) not in names:
+                if kind in ("rgbd", "stereo-left") and bounds is not None:
+                    path = scene_json_path(folder, "scene_camera", sensor)
+                    bounds = _bound(bounds, entry, sensor, path, im_id)
                 continue
             rgb = read_image(image_path(folder, "rgb", sensor, im_id))
             h, w = rgb.shape[:2]
@@ -222,6 +226,8 @@ class BopDataset:
             meta = {k: v for k, v in entry.items() if k in ("exposure", "dist_coeffs")}
             view = View(camera, rgb, depth, kind, meta)
             views.append(view.undistorted())
+            if kind in ("rgbd", "stereo-left") and bounds is not None:
+                bounds.append(camera)
             lighting = entry.get("lighting", lighting)
             gts = self._entry(scene_id, "scene_gt", sensor, im_id)
             if masks:
@@ -235,8 +241,23 @@ class BopDataset:
                 objects = tuple(
                     ObjectPose(g["obj_id"], camera.world_from_camera @ pose_from_gt(g)) for g in gts
                 )
-        capture = Capture(tuple(views), lighting, read_checker(folder))
+        # a read of some sensors keeps the workspace of all (Capture.workspace)
+        workspace = tuple(bounds) if names is not None and bounds is not None else None
+        capture = Capture(tuple(views), lighting, read_checker(folder), workspace)
         return Sample(scene_id, im_id, capture, GroundTruth(objects or (), instances))
+
+
+def _bound(bounds: list, entry: dict, sensor: str, path, im_id: int) -> list | None:
+    """``bounds`` with the camera of a sensor left unread; None when its
+    entry gives no image size (a classic dataset's): the workspace is then
+    that of the views read."""
+    if "width" not in entry or "height" not in entry:
+        return None
+    try:
+        camera, _ = camera_from_entry(entry, sensor, int(entry["width"]), int(entry["height"]))
+    except (KeyError, ValueError) as exc:
+        raise TexrelError(f"{path}: image {im_id}: bad camera entry ({exc})") from None
+    return [*bounds, camera]
 
 
 def _scalars(tree: dict, prefix: str = ""):

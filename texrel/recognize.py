@@ -24,6 +24,7 @@ from numba import njit
 
 import texrel.jit  # noqa: F401  (numba's threading layer)
 from texrel.bop import write_bytes
+from texrel.camera import Camera
 from texrel.capture import Capture, View
 from texrel.classifier import TexletForest
 from texrel.clouds import References, fuse_clouds, view_cloud
@@ -58,6 +59,7 @@ __all__ = [
     "texlets_of",
     "view_calibration",
     "view_objects",
+    "workspace",
 ]
 
 
@@ -142,6 +144,17 @@ def sensor_views(capture: Capture, settings: Settings) -> list[View]:
     return [
         View(pairs[p][0].camera, pairs[p][0].rgb, sgbm_depth(*pairs[p]), "rgbd") for p in chosen
     ]
+
+
+def workspace(capture: Capture, settings: Settings) -> tuple[Camera, ...]:
+    """The cameras bounding the workspace of the chosen sensor (§III-B):
+    the capture's own (``Capture.workspace``), else every RGBD camera, or
+    every stereo pair's left camera, of the capture, whichever views are chosen."""
+    if capture.workspace is not None:
+        return capture.workspace
+    if settings.kinds == SENSOR_KINDS["kinect"]:
+        return tuple(v.camera for v in capture.rgbd_views)
+    return tuple(left.camera for left, _ in capture.stereo_pairs().values())
 
 
 def view_calibration(view: View, checker, method: str):
@@ -237,8 +250,9 @@ def view_objects(
     """:func:`table_objects` from the chosen views, undistorted (with stereo
     depth), and their ``points`` (view name -> :meth:`View.points`), so that
     one read and lift serve several choices of views; ``capture`` gives the
-    lighting and the checker."""
-    only = Capture(tuple(views), capture.lighting, capture.checker)
+    lighting, the checker and the workspace: that of every depth camera of
+    the sensor, however few of them are chosen (:func:`workspace`)."""
+    only = Capture(tuple(views), capture.lighting, capture.checker, workspace(capture, settings))
     clusters = segment(only, points=points, method=segmentation)[:limit]
     calibrations = dict.fromkeys((v.name for v in views), None)
     if settings.calibrate and clusters:

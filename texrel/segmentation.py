@@ -337,7 +337,8 @@ def _on_checker(cloud: np.ndarray, checker) -> np.ndarray:
 
 
 def over_workspace(capture: Capture, pts: np.ndarray) -> np.ndarray:
-    """Which points stand over table seen by every RGBD camera of the capture.
+    """Which points stand over table seen by every camera of the capture's
+    workspace (its RGBD cameras unless it names others, ``Capture.workspace``).
 
     This is the paper's workspace (§III-B) without the robot's reach, which
     a dataset does not record.
@@ -353,8 +354,11 @@ def over_workspace(capture: Capture, pts: np.ndarray) -> np.ndarray:
     """
     foot = np.column_stack([pts[:, :2], np.zeros(len(pts))])
     inside = np.ones(len(pts), bool)
-    for view in capture.rgbd_views:
-        inside &= sees(view.camera, foot, (0.0, np.inf))
+    cameras = capture.workspace
+    if cameras is None:
+        cameras = [v.camera for v in capture.rgbd_views]
+    for camera in cameras:
+        inside &= sees(camera, foot, (0.0, np.inf))
     return inside
 
 

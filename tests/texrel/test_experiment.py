@@ -28,7 +28,7 @@ from texrel.experiment import (
 from texrel.features import FeatureSpec, HistogramSpec
 from texrel.features_cache import FeatureCache, feature_defaults
 from texrel.histograms import rebin
-from texrel.recognize import Settings, describe
+from texrel.recognize import Settings, describe, table_objects
 from texrel.relations import relation_histograms
 from texrel.report import FIGURES, _validation, write_report, write_rows
 from texrel.results import Plan, Validation
@@ -116,6 +116,42 @@ def test_cached_signatures_equal_the_live_front_end(dataset, tmp_path, views):
     X = FeatureCache(tmp_path / "c", dataset, jobs=1).signatures(ids, settings)
     live = np.array([describe(dataset.read(s, i).capture, settings) for s, i in ids])
     assert np.array_equal(X, live)
+
+
+@pytest.mark.parametrize(
+    "views", [("kinect1",), ("kinect2",), ("kinect3",), ("kinect1", "kinect2")]
+)
+def test_fewer_views_keep_the_cells_workspace_and_find_the_object(dataset, views):
+    # one Kinect alone sees more of the cell than the three share (the
+    # frame's tubes, a robot arm): the workspace stays that of every Kinect,
+    # whether the other views were read or not, so the object is found
+    # wherever the chosen views have its depth (a red block loses most of it
+    # in some views: IR dropout)
+    settings = Settings(views=views)
+    checked = 0
+    for s in dataset.scene_ids():
+        im = dataset.image_ids(s)[0]
+        whole = dataset.read(s, im)
+        some = dataset.read(s, im, settings.kinds, True, settings.view_names())
+        assert sorted(v.name for v in some.capture.views) == sorted(views)
+        every = [v.camera for v in whole.capture.rgbd_views]
+        assert [c.name for c in some.capture.workspace] == [c.name for c in every]
+        for a, b in zip(some.capture.workspace, every, strict=True):
+            assert np.allclose(a.K, b.K) and np.allclose(a.world_from_camera, b.world_from_camera)
+        depth = [
+            np.isfinite(whole.capture.view(n).depth[whole.truth.masks[n] == 1]).mean()
+            for n in views
+        ]
+        if min(depth) < 0.5:
+            continue
+        checked += 1
+        for sample in (whole, some):
+            found = table_objects(sample.capture, settings, limit=1)[0]
+            for name in views:
+                mask = found.cluster.masks[name]
+                on_object = (sample.truth.masks[name][mask] == 1).mean()
+                assert on_object > 0.5, (s, name, on_object)
+    assert checked >= 2
 
 
 def test_texlets_of_several_view_choices_in_one_read_equal_one_choice_at_a_time(dataset, tmp_path):
