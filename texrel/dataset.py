@@ -193,7 +193,8 @@ class BopDataset:
             Read the ground-truth instance masks (else ``truth.masks`` is empty).
         names : collection of str, optional
             Only the sensors of these view names; the other sensors' image
-            files are never opened.
+            files are never opened. With ``kinds``, the capture's
+            ``workspace`` is still that of every depth camera of those kinds.
 
         Images, depth and masks taken through a lens whose coefficients the
         camera entry records (``dist_coeffs``) are undistorted with OpenCV, so
@@ -241,8 +242,10 @@ class BopDataset:
                 objects = tuple(
                     ObjectPose(g["obj_id"], camera.world_from_camera @ pose_from_gt(g)) for g in gts
                 )
-        # a read of some sensors keeps the workspace of all (Capture.workspace)
-        workspace = tuple(bounds) if names is not None and bounds is not None else None
+        # a read of some of one sensor's views keeps the workspace of all of
+        # them (Capture.workspace)
+        some = names is not None and kinds is not None
+        workspace = tuple(bounds) if some and bounds is not None else None
         capture = Capture(tuple(views), lighting, read_checker(folder), workspace)
         return Sample(scene_id, im_id, capture, GroundTruth(objects or (), instances))
 
