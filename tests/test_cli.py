@@ -369,6 +369,9 @@ def test_train_evaluate_recognize(tmp_path, capsys):
                 and (i["height_error"] is None or i["height_error"] <= UNKNOWN_HEIGHT)
             )
             assert i["known"] == weighed
+    whole = [i for i in instances if i["trained"] and i["segmented"] and i["clustered"]]
+    right = [not i["known"] for i in whole if i["recognised"]]
+    assert metrics["right_flagged"] == (pytest.approx(np.mean(right)) if right else None)
     rob = tmp_path / "rob"
     capsys.readouterr()
     assert (

@@ -162,9 +162,13 @@ class References:
                 out[k] = np.percentile(z, TOP_PERCENTILE)
         return out
 
-    def distance(self, x: np.ndarray) -> float:
-        """L1 distance from a signature (f,) to the nearest training signature."""
-        return float(np.abs(self.X.astype(np.float64) - x).sum(axis=1).min())
+    def distance(self, x: np.ndarray, obj_id: int) -> float:
+        """L1 distance from a signature (f,) to the nearest training signature
+        of ``obj_id``; inf when the object has no training sample."""
+        rows = self.obj_ids == obj_id
+        if not rows.any():
+            return float("inf")
+        return float(np.abs(self.X[rows].astype(np.float64) - x).sum(axis=1).min())
 
     def nearest(self, obj_id: int, x: np.ndarray, count: int = 1) -> np.ndarray:
         """The ``count`` training samples of ``obj_id`` whose signatures are

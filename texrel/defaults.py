@@ -131,14 +131,15 @@ FOREST_MIN_SPLIT = 5  # nodes with fewer samples are leaves
 CANDIDATE_THRESHOLD = 0.25  # vote share of a recognition candidate (§IV-F, §V: unknown below)
 # Open-set rejection beyond the paper's threshold: a cluster is flagged unknown
 # below this vote share or farther than this L1 distance (default signature)
-# from every training signature; both chosen on tables of another seed than
-# any reported (README, Pose under clutter)
-UNKNOWN_CONFIDENCE = 0.4
-UNKNOWN_DISTANCE = 2.5
+# from every training signature of the object it is recognised as ...
+UNKNOWN_CONFIDENCE = 0.3
+UNKNOWN_DISTANCE = 2.0
 # ... or, standing on the table (lowest points within UNKNOWN_SUPPORT of it),
 # its top is farther than UNKNOWN_HEIGHT from every top of the recognised
-# object's training samples (tops: the TOP_PERCENTILE of the points' heights)
-UNKNOWN_HEIGHT = 0.01  # m
+# object's training samples (tops: the TOP_PERCENTILE of the points' heights);
+# the three values were chosen on tables of another seed than any reported
+# (README, Pose under clutter)
+UNKNOWN_HEIGHT = 0.008  # m
 UNKNOWN_SUPPORT = 0.016  # m, twice the table clearance
 TOP_PERCENTILE = 98.0
 

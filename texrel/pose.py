@@ -97,7 +97,8 @@ class Detection:
     pose is then not verified.
     ``reference`` is the training sample aligned (None for a mesh).
     ``novelty`` is the L1 distance of the cluster's signature to the nearest
-    training signature (inf without a signature); ``height_error`` the
+    training signature of the recognised object (inf when not recognised);
+    ``height_error`` the
     distance (m) of the cluster's top to the nearest top of the recognised
     object's training samples, None when the cluster does not stand on the
     table (lying on another object, its top says nothing) or was not
@@ -428,7 +429,7 @@ def estimate(
         t1 = time.perf_counter()
         x = signature(found.texlets, model.settings)
         result = model.classify(x, threshold)
-        novelty = np.inf if x is None else model.references.distance(x)
+        novelty = np.inf if result.obj_id is None else model.references.distance(x, result.obj_id)
         height = height_error(found.cloud, model.references, result.obj_id)
         t2 = time.perf_counter()
         seconds = dict.fromkeys(STAGES, 0.0) | {"segment": share, "recognise": t2 - t1}

@@ -263,11 +263,13 @@ def run(
                 log(f"pose: scene {scene_id} image {im_id}: {found} clusters, {seconds:.2f} s")
     metrics = {"frame": frame, **_metrics(records, known, images, source, targets, width)}
     # open-set rejection: distractors' clusters and the trained objects held
-    # whole by one cluster that the rule flags unknown (Detection.known)
+    # whole by one cluster (all, and those recognised right) that the rule
+    # flags unknown (Detection.known)
     distractors = [i for i in instances if not i["trained"] and i["clustered"]]
     whole = [i for i in instances if i["trained"] and i["segmented"] and i["clustered"]]
     metrics["distractors_flagged"] = _share([not i["known"] for i in distractors])
     metrics["known_flagged"] = _share([not i["known"] for i in whole])
+    metrics["right_flagged"] = _share([not i["known"] for i in whole if i["recognised"]])
     counts = ("clusters", "instances", "correct", "merged", "split")
     totals = {k: sum(s[k] for s in segmented) for k in counts}
     metrics["segmentation"] = totals | {

@@ -13,7 +13,8 @@ ground-truth instance is scored. The report gives, per group and method:
 - recognition of trained objects (over their clusters) and rejection of
   objects the model never saw (distractors): the paper's vote threshold
   alone, and the open-set rule (:attr:`texrel.pose.Detection.known`), with
-  the share of trained objects held whole by one cluster that it flags;
+  the share of trained objects held whole by one cluster that it flags, and
+  of those recognised right (the answers the rule throws away);
 - pose: ADD(-S) recall and the BOP average recall over every trained
   instance, missed ones counting as failures;
 
@@ -88,6 +89,7 @@ def _figures(metrics: dict, instances: list[dict]) -> dict:
         "rejected_threshold": metrics["unknown_rejection_rate"],
         "distractors_flagged": share(not i["known"] for i in distractors),
         "known_flagged": share(not i["known"] for i in whole),
+        "right_flagged": share(not i["known"] for i in whole if i["recognised"]),
         "pose_recall": share(i["pose_correct"] for i in trained),
         "ar": metrics["ar"],
         "instances": len(instances),
@@ -227,8 +229,8 @@ def _markdown(results: dict, tables) -> str:
         "",
         "| group | segmentation | correct | merged | split | recognition "
         "| distractors rejected (threshold) | distractors rejected (open-set rule) "
-        "| trained, segmented, flagged | pose recall | AR |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
+        "| trained, segmented, flagged | of them recognised right, flagged | pose recall | AR |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for name, by_method in results["groups"].items():
         for m in methods:
@@ -240,6 +242,7 @@ def _markdown(results: dict, tables) -> str:
                 f"| {seg['split']} | {_pct(f['recognition'])} "
                 f"| {'–' if threshold is None else f'{100 * threshold:.1f} %'} "
                 f"| {_pct(f['distractors_flagged'])} | {_pct(f['known_flagged'])} "
+                f"| {_pct(f['right_flagged'])} "
                 f"| {_pct(f['pose_recall'])} | {_number(f['ar'])} |"
             )
     lines += ["", "## Per visible fraction (trained instances, all groups)", ""]

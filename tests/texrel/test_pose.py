@@ -13,7 +13,14 @@ from sim.placement import Placer
 from sim.render import create_renderer
 from texrel.bop import read_json, read_model_ply
 from texrel.classifier import TexletForest
-from texrel.defaults import POSE_INLIER, POSE_TURN_STEP, UNKNOWN_CONFIDENCE, UNKNOWN_DISTANCE
+from texrel.clouds import References
+from texrel.defaults import (
+    POSE_INLIER,
+    POSE_TURN_STEP,
+    UNKNOWN_CONFIDENCE,
+    UNKNOWN_DISTANCE,
+    UNKNOWN_HEIGHT,
+)
 from texrel.errors import TexrelError
 from texrel.metrics import pose_errors
 from texrel.pose import _fits, _turns, align, estimate, height_error, mesh_cloud
@@ -80,8 +87,9 @@ def test_known_objects_are_posed_and_the_absent_one_is_rejected_or_flagged(world
     for det, owner, obj in zip(detections, owners, found, strict=True):
         gt = truth.objects[owner - 1]
         x = signature(obj.texlets, model.settings)
-        nearest = np.abs(model.references.X.astype(np.float64) - x).sum(axis=1)
-        assert det.novelty == pytest.approx(nearest.min())
+        refs = model.references
+        own = np.abs(refs.X[refs.obj_ids == det.obj_id].astype(np.float64) - x).sum(axis=1)
+        assert det.novelty == (pytest.approx(own.min()) if det.obj_id else np.inf)
         if gt.obj_id == ABSENT:
             assert det.obj_id is None or not det.verified, det
             assert not det.known
@@ -171,10 +179,10 @@ def test_height_error_compares_tops_of_objects_standing_on_the_table():
 @pytest.mark.parametrize(
     "obj_id, confidence, novelty, height, known",
     [
-        (5, 0.4, 2.5, 0.01, True),  # every limit reached, none passed
-        (5, 0.39, 1.0, 0.0, False),
-        (5, 0.9, 2.51, 0.0, False),
-        (5, 0.9, 1.0, 0.011, False),
+        (5, UNKNOWN_CONFIDENCE, UNKNOWN_DISTANCE, UNKNOWN_HEIGHT, True),  # every limit reached
+        (5, UNKNOWN_CONFIDENCE - 0.01, 1.0, 0.0, False),
+        (5, 0.9, UNKNOWN_DISTANCE + 0.01, 0.0, False),
+        (5, 0.9, 1.0, UNKNOWN_HEIGHT + 0.001, False),
         (5, 0.9, 1.0, None, True),  # no height to compare: not held against it
         (None, 0.9, 1.0, None, False),
     ],
@@ -184,6 +192,20 @@ def test_known_needs_every_open_set_check(obj_id, confidence, novelty, height, k
 
     det = Detection(obj_id, confidence, None, 0.0, 0.0, None, None, {}, False, novelty, height)
     assert det.known is known
+
+
+def test_novelty_is_the_distance_to_the_recognised_objects_own_samples():
+    # a signature next to object 2's sample but recognised as object 1 is as
+    # novel as its distance to object 1's nearest sample, not to object 2's
+    X = np.array([[1.0, 0.0, 0.0], [0.8, 0.2, 0.0], [0.0, 0.0, 1.0]])
+    empty = np.empty((0, 3))
+    refs = References.build(
+        X, [1, 1, 2], np.tile(np.eye(4), (3, 1, 1)), [Texlets(empty, empty, empty)] * 3
+    )
+    x = np.array([0.1, 0.0, 0.9])
+    assert refs.distance(x, 2) == pytest.approx(0.2)
+    assert refs.distance(x, 1) == pytest.approx(1.8)  # 0.9 + 0.9 to either sample
+    assert refs.distance(x, 3) == np.inf
 
 
 def test_turn_hypotheses_and_their_fits_equal_a_loop_over_each_one():
