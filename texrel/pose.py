@@ -98,14 +98,14 @@ class Detection:
     ``reference`` is the training sample aligned (None for a mesh).
     ``novelty`` is the L1 distance of the cluster's signature to the nearest
     training signature of the recognised object (inf when not recognised);
-    ``height_error`` the
-    distance (m) of the cluster's top to the nearest top of the recognised
-    object's training samples, None when the cluster does not stand on the
-    table (lying on another object, its top says nothing) or was not
-    recognised. The cluster is ``known`` when it was recognised with a vote
-    share of at least ``UNKNOWN_CONFIDENCE``, its novelty is at most
-    ``UNKNOWN_DISTANCE`` and its height error, if any, at most
-    ``UNKNOWN_HEIGHT`` (open-set rejection beyond the paper's threshold).
+    ``height_error`` the distance (m) of the cluster's top to the nearest
+    top of the recognised object's training samples, None when the cluster
+    does not stand on the table (lying on another object, its top says
+    nothing) or was not recognised. The cluster is ``known`` when it was
+    recognised with a vote share of at least ``UNKNOWN_CONFIDENCE``, its
+    novelty is at most ``UNKNOWN_DISTANCE`` and its height error, if any,
+    at most ``UNKNOWN_HEIGHT`` (open-set rejection beyond the paper's
+    threshold).
     ``seconds`` maps each of :data:`STAGES` to the time spent on this
     object (the table's segmentation shared out).
     """
