@@ -28,6 +28,8 @@ from texrel.defaults import (
     CALIBRATION_WINDOW,
     CHART_FIT,
     CHART_SEARCH,
+    CHECKER_MIN_PATCHES,
+    CHECKER_OCCLUSION,
 )
 from texrel.errors import TexrelError
 
@@ -40,6 +42,7 @@ __all__ = [
     "LinearCalibration",
     "calibrate",
     "calibration_from_params",
+    "can_calibrate",
     "chart_offset",
     "check_method",
     "checker_reference",
@@ -48,6 +51,7 @@ __all__ = [
     "fit_linear_calibration",
     "linear_to_srgb",
     "patches_in_frame",
+    "patches_seen",
     "read_patches",
     "reference_srgb8",
     "srgb_to_hsv",
@@ -236,20 +240,28 @@ def _normalisation(patches: np.ndarray, margin: float) -> tuple[float, float]:
     return float(s), float(margin - s * black)
 
 
-def _patches(observed) -> np.ndarray:
+def _patches(observed, seen=None) -> tuple[np.ndarray, np.ndarray]:
+    """The observed patches (24, 3) and which to fit on (24,) bool, checked."""
     observed = np.asarray(observed, np.float64)
-    if observed.shape != (24, 3) or not np.all(np.isfinite(observed)):
-        raise TexrelError(f"calibration needs 24 finite patch colours, got {observed.shape}")
-    white, black = observed[CHECKER_WHITE].mean(), observed[CHECKER_BLACK].mean()
-    if white - black < 1.0:
+    seen = np.ones(24, bool) if seen is None else np.asarray(seen, bool)
+    if observed.shape != (24, 3) or seen.shape != (24,):
+        raise TexrelError(f"calibration needs 24 patch colours, got {observed.shape}")
+    if seen.sum() < CHECKER_MIN_PATCHES or not np.all(np.isfinite(observed[seen])):
         raise TexrelError(
-            f"calibration: white patch ({white:.1f}) is not brighter than black ({black:.1f})"
+            f"calibration needs {CHECKER_MIN_PATCHES} or more finite patch colours, "
+            f"got {int(np.isfinite(observed[seen]).all(axis=1).sum())}"
         )
-    return observed
+    if seen[[CHECKER_WHITE, CHECKER_BLACK]].all():
+        white, black = observed[CHECKER_WHITE].mean(), observed[CHECKER_BLACK].mean()
+        if white - black < 1.0:
+            raise TexrelError(
+                f"calibration: white patch ({white:.1f}) is not brighter than black ({black:.1f})"
+            )
+    return observed, seen
 
 
-def fit_linear_calibration(observed: np.ndarray) -> LinearCalibration:
-    """Fit the linear-RGB affine map to the 24 observed patch colours.
+def fit_linear_calibration(observed: np.ndarray, seen=None) -> LinearCalibration:
+    """Fit the linear-RGB affine map to the observed patch colours.
 
     Each patch's residual is weighted by 1/√(its reference luminance), so
     that dark patches count in proportion to how visible their errors are.
@@ -257,48 +269,66 @@ def fit_linear_calibration(observed: np.ndarray) -> LinearCalibration:
     Parameters
     ----------
     observed : (24, 3) float, mean sRGB (0-255) of each patch in the image.
+    seen : (24,) bool, optional
+        The patches to fit on (default all; at least ``CHECKER_MIN_PATCHES``).
 
     Returns
     -------
     LinearCalibration
     """
-    observed = _patches(observed)
-    reference = checker_reference()[1]
-    x = srgb_to_linear(np.clip(observed / 255.0, 0.0, 1.0))
-    A = np.hstack([x, np.ones((24, 1))])
+    observed, seen = _patches(observed, seen)
+    reference = checker_reference()[1][seen]
+    x = srgb_to_linear(np.clip(observed[seen] / 255.0, 0.0, 1.0))
+    A = np.hstack([x, np.ones((len(x), 1))])
     w = 1.0 / np.sqrt(np.maximum(reference @ _SRGB_TO_XYZ[1], 1e-3))
     W, *_ = np.linalg.lstsq(A * w[:, None], reference * w[:, None], rcond=None)
     return LinearCalibration(W)
 
 
-def fit_calibration(observed: np.ndarray, margin: float = CALIBRATION_MARGIN) -> Calibration:
-    """Fit eqs. (1) and (2) to the 24 observed patch colours.
+def fit_calibration(
+    observed: np.ndarray, margin: float = CALIBRATION_MARGIN, seen=None
+) -> Calibration:
+    """Fit eqs. (1) and (2) to the observed patch colours.
 
     Parameters
     ----------
     observed : (24, 3) float, mean sRGB (0-255) of each patch in the image.
     margin : float
         ``m`` of eq. (1).
+    seen : (24,) bool, optional
+        The patches to fit on (default all); eq. (1) needs the white and
+        black ones among them.
 
     Returns
     -------
     Calibration
     """
-    observed = _patches(observed)
+    observed, seen = _patches(observed, seen)
+    if not seen[[CHECKER_WHITE, CHECKER_BLACK]].all():
+        raise TexrelError("the paper's calibration needs the white and black patches")
     reference = reference_srgb8()
     s, t = _normalisation(observed, margin)
     s_ref, t_ref = _normalisation(reference, margin)
-    M, *_ = np.linalg.lstsq(s * observed + t, s_ref * reference + t_ref, rcond=None)
+    M, *_ = np.linalg.lstsq(s * observed[seen] + t, s_ref * reference[seen] + t_ref, rcond=None)
     return Calibration(s, t, M.T, s_ref, t_ref)
 
 
 CALIBRATIONS = {"paper": fit_calibration, "linear": fit_linear_calibration}
 
 
-def calibrate(observed: np.ndarray, method: str = CALIBRATION):
-    """The ``method`` calibration (a key of :data:`CALIBRATIONS`) fitted to the patches."""
+def calibrate(observed: np.ndarray, method: str = CALIBRATION, seen=None):
+    """The ``method`` calibration (a key of :data:`CALIBRATIONS`) fitted to
+    the patches, or to those ``seen`` (24,) bool."""
     check_method(method)
-    return CALIBRATIONS[method](observed)
+    return CALIBRATIONS[method](observed, seen=seen)
+
+
+def can_calibrate(seen: np.ndarray, method: str) -> bool:
+    """Whether ``method`` can be fitted to the patches ``seen`` (24,) bool:
+    ``CHECKER_MIN_PATCHES`` of them, and for the paper's the white and black."""
+    seen = np.asarray(seen, bool)
+    needed = seen[[CHECKER_WHITE, CHECKER_BLACK]].all() if method == "paper" else True
+    return bool(seen.sum() >= CHECKER_MIN_PATCHES and needed)
 
 
 def check_method(method: str) -> None:
@@ -332,6 +362,33 @@ def patches_in_frame(view, checker) -> np.ndarray:
     camera and inside its image."""
     uv, z = view.camera.project(checker.centres)
     return (z > 0) & view.camera.in_image(uv)
+
+
+def patches_seen(view, checker, occlusion: float = CHECKER_OCCLUSION) -> np.ndarray:
+    """(24,) bool: which checker patches a view sees: their centres lie in
+    front of the camera and inside its image and, in a view with depth, at
+    most half the pixels of the patch's reading window (``CALIBRATION_WINDOW``
+    projected half-patches around its centre) read nearer than the patch by
+    more than ``occlusion`` (m), as they do where an object stands in front
+    of the chart. Pixels without a reading (the dark patches lose theirs to
+    IR dropout, and the few left may be off by centimetres) count as seen."""
+    seen = patches_in_frame(view, checker)
+    if view.depth is None or not seen.any():
+        return seen
+    cam = view.camera
+    uv, z = cam.project(checker.centres)
+    edge = cam.project(
+        checker.centres + checker.patch_size / 2 * checker.world_from_checker[:3, 0]
+    )[0]
+    half = np.maximum(np.floor(np.linalg.norm(edge - uv, axis=1) * CALIBRATION_WINDOW), 1)
+    h, w = view.depth.shape
+    out = seen.copy()
+    for k in np.flatnonzero(seen):
+        u, v, r = round(uv[k, 0]), round(uv[k, 1]), int(half[k])
+        window = view.depth[max(v - r, 0) : min(v + r + 1, h), max(u - r, 0) : min(u + r + 1, w)]
+        with np.errstate(invalid="ignore"):
+            out[k] = np.mean(window < z[k] - occlusion) <= 0.5
+    return out
 
 
 def read_patches(view, checker) -> np.ndarray:

@@ -11,6 +11,8 @@ __all__ = [
     "CANDIDATE_THRESHOLD",
     "CHART_FIT",
     "CHART_SEARCH",
+    "CHECKER_MIN_PATCHES",
+    "CHECKER_OCCLUSION",
     "CLUSTER_CORE_POINTS",
     "CLUSTER_EPS",
     "CLUSTER_MIN_POINTS",
@@ -104,6 +106,11 @@ CALIBRATION_MARGIN = 10.0  # m of eq. (1): normalised values span [m, 255 - m]
 CALIBRATION_WINDOW = 0.5  # half-width of the averaged window, in projected half-patches
 CHART_SEARCH = 10  # px, largest shift per axis at which the checker is looked for
 CHART_FIT = 0.85  # half-width of the windows that locate it, in projected half-patches
+# m: a patch whose depth window reads this much nearer than the patch is hidden
+# (an object stands in front of the chart); depth at the chart's edges and dark
+# patches can be 37 mm off on a chart nothing hides (README, Recognition)
+CHECKER_OCCLUSION = 0.05
+CHECKER_MIN_PATCHES = 12  # a view seeing fewer of the 24 patches goes uncalibrated
 
 # Relations (§III-E) and their histogram ranges (§IV-C: distance 0-300 mm, angle 0-180 deg)
 RELATION_RANGES = {

@@ -36,7 +36,12 @@ import numpy as np
 
 import texrel
 from texrel import defaults
-from texrel.colour import CALIBRATIONS, calibration_from_params, uncalibrated
+from texrel.colour import (
+    CALIBRATIONS,
+    calibration_from_params,
+    patches_in_frame,
+    uncalibrated,
+)
 from texrel.dataset import BopDataset
 from texrel.errors import TexrelError
 from texrel.features import FeatureSpec
@@ -140,7 +145,7 @@ def _texlet_job(job) -> None:
     read = None if None in names else set().union(*names)
     sample = _dataset(root, split, key).read(scene_id, im_id, chosen[0].kinds, False, read)
     capture = sample.capture.undistorted()
-    points, calibrations = {}, {}
+    points, calibrations, framed = {}, {}, {}
     for settings, path in zip(chosen, paths, strict=True):
         views = sensor_views(capture, settings)
         for v in views:
@@ -157,13 +162,16 @@ def _texlet_job(job) -> None:
                 part.raw.rgb,
             )
             if part.name not in calibrations:
-                view = sample.capture.view(part.name)
+                view, checker = sample.capture.view(part.name), sample.capture.checker
                 calibrations[part.name] = {
-                    m: view_calibration(view, sample.capture.checker, m) for m in CALIBRATIONS
+                    m: view_calibration(view, checker, m) for m in CALIBRATIONS
                 }
+                framed[part.name] = checker is not None and patches_in_frame(view, checker).all()
             for method, cal in calibrations[part.name].items():
                 if cal is not None:
                     out[f"cal_{method}{k}"] = cal.params
+                elif framed[part.name]:  # objects hide the chart: raw colours, as live
+                    out[f"hidden_{method}{k}"] = np.array(True)
         tmp = path.with_suffix(".tmp.npz")
         np.savez(tmp, **out)
         tmp.replace(path)
@@ -173,16 +181,18 @@ def _stored_object(data, calibration: str | None) -> TableObject | None:
     """The object of a texlet file (its arrays ``data``) with the views'
     ``calibration`` method (None: raw colours); None when nothing was found.
 
-    Raises TexrelError when a view's checker could not be read for it.
+    A view whose checker objects hid (too few patches seen) keeps its raw
+    colours. Raises TexrelError when a view's checker was out of its frame.
     """
     parts = []
     for k, name in enumerate(data["views"].tolist()):
         cal = None
         if calibration is not None:
             key = f"cal_{calibration}{k}"
-            if key not in data:
+            if key in data:
+                cal = calibration_from_params(calibration, data[key])
+            elif f"hidden_{calibration}{k}" not in data:
                 raise TexrelError(uncalibrated(name))
-            cal = calibration_from_params(calibration, data[key])
         raw = Texlets(data[f"pts{k}"], data[f"normals{k}"], data[f"rgb{k}"])
         parts.append(ViewTexlets(name, raw, cal))
     return TableObject(None, tuple(parts)) if parts else None

@@ -30,9 +30,11 @@ from texrel.classifier import TexletForest
 from texrel.clouds import References, fuse_clouds, view_cloud
 from texrel.colour import (
     calibrate,
+    can_calibrate,
     check_method,
     correct_colours,
     patches_in_frame,
+    patches_seen,
     read_patches,
     uncalibrated,
 )
@@ -158,11 +160,16 @@ def workspace(capture: Capture, settings: Settings) -> tuple[Camera, ...]:
 
 
 def view_calibration(view: View, checker, method: str):
-    """The ``method`` colour calibration of a view on the checker (§III-C);
-    None when the checker is not fully in the view's frame."""
+    """The ``method`` colour calibration of a view on the checker (§III-C),
+    fitted to the patches it sees (objects may stand before some:
+    :func:`patches_seen`); None when the checker is not fully in its frame
+    or too few patches are seen (:func:`texrel.colour.can_calibrate`)."""
     if checker is None or not patches_in_frame(view, checker).all():
         return None
-    return calibrate(read_patches(view, checker), method)
+    seen = patches_seen(view, checker)
+    if not can_calibrate(seen, method):
+        return None
+    return calibrate(read_patches(view, checker), method, seen)
 
 
 def corrected(texlets: Texlets, calibration) -> Texlets:
@@ -232,6 +239,13 @@ def table_objects(
     Returns
     -------
     list of TableObject, largest cluster first; empty for an empty table.
+    A view whose checker objects hide (too few patches seen) keeps its
+    colours uncalibrated; one that sees enough is calibrated on those.
+
+    Raises
+    ------
+    TexrelError
+        When calibrating and a view's checker is out of its frame.
     """
     views = sensor_views(capture.undistorted(), settings)
     points = {v.name: v.points() for v in views}
@@ -262,8 +276,11 @@ def view_objects(
                 "the capture has none (calibrate=False; texrel train --no-calibration)"
             )
         for view in views:
+            # a checker out of frame is the cell's fault; one that objects on
+            # this table hide (too few patches seen) leaves the view's colours
+            # as they are
             calibrations[view.name] = view_calibration(view, capture.checker, settings.calibration)
-            if calibrations[view.name] is None:
+            if not patches_in_frame(view, capture.checker).all():
                 raise TexrelError(uncalibrated(view.name))
     out = []
     for cl in clusters:

@@ -7,6 +7,7 @@ from texrel.camera import Camera, look_at
 from texrel.capture import CheckerGeometry, View
 from texrel.colour import (
     CALIBRATIONS,
+    CHECKER_WHITE,
     _boxes,
     calibrate,
     calibration_from_params,
@@ -15,6 +16,7 @@ from texrel.colour import (
     fit_calibration,
     fit_linear_calibration,
     linear_to_srgb,
+    patches_seen,
     read_patches,
     reference_srgb8,
     srgb_to_hsv,
@@ -94,8 +96,12 @@ def test_calibration_parameters_round_trip(method):
 
 def test_calibration_rejects_bad_patches():
     for fit in CALIBRATIONS.values():
-        with pytest.raises(TexrelError, match="24 finite"):
+        with pytest.raises(TexrelError, match="24 patch colours"):
             fit(np.zeros((23, 3)))
+        with pytest.raises(TexrelError, match="12 or more finite"):
+            fit(np.where(np.arange(24)[:, None] < 13, np.nan, reference_srgb8()))
+        with pytest.raises(TexrelError, match="12 or more finite"):
+            fit(reference_srgb8(), seen=np.arange(24) < 11)
         with pytest.raises(TexrelError, match="not brighter"):
             fit(np.full((24, 3), 80.0))
     with pytest.raises(TexrelError, match="calibration must be one of"):
@@ -134,6 +140,51 @@ def test_read_patches_averages_each_patch_and_refuses_an_unseen_checker():
     away = Camera("c", K, 640, 480, look_at([0.0, -0.05, 0.6], [0.5, 0.4, 0.0]))
     with pytest.raises(TexrelError, match="out of frame"):
         read_patches(View(away, rgb, np.ones((480, 640), np.float32)), checker)
+
+
+def test_patches_hidden_behind_an_object_are_left_out_of_the_calibration():
+    # an object standing between camera and chart reads nearer than the
+    # patches it hides and shows its own colour there: the fit leaves those
+    # patches out, and a view seeing too few of them gets no calibration
+    from texrel.recognize import view_calibration
+
+    T = np.eye(4)
+    T[:3, 3] = [0.0, 0.0, 0.003]
+    checker = CheckerGeometry(T)
+    K = np.array([[600.0, 0, 319.5], [0, 600.0, 239.5], [0, 0, 1]])
+    cam = Camera("c", K, 640, 480, look_at([0.0, -0.05, 0.6], [0.0, 0.0, 0.0]))
+    uv, z = cam.project(checker.centres)
+    centres = np.rint(uv).astype(int)
+    rgb = np.zeros((480, 640, 3), np.uint8)
+    for k, (u, v) in enumerate(centres):
+        rgb[v - 16 : v + 17, u - 16 : u + 17] = reference_srgb8()[k]
+    clear = np.full((480, 640), z.max() + 0.005, np.float32)  # the chart's own depth
+    clear[:, : centres[6, 0] + 16] = np.nan  # no reading: not held against a patch
+
+    def box_before(patches):
+        depth, image = clear.copy(), rgb.copy()
+        for u, v in centres[patches]:
+            depth[v - 16 : v + 17, u - 16 : u + 17] = z.min() - 0.1
+            image[v - 16 : v + 17, u - 16 : u + 17] = [230, 60, 160]
+        return View(cam, image, depth)
+
+    assert patches_seen(View(cam, rgb, clear), checker).all()
+    two = box_before([0, 1])
+    seen = patches_seen(two, checker)
+    assert np.flatnonzero(~seen).tolist() == [0, 1]
+    assert patches_seen(View(cam, two.rgb, None, "stereo-left"), checker).all()  # no depth
+    reference = reference_srgb8()
+    for method in CALIBRATIONS:
+        want = calibrate(read_patches(View(cam, rgb, clear), checker), method)
+        got = view_calibration(two, checker, method)
+        # within 1 (of 255) of the clear chart's fit, and tens off with the box read
+        assert np.allclose(got.correct(reference), want.correct(reference), atol=1.0)
+        blind = calibrate(read_patches(two, checker), method)  # the box's colour read too
+        assert not np.allclose(blind.correct(reference), want.correct(reference), atol=10.0)
+        assert view_calibration(box_before(list(range(13))), checker, method) is None
+    # eq. (1) needs the white and black patches; the linear map does not
+    assert view_calibration(box_before([CHECKER_WHITE]), checker, "paper") is None
+    assert view_calibration(box_before([CHECKER_WHITE]), checker, "linear") is not None
 
 
 @pytest.mark.parametrize("shift", [(0, 0), (6, -5), (-9, 8)])

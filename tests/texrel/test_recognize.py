@@ -309,3 +309,33 @@ def test_the_plane_fit_finds_a_tilted_table_under_clutter():
     normal, d = (normal, d) if normal[2] > 0 else (-normal, -d)
     assert np.degrees(np.arccos(min(1.0, normal @ truth))) < 0.2
     assert abs(d + 0.003 * truth[2]) < 5e-4  # the plane passes 3 mm up at the origin
+
+
+def test_a_chart_an_object_hides_from_one_view_leaves_only_that_view_uncalibrated(captures):
+    # a tall box between kinect1 and the chart: its face reads 10 cm nearer
+    # than the patches and shows its own colour there; the other views keep
+    # their calibration
+    from texrel.recognize import table_objects
+
+    _, _, capture, _ = captures[0]
+    view = capture.view("kinect1").undistorted()
+    uv, z = view.camera.project(capture.checker.centres)
+    (u0, v0), (u1, v1) = (
+        np.floor(uv.min(axis=0)).astype(int) - 8,
+        np.ceil(uv.max(axis=0)).astype(int) + 8,
+    )
+    rgb, depth = view.rgb.copy(), view.depth.copy()
+    rgb[v0:v1, u0:u1] = [230, 60, 160]
+    depth[v0:v1, u0:u1] = z.min() - 0.1
+    hidden = tuple(
+        View(v.camera, rgb, depth, v.kind) if v.name == "kinect1" else v.undistorted()
+        for v in capture.views
+    )
+    before = table_objects(capture, Settings())
+    after = table_objects(Capture(hidden, capture.lighting, capture.checker), Settings())
+    calibrated = {p.name: p.calibration is not None for p in after[0].views}
+    assert calibrated == {"kinect1": False, "kinect2": True, "kinect3": True}
+    assert all(p.calibration is not None for p in before[0].views)
+    colours = np.random.default_rng(0).uniform(0, 255, (50, 3))
+    for a, b in zip(before[0].views[1:], after[0].views[1:], strict=True):
+        assert np.array_equal(a.calibration.correct(colours), b.calibration.correct(colours))
