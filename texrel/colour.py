@@ -366,14 +366,15 @@ def patches_in_frame(view, checker) -> np.ndarray:
 
 def patches_seen(view, checker, occlusion: float = CHECKER_OCCLUSION) -> np.ndarray:
     """(24,) bool: which checker patches a view sees: their centres lie in
-    front of the camera and inside its image and, in a view with depth, at
-    most half the pixels of the patch's reading window (``CALIBRATION_WINDOW``
-    projected half-patches around its centre) read nearer than the patch by
-    more than ``occlusion`` (m), as they do where an object stands in front
-    of the chart. Pixels without a reading (the dark patches lose theirs to
-    IR dropout, and the few left may be off by centimetres) count as seen."""
+    front of the camera and inside its image and, in an RGBD view (stereo
+    depth is not trusted for this), at most half the pixels of the patch's
+    reading window (``CALIBRATION_WINDOW`` projected half-patches around its
+    centre) read nearer than the patch by more than ``occlusion`` (m), as
+    they do where an object stands in front of the chart. Pixels without a
+    reading (the dark patches lose theirs to IR dropout, and the few left
+    may be off by centimetres) count as seen."""
     seen = patches_in_frame(view, checker)
-    if view.depth is None or not seen.any():
+    if view.kind != "rgbd" or view.depth is None or not seen.any():
         return seen
     cam = view.camera
     uv, z = cam.project(checker.centres)
