@@ -124,12 +124,16 @@ def test_window_sums_equal_summing_each_window():
             assert n[s, k] == max(len(window), 1)
 
 
-def test_read_patches_averages_each_patch_and_refuses_an_unseen_checker():
+def _chart_from_above():
+    """A chart on the table, 3 mm up, and a 600 px camera 0.6 m above it."""
     T = np.eye(4)
     T[:3, 3] = [0.0, 0.0, 0.003]
-    checker = CheckerGeometry(T)
     K = np.array([[600.0, 0, 319.5], [0, 600.0, 239.5], [0, 0, 1]])
-    cam = Camera("c", K, 640, 480, look_at([0.0, -0.05, 0.6], [0.0, 0.0, 0.0]))
+    return CheckerGeometry(T), K, Camera("c", K, 640, 480, look_at([0.0, -0.05, 0.6], [0.0] * 3))
+
+
+def test_read_patches_averages_each_patch_and_refuses_an_unseen_checker():
+    checker, K, cam = _chart_from_above()
     rgb = np.zeros((480, 640, 3), np.uint8)
     uv, _ = cam.project(checker.centres)
     for k, (u, v) in enumerate(np.rint(uv).astype(int)):
@@ -148,11 +152,7 @@ def test_patches_hidden_behind_an_object_are_left_out_of_the_calibration():
     # patches out, and a view seeing too few of them gets no calibration
     from texrel.recognize import view_calibration
 
-    T = np.eye(4)
-    T[:3, 3] = [0.0, 0.0, 0.003]
-    checker = CheckerGeometry(T)
-    K = np.array([[600.0, 0, 319.5], [0, 600.0, 239.5], [0, 0, 1]])
-    cam = Camera("c", K, 640, 480, look_at([0.0, -0.05, 0.6], [0.0, 0.0, 0.0]))
+    checker, _, cam = _chart_from_above()
     uv, z = cam.project(checker.centres)
     centres = np.rint(uv).astype(int)
     rgb = np.zeros((480, 640, 3), np.uint8)
