@@ -364,6 +364,16 @@ def patches_in_frame(view, checker) -> np.ndarray:
     return (z > 0) & view.camera.in_image(uv)
 
 
+def _projected_patches(cam, checker) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The patch centres' pixels (24, 2) and planar depths (24,) in a
+    camera, and the patches' projected half-widths (24,) in pixels."""
+    uv, z = cam.project(checker.centres)
+    edge = cam.project(
+        checker.centres + checker.patch_size / 2 * checker.world_from_checker[:3, 0]
+    )[0]
+    return uv, z, np.linalg.norm(edge - uv, axis=1)
+
+
 def patches_seen(view, checker, occlusion: float = CHECKER_OCCLUSION) -> np.ndarray:
     """(24,) bool: which checker patches a view sees: their centres lie in
     front of the camera and inside its image and, in an RGBD view (stereo
@@ -376,12 +386,8 @@ def patches_seen(view, checker, occlusion: float = CHECKER_OCCLUSION) -> np.ndar
     seen = patches_in_frame(view, checker)
     if view.kind != "rgbd" or view.depth is None or not seen.any():
         return seen
-    cam = view.camera
-    uv, z = cam.project(checker.centres)
-    edge = cam.project(
-        checker.centres + checker.patch_size / 2 * checker.world_from_checker[:3, 0]
-    )[0]
-    half = np.maximum(np.floor(np.linalg.norm(edge - uv, axis=1) * CALIBRATION_WINDOW), 1)
+    uv, z, half_patch = _projected_patches(view.camera, checker)
+    half = np.maximum(np.floor(half_patch * CALIBRATION_WINDOW), 1)
     h, w = view.depth.shape
     out = seen.copy()
     for k in np.flatnonzero(seen):
@@ -414,16 +420,11 @@ def read_patches(view, checker) -> np.ndarray:
     TexrelError
         When a patch lies out of the frame or behind the camera.
     """
-    cam = view.camera
-    uv, _ = cam.project(checker.centres)
     seen = patches_in_frame(view, checker)
     if not seen.all():
         k = int(np.argmin(seen))
-        raise TexrelError(f"view {cam.name!r}: colour checker patch {k} is out of frame")
-    edge = cam.project(
-        checker.centres + checker.patch_size / 2 * checker.world_from_checker[:3, 0]
-    )[0]
-    half_patch = np.linalg.norm(edge - uv, axis=1)
+        raise TexrelError(f"view {view.camera.name!r}: colour checker patch {k} is out of frame")
+    uv, _, half_patch = _projected_patches(view.camera, checker)
     centres = np.rint(uv).astype(int) + chart_offset(view.rgb, uv, half_patch)
     half = np.maximum(1, np.floor(half_patch * CALIBRATION_WINDOW)).astype(int)
     sums, _, n = _boxes(view.rgb, centres[None], half)
