@@ -165,16 +165,18 @@ class References:
     def distance(self, x: np.ndarray, obj_id: int) -> float:
         """L1 distance from a signature (f,) to the nearest training signature
         of ``obj_id``; inf when the object has no training sample."""
-        rows = self.obj_ids == obj_id
-        if not rows.any():
-            return float("inf")
-        return float(np.abs(self.X[rows].astype(np.float64) - x).sum(axis=1).min())
+        _, dist = self._distances(obj_id, x)
+        return float(dist.min()) if len(dist) else float("inf")
 
     def nearest(self, obj_id: int, x: np.ndarray, count: int = 1) -> np.ndarray:
         """The ``count`` training samples of ``obj_id`` whose signatures are
         nearest to ``x`` in L1 distance (twice the total variation between
         the normalised histograms), nearest first; empty when the object has
         no training sample."""
-        rows = np.flatnonzero(self.obj_ids == obj_id)
-        dist = np.abs(self.X[rows].astype(np.float64) - x).sum(axis=1)
+        rows, dist = self._distances(obj_id, x)
         return rows[np.argsort(dist, kind="stable")[:count]]
+
+    def _distances(self, obj_id: int, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``obj_id``'s sample rows (k,) and their L1 distances (k,) to ``x``."""
+        rows = np.flatnonzero(self.obj_ids == obj_id)
+        return rows, np.abs(self.X[rows].astype(np.float64) - x).sum(axis=1)

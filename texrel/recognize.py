@@ -279,9 +279,9 @@ def view_objects(
             # a checker out of frame is the cell's fault; one that objects on
             # this table hide (too few patches seen) leaves the view's colours
             # as they are
-            calibrations[view.name] = view_calibration(view, capture.checker, settings.calibration)
             if not patches_in_frame(view, capture.checker).all():
                 raise TexrelError(uncalibrated(view.name))
+            calibrations[view.name] = view_calibration(view, capture.checker, settings.calibration)
     out = []
     for cl in clusters:
         parts = tuple(
