@@ -211,7 +211,7 @@ def sense(scene, renders: dict, visibility, seed: int) -> tuple[Capture, GroundT
         (:func:`sim.calibration.units`).
     visibility : RaycastRenderer
         Prepared on ``scene``; answers the projectors' line-of-sight queries
-        (and gives the IR albedo and specular weight when a backend's renders
+        (and gives the IR reflectance and specular weight when a backend's renders
         lack them).
     seed : int
         Seeds every camera's noise (one child seed per camera, in cell order).
@@ -252,12 +252,12 @@ def sense(scene, renders: dict, visibility, seed: int) -> tuple[Capture, GroundT
         own = names.index(kin_name) if kin_name in names else None
         lit = reach[own] if own is not None else np.zeros(out.depth.shape, bool)
         ratio = pattern_ratio(kin, out.depth, out.normals, reach, centres, own)
-        surface = out if out.albedo is not None else visibility.render(scene, kin)
+        surface = out if out.ir is not None else visibility.render(scene, kin)
         distortion = depth_distortion(cell, kin_name, kin.height, kin.width)
         depth = kinect_depth(
             out.depth,
             out.normals,
-            surface.albedo,
+            surface.ir,
             surface.specular,
             kin,
             head.kinect,

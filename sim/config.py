@@ -15,9 +15,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sim.defaults import BLACKBODY_RANGE, COLOUR_CAMERA
+from sim.defaults import BLACKBODY_RANGE, COLOUR_CAMERA, IR_REFLECTANCE
 from sim.randomise import RandomiseSpec, read_randomise
-from sim.schema import NAME, Section, read_toml
+from sim.schema import NAME, Section, ir_reflectance, read_toml
 from sim.schema import spectrum_name as _spectrum
 from sim.spectra import camera_sensitivities, illuminant, reflectance
 from sim.textures import TABLE_PATTERNS, Finish, TableTexture, Wear
@@ -377,7 +377,8 @@ class FixtureSpec:
 
     A box is centred at ``a`` with extents ``b`` (x, y, z) turned by
     ``yaw_deg`` about z; a cylinder of ``radius`` runs from ``a`` to ``b``.
-    World metres, sRGB ``colour``.
+    World metres, sRGB ``colour``, ``ir`` its near-infrared reflectance
+    (:data:`~sim.defaults.IR_REFLECTANCE`).
     """
 
     name: str
@@ -387,6 +388,7 @@ class FixtureSpec:
     b: tuple[float, float, float]
     radius: float = 0.0
     yaw_deg: float = 0.0
+    ir: float = IR_REFLECTANCE["painted"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -400,6 +402,8 @@ class CellSpec:
         Where it was loaded from.
     table_size : (sx, sy) metres, table top z = 0 centred at the origin.
     table_colour : sRGB hex.
+    table_ir : float
+        The table's near-infrared reflectance (:data:`~sim.defaults.IR_REFLECTANCE`).
     reach_centre : (x, y) of the robot base; reach_radius in metres.
     min_workspace_radius : float
         The cell is usable only if a disc of this radius (m) centred at the
@@ -425,6 +429,7 @@ class CellSpec:
     file: str
     table_size: tuple[float, float]
     table_colour: str
+    table_ir: float
     table_spectrum: str | None
     table_finish: Finish | None
     reach_centre: tuple[float, float]
@@ -686,6 +691,7 @@ def _read_fixture(sec: Section) -> FixtureSpec:
         shape = {"radius": sec.number("radius", 0.0, 1.0, lo_open=True)}
         if math.dist(a, b) < 1e-3:
             raise sec.error("end", f"{list(b)} is where the cylinder starts")
+    shape["ir"] = ir_reflectance(sec, "painted")
     spec = FixtureSpec(name, kind, sec.colour("colour"), a, b, **shape)
     sec.done()
     return spec
@@ -744,6 +750,7 @@ def load_cell(path) -> CellSpec:
         file=str(path),
         table_size=table_size,
         table_colour=table.colour("colour"),
+        table_ir=ir_reflectance(table, "laminate"),
         table_spectrum=(
             _spectrum(table, "spectrum", reflectance) if table.has("spectrum") else None
         ),

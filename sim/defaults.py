@@ -3,6 +3,7 @@
 __all__ = [
     "ANGULAR_DAMPING",
     "ANGULAR_REST",
+    "AXIAL_NOISE",
     "BLACKBODY_RANGE",
     "BOARD_ALBEDO",
     "BOX_MARGIN",
@@ -33,8 +34,10 @@ __all__ = [
     "INTERFERENCE_BLOB",
     "IR_DETECTION",
     "IR_DOT",
+    "IR_FOCAL",
     "IR_GAIN",
     "IR_NOISE",
+    "IR_REFLECTANCE",
     "IR_SATURATION",
     "IR_SPECKLE",
     "LINEAR_REST",
@@ -156,12 +159,46 @@ PREVIEW_WIDTH = 320  # px per tile of the contact sheet
 DISPARITY_STEP = 1.0 / 8.0  # px, the Kinect's disparity quantisation
 DEPTH_OUTPUT_STEP = 1e-3  # m: the Kinect delivers whole millimetres
 GRAZING_LIMIT = 1.309  # rad (75 deg): steeper surfaces return no structured-light depth
+# Axial deviation of Kinect depth over z² (m⁻¹): on the 45 learn scenes of the
+# modified Object Segmentation Database (`texrel sensor-stats`, 1279 table
+# tiles of 60x60 px at 0.6-1.5 m) the plane residual's σ over z² is 2.2e-3 at
+# 0.6-0.7 m, 2.1e-3 at 0.9-1.0 m, 1.9e-3 at 1.4-1.5 m (least squares over all
+# tiles 2.07e-3): a constant disparity error, as structured light predicts.
+# Nguyen et al. 2012's fit (1.2 + 1.9 (z - 0.4)^2 mm) lies 40 % above it at
+# 0.65 m and 25 % below at 1.45 m. The far tiles see the table at up to 70
+# deg, the near ones at about 45: the ratio does not grow with the angle.
+AXIAL_NOISE = 2.1e-3
 CORRELATION_WINDOW = 9  # px, side of the Kinect's correlation window (BlenSor, Landau)
 EDGE_SPLIT = 1.0  # px: a window whose disparities split further apart sees two surfaces
 IR_GAIN = 5.90e8  # 10-bit IR units per dot at r = 1 mm, cos = 1, albedo 1 (Landau 2016)
 IR_SPECKLE = (4.54, 0.196)  # Gamma shape and scale of the dots' speckle (Landau 2016)
 IR_NOISE = (-0.126, 10.4)  # mean and std of the IR detector noise (Landau 2016)
 IR_DOT = 3  # px, side of a dot's image in the IR camera
+# px, the IR camera's focal length: disparity and its 1/8 px steps are in its
+# pixels, whatever the colour camera's (Smisek, Jancosek, Pajdla 2011: 585.6 px
+# IR, 523 px colour; DESIGN: f ≈ 580 px)
+IR_FOCAL = 580.0
+# Near-infrared reflectance at the projector's 830 nm per material class (an
+# object's, fixture's or the table's `material`; `ir_reflectance` overrides).
+# It is not the visible colour: most dyes and organic or inorganic colour
+# pigments are nearly transparent or strongly reflecting beyond 750 nm
+# (Levinson, Berdahl, Akbari 2005, "Solar spectral optical properties of
+# pigments", Sol. Energy Mater. Sol. Cells 89: coloured pigments 0.4-0.9 in
+# the near infrared), so a dark-dyed plastic returns the pattern, while
+# carbon black absorbs across the near infrared (the reason black plastics
+# defeat NIR sorting; USGS Spectral Library v7, Kokaly et al. 2017, black
+# rubber and black plastic spectra below 0.05 at 830 nm). The values are
+# read off those published curves to about 0.1, the class's middle; laminate
+# and metal are guesses inside the range of their pigmented coatings.
+IR_REFLECTANCE = {
+    "plastic": 0.60,  # dyed or pigmented plastic without carbon black (Levinson 2005)
+    "paper": 0.70,  # card and printed carton; inks other than carbon black are NIR-clear (USGS v7)
+    "wood": 0.55,  # dry wood (USGS v7)
+    "laminate": 0.65,  # a light melamine table top (guess: TiO2-pigmented coating)
+    "painted": 0.50,  # powder-coated or anodised metal (guess: pigmented coating)
+    "carbon_black": 0.05,  # carbon-black plastic (USGS v7, Levinson 2005)
+    "rubber": 0.04,  # black rubber (USGS v7)
+}
 IR_DETECTION = 3 * 10.4  # a dot is found when its mean is three pixel-noise deviations up
 IR_SATURATION = 1023.0  # the IR camera's 10-bit ceiling: a saturated dot cannot be located
 WARP_JUMP = 0.02  # relative depth step between neighbours that ends a surface in a warp

@@ -20,6 +20,7 @@ from scipy.spatial import ConvexHull
 from scipy.spatial.distance import pdist
 
 from sim.defaults import (
+    IR_REFLECTANCE,
     MAX_DIMENSION_MM,
     MIN_DIMENSION_MM,
     SYMMETRY_ANGLES,
@@ -27,7 +28,7 @@ from sim.defaults import (
     SYMMETRY_TOL_MM,
     TEXTURE_EDGE_MM,
 )
-from sim.schema import Section, read_toml, spectrum_name
+from sim.schema import Section, ir_reflectance, read_toml, spectrum_name
 from sim.shapes import FAMILIES, ShapeError, build_shape
 from sim.spectra import reflectance, reflectance_rgb
 from sim.textures import PATTERNS, TextureSpec, hex_to_rgb, texture_rgb, triplanar_uv
@@ -107,6 +108,9 @@ class ObjectSpec:
         for a plain object; ``colour`` is then its sRGB under D65.
     texture : TextureSpec or None
     symmetry : Symmetry
+    ir : float
+        Near-infrared reflectance at the Kinect projector's 830 nm, from the
+        object's ``material`` or ``ir_reflectance`` (:data:`~sim.defaults.IR_REFLECTANCE`).
     """
 
     id: int
@@ -122,6 +126,7 @@ class ObjectSpec:
     spectrum: str | None = None
     texture: TextureSpec | None = None
     symmetry: Symmetry = Symmetry()
+    ir: float = IR_REFLECTANCE["plastic"]
 
     @property
     def source(self) -> str:
@@ -400,6 +405,7 @@ def _read_object(sec: Section, root: Path) -> ObjectSpec:
     if sec.has("texture"):
         fields["texture"] = _read_texture(sec.section("texture"), root)
     fields["symmetry"] = _read_symmetry(sec)
+    fields["ir"] = ir_reflectance(sec, "plastic")
     sec.done()
     spec = ObjectSpec(**fields)
     key = "shape" if has_shape else "mesh"

@@ -13,9 +13,10 @@ import re
 import tomllib
 from pathlib import Path
 
+from sim.defaults import IR_REFLECTANCE
 from texrel.errors import ConfigError, TexrelError
 
-__all__ = ["NAME", "Section", "read_toml", "spectrum_name"]
+__all__ = ["NAME", "Section", "ir_reflectance", "read_toml", "spectrum_name"]
 
 _REQUIRED = object()
 _HEX = re.compile(r"^#[0-9a-fA-F]{6}$")
@@ -183,3 +184,11 @@ def spectrum_name(sec: Section, key: str, resolve, default=_REQUIRED) -> str:
     except TexrelError as exc:
         raise sec.error(key, str(exc)) from None
     return value
+
+
+def ir_reflectance(sec: Section, material: str) -> float:
+    """A surface's near-infrared reflectance at the Kinect projector's 830 nm:
+    ``ir_reflectance`` (0-1) where given, else that of its ``material``
+    (:data:`~sim.defaults.IR_REFLECTANCE`; ``material`` is the default)."""
+    name = sec.string("material", tuple(IR_REFLECTANCE), default=material)
+    return sec.number("ir_reflectance", 0.0, 1.0, default=IR_REFLECTANCE[name])

@@ -301,6 +301,41 @@ def _robustness(args) -> int:
     return 0
 
 
+def _sensor_stats(args) -> int:
+    """depth statistics of RGBD views, real or simulated, by one procedure
+    (valid shares, table noise and its autocorrelation, quantisation, edges;
+    PCD files or folders, BOP datasets): OUT/sensor_stats.json, .md and .png,
+    each source against the first (or --reference) within its bands"""
+    from texrel.bop import write_json
+    from texrel.sensor_stats import compare, measure, plot, table_markdown
+
+    names = [str(p) for p in args.data]
+    if len(set(names)) != len(names):
+        raise TexrelError(f"--data: a source is given twice: {names}")
+    reference = str(args.reference or args.data[0])
+    if reference not in names:
+        raise TexrelError(f"--reference {reference!r}: not among --data {names}")
+    stats = {name: measure(path, args.limit) for name, path in zip(names, args.data, strict=True)}
+    args.out.mkdir(parents=True, exist_ok=True)
+    bands = {n: compare(stats[reference], stats[n]) for n in names if n != reference}
+    write_json(
+        args.out / "sensor_stats.json",
+        {
+            "reference": reference,
+            "sources": {n: st.as_dict() for n, st in stats.items()},
+            "bands": bands,
+        },
+    )
+    (args.out / "sensor_stats.md").write_text(table_markdown(stats, reference))
+    plot(stats, args.out / "sensor_stats.png")
+    for name, rows in bands.items():
+        judged = [r for r in rows if r["ok"] is not None]
+        held = sum(r["ok"] for r in judged)
+        print(f"{name}: {held} of {len(judged)} statistics within their bands of {reference}")
+    print(f"report: {args.out / 'sensor_stats.md'}")
+    return 0
+
+
 def add_verb(verbs, name: str, run) -> argparse.ArgumentParser:
     """Add the sub-command ``name`` that calls ``run(args)``; the first line of
     ``run``'s docstring is its help, the whole docstring its description."""
@@ -369,6 +404,14 @@ def _parser() -> argparse.ArgumentParser:
         default=SEGMENTATION,
         help="euclidean (the paper's clustering) or regions (its clusters split by colour)",
     )
+
+    ss = add_verb(verbs, "sensor-stats", _sensor_stats)
+    ss.add_argument(
+        "--data", type=Path, nargs="+", required=True, help="PCD files or folders, BOP datasets"
+    )
+    ss.add_argument("--out", type=Path, required=True, help="report folder")
+    ss.add_argument("--reference", type=Path, help="the source the others are held against")
+    ss.add_argument("--limit", type=int, help="captures read per source (default all)")
 
     ex = verbs.add_parser("experiment", help="run the paper's experiments")
     studies = ex.add_subparsers(dest="experiment", required=True)

@@ -25,6 +25,8 @@ __all__ = [
     "FOREST_SUBSAMPLE",
     "FOREST_TREES",
     "GRID_STEP",
+    "PCD_INTRINSICS_TOLERANCE",
+    "PCD_TABLE_SHARE",
     "PLANE_DISTANCE",
     "PLANE_ITERATIONS",
     "PLANE_SCORE_POINTS",
@@ -72,6 +74,19 @@ __all__ = [
     "SPLIT_MIN_VOXELS",
     "SPLIT_SMOOTHING",
     "SPLIT_VOXEL",
+    "STATS_BANDS",
+    "STATS_CLOSING",
+    "STATS_DISTANCE_BINS",
+    "STATS_EDGE_JUMP",
+    "STATS_EDGE_REACH",
+    "STATS_FLYING",
+    "STATS_LAGS",
+    "STATS_LUMA_BINS",
+    "STATS_MIN_TILES",
+    "STATS_OBJECT_MARGIN",
+    "STATS_TABLE_BAND",
+    "STATS_TILE",
+    "STATS_TILE_FILL",
     "SYMMETRY_STEP",
     "TABLE_CLEARANCE",
     "TEXLET_FLATNESS",
@@ -218,3 +233,28 @@ SYMMETRY_STEP = 0.01  # bop_toolkit's max_sym_disc_step for continuous symmetrie
 # Library threads of a texrel process (numba, OpenMP, BLAS, Open3D's TBB;
 # texrel.workers.limit_threads): one, measured faster than two on 2 cores
 THREADS = 1
+
+# Organised clouds (texrel.pcd): an organised pinhole cloud's points fall on
+# their pixels within this (px, 99th percentile); its table plane holds at
+# least this share of the points with depth
+PCD_INTRINSICS_TOLERANCE = 0.5
+PCD_TABLE_SHARE = 0.2
+
+# Sensor statistics (texrel.sensor_stats): sRGB luma bins of object pixels,
+# distance bins of table tiles (m, 0.1 m wide over the Object Segmentation
+# Database's range, 0.6-1.5 m; a bin is judged where both sides have
+# STATS_MIN_TILES tiles in it), the closing that fills a region's holes (px, the Kinect's
+# correlation window), tiles (px) and the share of a tile that must be table,
+# the table's band about its plane (m) and its margin from objects (px), a
+# depth step between surfaces (m), how far either side of it a pixel's
+# neighbours are taken (px) and how far from both a flying pixel lies (m),
+# the autocorrelation lags (px), and the bands a simulated figure must stay
+# within: valid shares and autocorrelations absolute, sigma and step relative
+STATS_LUMA_BINS = ((0, 40), (40, 80), (80, 140), (140, 256))
+STATS_DISTANCE_BINS = tuple((round(0.6 + 0.1 * k, 1), round(0.7 + 0.1 * k, 1)) for k in range(9))
+STATS_CLOSING = 9
+STATS_TILE, STATS_TILE_FILL, STATS_MIN_TILES = 60, 0.95, 5
+STATS_TABLE_BAND, STATS_OBJECT_MARGIN = 0.01, 10
+STATS_EDGE_JUMP, STATS_EDGE_REACH, STATS_FLYING = 0.02, 2, 0.01
+STATS_LAGS = (1, 2, 4, 8)
+STATS_BANDS = {"valid": 0.05, "sigma": 0.2, "acf": 0.08, "step": 0.15}

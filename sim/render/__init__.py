@@ -91,24 +91,23 @@ class RenderOutput:
         nothing is hit.
     instances : (H, W) int32
         0 for background, table and checker; k for object instance k.
-    albedo, specular : (H, W) float32 or None
-        Luminance of each surface's albedo (the IR albedo the Kinect model
-        uses) and its Blinn-Phong specular weight, 0 where nothing is hit;
-        None when the backend does not give them.
+    ir, specular : (H, W) float32 or None
+        Each surface's near-infrared reflectance at the Kinect projector's
+        830 nm (:attr:`sim.render.scene.Part.ir`) and its Blinn-Phong
+        specular weight, 0 where nothing is hit; None when the backend does
+        not give them.
     """
 
     rgb: np.ndarray
     depth: np.ndarray
     normals: np.ndarray
     instances: np.ndarray
-    albedo: np.ndarray | None = None
+    ir: np.ndarray | None = None
     specular: np.ndarray | None = None
 
     def __post_init__(self):
         h, w = self.depth.shape
-        extra = tuple(
-            (a, np.float32, (h, w)) for a in (self.albedo, self.specular) if a is not None
-        )
+        extra = tuple((a, np.float32, (h, w)) for a in (self.ir, self.specular) if a is not None)
         checks = (
             (self.rgb, np.float32, (h, w, 3)),
             (self.depth, np.float32, (h, w)),

@@ -56,22 +56,21 @@ def surface(centre, dirs, table_px, t_table, table_id, rest_px, t_rest, gid_rest
 
 
 @njit(parallel=True, cache=True, fastmath=True)
-def scatter(size, hit, rgb, t, n, luminance, part, camera_from_world, instance_of, specular_of):
+def scatter(size, hit, rgb, t, n, part, camera_from_world, instance_of, ir_of, specular_of):
     """Full images from per-hit values.
 
     Parameters
     ----------
     size : int, pixels in the image.
-    hit : (k,) int64 pixel of each hit; rgb, n : (k, 3) float32; t, luminance :
-        (k,) float32.
+    hit : (k,) int64 pixel of each hit; rgb, n : (k, 3) float32; t : (k,) float32.
     part : (k,) int64; camera_from_world : (3, 3) float32 rotation.
-    instance_of : (parts,) int32 instance index of each part; specular_of :
-        (parts,) float32 its specular weight.
+    instance_of : (parts,) int32 instance index of each part; ir_of,
+        specular_of : (parts,) float32 its IR reflectance and specular weight.
 
     Returns
     -------
     image (size, 3) float32, depth (size,) float32, normals (size, 3) float32,
-    instances (size,) int32, albedo luminance and specular weight (size,)
+    instances (size,) int32, IR reflectance and specular weight (size,)
     float32 (0 where nothing is hit).
     """
     # np.empty and two loops: each np.zeros or np.full would be a parallel
@@ -80,9 +79,9 @@ def scatter(size, hit, rgb, t, n, luminance, part, camera_from_world, instance_o
     depth = np.empty(size, np.float32)
     normals = np.empty((size, 3), np.float32)
     instances = np.empty(size, np.int32)
-    albedo, specular = np.empty(size, np.float32), np.empty(size, np.float32)
+    ir, specular = np.empty(size, np.float32), np.empty(size, np.float32)
     for p in prange(size):
-        depth[p], instances[p], albedo[p], specular[p] = np.nan, 0, 0.0, 0.0
+        depth[p], instances[p], ir[p], specular[p] = np.nan, 0, 0.0, 0.0
         for c in range(3):
             image[p, c], normals[p, c] = 0.0, 0.0
     R = camera_from_world
@@ -90,11 +89,11 @@ def scatter(size, hit, rgb, t, n, luminance, part, camera_from_world, instance_o
         p = hit[i]
         depth[p] = t[i]
         instances[p] = instance_of[part[i]]
-        albedo[p], specular[p] = luminance[i], specular_of[part[i]]
+        ir[p], specular[p] = ir_of[part[i]], specular_of[part[i]]
         for c in range(3):
             image[p, c] = rgb[i, c]
             normals[p, c] = R[c, 0] * n[i, 0] + R[c, 1] * n[i, 1] + R[c, 2] * n[i, 2]
-    return image, depth, normals, instances, albedo, specular
+    return image, depth, normals, instances, ir, specular
 
 
 @njit(parallel=True, cache=True, fastmath=True)
@@ -159,7 +158,6 @@ def shade(
     visible,
     ambient,
     aspec,
-    luma,
 ):
     """Ambient + Lambertian + normalised Blinn-Phong signal in a camera's channels.
 
@@ -186,15 +184,13 @@ def shade(
         their spectra.
     visible : (m, k) bool, each light's visibility from each point.
     ambient : float32 ambient radiance; aspec : int64 its spectrum.
-    luma : (3,) float32 luminance weights of the albedo channels.
 
     Returns
     -------
-    (k, 3) float32 linear signal; (k,) float32 luminance of each point's albedo.
+    (k, 3) float32 linear signal.
     """
     k, m, S = len(pts), len(lpos), len(maps)
     out = np.empty((k, 3), np.float32)
-    luminance = np.empty(k, np.float32)
     white = np.zeros((S, 3), np.float32)
     for s in range(S):
         for j in range(3):
@@ -203,12 +199,6 @@ def shade(
     inv_pi = np.float32(1.0 / np.pi)
     for i in prange(k):
         p = part[i]
-        if varies[p]:
-            a0, a1, a2 = point_albedo[i, 0], point_albedo[i, 1], point_albedo[i, 2]
-        else:
-            f = factor[i]
-            a0, a1, a2 = albedo[p, 0] * f, albedo[p, 1] * f, albedo[p, 2] * f
-        luminance[i] = a0 * luma[0] + a1 * luma[1] + a2 * luma[2]
         vx, vy, vz = view[i, 0], view[i, 1], view[i, 2]
         vn = 1.0 / np.sqrt(vx * vx + vy * vy + vz * vz)
         vx, vy, vz = vx * vn, vy * vn, vz * vn
@@ -243,7 +233,7 @@ def shade(
             g += (dg * inv_pi + blinn * white[s, 1]) * e
             b += (db * inv_pi + blinn * white[s, 2]) * e
         out[i, 0], out[i, 1], out[i, 2] = r, g, b
-    return out, luminance
+    return out
 
 
 # Hit parameters beyond every box of a scene (m per unit of ray direction).

@@ -23,7 +23,7 @@ import numpy as np
 import open3d as o3d
 from scipy.spatial import ConvexHull
 
-from sim.defaults import BOX_MARGIN, LUMA, SHADOW_OFFSET, TABLE_THICKNESS
+from sim.defaults import BOX_MARGIN, SHADOW_OFFSET, TABLE_THICKNESS
 from sim.lighting import light_samples
 from sim.render import RenderOutput, RenderScene
 from sim.render import _kernels as K
@@ -73,6 +73,7 @@ class RaycastRenderer:
         self._table = next(k for k, p in enumerate(self._parts) if p.name == "table")
         self._albedo = np.array([p.mean_albedo for p in self._parts], np.float32)
         self._specular = np.array([p.specular for p in self._parts], np.float32)
+        self._ir = np.array([p.ir for p in self._parts], np.float32)
         self._shininess = np.array([p.shininess for p in self._parts], np.float32)
         self._patterned = np.array([p.albedo is None for p in self._parts])
         self._varying = [
@@ -151,23 +152,23 @@ class RaycastRenderer:
             gid[found],
             hits["primitive_normals"].numpy()[found],
         )
-        rgb, lum = self._shade(pts, n, view, part, camera.name)
+        rgb = self._shade(pts, n, view, part, camera.name)
         R = camera.camera_from_world[:3, :3].astype(np.float32)
-        image, depth, normals, instances, luminance, specular = K.scatter(
-            h * w, hit, rgb, t, n, lum, part, R, self._instances, self._specular
+        image, depth, normals, instances, ir, specular = K.scatter(
+            h * w, hit, rgb, t, n, part, R, self._instances, self._ir, self._specular
         )
         return RenderOutput(
             image.reshape(h, w, 3),
             depth.reshape(h, w),
             normals.reshape(h, w, 3),
             instances.reshape(h, w),
-            luminance.reshape(h, w),
+            ir.reshape(h, w),
             specular.reshape(h, w),
         )
 
-    def _shade(self, pts, n, view, part, camera: str) -> tuple[np.ndarray, np.ndarray]:
+    def _shade(self, pts, n, view, part, camera: str) -> np.ndarray:
         """(k, 3) float32 linear signal of camera ``camera`` at hit points
-        ``pts`` with normals ``n``, and (k,) float32 the luminance of their albedo."""
+        ``pts`` with normals ``n``."""
         lights = light_samples(self._scene.lighting, self.soft_shadows)
         const, maps = part_responses(self._parts, self._scene.cell, lights.spectra, camera)
         # surfaces whose colour varies: objects coloured on the surface (their
@@ -204,7 +205,6 @@ class RaycastRenderer:
             visible,
             np.float32(lights.ambient),
             lights.ambient_spectrum,
-            np.array(LUMA, np.float32),
         )
 
 

@@ -49,6 +49,9 @@ class Part:
     name : str
     vertices : (n, 3) float64, world (m).
     faces : (m, 3) int64, counter-clockwise seen from outside.
+    ir : float
+        Near-infrared reflectance at the Kinect projector's 830 nm (the IR
+        return's albedo; not the visible colour).
     instance : int
         Object instance index, 0 for the table and the checker.
     albedo : (3,) float64 linear RGB, or None when ``spec`` colours the surface.
@@ -66,6 +69,7 @@ class Part:
     name: str
     vertices: np.ndarray
     faces: np.ndarray
+    ir: float
     instance: int = 0
     albedo: np.ndarray | None = None
     reflectance: np.ndarray | None = None
@@ -168,6 +172,7 @@ def _fixture_parts(fixtures: tuple[FixtureSpec, ...]) -> tuple[Part, ...]:
             f"fixture {f.name}",
             np.asarray(m.vertices),
             np.asarray(m.faces),
+            f.ir,
             albedo=srgb_to_linear(hex_to_rgb(f.colour)),
             specular=D.FIXTURE_SPECULAR,
             shininess=D.FIXTURE_SHININESS,
@@ -191,6 +196,7 @@ def _checker_parts(
             "checker_board",
             transform_points(T, board.vertices),
             board.faces,
+            D.IR_REFLECTANCE["carbon_black"],
             albedo=np.full(3, D.BOARD_ALBEDO),
         )
     ]
@@ -212,6 +218,7 @@ def _checker_parts(
                 f"patch_{k:02d} {names[k]}",
                 verts,
                 faces,
+                float(spectra[k][-1]),  # its reflectance at 700 nm stands for 830 nm
                 albedo=rgb[k].copy(),
                 reflectance=spectra[k],
             )
@@ -230,6 +237,7 @@ def scene_parts(scene: RenderScene) -> list[Part]:
             "table",
             table.vertices,
             table.faces,
+            cell.table_ir,
             albedo=srgb_to_linear(hex_to_rgb(cell.table_colour)),
             reflectance=reflectance(cell.table_spectrum) if cell.table_spectrum else None,
             specular=D.TABLE_SPECULAR,
@@ -253,6 +261,7 @@ def scene_parts(scene: RenderScene) -> list[Part]:
                 f"object_{k} {obj.spec.name}",
                 verts,
                 np.asarray(mesh.faces),
+                obj.spec.ir,
                 instance=k,
                 albedo=None if rho is None else np.clip(reflectance_rgb(rho), 0.0, 1.0),
                 reflectance=rho,

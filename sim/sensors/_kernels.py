@@ -236,6 +236,8 @@ def structured_light(
     step,
     grazing,
     edge,
+    jump,
+    axial,
     loss,
     corrupt,
     corrupt_std,
@@ -258,6 +260,8 @@ def structured_light(
     fb : focal length × projector baseline (px·m); near, far : range (m);
     step : disparity quantum (px); grazing : steepest measurable angle (rad);
     edge : disparity split (px) beyond which a window holds two surfaces;
+    jump : relative depth step between neighbours that ends a surface;
+    axial : the axial deviation over depth squared (σz = axial·z², m⁻¹);
     loss, corrupt : interference probabilities at equal brightness;
     corrupt_std : px; out_step : depth output step (m).
 
@@ -278,8 +282,13 @@ def structured_light(
         for j in range(w):
             t0 = min(theta[i, j], grazing)
             sl = 0.8 + 0.035 * t0 / (np.pi / 2 - t0)
-            r = min(max(i + int(np.rint(dv[i, j] * sl)), 0), h - 1)
-            c = min(max(j + int(np.rint(du[i, j] * sl)), 0), w - 1)
+            oi, oj = int(np.rint(dv[i, j] * sl)), int(np.rint(du[i, j] * sl))
+            r, c = min(max(i + oi, 0), h - 1), min(max(j + oj, 0), w - 1)
+            # the offset moves edges only: on one continuous surface the
+            # window's shift is a disparity error, which ``field`` holds
+            if ok[i, j] and ok[r, c] and abs(depth[r, c] - depth[i, j]) < jump * depth[i, j]:
+                oi, oj = 0, 0
+            r, c = min(max(i + oi, 0), h - 1), min(max(j + oj, 0), w - 1)
             if not ok[r, c]:
                 continue
             sw, sd = 0.0, 0.0
@@ -306,12 +315,7 @@ def structured_light(
                 if wl > 0 and wh > 0 and dh / wh - dl / wl > edge:
                     d = dl / wl if wl > wh else dh / wh
             z = fb / d
-            th = min(theta[r, c], grazing)
-            sigma = (
-                0.0012
-                + 0.0019 * (z - 0.4) ** 2
-                + 0.0001 / np.sqrt(z) * th * th / (np.pi / 2 - th) ** 2
-            )
+            sigma = axial * z * z
             quant = z * z / fb * step / root12
             sz = np.sqrt(max(sigma * sigma - quant * quant, 0.0))
             d += field[r, c] * sz * fb / (z * z) + distortion[r, c]

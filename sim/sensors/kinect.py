@@ -17,19 +17,26 @@ rendering of the unit's true colour camera:
    the window straddles an edge, so detail below the window is smoothed and
    errors are correlated;
 3. lateral noise resamples each pixel from a neighbour at a Gaussian offset
-   of σL = 0.8 + 0.035·θ/(π/2 − θ) px (Nguyen, Izadi, Lovell 2012);
+   of σL = 0.8 + 0.035·θ/(π/2 − θ) px (Nguyen, Izadi, Lovell 2012), the
+   offset correlated over the window (it is the window's match that moves);
+   it moves edges only: on one continuous surface the window's shift is a
+   disparity error, already in the axial noise (a resampled neighbour of a
+   slanted plane would add noise a real Kinect's table does not show);
 4. axial noise enters as disparity noise correlated over the window (box
    filtered), quantised to 1/8 px; its spread is set so that the output's
-   total axial deviation, quantisation included, is Nguyen's σz = 0.0012 +
-   0.0019·(z − 0.4)² + 0.0001/√z · θ²/(π/2 − θ)² (they measured quantised
-   Kinect output);
+   total axial deviation, quantisation included, is σz = a·z²: a constant
+   disparity error, a = :data:`~sim.defaults.AXIAL_NOISE` measured on real
+   Kinect captures of a table seen at 45-70 deg, where it does not grow with
+   the angle (Nguyen's angular term, 0.0001/√z · θ²/(π/2 − θ)², would add
+   0.4-0.7 mm there that the captures do not show);
 5. where other active Kinects' patterns land, depth is lost or corrupted in
    blobs a few pixels wide with probabilities in proportion to their
    brightness over the unit's own there (distance and incidence from each
    projector; albedo cancels); vibration leaves the others' dots at
    :data:`~sim.defaults.VIBRATION_CONTRAST` of their contrast;
 6. the unit's calibration residual (disparity field, scale, offset) is added,
-   disparity becomes depth in whole millimetres, and the depth is warped
+   disparity (in the IR camera's pixels, :data:`~sim.defaults.IR_FOCAL`)
+   becomes depth in whole millimetres, and the depth is warped
    back to the colour camera, leaving the holes and misalignment of
    registration at edges.
 
@@ -47,6 +54,7 @@ from scipy.special import ndtr
 from sim.calibration import DepthDistortion
 from sim.config import EffectsSpec, KinectSpec, SensorSpec
 from sim.defaults import (
+    AXIAL_NOISE,
     CORRELATION_WINDOW,
     CORRUPT_DISPARITY_STD,
     DEPTH_OUTPUT_STEP,
@@ -56,6 +64,7 @@ from sim.defaults import (
     INTERFERENCE_BLOB,
     IR_DETECTION,
     IR_DOT,
+    IR_FOCAL,
     IR_GAIN,
     IR_NOISE,
     IR_SATURATION,
@@ -77,12 +86,10 @@ __all__ = [
 ]
 
 
-def axial_sigma(z, theta) -> np.ndarray:
-    """Nguyen et al.'s axial standard deviation (m) at depth z (m), surface angle θ (rad)."""
-    z, theta = np.asarray(z, np.float64), np.asarray(theta, np.float64)
-    return (
-        0.0012 + 0.0019 * (z - 0.4) ** 2 + 0.0001 / np.sqrt(z) * theta**2 / (np.pi / 2 - theta) ** 2
-    )
+def axial_sigma(z) -> np.ndarray:
+    """The axial standard deviation (m) at depth z (m):
+    :data:`~sim.defaults.AXIAL_NOISE` · z², a constant disparity error."""
+    return AXIAL_NOISE * np.asarray(z, np.float64) ** 2
 
 
 def projector_centre(camera: Camera, kinect: KinectSpec) -> np.ndarray:
@@ -220,7 +227,9 @@ def kinect_depth(
         valid &= (seen > IR_DETECTION) & (seen < IR_SATURATION)
     window = CORRELATION_WINDOW if lattice else 1
     field = _window_noise((h, w), window, rng)
-    dv, du, wrong = rng.standard_normal((3, h, w), dtype=np.float32)
+    # a pixel's lateral offset is the window's: neighbours share most of it
+    dv, du = _window_noise((h, w), window, rng), _window_noise((h, w), window, rng)
+    wrong = rng.standard_normal((h, w), dtype=np.float32)
     u = _blobs((h, w), rng)
     contrast = VIBRATION_CONTRAST if kinect.vibration else 1.0
     out = kern.structured_light(
@@ -238,12 +247,14 @@ def kinect_depth(
         distortion.scale,
         distortion.offset,
         window // 2,
-        fx * kinect.projector_baseline,
+        IR_FOCAL * kinect.projector_baseline,
         near,
         far,
         DISPARITY_STEP,
         GRAZING_LIMIT,
         EDGE_SPLIT,
+        WARP_JUMP,
+        AXIAL_NOISE,
         sensors.interference_loss * contrast,
         sensors.interference_corrupt * contrast,
         CORRUPT_DISPARITY_STD,

@@ -7,7 +7,7 @@ import pytest
 from sim.calibration import DepthDistortion, depth_distortion, units
 from sim.cell import sense, workspace
 from sim.config import load_cell
-from sim.defaults import DISPARITY_STEP, IR_DETECTION, VIBRATION_CONTRAST
+from sim.defaults import DISPARITY_STEP, IR_DETECTION, IR_FOCAL, VIBRATION_CONTRAST
 from sim.objects import ObjectSpec
 from sim.placement import Placer, place_table
 from sim.render import RenderScene, SceneObject, create_renderer
@@ -89,14 +89,15 @@ def test_pattern_ratio_of_a_plane_is_the_closed_form_cos_over_r_squared(cell):
 
 
 @pytest.mark.parametrize("z", [0.8, 1.2, 1.6, 2.0])
-def test_axial_noise_follows_nguyen_with_the_correlation_window(cell, z):
-    # Nguyen, Izadi, Lovell 2012 (quantised Kinect output), with the 9x9 window on
+def test_axial_noise_is_a_constant_disparity_error_with_the_correlation_window(cell, z):
+    # sigma_z = a z^2 (a measured on the Object Segmentation Database's Kinect
+    # captures, sim.defaults.AXIAL_NOISE), quantisation included
     out = plane_depth(cell, z, int(z * 10))
     centre = out[140:340, 220:420]  # surface angle below 12 degrees
     assert np.isfinite(centre).mean() > 0.99
     sigma = np.nanstd(centre - z)
-    assert sigma == pytest.approx(axial_sigma(z, np.radians(6.0)), rel=0.25)
-    fb = cell.heads[0].kinect.intrinsics.fx * cell.heads[0].kinect.projector_baseline
+    assert sigma == pytest.approx(axial_sigma(z), rel=0.25)
+    fb = IR_FOCAL * cell.heads[0].kinect.projector_baseline
     valid = out[np.isfinite(out)].astype(np.float64)
     assert np.abs(valid * 1000 - np.rint(valid * 1000)).max() < 1e-3  # whole millimetres
     lattice = fb / (np.rint(fb / valid / DISPARITY_STEP) * DISPARITY_STEP)
@@ -224,7 +225,7 @@ def test_projector_shadows_lie_away_from_the_projector(cell):
     noisy = kinect_depth(
         out.depth,
         out.normals,
-        out.albedo,
+        out.ir,
         out.specular,
         cam,
         head.kinect,
@@ -265,7 +266,7 @@ def interference_run(cell, cluttered, sensors, kinect, n_active):
     depth = kinect_depth(
         out.depth,
         out.normals,
-        out.albedo,
+        out.ir,
         out.specular,
         cam,
         kinect,

@@ -141,8 +141,8 @@ def test_raycast_shades_the_finish_where_the_rays_hit(cell, model):
     assert table.sum() > 0.5 * table.size and (~table).sum() > 500
     # the block, its shadow and everything but the table top are unchanged, bit for bit
     assert np.array_equal(a.rgb[~table], b.rgb[~table]) and np.array_equal(a.depth, b.depth)
-    # a plain table is one material: under the same light, one albedo
-    assert np.unique(a.albedo[table]).size == 1
+    # a plain table is one material: one near-infrared reflectance, the cell's
+    assert np.unique(a.ir[table]).tolist() == [np.float32(cell.table_ir)]
     # the finish scales the table's signal by its factor at the hit points (lights,
     # shadows and the ambient alike; the table has no specular term)
     hits = cam.centre + cam.rays() * a.depth[..., None]
@@ -150,7 +150,8 @@ def test_raycast_shades_the_finish_where_the_rays_hit(cell, model):
     lit = a.rgb[table] > 1e-4
     ratio = b.rgb[table] / np.where(lit, a.rgb[table], 1.0)
     assert np.allclose(ratio[lit], np.repeat(f[:, None], 3, axis=1)[lit], rtol=1e-4)
-    assert np.allclose(b.albedo[table], a.albedo[table] * f, rtol=1e-5)
+    # the finish is a visible pattern: the Kinect's IR return does not see it
+    assert np.array_equal(b.ir, a.ir)
     assert np.std(f) > 0.05  # the pattern shows
 
 
