@@ -29,7 +29,7 @@ def _plane_cloud(K, height, tilt_deg, h=120, w=160):
     # the table's normal in the camera frame: towards the camera, tilted about x
     normal = np.array([0.0, -np.sin(t), -np.cos(t)])
     z = height / -(rays @ normal)
-    return rays * z[..., None], normal
+    return rays * z[..., None]
 
 
 def test_the_database_scans_have_the_kinect_intrinsics_and_lie_on_their_table():
@@ -54,7 +54,7 @@ def test_the_database_scans_have_the_kinect_intrinsics_and_lie_on_their_table():
 
 def test_intrinsics_and_table_frame_are_recovered_from_a_synthetic_cloud():
     K = np.array([[300.0, 0, 80.5], [0, 310.0, 59.0], [0, 0, 1]])
-    xyz, normal = _plane_cloud(K, 0.8, 40.0)
+    xyz = _plane_cloud(K, 0.8, 40.0)
     rgb = np.full(xyz.shape, 128, np.uint8)
     scan = scan_from_points(xyz, rgb, name="cam")
     np.testing.assert_allclose(scan.view.camera.K, K, atol=1e-6)
@@ -67,7 +67,7 @@ def test_intrinsics_and_table_frame_are_recovered_from_a_synthetic_cloud():
 
 def test_packed_rgb_and_rgba_decode_alike(tmp_path):
     K = np.array([[100.0, 0, 15.5], [0, 100.0, 11.5], [0, 0, 1]])
-    xyz, _ = _plane_cloud(K, 0.7, 30.0, 24, 32)
+    xyz = _plane_cloud(K, 0.7, 30.0, 24, 32)
     x, y, z = (xyz[..., i].ravel().astype(np.float32) for i in range(3))
     colour = np.array([(200 << 16) | (100 << 8) | 50] * x.size, np.uint32)
     a = _write(
@@ -92,7 +92,7 @@ def test_packed_rgb_and_rgba_decode_alike(tmp_path):
 
 def test_bad_clouds_name_the_file(tmp_path):
     K = np.array([[100.0, 0, 15.5], [0, 100.0, 11.5], [0, 0, 1]])
-    xyz, _ = _plane_cloud(K, 0.7, 30.0, 24, 32)
+    xyz = _plane_cloud(K, 0.7, 30.0, 24, 32)
     x, y, z = (xyz[..., i].ravel().astype(np.float32) for i in range(3))
     rgba = np.zeros(x.size, np.uint32)
     f4, u4 = (np.float32,) * 3, (np.uint32,)
@@ -130,7 +130,7 @@ def test_bad_clouds_name_the_file(tmp_path):
 @pytest.mark.parametrize("name", ["flat", "noz", "noplane", "garbage"])
 def test_the_cli_refuses_a_bad_cloud_on_one_line(tmp_path, capsys, name):
     K = np.array([[100.0, 0, 15.5], [0, 100.0, 11.5], [0, 0, 1]])
-    xyz, _ = _plane_cloud(K, 0.7, 30.0, 24, 32)
+    xyz = _plane_cloud(K, 0.7, 30.0, 24, 32)
     x, y, z = (xyz[..., i].ravel().astype(np.float32) for i in range(3))
     rgba = np.zeros(x.size, np.uint32)
     f4, u4 = (np.float32,) * 3, (np.uint32,)
