@@ -329,14 +329,22 @@ def developed(reflectances, light: str, camera: str) -> np.ndarray:
 
 
 def metameric_twin(
-    rho, camera: str, against: str, bounds=METAMER_BOUNDS, terms: int = METAMER_TERMS
+    rho,
+    camera: str,
+    against: str,
+    matched=(D65,),
+    bounds=METAMER_BOUNDS,
+    terms: int = METAMER_TERMS,
 ) -> np.ndarray:
-    """A reflectance that ``camera`` and the CIE 1931 observer see as ``rho``
-    under D65, but that ``camera`` sees as different as possible under ``against``.
+    """A reflectance that the CIE 1931 observer sees as ``rho`` under D65 and
+    ``camera`` sees as ``rho`` under each illuminant of ``matched``, but that
+    ``camera`` sees as different as possible under ``against``.
 
     The twin is ``rho + b`` with ``b`` a metameric black: a combination of
     ``terms`` cosines over the grid (smooth, as pigment spectra are) that the
-    observer's and the camera's D65 responses do not see (six equalities).
+    observer's D65 response and the camera's responses under ``matched`` do
+    not see (three equalities each). A light mixing the ``matched``
+    illuminants (a preset's lamps and ambient) then shows the twin as ``rho``.
     For each of the six signed raw channel directions a linear programme
     maximises the raw difference under ``against`` with the twin kept within
     ``bounds``; the direction that moves the developed colour most (CIEDE2000)
@@ -346,6 +354,7 @@ def metameric_twin(
     ----------
     rho : (L,) reflectance.
     camera, against : camera and illuminant names.
+    matched : sequence of illuminant names.
     bounds : (lo, hi) reflectance limits of the twin.
     terms : int, cosines in the smooth basis.
 
@@ -362,8 +371,8 @@ def metameric_twin(
     from scipy.optimize import linprog
 
     rho = np.asarray(rho, np.float64)
-    d65 = illuminant(D65)
-    seen = np.vstack([_cmfs() * d65, camera_sensitivities(camera) * d65])  # (6, L)
+    sens = camera_sensitivities(camera)
+    seen = np.vstack([_cmfs() * illuminant(D65)] + [sens * illuminant(m) for m in matched])
     x = (WAVELENGTHS - WAVELENGTHS[0]) / np.ptp(WAVELENGTHS)
     cosines = np.stack([np.cos(np.pi * k * x) for k in range(terms)], axis=1)  # (L, K)
     lo, hi = bounds
@@ -373,7 +382,12 @@ def metameric_twin(
     best, best_de = rho, 0.0
     for direction in np.vstack([np.eye(3), -np.eye(3)]):
         fit = linprog(
-            -(response @ direction), a_ub, b_ub, seen @ cosines, np.zeros(6), bounds=(None, None)
+            -(response @ direction),
+            a_ub,
+            b_ub,
+            seen @ cosines,
+            np.zeros(len(seen)),
+            bounds=(None, None),
         )
         if not fit.success:
             continue

@@ -15,6 +15,14 @@ draws its signatures from one distribution, their recalls sum to 1 in
 expectation (a finite test set can put the sum a little above or below),
 so the mean per-object recall (the protocol's accuracy) is at most the
 number of groups over the number of objects: the cue's *ceiling*.
+
+Equal vertex colours are the colours under D65 for the CIE observer; the
+cameras may see two such objects apart (metamers: different spectra) under
+some lights and alike under others. :func:`seen_colours` reads what the
+cameras saw of the objects that share a model colour, per lighting preset,
+and :func:`ceiling` then counts, under each held-out preset, the objects the
+cameras saw within :data:`~texrel.defaults.SEEN_ALIKE_DE00` of each other as
+one colour.
 """
 
 from __future__ import annotations
@@ -22,9 +30,11 @@ from __future__ import annotations
 import numpy as np
 
 from texrel.bop import MeshModel
+from texrel.colour import srgb_to_lab
+from texrel.defaults import SEEN_ALIKE_DE00, SEEN_SAMPLES
 from texrel.relations import COLOUR_RELATIONS
 
-__all__ = ["COLOUR_SHARE_STEP", "ceiling", "cue_keys", "cues"]
+__all__ = ["COLOUR_SHARE_STEP", "ceiling", "cue_keys", "cues", "seen_colours"]
 
 COLOUR_SHARE_STEP = 0.02  # surface shares of a model's colours are compared in these steps
 
@@ -76,7 +86,65 @@ def cues(relations) -> tuple[str, ...]:
     )
 
 
-def ceiling(keys: dict[str, dict[int, object]], seen, obj_ids) -> float:
+def seen_colours(dataset, index, keys: dict[str, dict[int, object]]) -> dict:
+    """What the first RGBD camera saw of each object that shares its model
+    colour with another, per lighting preset.
+
+    Parameters
+    ----------
+    dataset : BopDataset
+    index : sequence of (scene_id, im_id, obj_id, preset)
+        Single-object samples.
+    keys : dict
+        :func:`cue_keys` of the objects.
+
+    Returns
+    -------
+    dict (obj_id, preset) -> (3,) float64
+        The median over up to :data:`~texrel.defaults.SEEN_SAMPLES` samples
+        of the CIELAB of the mean sRGB of the object's visible pixels.
+    """
+    colour = keys["colour"]
+    shared = {k for k in colour if sum(v == colour[k] for v in colour.values()) > 1}
+    labs: dict[tuple[int, str], list] = {}
+    for scene_id, im_id, obj_id, preset in index:
+        got = labs.setdefault((obj_id, preset), [])
+        if obj_id not in shared or len(got) >= SEEN_SAMPLES:
+            continue
+        sample = dataset.read(scene_id, im_id, kinds=("rgbd",))
+        view = sample.capture.rgbd_views[0]
+        mask = sample.truth.masks[view.name] == 1
+        if mask.any():
+            got.append(srgb_to_lab(view.rgb[mask].mean(axis=0) / 255.0))
+    return {key: np.median(v, axis=0) for key, v in labs.items() if v}
+
+
+def _de00(a, b) -> float:
+    import colour
+
+    return float(colour.delta_E(a, b, method="CIE 2000"))
+
+
+def _seen_key(keys, colours: dict, preset: str, obj_ids) -> dict[int, object]:
+    """Colour keys under ``preset``: the model's key and, among the objects
+    that share it, the group of those the camera saw alike (single link)."""
+    out = {}
+    by_key: dict[object, list[int]] = {}
+    for k in obj_ids:
+        by_key.setdefault(keys["colour"][k], []).append(k)
+    for key, members in by_key.items():
+        group = {k: k for k in members}
+        for i, a in enumerate(members):
+            for b in members[i + 1 :]:
+                la, lb = colours.get((a, preset)), colours.get((b, preset))
+                if la is None or lb is None or _de00(la, lb) < SEEN_ALIKE_DE00:
+                    ga, gb = group[a], group[b]
+                    group = {k: (ga if g == gb else g) for k, g in group.items()}
+        out.update({k: (key, group[k]) for k in members})
+    return out
+
+
+def ceiling(keys: dict[str, dict[int, object]], seen, obj_ids, colours=None) -> float:
     """The best mean per-object recall over ``obj_ids`` of a signature that
     sees only the cues ``seen`` (see the module docstring).
 
@@ -87,7 +155,18 @@ def ceiling(keys: dict[str, dict[int, object]], seen, obj_ids) -> float:
     seen : sequence of str
         Cues the signature sees (:func:`cues`).
     obj_ids : sequence of int
+    colours : dict or None
+        :func:`seen_colours`: the ceiling is then the mean over the presets
+        they cover (each held out once by the protocol) of the ceiling with
+        the colours the camera saw under it; None: the model colours.
     """
     obj_ids = sorted(set(obj_ids))
-    groups = {tuple(keys[cue][k] for cue in seen) for k in obj_ids}
-    return len(groups) / len(obj_ids)
+    presets = sorted({p for _, p in colours}) if colours and "colour" in seen else [None]
+    out = []
+    for preset in presets:
+        per = dict(keys)
+        if preset is not None:
+            per["colour"] = _seen_key(keys, colours, preset, obj_ids)
+        groups = {tuple(per[cue][k] for cue in seen) for k in obj_ids}
+        out.append(len(groups) / len(obj_ids))
+    return float(np.mean(out))

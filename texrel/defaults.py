@@ -258,3 +258,10 @@ STATS_TABLE_BAND, STATS_OBJECT_MARGIN = 0.01, 10
 STATS_EDGE_JUMP, STATS_EDGE_REACH, STATS_FLYING = 0.02, 2, 0.01
 STATS_LAGS = (1, 2, 4, 8)
 STATS_BANDS = {"valid": 0.05, "sigma": 0.2, "acf": 0.08, "step": 0.15}
+
+# Cue ceilings (texrel.cues): objects of one model colour count as one colour
+# under a preset where the camera saw them within this CIEDE2000 (the median
+# over up to SEEN_SAMPLES samples each); 5 is the separation the set's
+# metamer pairs are made to exceed under the light they are not matched for
+SEEN_ALIKE_DE00 = 5.0
+SEEN_SAMPLES = 5

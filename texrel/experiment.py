@@ -38,7 +38,7 @@ from dataclasses import replace
 import numpy as np
 
 from texrel.classifier import TexletForest
-from texrel.cues import ceiling, cue_keys, cues
+from texrel.cues import ceiling, cue_keys, cues, seen_colours
 from texrel.dataset import BopDataset
 from texrel.defaults import CALIBRATION, FOREST_MAX_DEPTH, FOREST_MIN_SPLIT, FOREST_PAPER_DEPTH
 from texrel.errors import TexrelError
@@ -522,6 +522,7 @@ def _run(
     index = _index(dataset, plan.objects)
     objects = sorted({r[2] for r in index})
     keys = cue_keys({k: dataset.model(k) for k in objects})
+    colours = seen_colours(dataset, index, keys)
     timings = {}
 
     def timed(name, fn):
@@ -559,10 +560,16 @@ def _run(
         for k in range(1, len(subsets))
     }
     rows = [
-        protocol_row(k, CONFIGURATIONS[k][0], done[k], CONFIGURATIONS[k][3], keys) for k in done
+        protocol_row(k, CONFIGURATIONS[k][0], done[k], CONFIGURATIONS[k][3], keys, colours)
+        for k in done
     ]
     best_row = protocol_row(
-        "best_combined", "best of the §IV-C studies", best_combined, PAPER["combined"], keys
+        "best_combined",
+        "best of the §IV-C studies",
+        best_combined,
+        PAPER["combined"],
+        keys,
+        colours,
     )
     rows.insert(list(done).index("shape"), best_row)
     return ExperimentResults(
@@ -635,6 +642,7 @@ def run_rows(
         raise TexrelError(f"{dataset.root}: no stereo pairs for the stereo row")
     index = _index(dataset, plan.objects)
     models = cue_keys({k: dataset.model(k) for k in sorted({r[2] for r in index})})
+    colours = seen_colours(dataset, index, models)
     bases = _bases(plan)
     with FeatureCache(cache_folder, dataset, jobs, log) as cache:
         return [
@@ -644,6 +652,7 @@ def run_rows(
                 _configuration(cache, index, plan, bases, k),
                 CONFIGURATIONS[k][3],
                 models,
+                colours,
             )
             for k in keys
         ]
@@ -735,11 +744,17 @@ def departures(result: ProtocolResult) -> list[str]:
 
 
 def protocol_row(
-    key: str, name: str, result: ProtocolResult, paper: float | None, keys: dict
+    key: str,
+    name: str,
+    result: ProtocolResult,
+    paper: float | None,
+    keys: dict,
+    colours: dict | None = None,
 ) -> Row:
     """One row of ``results.json``'s ``rows``: a configuration under the §IV-B
     protocol, with the ceiling of its cues over the objects ``keys`` holds
-    (:func:`texrel.cues.cue_keys`)."""
+    (:func:`texrel.cues.cue_keys`), colours as the camera saw them
+    (:func:`texrel.cues.seen_colours`) where given."""
     s = result.settings
     seen = cues(h["relations"] for h in s["spec"]["histograms"])
     return Row(
@@ -759,7 +774,7 @@ def protocol_row(
         n_test=result.test_samples,
         n_no_object=result.test_no_object,
         n_train_no_object=result.train_no_object,
-        ceiling=ceiling(keys, seen, keys["shape"]),
+        ceiling=ceiling(keys, seen, keys["shape"], colours),
         paper=paper,
     )
 

@@ -136,32 +136,33 @@ def mask_lab(cell, preset, spec, pose, cam, seed=3) -> np.ndarray:
 
 
 @pytest.mark.parametrize("base, twin", [(7, 8), (19, 18)])
-def test_metamer_pairs_match_under_d65_and_part_under_the_warmest_preset(cell, objects, base, twin):
+def test_metamer_pairs_are_one_colour_in_the_bright_images_and_two_in_the_standard(
+    cell, objects, base, twin
+):
+    # each pair in one pose (shading alike), rendered and exposed by every
+    # Kinect: a metamer for the cell's own cameras under the bright preset
+    # (D65 and 7500 K daylight), apart under the standard one (FL11)
     a, b = objects.get(base), objects.get(twin)
     assert a.family == b.family and a.dims == b.dims and a.colour.lower() == b.colour.lower()
     with Placer() as placer:
         (pose,), _ = place_table(placer, [a], workspace(cell), np.random.default_rng(base))
-    cam = cell.rgbd_cameras()[1]
-    warmest = min(
-        cell.lighting.values(),
-        key=lambda p: colour.temperature.xy_to_CCT(
-            colour.XYZ_to_xy(spectra.xyz(np.ones(len(spectra.WAVELENGTHS)), p.lights[0].spectrum)),
-            method="McCamy 1992",
-        ),
-    )
-    assert warmest.name == "dark"
-    de = {}
-    for name, preset in (("D65", one_light("D65", 0.2)), ("warm", warmest)):
-        de[name] = float(
-            colour.delta_E(
-                *(mask_lab(cell, preset, s, pose, cam) for s in (a, b)), method="CIE 2000"
+    for cam in cell.rgbd_cameras():
+        de = {
+            name: float(
+                colour.delta_E(
+                    *(mask_lab(cell, cell.lighting[name], s, pose, cam) for s in (a, b)),
+                    method="CIE 2000",
+                )
             )
-        )
-    assert de["D65"] < 1 and de["warm"] > 3, de
+            for name in ("bright", "standard")
+        }
+        assert de["bright"] <= 1.5 and de["standard"] >= 5, (cam.name, de)
     # the RGB model renders both from their D65 colour: the pair stays one colour
     rgb = cell.with_colour(model="rgb")
+    cam = cell.rgbd_cameras()[1]
     same = colour.delta_E(
-        *(mask_lab(rgb, warmest, s, pose, cam) for s in (a, b)), method="CIE 2000"
+        *(mask_lab(rgb, cell.lighting["standard"], s, pose, cam) for s in (a, b)),
+        method="CIE 2000",
     )
     assert same < 0.5
 
@@ -170,13 +171,15 @@ def test_metamer_pairs_match_under_d65_and_part_under_the_warmest_preset(cell, o
 def test_the_shipped_metamers_are_what_their_header_says(name, base):
     path = ROOT / "scenes" / "spectra" / f"metamer_{name}.csv"
     rho = spectra.srgb_reflectance(np.array([int(base[i : i + 2], 16) for i in (1, 3, 5)]) / 255.0)
-    twin = spectra.metameric_twin(rho, NIKON, "blackbody:2900")
+    twin = spectra.metameric_twin(rho, NIKON, "FL11", matched=("D65", "daylight:7500"))
     assert np.abs(spectra.reflectance(str(path)) - twin).max() < 1e-5
-    # a metamer: the same XYZ and the same D65 raw signal, another spectrum
+    # a metamer: the same XYZ under D65, the same raw signal under both
+    # daylights, another spectrum
     assert spectra.xyz(twin) == pytest.approx(spectra.xyz(rho), abs=1e-9)
-    assert spectra.camera_raw(twin, "D65", NIKON) == pytest.approx(
-        spectra.camera_raw(rho, "D65", NIKON), abs=1e-9
-    )
+    for light in ("D65", "daylight:7500"):
+        assert spectra.camera_raw(twin, light, NIKON) == pytest.approx(
+            spectra.camera_raw(rho, light, NIKON), abs=1e-9
+        )
     assert np.abs(twin - rho).max() > 0.2
 
 

@@ -58,6 +58,31 @@ def test_ceiling_is_the_number_of_cue_groups_over_the_objects():
     assert cues([("L",), ("angle",)]) == ("shape", "colour")
 
 
+def test_ceiling_counts_metamers_as_the_camera_saw_them_under_each_preset():
+    # red boxes 1 and 3 share a model colour; the camera saw them 20 apart
+    # under "fl" and 1 apart under "day" (a metamer pair for it in daylight);
+    # 4 and 5 share no shape with them and stay as they were
+    keys = {
+        "shape": {1: "box", 2: "box", 3: "box", 4: "can", 5: "ball"},
+        "colour": {1: "red", 2: "blue", 3: "red", 4: "red", 5: "red"},
+    }
+    red = np.array([50.0, 60.0, 40.0])
+    colours = {
+        (1, "fl"): red,
+        (3, "fl"): red + np.array([0.0, 0.0, 20.0]),
+        (1, "day"): red,
+        (3, "day"): red + np.array([0.0, 0.0, 1.0]),
+    }
+    for k in (4, 5):
+        colours[(k, "fl")] = colours[(k, "day")] = red
+    # shape and colour: under fl all five apart (5/5), under day 1 and 3 alike (4/5)
+    assert ceiling(keys, ("shape", "colour"), range(1, 6), colours) == pytest.approx(0.9)
+    # colour alone: fl {1, 4, 5} {3} {2} = 3/5; day {1, 3, 4, 5} {2} = 2/5
+    assert ceiling(keys, ("colour",), range(1, 6), colours) == pytest.approx(0.5)
+    # shape alone does not look at colour
+    assert ceiling(keys, ("shape",), range(1, 6), colours) == pytest.approx(3 / 5)
+
+
 def test_no_forest_beats_the_ceiling_on_objects_it_cannot_tell_apart():
     """Objects 1 and 2 give signatures from one distribution (one shape, say):
     their recalls sum to 1 in expectation, so the protocol's accuracy (the
