@@ -1,15 +1,16 @@
-"""Each unit as built against what its calibration says (DESIGN "Sensor facts").
+"""Each unit as built, and what its calibration says (DESIGN "Sensor facts").
 
-A real cell's largest error is calibration: the extrinsics a checkerboard
-calibration gives are good to a few mm and a few tenths of a degree, the
-intrinsics to a pixel or two, and each Kinect keeps a depth-scale error, an
-offset and a fixed, smooth pattern of disparity distortion (Smisek et al.
-2011; Herrera et al. 2012). The cell file gives the calibrated geometry (what
-a dataset's ``scene_camera`` files record); :func:`units` draws from the
-cell's ``[calibration]`` seed each camera's true geometry (what takes the
-images), a Kinect or stereo pair moving as one rigid unit, and each
-camera's lens (Brown–Conrady coefficients, the same in truth and in
-calibration). :func:`depth_distortion` draws a Kinect's depth errors.
+A cell's geometry as drawn (its file) is not the geometry as built: each
+Kinect or stereo pair sits a few mm and tenths of a degree off its drawing
+(one rigid unit), each camera's intrinsics a pixel or two off the data
+sheet, each lens has its own Brown–Conrady coefficients, and each Kinect a
+depth-scale error, an offset and a fixed, smooth pattern of disparity
+distortion (Smisek et al. 2011; Herrera et al. 2012). :func:`as_built`
+draws that truth from the cell's ``[calibration]`` seed (what takes the
+images); :func:`units` adds what the dataset records: with the ``procedure``
+method the estimates of a simulated board calibration
+(:mod:`sim.board_calibration`), with ``spread`` the drawing itself (the draw
+is then the calibration's error: a badly calibrated cell).
 :func:`misregistration` says how far apart two units put the same point.
 Every draw depends only on the seeds and the camera's name, so switching one
 effect off leaves every other draw as it was.
@@ -17,6 +18,8 @@ effect off leaves every other draw as it was.
 
 from __future__ import annotations
 
+import dataclasses
+import warnings
 import zlib
 from dataclasses import dataclass
 from functools import lru_cache
@@ -25,26 +28,23 @@ import cv2
 import numpy as np
 
 from sim.config import CellSpec
-from sim.defaults import DISTORTION_GRID
-from texrel.camera import Camera, transform_points
+from sim.defaults import DISTORTION_GRID, IR_FOCAL, MISREGISTRATION_WINDOW
+from texrel.camera import Camera, remap, transform_points
 
-__all__ = ["DepthDistortion", "Unit", "depth_distortion", "misregistration", "units"]
-
-
-@dataclass(frozen=True, eq=False)
-class Unit:
-    """One camera as built: ``true`` takes the images, ``calibrated`` is what the
-    dataset records, ``lens`` its (5,) Brown–Conrady coefficients in OpenCV's
-    order (k1, k2, p1, p2, k3), zeros without lens distortion."""
-
-    true: Camera
-    calibrated: Camera
-    lens: np.ndarray
+__all__ = [
+    "DepthDistortion",
+    "Unit",
+    "as_built",
+    "depth_distortion",
+    "misregistration",
+    "moved",
+    "units",
+]
 
 
 @dataclass(frozen=True, eq=False)
 class DepthDistortion:
-    """A Kinect's depth errors after calibration: the output depth is
+    """A Kinect's depth errors: the output depth is
     ``fb / (d + field) · (1 + scale) + offset`` for true disparity d (px).
 
     ``field`` is (H, W) float32 in px, over the IR camera's pixels."""
@@ -52,6 +52,71 @@ class DepthDistortion:
     scale: float
     offset: float
     field: np.ndarray
+
+    def corrected(self, gain: float, bias: float) -> DepthDistortion:
+        """These errors after the depth correction ``z' = (z − bias) / gain``."""
+        return DepthDistortion(
+            (1.0 + self.scale) / gain - 1.0, (self.offset - bias) / gain, self.field
+        )
+
+
+@dataclass(frozen=True, eq=False)
+class Unit:
+    """One camera: ``true`` takes the images through the lens ``lens`` ((5,)
+    Brown–Conrady coefficients in OpenCV's order k1, k2, p1, p2, k3; zeros
+    without lens distortion); ``calibrated`` is what the dataset records,
+    with the coefficients ``lens_estimate``.
+
+    ``depth`` (Kinects) is the depth error its images keep after the depth
+    calibration. ``rectify`` (a stereo camera delivering rectified images)
+    is (K, coefficients, R, K_rect) for ``cv2.initUndistortRectifyMap``: the
+    raw camera's estimate, the rotation into the rectified frame and the
+    rectified intrinsics; ``calibrated`` is then the rectified camera and
+    ``lens_estimate`` zeros."""
+
+    true: Camera
+    calibrated: Camera
+    lens: np.ndarray
+    lens_estimate: np.ndarray
+    depth: DepthDistortion | None = None
+    rectify: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None
+
+    @property
+    def delivered(self) -> Camera:
+        """The camera that took the delivered image: ``true``, or for a
+        rectified view the true camera turned into its rectified frame, with
+        the rectified intrinsics (exact up to the calibration's residual)."""
+        if self.rectify is None:
+            return self.true
+        T = np.eye(4)
+        T[:3, :3] = self.rectify[2].T
+        t = self.true
+        return Camera(t.name, self.rectify[3], t.width, t.height, t.world_from_camera @ T)
+
+    def deliver(self, image: np.ndarray, nearest: bool = False) -> np.ndarray:
+        """An image of the camera's own (lens-distorted) pixels as delivered:
+        itself, or rectified (linear, or nearest for labels and depth)."""
+        if self.rectify is None:
+            return image
+        return remap(image, *_rectify_maps(self), nearest)
+
+    def deliver_depth(self, depth: np.ndarray) -> np.ndarray:
+        """Planar depth (H, W) of the camera's own pixels as delivered: for a
+        rectified view resampled and measured along the rectified axis."""
+        if self.rectify is None:
+            return depth
+        _, _, R, K_rect = self.rectify
+        v, u = np.mgrid[0 : depth.shape[0], 0 : depth.shape[1]]
+        ray = np.stack([u, v, np.ones_like(u)], axis=-1) @ np.linalg.inv(K_rect).T
+        along = (ray @ R)[..., 2]  # the raw axis component of each rectified ray
+        return (self.deliver(depth, True) / along).astype(np.float32)
+
+
+def _rectify_maps(unit: Unit) -> tuple[np.ndarray, np.ndarray]:
+    """``cv2.initUndistortRectifyMap`` of a stereo camera's rectification."""
+    K, coeffs, R, K_rect = unit.rectify
+    size = (unit.true.width, unit.true.height)
+    return cv2.initUndistortRectifyMap(K, coeffs, R, K_rect, size, cv2.CV_32FC1)
 
 
 def _rng(seed: int, name: str, purpose: int) -> np.random.Generator:
@@ -86,11 +151,33 @@ def _lens(cell: CellSpec, name: str) -> np.ndarray:
 
 
 @lru_cache(maxsize=16)
-def units(cell: CellSpec) -> dict[str, Unit]:
-    """Every camera of the cell by name, in cell order, as built.
+def depth_distortion(cell: CellSpec, name: str, height: int, width: int) -> DepthDistortion:
+    """Kinect ``name``'s depth errors as built (none without ``calibration_error``).
 
-    Without the ``calibration_error`` effect the true cameras are the
-    calibrated ones; without ``lens`` the coefficients are zero.
+    The disparity field is a smooth random surface: normal draws on a coarse
+    grid of :data:`~sim.defaults.DISTORTION_GRID` cells, interpolated
+    bicubically and scaled to the configured RMS.
+    """
+    c = cell.calibration
+    if not cell.effects.calibration_error:
+        return DepthDistortion(0.0, 0.0, np.zeros((height, width), np.float32))
+    rng = _rng(c.seed, name, 2)
+    scale, offset = rng.normal(0.0, c.depth_scale), rng.normal(0.0, c.depth_offset)
+    coarse = rng.standard_normal((DISTORTION_GRID[0] + 1, DISTORTION_GRID[1] + 1))
+    field = cv2.resize(coarse, (width, height), interpolation=cv2.INTER_CUBIC)
+    rms = np.sqrt(np.mean(field**2))
+    return DepthDistortion(
+        float(scale), float(offset), (field * (c.disparity_field / rms)).astype(np.float32)
+    )
+
+
+def as_built(cell: CellSpec) -> dict[str, Unit]:
+    """Every camera of the cell by name, in cell order, as built, recorded as
+    drawn (``calibrated`` is the cell file's camera, ``lens_estimate`` the
+    true lens, ``depth`` the Kinect's errors as built).
+
+    Without the ``calibration_error`` effect the true cameras are the drawn
+    ones; without ``lens`` the coefficients are zero.
     """
     c, effects = cell.calibration, cell.effects
     out = {}
@@ -119,58 +206,139 @@ def units(cell: CellSpec) -> dict[str, Unit]:
                 K = _intrinsics_error(cam, _rng(c.seed, cam.name, 1), c.focal, c.centre)
                 true = Camera(cam.name, K, cam.width, cam.height, world_from_true)
             lens = _lens(cell, cam.name) if effects.lens else np.zeros(5)
-            out[cam.name] = Unit(true, cam, lens)
+            depth = depth_distortion(cell, cam.name, cam.height, cam.width) if cam is kin else None
+            out[cam.name] = Unit(true, cam, lens, lens, depth)
     return out
 
 
 @lru_cache(maxsize=16)
-def depth_distortion(cell: CellSpec, name: str, height: int, width: int) -> DepthDistortion:
-    """Kinect ``name``'s depth errors (none without ``calibration_error``).
+def units(cell: CellSpec) -> dict[str, Unit]:
+    """Every camera of the cell by name, in cell order: as built and as its
+    calibration records it.
 
-    The disparity field is a smooth random surface: normal draws on a coarse
-    grid of :data:`~sim.defaults.DISTORTION_GRID` cells, interpolated
-    bicubically and scaled to the configured RMS.
+    Without ``calibration_error`` the cell is built and calibrated exactly;
+    with it, the ``procedure`` method records the estimates of
+    :func:`sim.board_calibration.calibrate` and ``spread`` the drawing.
     """
-    c = cell.calibration
-    if not cell.effects.calibration_error:
-        return DepthDistortion(0.0, 0.0, np.zeros((height, width), np.float32))
-    rng = _rng(c.seed, name, 2)
-    scale, offset = rng.normal(0.0, c.depth_scale), rng.normal(0.0, c.depth_offset)
-    coarse = rng.standard_normal((DISTORTION_GRID[0] + 1, DISTORTION_GRID[1] + 1))
-    field = cv2.resize(coarse, (width, height), interpolation=cv2.INTER_CUBIC)
-    rms = np.sqrt(np.mean(field**2))
-    return DepthDistortion(
-        float(scale), float(offset), (field * (c.disparity_field / rms)).astype(np.float32)
-    )
+    built = as_built(cell)
+    if not cell.effects.calibration_error or cell.calibration.method == "spread":
+        return built
+    from sim.board_calibration import calibrate
+
+    return calibrate(cell, built).units
 
 
-def misregistration(cell: CellSpec, points) -> dict[str, np.ndarray]:
+def moved(base: dict[str, Unit], cell: CellSpec) -> dict[str, Unit]:
+    """The units of ``cell``, a cell whose heads were moved from those of the
+    cell ``base`` was calibrated for (randomised mounting), recalibrated with
+    the same residual: each camera keeps, in its own frame, the error of
+    pose, intrinsics, lens and depth that the procedure left on ``base``.
+
+    Parameters
+    ----------
+    base : dict camera name -> Unit
+        From :func:`units` of the cell before the move.
+    cell : CellSpec
+        The moved cell (same cameras, same calibration settings).
+
+    Returns
+    -------
+    dict camera name -> Unit
+    """
+    drawn = as_built(cell)
+    out = {}
+    for name, new in drawn.items():
+        old = base[name]
+        residual = old.true.camera_from_world @ old.calibrated.world_from_camera
+        dK = old.calibrated.K - old.true.K
+        cam = new.true
+        calibrated = Camera(
+            name, cam.K + dK, cam.width, cam.height, cam.world_from_camera @ residual
+        )
+        rectify = None
+        if old.rectify is not None:
+            K_raw, coeffs, R, K_rect = old.rectify
+            rectify = (cam.K + (K_raw - old.true.K), coeffs, R, K_rect)
+        out[name] = dataclasses.replace(
+            old, true=cam, calibrated=calibrated, lens=new.lens, rectify=rectify
+        )
+    return out
+
+
+def misregistration(
+    cell: CellSpec, points, built: dict[str, Unit] | None = None, depths=None
+) -> dict[str, np.ndarray]:
     """How far each camera's calibration places physical points from where the
     first Kinect's places them: the disagreement that fusing their views meets.
 
-    A camera sees the true point X at ``true⁻¹·X`` in its own frame and, from
-    its calibration, places it at ``calibrated·true⁻¹·X``. Rigid geometry only:
-    the intrinsics' error (about a pixel) and a Kinect's depth errors
-    (:func:`depth_distortion`) add to it.
+    A camera sees the true point X at pixel u through its true geometry and
+    lens and, from its calibration, places it along the ray its calibration
+    gives u, at the depth it measures: a Kinect's depth, another camera's the
+    true depth. A Kinect's depth is read from ``depths`` where given (the
+    median of the :data:`~sim.defaults.MISREGISTRATION_WINDOW` pixels square
+    about u: what it delivers, its noise averaged), else modelled from the
+    errors its depth calibration left (the fixed disparity pattern included).
 
     Parameters
     ----------
     cell : CellSpec
     points : (n, 3) array
-        True world points (m).
+        True world points (m), in view of every camera.
+    built : dict camera name -> Unit, optional
+        The units (default :func:`units` of ``cell``).
+    depths : dict Kinect name -> (H, W) float32, optional
+        Each Kinect's delivered depth (m, NaN where none) of a capture of the
+        points.
 
     Returns
     -------
     dict camera name -> (n,) float64
-        Distances (m), in cell order; zeros for the first Kinect.
+        Distances (m), in cell order; NaN where a Kinect has no depth.
     """
-    built = units(cell)
+    built = units(cell) if built is None else built
     pts = np.asarray(points, np.float64).reshape(-1, 3)
+    fb = {h.kinect.name: IR_FOCAL * h.kinect.projector_baseline for h in cell.heads}
+    depths = depths or {}
 
-    def placed(unit: Unit) -> np.ndarray:
-        return transform_points(
-            unit.calibrated.world_from_camera @ unit.true.camera_from_world, pts
-        )
+    def placed(u):
+        return _placed(u, pts, fb, depths.get(u.true.name))
 
     ref = placed(built[cell.rgbd_cameras()[0].name])
     return {name: np.linalg.norm(placed(u) - ref, axis=1) for name, u in built.items()}
+
+
+def _placed(unit: Unit, pts: np.ndarray, fb: dict[str, float], depth=None) -> np.ndarray:
+    """(n, 3) where ``unit``'s calibration places the true points ``pts``
+    (``fb``: each Kinect's focal length times projector baseline, px·m;
+    ``depth``: its delivered depth image, if measured)."""
+    true, cal = unit.true, unit.calibrated
+    local = transform_points(true.camera_from_world, pts)
+    z = local[:, 2]
+    uv, _ = cv2.projectPoints(local, np.zeros(3), np.zeros(3), true.K, unit.lens)
+    uv = uv.reshape(-1, 2)
+    if depth is not None:
+        h = MISREGISTRATION_WINDOW // 2
+        col = np.clip(np.rint(uv[:, 0]).astype(int), h, true.width - 1 - h)
+        row = np.clip(np.rint(uv[:, 1]).astype(int), h, true.height - 1 - h)
+        window = np.stack(
+            [depth[row + dv, col + du] for dv in range(-h, h + 1) for du in range(-h, h + 1)],
+            axis=1,
+        )
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)  # a window without depth: NaN
+            z = np.nanmedian(window, axis=1).astype(np.float64)
+    elif unit.depth is not None:
+        d = unit.depth
+        col = np.clip(np.rint(uv[:, 0]).astype(int), 0, true.width - 1)
+        row = np.clip(np.rint(uv[:, 1]).astype(int), 0, true.height - 1)
+        f = fb[true.name]
+        z = f / (f / z + d.field[row, col]) * (1.0 + d.scale) + d.offset
+    if unit.rectify is not None:
+        K_raw, coeffs, R, _ = unit.rectify
+        xy = cv2.undistortPoints(uv.reshape(-1, 1, 2), K_raw, coeffs, R=R).reshape(-1, 2)
+        ray = np.column_stack([xy, np.ones(len(xy))])
+        z = z / (ray @ R)[:, 2]  # the true depth along the raw axis, in the rectified frame
+    else:
+        xy = cv2.undistortPoints(uv.reshape(-1, 1, 2), cal.K, unit.lens_estimate).reshape(-1, 2)
+        ray = np.column_stack([xy, np.ones(len(xy))])
+    return transform_points(cal.world_from_camera, ray * z[:, None])

@@ -22,7 +22,8 @@ from functools import lru_cache
 
 import numpy as np
 
-from sim.calibration import Unit, depth_distortion, misregistration, units
+from sim.board_calibration import Calibration, calibrate
+from sim.calibration import Unit, misregistration, moved, units
 from sim.config import CellSpec, KinectSpec
 from sim.defaults import CHECKER_SAMPLES
 from sim.placement import Placer, place_table
@@ -68,8 +69,11 @@ class CellReport:
     """Result of :func:`check_cell`; ``problems`` is empty when the cell is usable.
     ``hidden`` is, per Kinect, the share of the workspace that the cell's
     fixtures hide from it; ``misregistration`` is, per camera, the median and
-    largest distance (m) over the workspace between where its calibration and
-    the first Kinect's put the same point (:func:`sim.calibration.misregistration`)."""
+    95th percentile of the distance (m) over the workspace between where its calibration and
+    the first Kinect's put the same point (:func:`sim.calibration.misregistration`,
+    the Kinects' depth measured on a capture of the empty cell);
+    ``calibration`` is the procedure's result (None: the cell records its
+    drawing, or is calibrated exactly)."""
 
     spec: CellSpec
     sensors: tuple[SensorReport, ...]
@@ -79,6 +83,7 @@ class CellReport:
     hidden: dict[str, float]
     misregistration: dict[str, tuple[float, float]]
     problems: tuple[str, ...]
+    calibration: Calibration | None = None
 
     @property
     def usable(self) -> bool:
@@ -190,17 +195,34 @@ def check_cell(spec: CellSpec) -> CellReport:
         if not off:
             problems.append("colour checker overlaps the workspace")
     hidden = hidden_workspace(spec, ws)
-    apart = misregistration(spec, _samples(ws)) if ws.mask.any() else {}
-    spread = {n: (float(np.median(d)), float(d.max())) for n, d in apart.items()}
+    procedure, apart = None, {}
+    try:
+        if spec.effects.calibration_error and spec.calibration.method == "procedure":
+            procedure = calibrate(spec)
+        if ws.mask.any():
+            apart = misregistration(spec, _samples(ws), depths=_empty_depths(spec))
+    except TexrelError as err:
+        problems.append(str(err))
+    spread = {n: (float(np.nanmedian(d)), float(np.nanpercentile(d, 95))) for n, d in apart.items()}
     problems += [
         f"the cell's fixtures hide {100 * share:.1f} % of the workspace from {name}"
         for name, share in hidden.items()
         if share > 0
     ]
-    return CellReport(spec, tuple(sensors), ws, radius, off, hidden, spread, tuple(problems))
+    return CellReport(
+        spec, tuple(sensors), ws, radius, off, hidden, spread, tuple(problems), procedure
+    )
 
 
-def sense(scene, renders: dict, visibility, seed: int) -> tuple[Capture, GroundTruth]:
+def _empty_depths(spec: CellSpec) -> dict[str, np.ndarray]:
+    """Each Kinect's delivered depth of the empty cell (its first lighting
+    preset, seed 0): what :func:`check_cell` measures misregistration on."""
+    preset = next(iter(spec.lighting.values()))
+    shot = photograph(RenderScene(spec, preset), _raycaster(), 0)
+    return {v.name: v.depth for v in shot.capture.rgbd_views}
+
+
+def sense(scene, renders: dict, visibility, seed: int, built=None) -> tuple[Capture, GroundTruth]:
     """Turn clean renderings of every camera into what the cell's sensors deliver.
 
     Parameters
@@ -215,14 +237,18 @@ def sense(scene, renders: dict, visibility, seed: int) -> tuple[Capture, GroundT
         lack them).
     seed : int
         Seeds every camera's noise (one child seed per camera, in cell order).
+    built : dict camera name -> Unit, optional
+        The units (default :func:`sim.calibration.units` of the scene's cell).
 
     Returns
     -------
     capture : Capture
-        Per head: the Kinect's RGBD view (noisy depth, camera-response colour)
-        and the stereo pair's colour views, each with its calibrated camera
-        and, with the lens effect, its distortion coefficients
-        (``dist_coeffs`` in the view's metadata).
+        Per head: the Kinect's RGBD view (noisy depth, corrected by its depth
+        calibration; camera-response colour) and the stereo pair's colour
+        views (rectified where their calibration rectifies them), each with
+        its calibrated camera and, where its images keep lens distortion, the
+        coefficients its calibration gives (``dist_coeffs`` in the view's
+        metadata).
     truth : GroundTruth
         The objects' poses in the world (the physical truth; a dataset read
         back gives them as its first RGBD sensor's calibration sees them, the
@@ -231,7 +257,7 @@ def sense(scene, renders: dict, visibility, seed: int) -> tuple[Capture, GroundT
     """
     cell = scene.cell
     sensors, effects = cell.sensors, cell.effects
-    built = units(cell)
+    built = units(cell) if built is None else built
     cams = cell.cameras()
     rngs = dict(zip((c.name for c in cams), _rngs(seed, len(cams)), strict=True))
     projectors = {
@@ -253,7 +279,6 @@ def sense(scene, renders: dict, visibility, seed: int) -> tuple[Capture, GroundT
         lit = reach[own] if own is not None else np.zeros(out.depth.shape, bool)
         ratio = pattern_ratio(kin, out.depth, out.normals, reach, centres, own)
         surface = out if out.ir is not None else visibility.render(scene, kin)
-        distortion = depth_distortion(cell, kin_name, kin.height, kin.width)
         depth = kinect_depth(
             out.depth,
             out.normals,
@@ -265,7 +290,7 @@ def sense(scene, renders: dict, visibility, seed: int) -> tuple[Capture, GroundT
             effects,
             lit,
             ratio,
-            distortion,
+            unit.depth,
             rng,
         )
         maps = lens_maps(kin.K, unit.lens, kin.width, kin.height)
@@ -291,8 +316,9 @@ def sense(scene, renders: dict, visibility, seed: int) -> tuple[Capture, GroundT
                 cam.K,
             )
             meta = exposure.metadata() | _lens_metadata(unit)
-            views.append(View(unit.calibrated, rgb, None, kind, meta))
-            masks[name] = distort(renders[name].instances, maps, True)
+            instances = distort(renders[name].instances, maps, True)
+            views.append(View(unit.calibrated, unit.deliver(rgb), None, kind, meta))
+            masks[name] = unit.deliver(instances, True)
     checker = cell.checker.geometry() if cell.checker else None
     capture = Capture(tuple(views), scene.lighting.name, checker)
     truth = GroundTruth(
@@ -302,7 +328,8 @@ def sense(scene, renders: dict, visibility, seed: int) -> tuple[Capture, GroundT
 
 
 def _lens_metadata(unit: Unit) -> dict:
-    return {"dist_coeffs": unit.lens.tolist()} if unit.lens.any() else {}
+    est = unit.lens_estimate
+    return {"dist_coeffs": est.tolist()} if est.any() else {}
 
 
 def _rngs(seed: int, n: int) -> list[np.random.Generator]:
@@ -403,19 +430,21 @@ def capture(
         placer, objects, workspace(cell), rng, at=at, layout=layout, cameras=cell.rgbd_cameras()
     )
     placed = tuple(SceneObject(s, p) for s, p in zip(objects, poses, strict=True))
-    seen, light = cell, cell.lighting[preset]
+    seen, light, built = cell, cell.lighting[preset], units(cell)
     if conditions is not None:
         seen, light = conditions.apply(cell, light)
-    shot = photograph(RenderScene(seen, light, placed), renderer, int(rng.integers(2**32)))
+        built = moved(built, seen)
+    shot = photograph(RenderScene(seen, light, placed), renderer, int(rng.integers(2**32)), built)
     return shot if conditions is None else dataclasses.replace(shot, conditions=conditions)
 
 
-def photograph(scene: RenderScene, renderer: Renderer, seed: int) -> Shot:
+def photograph(scene: RenderScene, renderer: Renderer, seed: int, built=None) -> Shot:
     """Render every camera of the scene's cell with its true geometry and
-    sense, the sensors' noise seeded by ``seed``."""
-    built = units(scene.cell)
+    sense, the sensors' noise seeded by ``seed`` (``built``: the units,
+    default :func:`sim.calibration.units` of the scene's cell)."""
+    built = units(scene.cell) if built is None else built
     renders = {name: renderer.render(scene, unit.true) for name, unit in built.items()}
     visibility = projector_renderer(renderer)
     visibility.prepare(scene)
-    sensed, truth = sense(scene, renders, visibility, seed)
+    sensed, truth = sense(scene, renders, visibility, seed, built)
     return Shot(scene, renders, sensed, truth, built)

@@ -38,8 +38,9 @@ def _check_cell(args) -> int:
     (each sensor's distance and viewing angle, the workspace all RGBD cameras
     see within the robot's reach, whether the colour checker is fully visible,
     how far each camera's calibration puts the workspace from the first
-    Kinect's, median and largest, in mm; exit 0 when the cell is usable, 1
-    when it is not, 2 on a bad file)"""
+    Kinect's, median and 95th percentile, in mm, and the calibration procedure's
+    residuals; exit 0 when the cell is usable, 1 when it is not, 2 on a bad
+    file)"""
     from sim.cell import check_cell
     from sim.config import load_cell
 
@@ -67,6 +68,7 @@ def _check_cell(args) -> int:
     if report.checker_off_workspace is not None:
         state = "off" if report.checker_off_workspace else "ON"
         print(f"colour checker: {state} the workspace")
+    _print_calibration(spec, report.calibration)
     if report.usable:
         print("cell usable: yes")
         return 0
@@ -74,6 +76,32 @@ def _check_cell(args) -> int:
     for problem in report.problems:
         print(f"  - {problem}")
     return 1
+
+
+def _print_calibration(spec, procedure) -> None:
+    if not spec.effects.calibration_error:
+        print("calibration: exact (calibration_error is off)")
+        return
+    if procedure is None:
+        print("calibration: the drawing (method 'spread': the units keep their drawn error)")
+        return
+    board = spec.calibration.board
+    print(
+        f"calibration: procedure, {len(board.poses)} board poses "
+        f"({len(board.on_table())} on the table register the units)"
+    )
+    for name, fit in procedure.cameras.items():
+        print(f"  {name:<16}{fit['views']:>3} views, reprojection RMS {fit['rms_px']:.2f} px")
+    for name, fit in procedure.stereo.items():
+        print(
+            f"  {name:<16}{fit['views']:>3} views, stereo RMS {fit['rms_px']:.2f} px, "
+            f"rectified baseline {1000 * fit['baseline_m']:.1f} mm"
+        )
+    for name, fit in procedure.depth.items():
+        print(
+            f"  {name:<16}depth z = {fit['gain']:.4f} z_board {fit['bias_mm']:+.1f} mm, "
+            f"fit RMS {fit['rms_mm']:.1f} mm over {fit['pixels']} px"
+        )
 
 
 def _objects_list(args) -> int:

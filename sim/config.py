@@ -26,10 +26,12 @@ from texrel.capture import CheckerGeometry
 from texrel.errors import ConfigError, TexrelError
 
 __all__ = [
+    "CALIBRATION_METHODS",
     "COLOUR_MODELS",
     "EFFECTS",
     "FIXTURE_KINDS",
     "WHITE_BALANCE",
+    "BoardSpec",
     "CalibrationSpec",
     "CellSpec",
     "CheckerSpec",
@@ -204,19 +206,92 @@ class EffectsSpec:
         return dataclasses.replace(self, **{n: False for n in names})
 
 
-@dataclass(frozen=True)
-class CalibrationSpec:
-    """How far each unit's true geometry lies from its calibrated one.
+CALIBRATION_METHODS = ("procedure", "spread")
 
-    Every value is the standard deviation of a seeded draw per unit (a Kinect,
-    a stereo pair) or per camera; defaults of the default cell follow the
-    literature (DESIGN "Sensor facts": checkerboard extrinsics good to a few
-    mm and tenths of a degree; Kinect depth after calibration good to a few
-    mm at 1 m, with a fixed spatial disparity pattern, Smisek et al. 2011,
-    Herrera et al. 2012).
+
+@dataclass(frozen=True)
+class BoardSpec:
+    """The calibration recipe's target and the poses it is held in.
 
     Attributes
     ----------
+    squares : (columns, rows) of the printed checkerboard; one even and one
+        odd count, so that its corners have one order.
+    square : float
+        Side of a square (m).
+    thickness : float
+        Board thickness (m).
+    lighting : str
+        The lighting preset the board is photographed under.
+    poses : tuple of (x, y, z, tilt, azimuth)
+        The printed face's centre (m, world), its tilt from the table's plane
+        (deg) and the direction (deg, counter-clockwise from +x) its face
+        turns to. Poses with tilt 0 lie on the table (z = thickness) at
+        marks, their world poses known: they register the units to the
+        world; the others are held, their poses unknown to the procedure.
+    """
+
+    squares: tuple[int, int]
+    square: float
+    thickness: float
+    lighting: str
+    poses: tuple[tuple[float, float, float, float, float], ...]
+
+    @property
+    def corners(self) -> tuple[int, int]:
+        """Inner corners per row and column (OpenCV's pattern size)."""
+        return (self.squares[0] - 1, self.squares[1] - 1)
+
+    @property
+    def size(self) -> tuple[float, float]:
+        """(sx, sy) of the board (m): the squares and a one-square white margin."""
+        return ((self.squares[0] + 2) * self.square, (self.squares[1] + 2) * self.square)
+
+    def object_points(self) -> np.ndarray:
+        """(n, 3) float32 inner corners in the board frame (origin at the face's
+        centre, z out of the face), row by row as OpenCV orders them."""
+        nx, ny = self.corners
+        i, j = np.meshgrid(np.arange(nx), np.arange(ny))
+        x = (i.ravel() - (nx - 1) / 2) * self.square
+        y = (j.ravel() - (ny - 1) / 2) * self.square
+        return np.column_stack([x, y, np.zeros_like(x)]).astype(np.float32)
+
+    def on_table(self) -> tuple[int, ...]:
+        """The poses that lie flat on the table (tilt 0)."""
+        return tuple(k for k, p in enumerate(self.poses) if p[3] == 0.0)
+
+    def world_from_board(self, k: int) -> np.ndarray:
+        """(4, 4) float64 pose of the board in its ``k``-th pose: turned by the
+        azimuth about z after tilting about y, face centre at (x, y, z)."""
+        x, y, z, tilt, azimuth = self.poses[k]
+        t, a = math.radians(tilt), math.radians(azimuth)
+        Ry = np.array([[math.cos(t), 0, math.sin(t)], [0, 1, 0], [-math.sin(t), 0, math.cos(t)]])
+        Rz = np.array([[math.cos(a), -math.sin(a), 0], [math.sin(a), math.cos(a), 0], [0, 0, 1]])
+        T = np.eye(4)
+        T[:3, :3] = Rz @ Ry
+        T[:3, 3] = (x, y, z)
+        return T
+
+
+@dataclass(frozen=True)
+class CalibrationSpec:
+    """How each unit is calibrated, and how far it is built from its drawing.
+
+    The spreads are standard deviations of a seeded draw per unit (a Kinect,
+    a stereo pair) or per camera: how far each camera as built lies from the
+    cell file's geometry. ``method`` says what the dataset then records:
+    ``procedure`` photographs ``board`` in its poses through every camera's
+    sensor model and records OpenCV's estimates (:mod:`sim.board_calibration`);
+    ``spread`` records the drawing, so the draw itself is the calibration's
+    error (a badly calibrated cell). The default cell's spreads follow the
+    literature (DESIGN "Sensor facts": checkerboard extrinsics good to a few
+    mm and tenths of a degree; Kinect depth good to a few mm at 1 m, with a
+    fixed spatial disparity pattern, Smisek et al. 2011, Herrera et al. 2012).
+
+    Attributes
+    ----------
+    method : str
+        One of :data:`CALIBRATION_METHODS`.
     seed : int
     position : float
         Translation error of a unit's pose per axis (m).
@@ -230,8 +305,11 @@ class CalibrationSpec:
         Depth offset of each Kinect (m).
     disparity_field : float
         RMS of each Kinect's smooth spatial disparity distortion (px).
+    board : BoardSpec or None
+        The recipe (required by ``procedure``).
     """
 
+    method: str
     seed: int
     position: float
     rotation: float
@@ -240,6 +318,7 @@ class CalibrationSpec:
     depth_scale: float
     depth_offset: float
     disparity_field: float
+    board: BoardSpec | None = None
 
 
 @dataclass(frozen=True)
@@ -631,8 +710,47 @@ def _read_effects(sec: Section) -> EffectsSpec:
     return spec
 
 
-def _read_calibration(sec: Section) -> CalibrationSpec:
+def _read_board(sec: Section, lighting) -> BoardSpec:
+    squares = tuple(int(v) for v in sec.vector("squares", 2, 3, 40))
+    if any(v != int(v) for v in sec.get("squares")) or sum(squares) % 2 == 0:
+        raise sec.error("squares", f"must be whole counts, one even and one odd, got {squares}")
+    poses = sec.vector_list("poses", 5)
+    if not poses:
+        raise sec.error("poses", "needs at least one board pose (the common one)")
+    thickness = sec.number("thickness_mm", 0, 50.0, lo_open=True) / 1000.0
+    for i, (_, _, z, tilt, _) in enumerate(poses):
+        if not (0.0 <= z <= 2.0 and 0.0 <= tilt <= 80.0):
+            raise sec.error(f"poses[{i}]", "height must lie in [0, 2] m and tilt in [0, 80] deg")
+        if tilt == 0.0 and abs(z - thickness) > 1e-6:
+            raise sec.error(f"poses[{i}]", f"a flat pose lies on the table: z = {thickness} m")
+    if not any(p[3] == 0.0 for p in poses):
+        raise sec.error("poses", "needs a pose flat on the table (tilt 0) to register the units")
+    spec = BoardSpec(
+        squares=squares,
+        square=sec.number("square_mm", 0, 500.0, lo_open=True) / 1000.0,
+        thickness=thickness,
+        lighting=sec.string("lighting", choices=tuple(lighting)),
+        poses=tuple(tuple(p) for p in poses),
+    )
+    sx, sy = spec.size
+    outline = np.array(
+        [[u, v, -spec.thickness] for u in (-sx / 2, sx / 2) for v in (-sy / 2, sy / 2)]
+    )
+    for k in range(len(poses)):
+        T = spec.world_from_board(k)
+        if (outline @ T[:3, :3].T + T[:3, 3])[:, 2].min() < -1e-9:
+            raise sec.error(f"poses[{k}]", f"the board would cut the table in pose {poses[k]}")
+    sec.done()
+    return spec
+
+
+def _read_calibration(sec: Section, lighting) -> CalibrationSpec:
+    method = sec.string("method", CALIBRATION_METHODS)
+    board = _read_board(sec.section("board"), lighting) if sec.has("board") else None
+    if method == "procedure" and board is None:
+        raise sec.error("board", "the procedure method needs a [calibration.board] recipe")
     spec = CalibrationSpec(
+        method=method,
         seed=sec.integer("seed", 0),
         position=sec.number("position_mm", 0.0, 100.0) / 1000.0,
         rotation=math.radians(sec.number("rotation_deg", 0.0, 10.0)),
@@ -641,6 +759,7 @@ def _read_calibration(sec: Section) -> CalibrationSpec:
         depth_scale=sec.number("depth_scale", 0.0, 0.1),
         depth_offset=sec.number("depth_offset_mm", 0.0, 100.0) / 1000.0,
         disparity_field=sec.number("disparity_field_px", 0.0, 5.0),
+        board=board,
     )
     sec.done()
     return spec
@@ -764,7 +883,7 @@ def load_cell(path) -> CellSpec:
         lighting=lighting,
         colour=_read_colour(root.section("colour")),
         sensors=_read_sensors(root.section("sensors")),
-        calibration=_read_calibration(root.section("calibration")),
+        calibration=_read_calibration(root.section("calibration"), lighting),
         effects=_read_effects(root.section("effects")),
         randomise=read_randomise(root.section("randomise", {}), lighting),
     )

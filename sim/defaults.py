@@ -7,6 +7,8 @@ __all__ = [
     "BLACKBODY_RANGE",
     "BOARD_ALBEDO",
     "BOX_MARGIN",
+    "CALIBRATION_INK",
+    "CALIBRATION_PAPER",
     "CHECKER_SAMPLES",
     "CHECKER_SPECTRA",
     "COLLISION_MARGIN",
@@ -50,6 +52,8 @@ __all__ = [
     "METAMER_TERMS",
     "MIN_DIMENSION_MM",
     "MIN_SETTLE_TIME",
+    "MISREGISTRATION_WINDOW",
+    "MITSUBA_DEPTH_EDGE",
     "MITSUBA_FAR",
     "MITSUBA_MAX_DEPTH",
     "MITSUBA_NEAR",
@@ -142,6 +146,10 @@ PILE_ATTEMPTS = 40
 TABLE_THICKNESS = 0.03  # m, the table top is the plane z = 0
 BOARD_ALBEDO = 0.02  # linear reflectance of the checker's black board
 PATCH_LIFT = 3e-4  # m, patches sit this far above the board's face
+CALIBRATION_PAPER = 0.80  # linear albedo of the calibration board's white paper (a guess)
+CALIBRATION_INK = (
+    0.04  # linear albedo of its laser-printed squares (a guess; toner is carbon black)
+)
 OBJECT_SPECULAR, OBJECT_SHININESS = 0.04, 40.0  # Blinn-Phong: painted plastic and wood
 TABLE_SPECULAR, TABLE_SHININESS = 0.0, 1.0  # matte laminate
 TABLE_TEXEL = 1e-3  # m, texel of the table finish's bitmap in Mitsuba (about a pixel at 1 m)
@@ -218,6 +226,7 @@ METAMER_BOUNDS = (0.02, 0.95)  # reflectance limits of a metameric twin
 METAMER_TERMS = 12  # cosines in the smooth basis of a metameric black
 COLOUR_CAMERA = "Nikon 5100 (NPL)"  # a head's cameras unless its section names others
 SRGB_LUT_SIZE = 16384  # entries of the linear -> sRGB8 table of the camera response
+MISREGISTRATION_WINDOW = 9  # px: a Kinect's measured depth at a point is the median of this square
 DISTORTION_GRID = (3, 4)  # cells (rows, columns) of a Kinect's disparity-distortion field
 
 # Checks and shapes
@@ -227,6 +236,7 @@ SYMMETRY_SAMPLES = 500  # mesh vertices checked against a declared symmetry
 SYMMETRY_ANGLES = (0.9, 2.1, 3.14159)  # rad, turns tried about a continuous symmetry axis
 GEAR_TOOTH_FRACTION = 0.45  # share of a gear's tooth period spent on the tip
 MITSUBA_NEAR, MITSUBA_FAR = 1e-3, 100.0  # m, Mitsuba's clip planes
+MITSUBA_DEPTH_EDGE = 0.005  # m: resampled depth interpolates only where its samples are this close
 MITSUBA_STEP_RAMP = 0.01  # nm, ramp between two bins of a step spectrum given to Mitsuba
 PYBULLET_DIFFUSE, PYBULLET_SPECULAR = 0.8, 0.1  # TinyRenderer's light coefficients
 GRAVITY = 9.81  # m/s²

@@ -572,6 +572,8 @@ def generate(
 
     try:
         if todo:
+            if workers > 1 and executor == "local":
+                _calibrate(config)  # once here, read from disk by every worker
             _execute(config, todo, folder, workers, executor, ray_address, recycle, done)
     finally:
         progress.close()
@@ -582,6 +584,15 @@ def generate(
     used = [o for o in objects.objects if whole or o.id in config.subset]
     export_models(ObjectSet(objects.name, objects.file, tuple(used)), out)
     return {"samples": len(tasks), "made": len(todo), "scenes": len(scenes)}
+
+
+def _calibrate(config: GenerateConfig) -> None:
+    """Calibrate the workers' cell (:func:`sim.calibration.units`), so that its
+    estimates are on disk before they start."""
+    from sim.calibration import units
+    from sim.config import load_cell
+
+    units(load_cell(config.scene).without(config.effects_off))
 
 
 ASSEMBLED = ("scene_camera_", "scene_gt_")  # scene files built from the samples' entries

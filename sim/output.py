@@ -137,11 +137,12 @@ def write_sample(folder: Path, im_id: int, shot: Shot) -> None:
         write_png(image_path(folder, "rgb", s, im_id), view.rgb)
         if view.depth is not None:
             write_depth(image_path(folder, "depth", s, im_id), view.depth)
-        write_depth(image_path(folder, "depth_gt", s, im_id), distort(render.depth, maps, True))
-        depth = view.depth if view.depth is not None else distort(render.depth, maps, True)
+        exact = unit.deliver_depth(distort(render.depth, maps, True))
+        write_depth(image_path(folder, "depth_gt", s, im_id), exact)
+        depth = view.depth if view.depth is not None else exact
         full = silhouettes(scene, true)
         if len(full):
-            full = np.stack([distort(m, maps, True) for m in full])
+            full = np.stack([unit.deliver(distort(m, maps, True), True) for m in full])
         for k in range(len(placed)):
             write_png(mask_path(folder, s, im_id, k), (instances == k + 1).astype(np.uint8) * 255)
             write_png(mask_path(folder, s, im_id, k, amodal=True), full[k].astype(np.uint8) * 255)
@@ -150,7 +151,7 @@ def write_sample(folder: Path, im_id: int, shot: Shot) -> None:
             extra["conditions"] = shot.conditions.record(scene.cell, scene.lighting)
         entries[s] = {
             "camera": camera_entry(view.camera, kind=view.kind, lighting=capture.lighting, **extra),
-            "gt": gt_entries(true, placed),
+            "gt": gt_entries(unit.delivered, placed),
             "gt_info": gt_info_entries(full, instances, depth),
         }
     if capture.checker is not None:

@@ -23,7 +23,7 @@ import os
 import shutil
 import tempfile
 from dataclasses import dataclass
-from functools import cached_property, lru_cache
+from functools import cached_property
 from pathlib import Path
 
 import numpy as np
@@ -36,6 +36,7 @@ from sim.output import write_scene
 from sim.placement import Placer
 from sim.render import BACKENDS, create_renderer
 from sim.scenario import check_layout, load_scenario
+from sim.version import code_version
 from texrel.capture import Capture, GroundTruth
 from texrel.checks import ObjectModel, read_models
 from texrel.dataset import BopDataset
@@ -45,18 +46,6 @@ from texrel.recognize import Model, Settings, load_model
 __all__ = ["SCENES", "Table", "Workcell", "code_version"]
 
 SCENES = Path(__file__).resolve().parents[1] / "scenes"  # the default cell, objects and tables
-
-
-@lru_cache(maxsize=1)
-def code_version() -> str:
-    """A hash of every source file of the ``texrel`` and ``sim`` packages."""
-    digest = hashlib.sha256()
-    for package in ("texrel", "sim"):
-        root = Path(__file__).resolve().parents[1] / package
-        for path in sorted(root.rglob("*.py")):
-            digest.update(str(path.relative_to(root.parent)).encode())
-            digest.update(path.read_bytes())
-    return digest.hexdigest()[:16]
 
 
 @dataclass(frozen=True, eq=False)

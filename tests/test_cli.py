@@ -32,12 +32,20 @@ def test_check_cell_reports_a_usable_default_cell(capsys):
     rows = {line.split()[0]: line.split()[-1] for line in out.splitlines()[2:11]}
     assert "apart (mm)" in out.splitlines()[1] and rows["kinect1"] == "0.0/0.0"
     mid, top = apart["kinect2"]
-    assert rows["kinect2"] == f"{1000 * mid:.1f}/{1000 * top:.1f}" and mid > 0.005
+    assert rows["kinect2"] == f"{1000 * mid:.1f}/{1000 * top:.1f}" and 0 < mid < 0.005
+    # the calibration procedure's residuals, one line per camera, pair and Kinect
+    assert "calibration: procedure, 35 board poses (8 on the table register the units)" in out
+    fit = check_cell(load_cell(SCENE)).calibration.cameras["stereo2_left"]
+    assert (
+        f"stereo2_left    {fit['views']:>3} views, reprojection RMS {fit['rms_px']:.2f} px" in out
+    )
+    assert "stereo3" in out and "depth z = " in out
 
 
 def test_check_cell_exits_1_on_an_unusable_cell(tmp_path, capsys):
     path = tmp_path / "cell.toml"
-    path.write_text(SCENE.read_text().replace("position = [0.0, -0.44]", "position = [0.0, 0.0]"))
+    text = SCENE.read_text().replace('method = "procedure"', 'method = "spread"')  # no procedure
+    path.write_text(text.replace("position = [0.0, -0.44]", "position = [0.0, 0.0]"))
     assert main(["check-cell", "--scene", str(path)]) == 1
     assert "overlaps the workspace" in capsys.readouterr().out
 

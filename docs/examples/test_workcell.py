@@ -45,7 +45,7 @@ def test_parts_on_the_serviced_cell_are_located_within_20_mm(workcell, model):
 @pytest.mark.xfail(
     strict=True,  # the day every part is posed, this fails: then make it a plain test
     reason="with every sensor effect on and four training samples per part, the "
-    "three_parts table is not posed within 0.1 d",
+    "three_parts table's red block is posed at 0.102 d",
 )
 def test_every_part_is_posed_within_a_tenth_of_its_diameter(workcell, model):
     table = workcell.scenario("three_parts")

@@ -19,7 +19,7 @@ from typing import Protocol
 
 import numpy as np
 
-from sim.config import CellSpec, LightingSpec
+from sim.config import BoardSpec, CellSpec, LightingSpec
 from sim.objects import ObjectSpec
 from sim.spectra import WAVELENGTHS
 from texrel.camera import Camera, as_pose
@@ -59,12 +59,15 @@ class RenderScene:
     """Everything a renderer needs: the cell (table, checker), a lighting preset
     and the placed objects; ``chart`` (24, L), when given, replaces the
     checker's patch reflectances (a test chart of other samples, in chart
-    order). Renderers may cache work per scene object."""
+    order); ``board``, when given, is the calibration recipe's checkerboard,
+    held in its pose ``board_pose``. Renderers may cache work per scene object."""
 
     cell: CellSpec
     lighting: LightingSpec
     objects: tuple[SceneObject, ...] = ()
     chart: np.ndarray | None = None
+    board: BoardSpec | None = None
+    board_pose: int = 0
 
     def __post_init__(self):
         if self.chart is not None and np.shape(self.chart) != (24, len(WAVELENGTHS)):

@@ -72,6 +72,7 @@ import trimesh
 from sim.config import LightingSpec
 from sim.defaults import (
     LLVM_LIBRARY,
+    MITSUBA_DEPTH_EDGE,
     MITSUBA_FAR,
     MITSUBA_MAX_DEPTH,
     MITSUBA_NEAR,
@@ -90,7 +91,7 @@ from sim.spectra import (
     spectrum_rgb,
 )
 from sim.textures import Finish, finish_factor
-from texrel.camera import Camera
+from texrel.camera import Camera, remap
 from texrel.errors import TexrelError
 
 os.environ.setdefault("DRJIT_LIBLLVM_PATH", LLVM_LIBRARY)
@@ -452,7 +453,7 @@ class MitsubaRenderer:
 
     def _sensor(self, camera: Camera, film: dict, spp: int):
         K, w, h = camera.K, camera.width, camera.height
-        if not np.isclose(K[0, 0], K[1, 1]) or K[0, 1] != 0:
+        if not np.isclose(K[0, 0], K[1, 1]) or K[0, 1] != 0:  # see _square
             raise TexrelError(
                 f"camera {camera.name!r}: the mitsuba backend needs fx = fy and no skew"
             )
@@ -507,7 +508,30 @@ class MitsubaRenderer:
         return out.reshape(index.shape)
 
     def render(self, scene: RenderScene, camera: Camera) -> RenderOutput:
-        """Render ``scene`` as ``camera`` sees it."""
+        """Render ``scene`` as ``camera`` sees it.
+
+        Mitsuba's perspective camera has square pixels: a camera whose focal
+        lengths differ per axis (or that has skew) is rendered as a square-pixel
+        camera at the larger focal length, which samples at least as finely
+        on both axes, and resampled to its own pixels (:func:`_square`)."""
+        square, maps = _square(camera)
+        if maps is None:
+            return self._render(scene, camera)
+        out = self._render(scene, square)
+        mx, my = maps
+        near = remap(out.depth, mx, my, True)
+        with np.errstate(invalid="ignore"):
+            smooth = remap(out.depth, mx, my, False)
+            # interpolated on one surface, the nearest sample across a depth edge
+            depth = np.where(np.abs(smooth - near) < MITSUBA_DEPTH_EDGE, smooth, near)
+        return RenderOutput(
+            remap(out.rgb, mx, my, False),
+            depth.astype(np.float32),
+            remap(out.normals, mx, my, True),
+            remap(out.instances, mx, my, True),
+        )
+
+    def _render(self, scene: RenderScene, camera: Camera) -> RenderOutput:
         self.prepare(scene)
         h, w = camera.height, camera.width
         film, gains = _film(camera), np.ones(3)
@@ -532,3 +556,29 @@ class MitsubaRenderer:
             n.astype(np.float32),
             self._instances(pos, index),
         )
+
+
+def _square(camera: Camera):
+    """A square-pixel camera covering ``camera``'s view and, for each of
+    ``camera``'s pixels, where it lies in the square one's image.
+
+    Returns
+    -------
+    (Camera, (map_x, map_y)), or (camera, None) when its pixels are square
+    already. The square camera has focal length f = max(fx, fy), no skew and
+    the same pose; pixel u of ``camera`` lies at ``K_sq · K⁻¹ · u``.
+    """
+    K, w, h = camera.K, camera.width, camera.height
+    if np.isclose(K[0, 0], K[1, 1]) and K[0, 1] == 0:
+        return camera, None
+    f = max(K[0, 0], K[1, 1])
+    v, u = np.mgrid[0:h, 0:w].astype(np.float64)
+    ray = np.stack([u, v, np.ones_like(u)], axis=-1) @ np.linalg.inv(K).T
+    x, y = ray[..., 0] / ray[..., 2], ray[..., 1] / ray[..., 2]
+    margin = 2.0  # px around the footprint, so that no sample falls off the square image
+    cx, cy = margin - f * x.min(), margin - f * y.min()
+    sw = int(np.ceil(f * x.max() + cx + margin)) + 1
+    sh = int(np.ceil(f * y.max() + cy + margin)) + 1
+    Ks = np.array([[f, 0.0, cx], [0.0, f, cy], [0.0, 0.0, 1.0]])
+    maps = ((f * x + cx).astype(np.float32), (f * y + cy).astype(np.float32))
+    return Camera(camera.name, Ks, sw, sh, camera.world_from_camera), maps

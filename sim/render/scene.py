@@ -226,6 +226,46 @@ def _checker_parts(
     return tuple(parts)
 
 
+@lru_cache(maxsize=32)
+def _board_parts(board, k: int) -> tuple[Part, ...]:
+    """The calibration board in pose ``k``: a white paper face on a rigid board
+    and its black squares (laser toner: carbon black, dark in the near
+    infrared too), the face at the board frame's z = 0."""
+    T = board.world_from_board(k)
+    sx, sy = board.size
+    body = _box([sx, sy, board.thickness], -board.thickness / 2)
+    paper, ink = D.IR_REFLECTANCE["paper"], D.IR_REFLECTANCE["carbon_black"]
+    parts = [
+        Part(
+            "calibration_board",
+            transform_points(T, body.vertices),
+            body.faces,
+            paper,
+            albedo=np.full(3, D.CALIBRATION_PAPER),
+        )
+    ]
+    cols, rows = board.squares
+    s = board.square
+    faces = np.array([[0, 1, 2], [0, 2, 3]])
+    for b in range(rows):
+        for a in range(cols):
+            if (a + b) % 2:
+                continue
+            x0, y0 = (a - cols / 2) * s, (b - rows / 2) * s
+            z = D.PATCH_LIFT
+            quad = np.array([[x0, y0, z], [x0 + s, y0, z], [x0 + s, y0 + s, z], [x0, y0 + s, z]])
+            parts.append(
+                Part(
+                    f"board_square_{a}_{b}",
+                    transform_points(T, quad),
+                    faces,
+                    ink,
+                    albedo=np.full(3, D.CALIBRATION_INK),
+                )
+            )
+    return tuple(parts)
+
+
 def scene_parts(scene: RenderScene) -> list[Part]:
     """The table, the fixtures, the checker's board and patches, and the objects of a scene."""
     cell = scene.cell
@@ -252,6 +292,8 @@ def scene_parts(scene: RenderScene) -> list[Part]:
         parts += _checker_parts(
             tuple(geom.world_from_checker.ravel()), geom.scale, cell.checker.thickness, chart
         )
+    if scene.board is not None:
+        parts += _board_parts(scene.board, scene.board_pose)
     for k, obj in enumerate(scene.objects, start=1):
         mesh = build_mesh(obj.spec)
         verts = transform_points(obj.world_from_object, mesh.vertices * 1e-3)

@@ -9,6 +9,13 @@ from sim.config import load_cell
 SCENE = Path(__file__).parents[2] / "scenes" / "workcell.toml"
 
 
+def _drawn(text: str) -> str:
+    """The cell text recording its drawing: geometry checks of a changed cell
+    need no calibration procedure (tests/sim/test_board_calibration.py has it)."""
+    assert 'method = "procedure"' in text
+    return text.replace('method = "procedure"', 'method = "spread"')
+
+
 def test_the_default_cell_is_usable():
     report = check_cell(load_cell(SCENE))
     assert report.usable, report.problems
@@ -25,7 +32,7 @@ def test_the_default_cell_is_usable():
 
 
 def test_a_checker_on_the_workspace_or_out_of_view_makes_the_cell_unusable(tmp_path):
-    text = SCENE.read_text()
+    text = _drawn(SCENE.read_text())
     path = tmp_path / "cell.toml"
     path.write_text(text.replace("position = [0.0, -0.44]", "position = [0.0, 0.0]"))
     report = check_cell(load_cell(path))
@@ -37,7 +44,7 @@ def test_a_checker_on_the_workspace_or_out_of_view_makes_the_cell_unusable(tmp_p
 
 def test_a_short_reach_makes_the_cell_unusable(tmp_path):
     path = tmp_path / "cell.toml"
-    path.write_text(SCENE.read_text().replace("reach = 0.8", "reach = 0.55"))
+    path.write_text(_drawn(SCENE.read_text()).replace("reach = 0.8", "reach = 0.55"))
     report = check_cell(load_cell(path))
     assert report.disc_radius < 0.1
     assert not report.usable and "min_radius" in report.problems[0]
@@ -52,7 +59,7 @@ def test_the_default_fixtures_hide_nothing_and_a_pole_in_front_of_a_head_does(tm
         f'end = [{x0}, {y0}, {h}]\nradius = {r}\ncolour = "#808080"\n'
     )
     path = tmp_path / "cell.toml"
-    path.write_text(SCENE.read_text() + pole)
+    path.write_text(_drawn(SCENE.read_text()) + pole)
     report = check_cell(load_cell(path))
     assert not report.usable and "hide" in " ".join(report.problems)
     # closed form: the pole is taller than the heads, so the segment from a
@@ -71,7 +78,19 @@ def test_the_default_fixtures_hide_nothing_and_a_pole_in_front_of_a_head_does(tm
 
 
 def test_misregistration_is_each_units_calibration_error_against_the_first_kinect(tmp_path):
-    report = check_cell(load_cell(SCENE))
+    # with the spread method the drawn error is the calibration's; rigid
+    # errors alone (no intrinsics or depth spread, no lens) for closed forms
+    text = SCENE.read_text()
+    rigid = text.replace('method = "procedure"', 'method = "spread"')
+    for key in ("focal_px = 0.5", "centre_px = 0.5", "depth_scale = 0.002"):
+        assert key in rigid
+        rigid = rigid.replace(key, key.split("=")[0] + "= 0.0")
+    rigid = rigid.replace("depth_offset_mm = 2.0", "depth_offset_mm = 0.0")
+    rigid = rigid.replace("disparity_field_px = 0.08", "disparity_field_px = 0.0")
+    rigid = rigid.replace("lens = true", "lens = false")
+    spread = tmp_path / "spread.toml"
+    spread.write_text(rigid)
+    report = check_cell(load_cell(spread))
     apart = misregistration(report.spec, _table_points())
     assert not apart["kinect1"].any()
     # a stereo pair moves as one body: its two cameras misplace points alike
@@ -81,10 +100,9 @@ def test_misregistration_is_each_units_calibration_error_against_the_first_kinec
     assert max(d.max() for d in perfect.values()) < 1e-12
     # translations alone (rotation spread 0) move every point by the same vector:
     # the difference of the two units' camera-centre errors
-    text = SCENE.read_text()
     assert "rotation_deg = 0.2" in text
     path = tmp_path / "cell.toml"
-    path.write_text(text.replace("rotation_deg = 0.2", "rotation_deg = 0.0"))
+    path.write_text(spread.read_text().replace("rotation_deg = 0.2", "rotation_deg = 0.0"))
     cell = load_cell(path)
     built = units(cell)
 

@@ -111,8 +111,13 @@ def test_write_then_read_round_trips(tmp_path):
     assert sample.capture.lighting == "dark"
     back = {v.name: v for v in sample.capture.views}
     for taken in shot.capture.views:
-        # the lens effect is on: the dataset holds its coefficients, the reader undoes it
-        assert taken.metadata["dist_coeffs"] == shot.units[taken.name].lens.tolist()
+        # the lens effect is on: the dataset holds the calibration's coefficients
+        # and the reader undoes them; rectified stereo views carry none
+        unit = shot.units[taken.name]
+        if unit.rectify is None:
+            assert taken.metadata["dist_coeffs"] == unit.lens_estimate.tolist()
+        else:
+            assert "dist_coeffs" not in taken.metadata
         view, got = taken.undistorted(), back[taken.name]
         assert got.kind == view.kind and np.array_equal(got.rgb, view.rgb)
         assert np.allclose(got.camera.K, view.camera.K)
@@ -123,8 +128,9 @@ def test_write_then_read_round_trips(tmp_path):
             assert np.array_equal(np.isnan(got.depth), np.isnan(view.depth))
             ok = np.isfinite(view.depth)
             assert np.abs(got.depth[ok] - view.depth[ok]).max() <= DEPTH_SCALE / 2000 + 1e-6
-        coeffs = taken.metadata["dist_coeffs"]
-        mask = undistort(truth.masks[view.name], view.camera.K, coeffs, True)
+        mask = truth.masks[view.name]  # a rectified view is delivered undistorted
+        if "dist_coeffs" in taken.metadata:
+            mask = undistort(mask, view.camera.K, taken.metadata["dist_coeffs"], True)
         assert np.array_equal(sample.truth.masks[view.name], mask)
     # scene_gt is exact in the true camera frames; the world pose read back is
     # the first sensor's view of it through its calibration

@@ -6,6 +6,7 @@ import colour
 import numpy as np
 import pytest
 
+from sim.calibration import as_built
 from sim.cell import workspace
 from sim.defaults import BOX_MARGIN, FIXTURE_SECTIONS, SHADOW_OFFSET, TABLE_THICKNESS
 from sim.objects import build_mesh, load_objects
@@ -90,6 +91,23 @@ def test_backends_agree_for_an_off_centre_rolled_camera(cell, scene, backend):
     assert both.mean() > 0.5
     assert (np.abs(ref.depth - out.depth)[both] <= 1e-3).mean() >= 0.99
     assert (ref.instances == out.instances).mean() >= 0.995
+
+
+@pytest.mark.parametrize("backend", ["pybullet", "mitsuba"])
+def test_backends_render_the_default_cell_as_built(cell, scene, backend):
+    # the cameras as built have per-axis focal lengths (calibration_error):
+    # mitsuba renders square pixels at the larger focal length and resamples
+    cam = max((u.true for u in as_built(cell).values()), key=lambda c: abs(c.K[0, 0] - c.K[1, 1]))
+    assert abs(cam.K[0, 0] - cam.K[1, 1]) > 0.1
+    ref = create_renderer("raycast").render(scene, cam)
+    out = create_renderer(backend, **({"spp": 1} if backend == "mitsuba" else {})).render(
+        scene, cam
+    )
+    both = np.isfinite(ref.depth) & np.isfinite(out.depth)
+    assert both.mean() > 0.5
+    assert (np.abs(ref.depth - out.depth)[both] <= 1e-3).mean() >= 0.99
+    assert (ref.instances == out.instances).mean() >= 0.995
+    assert out.rgb.shape == ref.rgb.shape and out.rgb[both].mean() > 0
 
 
 def test_pybullet_shades_like_raycast(cell, renders):

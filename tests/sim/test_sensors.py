@@ -350,7 +350,11 @@ def _predicted_height(cell, name, world_box) -> float:
 
 def test_calibration_error_makes_two_views_of_one_surface_disagree(cell):
     # Each unit's true geometry is drawn from the cell's [calibration] spreads;
-    # two Kinects' clouds of the table must disagree as those draws predict
+    # recorded as drawn (the spread method), two Kinects' clouds of the table
+    # must disagree as those draws predict
+    cell = dataclasses.replace(
+        cell, calibration=dataclasses.replace(cell.calibration, method="spread")
+    )
     box = ((-0.1, 0.1), (-0.1, 0.1))
     renderer = create_renderer("raycast")
 
@@ -570,17 +574,18 @@ def test_lens_distortion_is_undone_by_texrel_with_opencv(cell):
 
 def test_switching_an_effect_off_leaves_the_other_draws_alone(cell, cluttered):
     scene, renderer, renders = cluttered
-    full, _ = sense(scene, renders, renderer, 3)
+    built = units(cell)  # one calibration: the effects switch off in sensing only
+    full, _ = sense(scene, renders, renderer, 3, built)
     # colour only: the depth stays bit for bit; the standard light needs less
     # than one frame time, so the exposure limit changes nothing there
     for off, colour_changes in (("bayer", True), ("exposure_limit", False)):
         alt = dataclasses.replace(scene, cell=cell.without([off]))
-        other, _ = sense(alt, renders, renderer, 3)
+        other, _ = sense(alt, renders, renderer, 3, built)
         for a, b in zip(full.rgbd_views, other.rgbd_views, strict=True):
             assert np.array_equal(a.depth, b.depth, equal_nan=True)
             assert np.array_equal(a.rgb, b.rgb) != colour_changes
     ideal = dataclasses.replace(scene, cell=cell.without(["structured_light"]))
-    iid, _ = sense(ideal, renders, renderer, 3)  # depth only: the colour stays bit for bit
+    iid, _ = sense(ideal, renders, renderer, 3, built)  # depth only: the colour stays bit for bit
     for a, b in zip(full.views, iid.views, strict=True):
         assert np.array_equal(a.rgb, b.rgb)
 
