@@ -301,6 +301,26 @@ def _robustness(args) -> int:
     return 0
 
 
+def _segment(args) -> int:
+    """segment every capture of PCD files or folders and BOP datasets, and
+    score the clusters where the data has ground truth (parts whole, merged,
+    split, precision, recall; per capture, per database category, pooled):
+    OUT/<capture>/clusters_<view>.png and overlay_<view>.png, OUT/segment.json
+    and OUT/segment.md"""
+    from texrel.segment_report import run
+
+    report = run(args.data, args.out, args.segmentation)
+    pooled = report["pooled"]
+    if pooled is not None:
+        print(
+            f"{args.segmentation}: {pooled['correct']} of {pooled['instances']} parts whole, "
+            f"{pooled['merged']} of {pooled['clusters']} clusters merged, "
+            f"{pooled['split']} parts split over {pooled['captures']} captures"
+        )
+    print(f"report: {args.out / 'segment.md'}")
+    return 0
+
+
 def _sensor_stats(args) -> int:
     """depth statistics of RGBD views, real or simulated, by one procedure
     (valid shares, table noise and its autocorrelation, quantisation, edges;
@@ -399,6 +419,18 @@ def _parser() -> argparse.ArgumentParser:
     po.add_argument("--model-source", choices=("training", "mesh"), default="training")
     po.add_argument("--frame", help="sensor of the results' camera frame (default: first RGBD)")
     po.add_argument(
+        "--segmentation",
+        choices=SEGMENTATIONS,
+        default=SEGMENTATION,
+        help="euclidean (the paper's clustering) or regions (its clusters split by colour)",
+    )
+
+    sg = add_verb(verbs, "segment", _segment)
+    sg.add_argument(
+        "--data", type=Path, nargs="+", required=True, help="PCD files or folders, BOP datasets"
+    )
+    sg.add_argument("--out", type=Path, required=True, help="report folder")
+    sg.add_argument(
         "--segmentation",
         choices=SEGMENTATIONS,
         default=SEGMENTATION,

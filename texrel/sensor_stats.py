@@ -334,9 +334,8 @@ def compare(reference: SensorStats, stats: SensorStats) -> list[dict]:
 
 
 def read_views(path, limit: int | None = None) -> Iterator[tuple[View, np.ndarray, bool]]:
-    """The RGBD views of a source with their object maps and whether those
-    come from the depth: an organised PCD, a folder of them, or a BOP dataset
-    (every split folder it has, every RGBD sensor, visible masks).
+    """The RGBD views of a source (:func:`texrel.sources.read_captures`) with
+    their object maps and whether those come from the depth.
 
     Parameters
     ----------
@@ -344,39 +343,15 @@ def read_views(path, limit: int | None = None) -> Iterator[tuple[View, np.ndarra
     limit : int or None
         Read at most this many captures (PCD files or BOP images).
     """
-    from texrel.dataset import BopDataset
-    from texrel.pcd import read_pcd
+    from texrel.sources import read_captures
 
-    path = Path(path)
-    if limit is not None and limit < 1:
-        raise TexrelError(f"sensor statistics: limit must be >= 1, got {limit}")
-    if path.is_file():
-        files = [path]
-    elif path.is_dir() and any(path.glob("*.pcd")):
-        files = sorted(path.glob("*.pcd"))
-    else:
-        files = []
-    if files:
-        for f in files[:limit]:
-            scan = read_pcd(f)
-            yield scan.view, scan.parts, True
-        return
-    if not path.is_dir():
-        raise TexrelError(f"{path}: no such PCD file or folder")
-    splits = [s for s in ("train", "test", "val") if (path / s).is_dir()]
-    if not splits:
-        raise TexrelError(f"{path}: neither PCD files nor a BOP dataset (no train/ or test/)")
-    n = 0
-    for split in splits:
-        data = BopDataset(path, split)
-        for scene_id in data.scene_ids():
-            for im_id in data.image_ids(scene_id):
-                if limit is not None and n >= limit:
-                    return
-                sample = data.read(scene_id, im_id, kinds=("rgbd",))
-                n += 1
-                for view in sample.capture.rgbd_views:
-                    yield view, sample.truth.masks.get(view.name), False
+    for source in read_captures(path, limit):
+        for view in source.capture.rgbd_views:
+            masks = source.masks or {}
+            mask = masks.get(view.name)
+            if mask is None and source.from_depth:
+                mask = np.zeros(view.depth.shape, np.int32)  # a PCD without labels
+            yield view, mask, source.from_depth
 
 
 def measure(path, limit: int | None = None) -> SensorStats:
