@@ -17,7 +17,14 @@ import sys
 from importlib.metadata import entry_points
 from pathlib import Path
 
-from texrel.defaults import CALIBRATION, SEGMENTATION, SEGMENTATIONS, SIGNATURE, THREADS
+from texrel.defaults import (
+    CALIBRATION,
+    PART_SEGMENTATION,
+    SEGMENTATION,
+    SEGMENTATIONS,
+    SIGNATURE,
+    THREADS,
+)
 from texrel.errors import TexrelError
 from texrel.workers import limit_threads
 
@@ -422,7 +429,8 @@ def _parser() -> argparse.ArgumentParser:
         "--segmentation",
         choices=SEGMENTATIONS,
         default=SEGMENTATION,
-        help="euclidean (the paper's clustering) or regions (its clusters split by colour)",
+        help="euclidean (the paper's clustering), regions (its clusters split by colour) or "
+        "convex (split at concave creases)",
     )
 
     sg = add_verb(verbs, "segment", _segment)
@@ -433,8 +441,9 @@ def _parser() -> argparse.ArgumentParser:
     sg.add_argument(
         "--segmentation",
         choices=SEGMENTATIONS,
-        default=SEGMENTATION,
-        help="euclidean (the paper's clustering) or regions (its clusters split by colour)",
+        default=PART_SEGMENTATION,
+        help="convex (clusters split at concave creases, the default), euclidean (the "
+        "paper's clustering) or regions (its clusters split by colour)",
     )
 
     ss = add_verb(verbs, "sensor-stats", _sensor_stats)

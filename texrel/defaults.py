@@ -17,6 +17,9 @@ __all__ = [
     "CLUSTER_EPS",
     "CLUSTER_MIN_POINTS",
     "CLUSTER_STRIDE",
+    "CONVEX_FLAT_DEG",
+    "CONVEX_MARGIN",
+    "CONVEX_SMOOTHING",
     "DISC_ANGLES",
     "DISC_TOL",
     "FOREST_MAX_DEPTH",
@@ -25,6 +28,9 @@ __all__ = [
     "FOREST_SUBSAMPLE",
     "FOREST_TREES",
     "GRID_STEP",
+    "NORMAL_JUMP",
+    "NORMAL_STEP",
+    "PART_SEGMENTATION",
     "PCD_INTRINSICS_TOLERANCE",
     "PCD_TABLE_SHARE",
     "PLANE_DISTANCE",
@@ -180,14 +186,29 @@ CLUSTER_CORE_POINTS = 3  # neighbours within eps of a DBSCAN core point, among t
 # Segmentation methods: the paper's Euclidean clustering, or its clusters split
 # into regions of one colour (texrel.segmentation.split_labels); the split's
 # settings were chosen on tables of another seed than any reported (README)
-SEGMENTATIONS = ("euclidean", "regions")
-SEGMENTATION = "euclidean"  # the paper's
+SEGMENTATIONS = ("euclidean", "regions", "convex")
+SEGMENTATION = "euclidean"  # the paper's: recognition and pose keep an object in one cluster
+PART_SEGMENTATION = "convex"  # texrel segment's: parts, as a segmentation benchmark labels them
 SPLIT_VOXEL = 0.004  # m, the region graph's nodes are voxels of this size
 SPLIT_ADJACENT = 0.0065  # m, voxels closer than this are neighbours (just over 1.5 voxels)
 SPLIT_SMOOTHING = 2  # voxel colours are averaged with their neighbours' this many times
 SPLIT_COLOUR = 12.0  # CIELAB difference (L weighted by SPLIT_LIGHTNESS) below which regions merge
 SPLIT_LIGHTNESS = 0.5
 SPLIT_MIN_VOXELS = 40  # smaller regions join the neighbour they share most edges with
+# Convex segmentation (after LCCP, Stein et al. 2014): pixel normals from the
+# organised cloud over NORMAL_STEP px (none across a depth edge), averaged per
+# voxel and CONVEX_SMOOTHING times with the voxel's neighbours; voxels whose
+# normals lie within CONVEX_FLAT_DEG of their neighbours' form patches, and
+# patches join where the mean convexity of their boundary,
+# (n1 - n2) . (x1 - x2) / |x1 - x2|, is at least CONVEX_MARGIN. Chosen on the
+# 45 learn scenes of the Object Segmentation Database (most parts whole, then
+# fewest merged and split clusters, over flat 3-25 deg, smoothing 0-4,
+# margin -0.3-0.04): 138 of 147 parts whole, 3 clusters merged, 2 parts split
+NORMAL_STEP = 3
+NORMAL_JUMP = 4.0  # x the point spacing on a surface facing the camera: a depth edge
+CONVEX_SMOOTHING = 4
+CONVEX_FLAT_DEG = 5.0
+CONVEX_MARGIN = 0.04
 
 # Texlets (§III-D)
 TEXLET_STRIDE = 3  # px between sampled image positions

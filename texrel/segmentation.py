@@ -29,6 +29,11 @@ from texrel.defaults import (
     CLUSTER_EPS,
     CLUSTER_MIN_POINTS,
     CLUSTER_STRIDE,
+    CONVEX_FLAT_DEG,
+    CONVEX_MARGIN,
+    CONVEX_SMOOTHING,
+    NORMAL_JUMP,
+    NORMAL_STEP,
     PLANE_DISTANCE,
     PLANE_ITERATIONS,
     PLANE_SCORE_POINTS,
@@ -51,12 +56,14 @@ __all__ = [
     "Cluster",
     "check_segmentation",
     "cluster_labels",
+    "convex_labels",
     "fit_plane",
     "over_workspace",
     "segment",
     "segmentation_scores",
     "segmented_instances",
     "split_labels",
+    "view_normals",
 ]
 
 
@@ -309,8 +316,14 @@ def split_labels(pts: np.ndarray, rgb: np.ndarray, labels: np.ndarray) -> np.nda
     for c in np.unique(connected):
         members = np.flatnonzero(connected == c)
         part[members] = _colour_regions(smooth[members], _local(edges, members, m)) + m * c
+    out[keep] = _merged_small(part, edges, cluster)[voxel]
+    return out
+
+
+def _merged_small(part: np.ndarray, edges: np.ndarray, cluster: np.ndarray) -> np.ndarray:
+    """(m,) parts of m voxels with the small ones absorbed (:func:`_absorb_small`);
+    what is still small touches no larger part and joins its cluster's largest."""
     part = _absorb_small(np.unique(part, return_inverse=True)[1], edges)
-    # what is still small touches no larger region: it joins its cluster's largest
     size = np.bincount(part)[part]
     order = np.lexsort((-size, cluster))
     first = order[np.r_[True, cluster[order][1:] != cluster[order][:-1]]]
@@ -318,7 +331,111 @@ def split_labels(pts: np.ndarray, rgb: np.ndarray, labels: np.ndarray) -> np.nda
     largest[cluster[first]] = part[first]
     small = size < SPLIT_MIN_VOXELS
     part[small] = largest[cluster[small]]
-    out[keep] = part[voxel]
+    return part
+
+
+def view_normals(grid: np.ndarray, camera) -> np.ndarray:
+    """Unit normals of an organised cloud, facing the camera.
+
+    The cross product of the differences between the points
+    :data:`~texrel.defaults.NORMAL_STEP` pixels either side along rows and
+    along columns; none where those points lie farther apart than
+    :data:`~texrel.defaults.NORMAL_JUMP` times their spacing on a surface
+    facing the camera (a depth edge, and the Kinect's flying pixels there).
+
+    Parameters
+    ----------
+    grid : (H, W, 3) float, world points (NaN where there is no depth).
+    camera : Camera
+
+    Returns
+    -------
+    (H, W, 3) float64, NaN where a neighbour has no depth or lies across an edge.
+    """
+    s = NORMAL_STEP
+    g = np.asarray(grid, np.float64)
+    du = np.full_like(g, np.nan)
+    dv = np.full_like(g, np.nan)
+    du[:, s:-s] = g[:, 2 * s :] - g[:, : -2 * s]
+    dv[s:-s] = g[2 * s :] - g[: -2 * s]
+    n = np.cross(du, dv)
+    eye = g - camera.centre
+    with np.errstate(invalid="ignore", divide="ignore"):
+        reach = NORMAL_JUMP * np.linalg.norm(eye, axis=-1) * 2 * s / camera.K[0, 0]
+        jump = (np.linalg.norm(du, axis=-1) > reach) | (np.linalg.norm(dv, axis=-1) > reach)
+        n /= np.linalg.norm(n, axis=-1, keepdims=True)
+        flip = np.einsum("hwc,hwc->hw", n, eye) > 0
+    n[flip] *= -1.0
+    n[jump] = np.nan
+    return n
+
+
+def convex_labels(pts: np.ndarray, normals: np.ndarray, labels: np.ndarray) -> np.ndarray:
+    """Euclidean clusters split where their surface folds inwards (after
+    LCCP, Stein et al. 2014, on voxels instead of supervoxels).
+
+    The points are binned in voxels of ``SPLIT_VOXEL`` (never shared by two
+    clusters), voxels closer than ``SPLIT_ADJACENT`` are neighbours; each
+    voxel's normal is its points' mean, averaged ``CONVEX_SMOOTHING`` times
+    with its neighbours'. Neighbours whose normals lie within
+    ``CONVEX_FLAT_DEG`` form patches of one smooth surface; two patches join
+    where the mean convexity of the connections along their boundary,
+    ``(n1 − n2) · (x1 − x2) / |x1 − x2|``, is at least ``CONVEX_MARGIN``: a
+    box standing on another meets it in a concave crease, a box's own edges
+    and a cylinder's side are convex, and a print does not matter. Voxels of
+    depth-edge points only (no normal, :func:`view_normals`) join nothing;
+    parts smaller than ``SPLIT_MIN_VOXELS`` join a neighbour as in
+    :func:`split_labels`.
+
+    Parameters
+    ----------
+    pts : (n, 3) float, world.
+    normals : (n, 3) float unit normals facing the cameras (NaN: unknown).
+    labels : (n,) int Euclidean cluster of each point, -1 for noise.
+
+    Returns
+    -------
+    (n,) int labels, -1 for noise (where ``labels`` is -1).
+    """
+    from scipy.spatial import cKDTree
+
+    out = np.full(len(pts), -1)
+    keep = np.flatnonzero(labels >= 0)
+    if not len(keep):
+        return out
+    voxel, cluster = _voxels(pts[keep], labels[keep])
+    m = len(cluster)
+    centres = _means(voxel, pts[keep], m)
+    known = np.isfinite(normals[keep]).all(axis=1)
+    sums = np.column_stack(
+        [np.bincount(voxel[known], normals[keep][known, c], m) for c in range(3)]
+    )
+    surface = np.bincount(voxel[known], minlength=m) > 0  # voxels off every depth edge
+    edges = cKDTree(centres).query_pairs(SPLIT_ADJACENT, output_type="ndarray").reshape(-1, 2)
+    edges = edges[cluster[edges[:, 0]] == cluster[edges[:, 1]]]
+    nrm = _smoothed(sums, edges, CONVEX_SMOOTHING)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        nrm = nrm / np.linalg.norm(nrm, axis=1, keepdims=True)
+    i, j = edges.T
+    d = centres[i] - centres[j]
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    convexity = np.einsum("ec,ec->e", nrm[i] - nrm[j], d)
+    flat = np.einsum("ec,ec->e", nrm[i], nrm[j]) >= np.cos(np.radians(CONVEX_FLAT_DEG))
+    ok = surface[i] & surface[j] & np.isfinite(convexity)
+    # patches: voxels of one smooth surface (neighbours' normals within CONVEX_FLAT_DEG)
+    patch = _components(m, edges[ok & flat])
+    # patches join where their whole boundary is convex on average (a crease
+    # between two objects is concave along its length; noise is not)
+    a, b = patch[i[ok]], patch[j[ok]]
+    across = a != b
+    pairs = np.sort(np.column_stack([a[across], b[across]]), axis=1)
+    keys, inverse = np.unique(pairs, axis=0, return_inverse=True)
+    mean = np.bincount(inverse.ravel(), convexity[ok][across], len(keys)) / np.bincount(
+        inverse.ravel(), minlength=len(keys)
+    )
+    joined = keys[mean >= CONVEX_MARGIN]
+    part = _components(patch.max() + 1, joined)[patch] if len(joined) else patch
+    out[keep] = _merged_small(part, edges, cluster)[voxel]
     return out
 
 
@@ -389,9 +506,10 @@ def segment(
         Seeds the RANSAC plane fit.
     points : dict view name -> (H, W, 3) world points, optional
         The views' back-projected depth, when the caller has it already.
-    method : {"euclidean", "regions"}
-        The paper's Euclidean clustering, or its clusters split into
-        regions of one colour (:func:`split_labels`).
+    method : {"euclidean", "regions", "convex"}
+        The paper's Euclidean clustering, its clusters split into regions of
+        one colour (:func:`split_labels`), or split where their surface
+        folds inwards (:func:`convex_labels`).
 
     Returns
     -------
@@ -402,7 +520,7 @@ def segment(
     if not chosen:
         raise TexrelError(f"capture has no RGBD views named {list(views or [])}")
     clouds = [(points[v.name] if points is not None else v.points()).reshape(-1, 3) for v in chosen]
-    pts, owner, pixel = [], [], []
+    pts, owner, pixel, normals = [], [], [], []
     for k, cloud in enumerate(clouds):
         # each view's own table plane, fitted to every k-th point (the table
         # dominates any view): a unit whose calibration is a few mm off sees
@@ -425,6 +543,9 @@ def segment(
         pts.append(cloud[index])
         owner.append(np.full(len(index), k))
         pixel.append(index)
+        if method == "convex":
+            grid = cloud.reshape(*chosen[k].depth.shape, 3)
+            normals.append(view_normals(grid, chosen[k].camera).reshape(-1, 3)[index])
     if not pts:
         return []
     pts, owner, pixel = np.vstack(pts), np.concatenate(owner), np.concatenate(pixel)
@@ -436,6 +557,8 @@ def segment(
         for k, view in enumerate(chosen):
             rgb[owner == k] = view.rgb.reshape(-1, 3)[pixel[owner == k]]
         labels = split_labels(pts, rgb, labels)
+    elif method == "convex":
+        labels = convex_labels(pts, np.vstack(normals), labels)
     clusters = []
     for label in range(labels.max() + 1):
         members = np.flatnonzero(labels == label)

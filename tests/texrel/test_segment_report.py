@@ -19,10 +19,10 @@ from texrel.segmentation import segment, segmentation_scores
 from texrel.sources import Source, read_captures
 
 OSD = Path(__file__).parents[1] / "data" / "osd"
-FLOORS = {"euclidean": (22, 5, 0), "regions": (16, 3, 8)}  # whole parts, merged, split of 27
+FLOORS = {"euclidean": (22, 5, 0), "regions": (16, 3, 8), "convex": (27, 0, 1)}  # of 27 parts
 
 
-@pytest.mark.parametrize("method", ["euclidean", "regions"])
+@pytest.mark.parametrize("method", ["euclidean", "regions", "convex"])
 def test_the_shared_learn_scenes_hold_their_floors(tmp_path, method):
     report = run([OSD], tmp_path / "out", method, log=lambda _: None)
     pooled = report["pooled"]
@@ -125,3 +125,44 @@ def test_a_folder_leaves_out_a_cloud_that_is_no_capture_and_says_so(tmp_path):
     assert list(report["captures"]) == ["learn0"]
     assert list(report["skipped"]) == [str(folder / "broken.pcd")]
     assert any("broken.pcd" in line and line.startswith("skipped") for line in said)
+
+
+def _boxes_cloud(boxes, h=240, w=320, f=300.0):
+    """An organised camera-frame cloud of a table (z = 0) and axis-aligned
+    boxes ((min, max) corners, world m), seen from 0.9 m up and 0.6 m back,
+    looking down at the origin: the nearest hit of each pixel's ray."""
+    from texrel.camera import look_at
+
+    T = look_at((0.0, -0.6, 0.9), (0.0, 0.0, 0.0))
+    v, u = np.mgrid[0:h, 0:w].astype(np.float64)
+    local = np.stack([(u - w / 2) / f, (v - h / 2) / f, np.ones_like(u)], -1)
+    dirs = local @ T[:3, :3].T
+    eye = T[:3, 3]
+    t = np.where(dirs[..., 2] < 0, -eye[2] / dirs[..., 2], np.inf)  # the table
+    for lo, hi in boxes:  # slab intersection
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t0 = (np.asarray(lo) - eye) / dirs
+            t1 = (np.asarray(hi) - eye) / dirs
+        near = np.nanmax(np.minimum(t0, t1), axis=-1)
+        far = np.nanmin(np.maximum(t0, t1), axis=-1)
+        t = np.where((near <= far) & (near > 0) & (near < t), near, t)
+    return local * (t[..., None] * 1.0)  # camera frame: z is the ray's t for unit-z rays
+
+
+def test_convexity_parts_a_box_stacked_on_another_that_clustering_joins():
+    from texrel.pcd import scan_from_points
+
+    lower = ((-0.08, -0.06, 0.0), (0.08, 0.06, 0.06))
+    upper = ((-0.05, -0.04, 0.06), (0.04, 0.03, 0.11))  # lying on the lower box's top
+    xyz = _boxes_cloud([lower, upper])
+    scan = scan_from_points(xyz, np.full(xyz.shape, 128, np.uint8), name="cam")
+    assert len(segment(scan.capture, method="euclidean")) == 1  # touching: one cluster
+    parts = segment(scan.capture, method="convex")
+    assert len(parts) == 2
+    # the two parts are the two boxes: the upper one's points lie above its base
+    pts = scan.view.points()
+    tops = sorted(float(np.median(pts[c.masks["cam"]][:, 2])) for c in parts)
+    assert tops[0] < 0.06 < tops[1]
+    # one box alone stays whole: its own edges are convex
+    alone = scan_from_points(_boxes_cloud([lower]), np.full(xyz.shape, 128, np.uint8), name="cam")
+    assert len(segment(alone.capture, method="convex")) == 1
