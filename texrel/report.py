@@ -356,7 +356,9 @@ def _rows_table(rows: list[Row]) -> list[str]:
         "paper's own). Accuracy is the mean ± std over the runs; samples without an "
         "object are wrong answers (test) or left out (training). The cue ceiling is "
         "the best accuracy a signature can reach when objects that share every cue it "
-        "sees (shape, colour; from the dataset's models) cannot be told apart.",
+        "sees cannot be told apart (shape from the dataset's models; colour from them "
+        "and, for objects of one model colour, as the first Kinect saw them under the "
+        "held-out preset, mean over the presets).",
         "",
         "| configuration | departs from the paper | ours | paper | difference | cue ceiling | runs "
         "| no object (test / train) |",
