@@ -19,6 +19,7 @@ from pathlib import Path
 
 from texrel.defaults import (
     CALIBRATION,
+    CLUTTER_SEGMENTATIONS,
     PART_SEGMENTATION,
     SEGMENTATION,
     SEGMENTATIONS,
@@ -480,8 +481,9 @@ def _parser() -> argparse.ArgumentParser:
     ro.add_argument("--out", type=Path, required=True, help="report folder")
     ro.add_argument(
         "--segmentation",
-        default=",".join(SEGMENTATIONS),
-        help=f"comma-separated methods (default {','.join(SEGMENTATIONS)})",
+        default=",".join(CLUTTER_SEGMENTATIONS),
+        help=f"comma-separated methods of {','.join(SEGMENTATIONS)} "
+        f"(default {','.join(CLUTTER_SEGMENTATIONS)})",
     )
     for study in (paper, va, rows, re_):
         study.add_argument("--quick", action="store_true", help="a small subset (tests, demo)")

@@ -17,6 +17,7 @@ __all__ = [
     "CLUSTER_EPS",
     "CLUSTER_MIN_POINTS",
     "CLUSTER_STRIDE",
+    "CLUTTER_SEGMENTATIONS",
     "CONVEX_FLAT_DEG",
     "CONVEX_MARGIN",
     "CONVEX_SMOOTHING",
@@ -189,6 +190,7 @@ CLUSTER_CORE_POINTS = 3  # neighbours within eps of a DBSCAN core point, among t
 SEGMENTATIONS = ("euclidean", "regions", "convex")
 SEGMENTATION = "euclidean"  # the paper's: recognition and pose keep an object in one cluster
 PART_SEGMENTATION = "convex"  # texrel segment's: parts, as a segmentation benchmark labels them
+CLUTTER_SEGMENTATIONS = ("euclidean", "regions")  # experiment robustness's default methods
 SPLIT_VOXEL = 0.004  # m, the region graph's nodes are voxels of this size
 SPLIT_ADJACENT = 0.0065  # m, voxels closer than this are neighbours (just over 1.5 voxels)
 SPLIT_SMOOTHING = 2  # voxel colours are averaged with their neighbours' this many times
