@@ -25,7 +25,10 @@ A real cell's calibration error is what its calibration procedure leaves
    ``z = gain · z_board + bias``; the Kinect's depth is corrected by it.
 
 The estimates are kept on disk (:func:`cache_dir`), keyed by the cell and the
-code version, so each cell is calibrated once per machine.
+code version, so each cell is calibrated once per machine; they are computed
+on one thread (BLAS and OpenCV), so that every process, whatever its thread
+settings, gets the same bits, and every process reads them from the file
+the first one wrote.
 """
 
 from __future__ import annotations
@@ -35,12 +38,14 @@ import hashlib
 import json
 import os
 import tempfile
+from contextlib import contextmanager
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
 
 import cv2
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 from sim.calibration import Unit, as_built
 from sim.config import BoardSpec, CellSpec
@@ -138,15 +143,30 @@ def calibrate(cell: CellSpec, built: dict[str, Unit] | None = None) -> Calibrati
 def _estimates(cell: CellSpec) -> dict:
     key = hashlib.sha256(f"{code_version()} {cell!r}".encode()).hexdigest()[:24]
     path = cache_dir() / f"calibration-{key}.json"
-    if path.is_file():
-        return json.loads(path.read_text())
-    estimates = _estimate(cell)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
-    with os.fdopen(fd, "w") as f:
-        json.dump(estimates, f)
-    os.replace(tmp, path)
-    return estimates
+    if not path.is_file():
+        with threadpool_limits(1), _opencv_threads(1):  # the same bits in any process
+            estimates = _estimate(cell)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
+        with os.fdopen(fd, "w") as f:
+            json.dump(estimates, f)
+        try:  # the first process to finish wins; every process uses its file
+            os.link(tmp, path)
+        except FileExistsError:
+            pass
+        finally:
+            os.unlink(tmp)
+    return json.loads(path.read_text())
+
+
+@contextmanager
+def _opencv_threads(n: int):
+    before = cv2.getNumThreads()
+    cv2.setNumThreads(n)
+    try:
+        yield
+    finally:
+        cv2.setNumThreads(before)
 
 
 def photograph_board(cell: CellSpec, built: dict[str, Unit], k: int):

@@ -572,8 +572,7 @@ def generate(
 
     try:
         if todo:
-            if workers > 1 and executor == "local":
-                _calibrate(config)  # once here, read from disk by every worker
+            _calibrate(config)  # once here, read from disk by the workers on this machine
             _execute(config, todo, folder, workers, executor, ray_address, recycle, done)
     finally:
         progress.close()

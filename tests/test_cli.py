@@ -485,7 +485,10 @@ def test_colour_check_bad_arguments_exit_2_and_write_nothing(tmp_path, extra, wo
 @pytest.mark.parametrize(
     "methods, words",
     [
-        ("regions,nonsense", "segmentation must be one of euclidean, regions, got 'nonsense'"),
+        (
+            "regions,nonsense",
+            "segmentation must be one of euclidean, regions, convex, got 'nonsense'",
+        ),
         (",", "robustness needs at least one segmentation method"),
     ],
 )
