@@ -309,6 +309,16 @@ def _robustness(args) -> int:
     return 0
 
 
+def _add_segmentation(parser, default: str) -> None:
+    parser.add_argument(
+        "--segmentation",
+        choices=SEGMENTATIONS,
+        default=default,
+        help=f"euclidean (the paper's clustering), regions (its clusters split by colour) "
+        f"or convex (split at concave creases); default {default}",
+    )
+
+
 def _segment(args) -> int:
     """segment every capture of PCD files or folders and BOP datasets, and
     score the clusters where the data has ground truth (parts whole, merged,
@@ -426,26 +436,14 @@ def _parser() -> argparse.ArgumentParser:
     po.add_argument("--out", type=Path, required=True, help="output folder")
     po.add_argument("--model-source", choices=("training", "mesh"), default="training")
     po.add_argument("--frame", help="sensor of the results' camera frame (default: first RGBD)")
-    po.add_argument(
-        "--segmentation",
-        choices=SEGMENTATIONS,
-        default=SEGMENTATION,
-        help="euclidean (the paper's clustering), regions (its clusters split by colour) or "
-        "convex (split at concave creases)",
-    )
+    _add_segmentation(po, SEGMENTATION)
 
     sg = add_verb(verbs, "segment", _segment)
     sg.add_argument(
         "--data", type=Path, nargs="+", required=True, help="PCD files or folders, BOP datasets"
     )
     sg.add_argument("--out", type=Path, required=True, help="report folder")
-    sg.add_argument(
-        "--segmentation",
-        choices=SEGMENTATIONS,
-        default=PART_SEGMENTATION,
-        help="convex (clusters split at concave creases, the default), euclidean (the "
-        "paper's clustering) or regions (its clusters split by colour)",
-    )
+    _add_segmentation(sg, PART_SEGMENTATION)
 
     ss = add_verb(verbs, "sensor-stats", _sensor_stats)
     ss.add_argument(

@@ -180,6 +180,14 @@ def _voxels(pts: np.ndarray, labels: np.ndarray) -> tuple[np.ndarray, np.ndarray
     return voxel.ravel(), labels[first]
 
 
+def _voxel_edges(centres: np.ndarray, cluster: np.ndarray) -> np.ndarray:
+    """(e, 2) voxel pairs closer than ``SPLIT_ADJACENT``, within one cluster."""
+    from scipy.spatial import cKDTree
+
+    edges = cKDTree(centres).query_pairs(SPLIT_ADJACENT, output_type="ndarray").reshape(-1, 2)
+    return edges[cluster[edges[:, 0]] == cluster[edges[:, 1]]]
+
+
 def _means(voxel: np.ndarray, values: np.ndarray, m: int) -> np.ndarray:
     """(m, d) mean of (n, d) values per voxel."""
     count = np.bincount(voxel, minlength=m)[:, None]
@@ -298,8 +306,6 @@ def split_labels(pts: np.ndarray, rgb: np.ndarray, labels: np.ndarray) -> np.nda
     -------
     (n,) int labels, -1 for noise (where ``labels`` is -1).
     """
-    from scipy.spatial import cKDTree
-
     out = np.full(len(pts), -1)
     keep = np.flatnonzero(labels >= 0)
     if not len(keep):
@@ -308,8 +314,7 @@ def split_labels(pts: np.ndarray, rgb: np.ndarray, labels: np.ndarray) -> np.nda
     m = len(cluster)
     centres = _means(voxel, pts[keep], m)
     lab = srgb_to_lab(_means(voxel, rgb[keep] / 255.0, m)) * [SPLIT_LIGHTNESS, 1.0, 1.0]
-    edges = cKDTree(centres).query_pairs(SPLIT_ADJACENT, output_type="ndarray").reshape(-1, 2)
-    edges = edges[cluster[edges[:, 0]] == cluster[edges[:, 1]]]
+    edges = _voxel_edges(centres, cluster)
     smooth = _smoothed(lab, edges, SPLIT_SMOOTHING)
     part = np.empty(m, np.int64)
     connected = _components(m, edges)
@@ -397,8 +402,6 @@ def convex_labels(pts: np.ndarray, normals: np.ndarray, labels: np.ndarray) -> n
     -------
     (n,) int labels, -1 for noise (where ``labels`` is -1).
     """
-    from scipy.spatial import cKDTree
-
     out = np.full(len(pts), -1)
     keep = np.flatnonzero(labels >= 0)
     if not len(keep):
@@ -411,8 +414,7 @@ def convex_labels(pts: np.ndarray, normals: np.ndarray, labels: np.ndarray) -> n
         [np.bincount(voxel[known], normals[keep][known, c], m) for c in range(3)]
     )
     surface = np.bincount(voxel[known], minlength=m) > 0  # voxels off every depth edge
-    edges = cKDTree(centres).query_pairs(SPLIT_ADJACENT, output_type="ndarray").reshape(-1, 2)
-    edges = edges[cluster[edges[:, 0]] == cluster[edges[:, 1]]]
+    edges = _voxel_edges(centres, cluster)
     nrm = _smoothed(sums, edges, CONVEX_SMOOTHING)
     with np.errstate(invalid="ignore", divide="ignore"):
         nrm = nrm / np.linalg.norm(nrm, axis=1, keepdims=True)

@@ -87,10 +87,7 @@ def test_backends_agree_for_an_off_centre_rolled_camera(cell, scene, backend):
     out = create_renderer(backend, **({"spp": 1} if backend == "mitsuba" else {})).render(
         scene, cam
     )
-    both = np.isfinite(ref.depth) & np.isfinite(out.depth)
-    assert both.mean() > 0.5
-    assert (np.abs(ref.depth - out.depth)[both] <= 1e-3).mean() >= 0.99
-    assert (ref.instances == out.instances).mean() >= 0.995
+    _agree(ref, out)
 
 
 @pytest.mark.parametrize("backend", ["pybullet", "mitsuba"])
@@ -103,11 +100,18 @@ def test_backends_render_the_default_cell_as_built(cell, scene, backend):
     out = create_renderer(backend, **({"spp": 1} if backend == "mitsuba" else {})).render(
         scene, cam
     )
+    _agree(ref, out)
+    both = np.isfinite(ref.depth) & np.isfinite(out.depth)
+    assert out.rgb.shape == ref.rgb.shape and out.rgb[both].mean() > 0
+
+
+def _agree(ref, out) -> None:
+    """Another backend's rendering of one camera against the raycast's: depth
+    within 1 mm on 99 % of the pixels both hit, instances on 99.5 %."""
     both = np.isfinite(ref.depth) & np.isfinite(out.depth)
     assert both.mean() > 0.5
     assert (np.abs(ref.depth - out.depth)[both] <= 1e-3).mean() >= 0.99
     assert (ref.instances == out.instances).mean() >= 0.995
-    assert out.rgb.shape == ref.rgb.shape and out.rgb[both].mean() > 0
 
 
 def test_pybullet_shades_like_raycast(cell, renders):
