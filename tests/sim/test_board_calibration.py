@@ -22,7 +22,7 @@ from sim.config import load_cell
 from sim.render import RenderScene, create_renderer
 from sim.sensors.lens import distort, lens_maps
 from texrel.camera import transform_points
-from texrel.errors import ConfigError
+from texrel.errors import ConfigError, TexrelError
 from texrel.stereo import _baseline
 
 SCENE = Path(__file__).parents[2] / "scenes" / "workcell.toml"
@@ -77,18 +77,24 @@ def test_procedure_recovers_intrinsics_and_leaves_millimetres(default):
 
 
 def test_few_board_poses_calibrate_worse(default):
+    # the poses on the table and one held pose per head: the stereo cameras'
+    # intrinsics are poorly constrained and their units fall apart
     cell, cal = default
     board = cell.calibration.board
-    few = dataclasses.replace(board, poses=board.poses[:1] + board.poses[-2:])
+    few = dataclasses.replace(board, poses=board.poses[:8] + board.poses[8::9])
     poor = dataclasses.replace(cell, calibration=dataclasses.replace(cell.calibration, board=few))
-    try:
-        result = calibrate(poor)
-    except Exception as err:  # a recipe too thin for some camera is refused, naming it
-        assert "calibration: camera" in str(err)
-        return
-    worse = _median_apart(poor, result.units)
+    worse = _median_apart(poor, calibrate(poor).units)
     good = _median_apart(cell, cal.units)
-    assert sum(worse.values()) > 1.5 * sum(good.values()), (worse, good)
+    assert sum(worse.values()) > 2 * sum(good.values()), (worse, good)
+
+
+def test_a_recipe_a_camera_cannot_calibrate_from_is_refused_naming_it(default):
+    cell, _ = default
+    board = cell.calibration.board
+    few = dataclasses.replace(board, poses=board.poses[:1] + board.poses[-2:])
+    thin = dataclasses.replace(cell, calibration=dataclasses.replace(cell.calibration, board=few))
+    with pytest.raises(TexrelError, match=r"calibration: camera kinect1 finds the board in poses"):
+        calibrate(thin)
 
 
 def test_stereo_pairs_are_delivered_rectified(default):
