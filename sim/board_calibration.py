@@ -20,9 +20,14 @@ A real cell's calibration error is what its calibration procedure leaves
 5. Stereo: ``cv2.stereoCalibrate`` per pair (intrinsics held), then
    ``cv2.stereoRectify``: the pair delivers rectified images, as stereo
    heads do, so SGBM runs on them.
-6. Depth: each Kinect's depth over the board against the board's plane as
-   its colour camera's estimate places it, fitted as
-   ``z = gain · z_board + bias``; the Kinect's depth is corrected by it.
+6. Depth (after Herrera et al. 2012): each Kinect's depth over the board
+   against the board's plane as its colour camera's estimate places it. A
+   smooth disparity pattern over the image (the residual disparity of every
+   board pixel, averaged under a Gaussian of
+   :data:`~sim.defaults.FIELD_SMOOTHING` px where boards cover the image,
+   none where they do not) and ``z = gain · z_board + bias`` are fitted in
+   turn; the Kinect's depth is corrected by both: the pattern off its
+   disparity, then the gain and bias.
 
 The estimates are kept on disk (:func:`cache_dir`), keyed by the cell and the
 code version, so each cell is calibrated once per machine; they are computed
@@ -45,10 +50,12 @@ from pathlib import Path
 
 import cv2
 import numpy as np
+from scipy.ndimage import gaussian_filter
 from threadpoolctl import threadpool_limits
 
 from sim.calibration import Unit, as_built
 from sim.config import BoardSpec, CellSpec
+from sim.defaults import FIELD_COVER, FIELD_ROUNDS, FIELD_SMOOTHING, FIELD_STEP, IR_FOCAL
 from sim.version import code_version
 from texrel.camera import Camera, invert_pose, transform_points
 from texrel.errors import TexrelError
@@ -225,9 +232,10 @@ def _corners(image: np.ndarray, drawn: Camera, board: BoardSpec, k: int) -> np.n
 
 
 def _board_depth(view, K, lens, camera_from_board, corners: np.ndarray, board: BoardSpec):
-    """(measured, expected) depths (m) of a Kinect view's pixels inside the
-    board's corners: its depth, and the board plane's along each pixel's ray
-    as the colour camera's estimate (K, lens, pose) places it."""
+    """(measured, expected, pixels) of a Kinect view's pixels inside the
+    board's corners: (n,) its depth and the board plane's along each pixel's
+    ray as the colour camera's estimate (K, lens, pose) places it (m), and
+    the (n,) flat pixel indices."""
     nx, ny = board.corners
     grid = corners.reshape(ny, nx, 2)
     quad = np.array([grid[0, 0], grid[0, -1], grid[-1, -1], grid[-1, 0]])
@@ -237,11 +245,48 @@ def _board_depth(view, K, lens, camera_from_board, corners: np.ndarray, board: B
     mask &= np.isfinite(view.depth)
     v, u = np.nonzero(mask)
     if not len(u):
-        return np.zeros(0), np.zeros(0)
+        return np.zeros(0), np.zeros(0), np.zeros(0, int)
     xy = cv2.undistortPoints(np.column_stack([u, v]).astype(np.float64).reshape(-1, 1, 2), K, lens)
     ray = np.column_stack([xy.reshape(-1, 2), np.ones(len(u))])
     n, t = camera_from_board[:3, 2], camera_from_board[:3, 3]
-    return view.depth[v, u].astype(np.float64), (n @ t) / (ray @ n)
+    flat = v * view.depth.shape[1] + u
+    return view.depth[v, u].astype(np.float64), (n @ t) / (ray @ n), flat
+
+
+def _fit_kinect_depth(measured, expected, pixels, shape, fb: float) -> dict:
+    """The depth correction of one Kinect from its board pixels: the
+    disparity pattern ((rows, cols) px, every :data:`FIELD_STEP`-th pixel)
+    and the gain and bias (:func:`_fit_depth`), fitted in turn
+    :data:`FIELD_ROUNDS` times.
+
+    Parameters
+    ----------
+    measured, expected : (n,) float64
+        Depths (m): the Kinect's, and the board plane's.
+    pixels : (n,) int
+        Flat pixel indices of an image of ``shape``.
+    fb : float
+        The Kinect's focal length times projector baseline (px·m).
+    """
+    count = np.bincount(pixels, minlength=shape[0] * shape[1]).reshape(shape)
+    weight = gaussian_filter(count.astype(np.float64), FIELD_SMOOTHING, mode="constant")
+    covered = weight > FIELD_COVER * weight.max()
+    field = np.zeros(shape)
+    fit = _fit_depth(measured, expected)
+    for _ in range(FIELD_ROUNDS):
+        modelled = fit["gain"] * expected + fit["bias_mm"] / 1000.0
+        r = np.bincount(pixels, fb / measured - fb / modelled, shape[0] * shape[1])
+        smooth = gaussian_filter(r.reshape(shape), FIELD_SMOOTHING, mode="constant")
+        field = np.where(covered, smooth / np.maximum(weight, 1e-12), 0.0)
+        fit = _fit_depth(fb / (fb / measured - field.ravel()[pixels]), expected)
+    coarse = field[FIELD_STEP // 2 :: FIELD_STEP, FIELD_STEP // 2 :: FIELD_STEP]
+    return fit | {"field_px": coarse.tolist(), "field_rms_px": float(np.sqrt(np.mean(coarse**2)))}
+
+
+def _field_image(coarse, shape) -> np.ndarray:
+    """(H, W) float32 disparity pattern from its every-:data:`FIELD_STEP`-th samples."""
+    h, w = shape
+    return cv2.resize(np.asarray(coarse, np.float32), (w, h), interpolation=cv2.INTER_LINEAR)
 
 
 def _fit_depth(measured: np.ndarray, expected: np.ndarray) -> dict:
@@ -365,13 +410,14 @@ def _estimate(cell: CellSpec) -> dict:
             "views": len(both),
         }
         K, lens, extr = fits[kin]
-        pairs = [
+        parts = [
             _board_depth(views[kin][k], K, lens, extr[k], found[kin][k], board)
             for k in sorted(extr)
         ]
-        depth[kin] = _fit_depth(
-            np.concatenate([m for m, _ in pairs]), np.concatenate([e for _, e in pairs])
-        )
+        measured, expected, pixels = (np.concatenate(p) for p in zip(*parts, strict=True))
+        shape = (drawn[kin].height, drawn[kin].width)
+        fb = IR_FOCAL * head.kinect.projector_baseline
+        depth[kin] = _fit_kinect_depth(measured, expected, pixels, shape, fb)
     return {"cameras": cameras, "stereo": stereo, "depth": depth}
 
 
@@ -392,7 +438,8 @@ def _apply(built: dict[str, Unit], est: dict) -> Calibration:
         depth = unit.depth
         if name in est["depth"]:
             d = est["depth"][name]
-            depth = unit.depth.corrected(d["gain"], d["bias_mm"] / 1000.0)
+            field = _field_image(d["field_px"], unit.depth.field.shape)
+            depth = unit.depth.corrected(d["gain"], d["bias_mm"] / 1000.0, field)
         if rect is None:
             calibrated = Camera(name, K, cam.width, cam.height, np.array(e["pose"]).reshape(4, 4))
             out[name] = Unit(cam, calibrated, unit.lens, lens, depth)
@@ -404,4 +451,5 @@ def _apply(built: dict[str, Unit], est: dict) -> Calibration:
             rectify = (K, lens, np.array(rect["R"]).reshape(3, 3), K_rect)
             out[name] = Unit(cam, calibrated, unit.lens, np.zeros(5), depth, rectify)
     cameras = {n: {"views": e["views"], "rms_px": e["rms_px"]} for n, e in est["cameras"].items()}
-    return Calibration(out, cameras, est["stereo"], est["depth"])
+    depth = {n: {k: v for k, v in d.items() if k != "field_px"} for n, d in est["depth"].items()}
+    return Calibration(out, cameras, est["stereo"], depth)

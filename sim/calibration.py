@@ -53,11 +53,15 @@ class DepthDistortion:
     offset: float
     field: np.ndarray
 
-    def corrected(self, gain: float, bias: float) -> DepthDistortion:
-        """These errors after the depth correction ``z' = (z − bias) / gain``."""
-        return DepthDistortion(
-            (1.0 + self.scale) / gain - 1.0, (self.offset - bias) / gain, self.field
-        )
+    def corrected(self, gain: float, bias: float, field=None) -> DepthDistortion:
+        """These errors after the depth correction: the disparity pattern
+        ``field`` ((H, W) px, an estimate of :attr:`field`) taken off the
+        disparity, then ``z' = (z − bias) / gain``. The residual scale and
+        offset (a few 0.1 % and mm) are applied after the pattern as in the
+        Kinect, so the order of the two corrections is exact to their
+        product."""
+        rest = self.field if field is None else (self.field - field).astype(np.float32)
+        return DepthDistortion((1.0 + self.scale) / gain - 1.0, (self.offset - bias) / gain, rest)
 
 
 @dataclass(frozen=True, eq=False)
@@ -272,12 +276,14 @@ def misregistration(
     first Kinect's places them: the disagreement that fusing their views meets.
 
     A camera sees the true point X at pixel u through its true geometry and
-    lens and, from its calibration, places it along the ray its calibration
-    gives u, at the depth it measures: a Kinect's depth, another camera's the
-    true depth. A Kinect's depth is read from ``depths`` where given (the
-    median of the :data:`~sim.defaults.MISREGISTRATION_WINDOW` pixels square
-    about u: what it delivers, its noise averaged), else modelled from the
-    errors its depth calibration left (the fixed disparity pattern included).
+    lens. A Kinect places it along the ray its calibration gives u, at the
+    depth it measures: read from ``depths`` where given (the median of the
+    :data:`~sim.defaults.MISREGISTRATION_WINDOW` pixels square about u: what
+    it delivers, its noise averaged), else modelled from the errors its depth
+    calibration left (the fixed disparity pattern included). A stereo pair
+    places it where the two calibrated rays of its pixels meet (the midpoint
+    of their closest approach): what it triangulates, so both of its cameras
+    place it alike.
 
     Parameters
     ----------
@@ -293,33 +299,58 @@ def misregistration(
     Returns
     -------
     dict camera name -> (n,) float64
-        Distances (m), in cell order; NaN where a Kinect has no depth.
+        Distances (m), in cell order; NaN where a Kinect has no depth or a
+        camera does not see the point.
     """
     built = units(cell) if built is None else built
     pts = np.asarray(points, np.float64).reshape(-1, 3)
-    fb = {h.kinect.name: IR_FOCAL * h.kinect.projector_baseline for h in cell.heads}
     depths = depths or {}
+    placed = {}
+    for head in cell.heads:
+        kin, left, right = head.camera_names()
+        f = IR_FOCAL * head.kinect.projector_baseline
+        placed[kin] = _kinect_placed(built[kin], pts, f, depths.get(kin))
+        placed[left] = placed[right] = _triangulated(built[left], built[right], pts)
+    ref = placed[cell.rgbd_cameras()[0].name]
+    return {name: np.linalg.norm(placed[name] - ref, axis=1) for name in built}
 
-    def placed(u):
-        return _placed(u, pts, fb, depths.get(u.true.name))
 
-    ref = placed(built[cell.rgbd_cameras()[0].name])
-    return {name: np.linalg.norm(placed(u) - ref, axis=1) for name, u in built.items()}
-
-
-def _placed(unit: Unit, pts: np.ndarray, fb: dict[str, float], depth=None) -> np.ndarray:
-    """(n, 3) where ``unit``'s calibration places the true points ``pts``
-    (``fb``: each Kinect's focal length times projector baseline, px·m;
-    ``depth``: its delivered depth image, if measured)."""
-    true, cal = unit.true, unit.calibrated
+def _pixels(unit: Unit, pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(n, 2) pixels where ``unit`` sees the world points ``pts`` through its
+    true geometry and lens, NaN outside its image, and their (n,) true
+    depths (m)."""
+    true = unit.true
     local = transform_points(true.camera_from_world, pts)
-    z = local[:, 2]
     uv, _ = cv2.projectPoints(local, np.zeros(3), np.zeros(3), true.K, unit.lens)
     uv = uv.reshape(-1, 2)
+    uv[~true.in_image(uv) | (local[:, 2] <= 0)] = np.nan
+    return uv, local[:, 2]
+
+
+def _rays(unit: Unit, uv: np.ndarray) -> np.ndarray:
+    """(n, 3) rays (z = 1) the calibration gives the camera's pixels ``uv``,
+    in its calibrated camera frame (the rectified one where it rectifies)."""
+    if unit.rectify is not None:
+        K_raw, coeffs, R, _ = unit.rectify
+        xy = cv2.undistortPoints(uv.reshape(-1, 1, 2), K_raw, coeffs, R=R)
+    else:
+        xy = cv2.undistortPoints(uv.reshape(-1, 1, 2), unit.calibrated.K, unit.lens_estimate)
+    xy = xy.reshape(-1, 2)
+    return np.column_stack([xy, np.ones(len(xy))])
+
+
+def _kinect_placed(unit: Unit, pts: np.ndarray, fb: float, depth=None) -> np.ndarray:
+    """(n, 3) where a Kinect's calibration places the true points ``pts``
+    (``fb``: its focal length times projector baseline, px·m; ``depth``: its
+    delivered depth image, if measured)."""
+    true = unit.true
+    uv, z = _pixels(unit, pts)
+    seen = np.isfinite(uv[:, 0])
+    pix = np.where(seen[:, None], uv, 0.0)
     if depth is not None:
         h = MISREGISTRATION_WINDOW // 2
-        col = np.clip(np.rint(uv[:, 0]).astype(int), h, true.width - 1 - h)
-        row = np.clip(np.rint(uv[:, 1]).astype(int), h, true.height - 1 - h)
+        col = np.clip(np.rint(pix[:, 0]).astype(int), h, true.width - 1 - h)
+        row = np.clip(np.rint(pix[:, 1]).astype(int), h, true.height - 1 - h)
         window = np.stack(
             [depth[row + dv, col + du] for dv in range(-h, h + 1) for du in range(-h, h + 1)],
             axis=1,
@@ -327,18 +358,27 @@ def _placed(unit: Unit, pts: np.ndarray, fb: dict[str, float], depth=None) -> np
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", RuntimeWarning)  # a window without depth: NaN
             z = np.nanmedian(window, axis=1).astype(np.float64)
-    elif unit.depth is not None:
-        d = unit.depth
-        col = np.clip(np.rint(uv[:, 0]).astype(int), 0, true.width - 1)
-        row = np.clip(np.rint(uv[:, 1]).astype(int), 0, true.height - 1)
-        f = fb[true.name]
-        z = f / (f / z + d.field[row, col]) * (1.0 + d.scale) + d.offset
-    if unit.rectify is not None:
-        K_raw, coeffs, R, _ = unit.rectify
-        xy = cv2.undistortPoints(uv.reshape(-1, 1, 2), K_raw, coeffs, R=R).reshape(-1, 2)
-        ray = np.column_stack([xy, np.ones(len(xy))])
-        z = z / (ray @ R)[:, 2]  # the true depth along the raw axis, in the rectified frame
     else:
-        xy = cv2.undistortPoints(uv.reshape(-1, 1, 2), cal.K, unit.lens_estimate).reshape(-1, 2)
-        ray = np.column_stack([xy, np.ones(len(xy))])
-    return transform_points(cal.world_from_camera, ray * z[:, None])
+        d = unit.depth
+        col = np.clip(np.rint(pix[:, 0]).astype(int), 0, true.width - 1)
+        row = np.clip(np.rint(pix[:, 1]).astype(int), 0, true.height - 1)
+        z = fb / (fb / z + d.field[row, col]) * (1.0 + d.scale) + d.offset
+    z = np.where(seen, z, np.nan)
+    return transform_points(unit.calibrated.world_from_camera, _rays(unit, uv) * z[:, None])
+
+
+def _triangulated(left: Unit, right: Unit, pts: np.ndarray) -> np.ndarray:
+    """(n, 3) where a stereo pair's calibration triangulates the true points
+    ``pts``: the midpoint of the closest approach of its two cameras' rays."""
+    origins, directions = [], []
+    for unit in (left, right):
+        pose = unit.calibrated.world_from_camera
+        origins.append(pose[:3, 3])
+        directions.append(_rays(unit, _pixels(unit, pts)[0]) @ pose[:3, :3].T)
+    (o1, o2), (d1, d2) = origins, directions
+    w = o1 - o2
+    a, b, c = (d1 * d1).sum(1), (d1 * d2).sum(1), (d2 * d2).sum(1)
+    d, e = d1 @ w, d2 @ w
+    den = a * c - b * b
+    s, t = (b * e - c * d) / den, (a * e - b * d) / den
+    return 0.5 * (o1 + s[:, None] * d1 + o2 + t[:, None] * d2)

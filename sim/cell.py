@@ -17,6 +17,7 @@ dataset workers, the tests that need whole captures) goes through it.
 from __future__ import annotations
 
 import dataclasses
+import warnings
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -25,7 +26,7 @@ import numpy as np
 from sim.board_calibration import Calibration, calibrate
 from sim.calibration import Unit, misregistration, moved, units
 from sim.config import CellSpec, KinectSpec
-from sim.defaults import CHECKER_SAMPLES
+from sim.defaults import CHECKER_SAMPLES, MISREGISTRATION_FRAMES
 from sim.placement import Placer, place_table
 from sim.randomise import Conditions
 from sim.render import Renderer, RenderOutput, RenderScene, SceneObject, create_renderer
@@ -216,10 +217,18 @@ def check_cell(spec: CellSpec) -> CellReport:
 
 def _empty_depths(spec: CellSpec) -> dict[str, np.ndarray]:
     """Each Kinect's delivered depth of the empty cell (its first lighting
-    preset, seed 0): what :func:`check_cell` measures misregistration on."""
+    preset), the per-pixel median of :data:`~sim.defaults.MISREGISTRATION_FRAMES`
+    captures (seeds 0, 1, …): what :func:`check_cell` measures misregistration
+    on, the frames' noise averaged so that what stays is the calibration's."""
     preset = next(iter(spec.lighting.values()))
-    shot = photograph(RenderScene(spec, preset), _raycaster(), 0)
-    return {v.name: v.depth for v in shot.capture.rgbd_views}
+    scene = RenderScene(spec, preset)
+    frames = [photograph(scene, _raycaster(), seed).capture for seed in range(MISREGISTRATION_FRAMES)]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # a pixel never measured: NaN
+        return {
+            v.name: np.nanmedian([f.view(v.name).depth for f in frames], axis=0)
+            for v in frames[0].rgbd_views
+        }
 
 
 def sense(scene, renders: dict, visibility, seed: int, built=None) -> tuple[Capture, GroundTruth]:

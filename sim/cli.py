@@ -99,7 +99,8 @@ def _print_calibration(spec, procedure) -> None:
         )
     for name, fit in procedure.depth.items():
         print(
-            f"  {name:<16}depth z = {fit['gain']:.4f} z_board {fit['bias_mm']:+.1f} mm, "
+            f"  {name:<16}depth z = {fit['gain']:.4f} z_board {fit['bias_mm']:+.1f} mm "
+            f"after a disparity pattern of RMS {fit['field_rms_px']:.3f} px, "
             f"fit RMS {fit['rms_mm']:.1f} mm over {fit['pixels']} px"
         )
 

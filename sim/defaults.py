@@ -24,6 +24,10 @@ __all__ = [
     "DEPTH_OUTPUT_STEP",
     "DISPARITY_STEP",
     "DISTORTION_GRID",
+    "FIELD_COVER",
+    "FIELD_ROUNDS",
+    "FIELD_SMOOTHING",
+    "FIELD_STEP",
     "DROP_HEIGHT",
     "EDGE_SPLIT",
     "FIXTURE_SECTIONS",
@@ -52,6 +56,7 @@ __all__ = [
     "METAMER_TERMS",
     "MIN_DIMENSION_MM",
     "MIN_SETTLE_TIME",
+    "MISREGISTRATION_FRAMES",
     "MISREGISTRATION_WINDOW",
     "MITSUBA_DEPTH_EDGE",
     "MITSUBA_FAR",
@@ -227,7 +232,16 @@ METAMER_TERMS = 12  # cosines in the smooth basis of a metameric black
 COLOUR_CAMERA = "Nikon 5100 (NPL)"  # a head's cameras unless its section names others
 SRGB_LUT_SIZE = 16384  # entries of the linear -> sRGB8 table of the camera response
 MISREGISTRATION_WINDOW = 9  # px: a Kinect's measured depth at a point is the median of this square
+MISREGISTRATION_FRAMES = 8  # captures of the empty cell whose per-pixel median it is read on
 DISTORTION_GRID = (3, 4)  # cells (rows, columns) of a Kinect's disparity-distortion field
+# The calibration's estimate of that field from its board pixels (a choice of
+# the procedure, not a sensor fact): averaged under a Gaussian of this sigma,
+# where the boards' pixels weigh at least this share of the best-covered
+# place's; fitted in turn with the depth's gain and bias; kept every step px.
+FIELD_SMOOTHING = 24.0  # px
+FIELD_COVER = 0.05
+FIELD_ROUNDS = 3
+FIELD_STEP = 8  # px
 
 # Checks and shapes
 CHECKER_SPECTRA = "ColorChecker N Ohta"  # measured patch reflectances (colour-science)

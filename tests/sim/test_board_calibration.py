@@ -36,7 +36,7 @@ def default():
 
 def _median_apart(cell, built) -> dict[str, float]:
     pts = _samples(workspace(cell))
-    return {n: float(np.median(d)) for n, d in misregistration(cell, pts, built).items()}
+    return {n: float(np.nanmedian(d)) for n, d in misregistration(cell, pts, built).items()}
 
 
 def test_corners_found_where_opencv_projects_them():
@@ -72,8 +72,8 @@ def test_procedure_recovers_intrinsics_and_leaves_millimetres(default):
     procedure = _median_apart(cell, cal.units)
     spread = _median_apart(cell, as_built(cell))
     for name in ("kinect2", "kinect3"):
-        # the procedure leaves a few mm where the drawn spread left 15-21 mm
-        assert procedure[name] < 0.004 and procedure[name] < spread[name] / 3, (name, procedure)
+        # the procedure leaves at most 3 mm where the drawn spread left 15-21 mm
+        assert procedure[name] < 0.003 and procedure[name] < spread[name] / 3, (name, procedure)
 
 
 def test_few_board_poses_calibrate_worse(default):
@@ -114,6 +114,24 @@ def test_stereo_pairs_are_delivered_rectified(default):
         # rectified: each corner on the same row in both images
         assert np.abs(cl[:, 1] - cr[:, 1]).mean() < 0.5, head.name
         assert "dist_coeffs" not in L.metadata
+
+
+def test_the_disparity_pattern_is_estimated_where_the_boards_cover_the_image(default):
+    # Herrera et al. 2012 correct the Kinect's spatial disparity distortion
+    # from the board's planes: where the boards' pixels reach (a third of the
+    # image or more), what stays of the drawn pattern is well under it
+    cell, cal = default
+    built = as_built(cell)
+    for name in cal.depth:
+        drawn, rest = built[name].depth.field, cal.units[name].depth.field
+        covered = rest != drawn
+        assert covered.mean() > 0.3, name
+        assert _rms(rest[covered]) < 0.75 * _rms(drawn[covered]), name
+        np.testing.assert_array_equal(rest[~covered], drawn[~covered])  # no guess elsewhere
+
+
+def _rms(a) -> float:
+    return float(np.sqrt(np.mean(np.square(a, dtype=np.float64))))
 
 
 def test_kinect_depth_is_corrected_by_its_calibration(default):

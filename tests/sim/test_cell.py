@@ -5,6 +5,7 @@ import numpy as np
 from sim.calibration import misregistration, units
 from sim.cell import check_cell
 from sim.config import load_cell
+from texrel.camera import transform_points
 
 SCENE = Path(__file__).parents[2] / "scenes" / "workcell.toml"
 
@@ -93,8 +94,20 @@ def test_misregistration_is_each_units_calibration_error_against_the_first_kinec
     report = check_cell(load_cell(spread))
     apart = misregistration(report.spec, _table_points())
     assert not apart["kinect1"].any()
-    # a stereo pair moves as one body: its two cameras misplace points alike
-    np.testing.assert_allclose(apart["stereo2_left"], apart["stereo2_right"], atol=1e-9)
+    # a rigidly moved unit places X at calibrated_from_true(X), its pair's
+    # rays meeting there: the closed form of what the pair triangulates
+    built = units(report.spec)
+    pts = _table_points()
+
+    def moved_points(name):
+        u = built[name]
+        return transform_points(u.calibrated.world_from_camera @ u.true.camera_from_world, pts)
+
+    expected = np.linalg.norm(moved_points("stereo2_left") - moved_points("kinect1"), axis=1)
+    seen = np.isfinite(apart["stereo2_left"])
+    assert seen.sum() >= 40
+    np.testing.assert_allclose(apart["stereo2_left"][seen], expected[seen], atol=1e-9)
+    np.testing.assert_array_equal(apart["stereo2_left"], apart["stereo2_right"])
     assert report.misregistration["kinect1"] == (0.0, 0.0)
     perfect = misregistration(report.spec.without(["calibration_error"]), _table_points())
     assert max(d.max() for d in perfect.values()) < 1e-12
@@ -111,7 +124,9 @@ def test_misregistration_is_each_units_calibration_error_against_the_first_kinec
 
     for name, d in misregistration(cell, _table_points()).items():
         expected = np.linalg.norm(shift(name) - shift("kinect1"))
-        np.testing.assert_allclose(d, expected, atol=1e-9)
+        seen = np.isfinite(d)
+        assert seen.sum() >= 40, name  # the rest is outside a stereo camera's image
+        np.testing.assert_allclose(d[seen], expected, atol=1e-9)
         assert name == "kinect1" or expected > 0.0005
 
 
