@@ -21,6 +21,7 @@ __all__ = [
     "CORRUPT_DISPARITY_STD",
     "DAYLIGHT_RANGE",
     "DENSITY",
+    "DEPTH_NOISE_WINDOWS",
     "DEPTH_OUTPUT_STEP",
     "DISPARITY_STEP",
     "DISTORTION_GRID",
@@ -182,6 +183,12 @@ GRAZING_LIMIT = 1.309  # rad (75 deg): steeper surfaces return no structured-lig
 # deg, the near ones at about 45: the ratio does not grow with the angle.
 AXIAL_NOISE = 2.1e-3
 CORRELATION_WINDOW = 9  # px, side of the Kinect's correlation window (BlenSor, Landau)
+# The depth noise's spatial correlation, matched to the real captures: the
+# table residual's autocorrelation along rows in the OSD learn split is 0.73,
+# 0.61, 0.42, 0.12 at lags 1, 2, 4, 8 px at every distance (texrel
+# sensor-stats), a longer tail than one 9-px box gives (zero at 9 px). Two
+# box means (side px, share of the variance) whose sum has that shape.
+DEPTH_NOISE_WINDOWS = ((6, 0.53), (14, 0.47))
 EDGE_SPLIT = 1.0  # px: a window whose disparities split further apart sees two surfaces
 IR_GAIN = 5.90e8  # 10-bit IR units per dot at r = 1 mm, cos = 1, albedo 1 (Landau 2016)
 IR_SPECKLE = (4.54, 0.196)  # Gamma shape and scale of the dots' speckle (Landau 2016)

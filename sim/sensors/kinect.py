@@ -57,6 +57,7 @@ from sim.defaults import (
     AXIAL_NOISE,
     CORRELATION_WINDOW,
     CORRUPT_DISPARITY_STD,
+    DEPTH_NOISE_WINDOWS,
     DEPTH_OUTPUT_STEP,
     DISPARITY_STEP,
     EDGE_SPLIT,
@@ -119,6 +120,16 @@ def _window_noise(shape, window: int, rng: np.random.Generator) -> np.ndarray:
     if window == 1:
         return noise
     return cv2.blur(noise, (window, window), borderType=cv2.BORDER_REFLECT) * np.float32(window)
+
+
+def _depth_noise(shape, rng: np.random.Generator) -> np.ndarray:
+    """(H, W) float32 unit-variance disparity noise: box means over the
+    :data:`~sim.defaults.DEPTH_NOISE_WINDOWS`, summed with their shares of
+    the variance."""
+    total = np.zeros(shape, np.float32)
+    for window, share in DEPTH_NOISE_WINDOWS:
+        total += np.float32(np.sqrt(share)) * _window_noise(shape, window, rng)
+    return total
 
 
 def ir_return(depth, normals, albedo, specular, camera: Camera, kinect: KinectSpec):
@@ -226,7 +237,7 @@ def kinect_depth(
     if effects.ir_dropout:
         valid &= (seen > IR_DETECTION) & (seen < IR_SATURATION)
     window = CORRELATION_WINDOW if lattice else 1
-    field = _window_noise((h, w), window, rng)
+    field = _depth_noise((h, w), rng) if lattice else _window_noise((h, w), 1, rng)
     # a pixel's lateral offset is the window's: neighbours share most of it
     dv, du = _window_noise((h, w), window, rng), _window_noise((h, w), window, rng)
     wrong = rng.standard_normal((h, w), dtype=np.float32)
