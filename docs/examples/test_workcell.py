@@ -42,11 +42,6 @@ def test_parts_on_the_serviced_cell_are_located_within_20_mm(workcell, model):
     assert_pose(found, table.truth, table.models, max_translation_mm=20, add_s=None)
 
 
-@pytest.mark.xfail(
-    strict=True,  # the day every part is posed, this fails: then make it a plain test
-    reason="with every sensor effect on and four training samples per part, the "
-    "three_parts table's red block is posed at 0.102 d",
-)
 def test_every_part_is_posed_within_a_tenth_of_its_diameter(workcell, model):
     table = workcell.scenario("three_parts")
     assert_pose(estimate(table.capture, model), table.truth, table.models, add_s=0.1)

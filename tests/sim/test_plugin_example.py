@@ -21,7 +21,7 @@ def test_the_example_passes_outside_the_repository_and_renders_once(pytester):
     assert not list(pytester.path.rglob("conftest.py"))
     assert ROOT not in pytester.path.parents
     first = pytester.runpytest_subprocess()
-    first.assert_outcomes(passed=7, xfailed=1)
+    first.assert_outcomes(passed=8)
     # four captures (two tables, the duck under two lights), each rendered
     # once: the tests that ask again get it from memory
     assert _summary(first) == (
@@ -31,7 +31,7 @@ def test_the_example_passes_outside_the_repository_and_renders_once(pytester):
     # a second session reads every capture and the model from pytest's cache,
     # and they pass the same tests and baselines
     second = pytester.runpytest_subprocess()
-    second.assert_outcomes(passed=7, xfailed=1)
+    second.assert_outcomes(passed=8)
     assert _summary(second) == (
         "texrel: 0 captures rendered, 4 read from the disk cache, 4 reused in memory; "
         "0 models trained"
