@@ -222,7 +222,9 @@ def _empty_depths(spec: CellSpec) -> dict[str, np.ndarray]:
     on, the frames' noise averaged so that what stays is the calibration's."""
     preset = next(iter(spec.lighting.values()))
     scene = RenderScene(spec, preset)
-    frames = [photograph(scene, _raycaster(), seed).capture for seed in range(MISREGISTRATION_FRAMES)]
+    frames = [
+        photograph(scene, _raycaster(), seed).capture for seed in range(MISREGISTRATION_FRAMES)
+    ]
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)  # a pixel never measured: NaN
         return {

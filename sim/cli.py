@@ -15,7 +15,14 @@ import sys
 from pathlib import Path
 
 from sim.defaults import RECYCLE_AFTER
-from texrel.cli import add_verb, id_ranges
+from texrel.arguments import (
+    choice_of,
+    count_range,
+    id_ranges,
+    non_negative_int,
+    positive_int,
+)
+from texrel.cli import add_verb
 
 __all__ = ["DEFAULT_OBJECTS", "DEFAULT_SCENE", "register"]
 
@@ -142,10 +149,7 @@ def _objects_export(args) -> int:
     return 0
 
 
-def _range(text: str) -> tuple[int, int]:
-    """``3-6`` -> (3, 6)."""
-    ids = id_ranges(text)
-    return ids[0], ids[-1]
+_backend = choice_of("sim.render", "BACKENDS")
 
 
 def _shard(text: str) -> tuple[int, int]:
@@ -319,46 +323,64 @@ def register(verbs) -> None:
     _add_inputs(render)
     render.add_argument(
         "--object",
-        type=int,
+        type=positive_int,
         action="append",
         required=True,
         metavar="ID",
         help="object id to place",
     )
     render.add_argument("--lighting", default="standard", help="lighting preset (default standard)")
-    render.add_argument("--backend", default="raycast", help="raycast | pybullet | mitsuba")
-    render.add_argument("--seed", type=int, default=0, help="placement and noise seed (default 0)")
+    render.add_argument(
+        "--backend", type=_backend, default="raycast", help="raycast | pybullet | mitsuba"
+    )
+    render.add_argument(
+        "--seed", type=non_negative_int, default=0, help="placement and noise seed (default 0)"
+    )
     render.add_argument("--out", type=Path, required=True, help="output folder")
 
     for verb, run in (("generate", _generate), ("generate-tables", _generate_tables)):
         gen = add_verb(verbs, verb, run)
         _add_inputs(gen)
         if run is _generate_tables:
-            gen.add_argument("--tables", type=int, required=True, help="number of tables")
-            gen.add_argument("--per-table", type=_range, default=(3, 6), metavar="LO-HI")
+            gen.add_argument("--tables", type=positive_int, required=True, help="number of tables")
+            gen.add_argument("--per-table", type=count_range, default=(3, 6), metavar="LO-HI")
             gen.add_argument(
                 "--distractors",
-                type=int,
+                type=non_negative_int,
                 default=0,
                 metavar="K",
                 help="add K objects from outside --objects-subset to each table (default 0)",
             )
             gen.add_argument(
                 "--layout",
+                type=choice_of("sim.placement", "LAYOUTS"),
                 default="separated",
                 help="how a table's objects lie: separated (apart by 20 mm), touching (in "
                 "pairs, in contact), occluding (the shortest behind the tallest from one "
                 "Kinect), pile (dropped onto each other)",
             )
         else:
-            gen.add_argument("--samples", type=int, default=30, help="per object (default 30)")
+            gen.add_argument(
+                "--samples", type=positive_int, default=30, help="per object (default 30)"
+            )
         gen.add_argument("--lighting", default="standard,dark,bright", help="comma-separated")
-        gen.add_argument("--seed", type=int, default=0, help="dataset seed (default 0)")
+        gen.add_argument(
+            "--seed", type=non_negative_int, default=0, help="dataset seed (default 0)"
+        )
         gen.add_argument("--out", type=Path, required=True, help="dataset folder")
         gen.add_argument("--objects-subset", type=id_ranges, metavar="IDS", help="e.g. 1-20,25")
-        gen.add_argument("--backend", default="raycast", help="raycast | pybullet | mitsuba")
-        gen.add_argument("--workers", type=int, default=1, help="parallel workers (default 1)")
-        gen.add_argument("--executor", default="local", help="local (processes) or ray")
+        gen.add_argument(
+            "--backend", type=_backend, default="raycast", help="raycast | pybullet | mitsuba"
+        )
+        gen.add_argument(
+            "--workers", type=positive_int, default=1, help="parallel workers (default 1)"
+        )
+        gen.add_argument(
+            "--executor",
+            type=choice_of("sim.generate", "EXECUTORS"),
+            default="local",
+            help="local (processes) or ray",
+        )
         gen.add_argument("--ray-address", help="address of a running Ray cluster")
         gen.add_argument(
             "--shard",
@@ -370,7 +392,7 @@ def register(verbs) -> None:
         )
         gen.add_argument(
             "--recycle",
-            type=int,
+            type=positive_int,
             default=RECYCLE_AFTER,
             metavar="K",
             help=f"replace a worker process after K samples (default {RECYCLE_AFTER})",
@@ -379,6 +401,7 @@ def register(verbs) -> None:
         gen.add_argument(
             "--off",
             action="append",
+            type=choice_of("sim.config", "EFFECTS"),
             metavar="EFFECT",
             help="switch a sensor effect of the cell off (repeatable): calibration_error, "
             "structured_light, ir_dropout, exposure_limit, bayer, lens",
@@ -405,15 +428,23 @@ def register(verbs) -> None:
     colour.add_argument(
         "--scene", default=DEFAULT_SCENE, help=f"cell TOML (default {DEFAULT_SCENE})"
     )
-    colour.add_argument("--model", help="spectral | rgb (default: the cell's)")
-    colour.add_argument("--seed", type=int, default=0, help="noise seed (default 0)")
+    colour.add_argument(
+        "--model",
+        type=choice_of("sim.config", "COLOUR_MODELS"),
+        help="spectral | rgb (default: the cell's)",
+    )
+    colour.add_argument("--seed", type=non_negative_int, default=0, help="noise seed (default 0)")
     colour.add_argument("--out", type=Path, required=True, help="report folder")
 
     demo = add_verb(verbs, "demo", _demo)
     demo.add_argument("--scene", type=Path, default=Path(DEFAULT_SCENE), help="cell TOML")
     demo.add_argument("--objects-file", type=Path, default=Path(DEFAULT_OBJECTS))
-    demo.add_argument("--objects", type=int, default=20, help="objects 1..N (default 20)")
-    demo.add_argument("--samples", type=int, default=9, help="samples per object (default 9)")
-    demo.add_argument("--tables", type=int, default=5, help="multi-object tables (default 5)")
-    demo.add_argument("--workers", type=int, default=2)
+    demo.add_argument("--objects", type=positive_int, default=20, help="objects 1..N (default 20)")
+    demo.add_argument(
+        "--samples", type=positive_int, default=9, help="samples per object (default 9)"
+    )
+    demo.add_argument(
+        "--tables", type=positive_int, default=5, help="multi-object tables (default 5)"
+    )
+    demo.add_argument("--workers", type=positive_int, default=2)
     demo.add_argument("--out", type=Path, default=Path("out/demo"))

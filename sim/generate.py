@@ -147,6 +147,7 @@ def check_run(
         raise TexrelError(f"unknown backend {config.backend!r}; choose from {list(BACKENDS)}")
     if executor not in EXECUTORS:
         raise TexrelError(f"executor must be one of {list(EXECUTORS)}, got {executor!r}")
+    _check_int("seed", config.seed, 0)
     _check_int("workers", workers, 1)
     _check_int("recycle", recycle, 1)
     index, count = shard

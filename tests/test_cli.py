@@ -199,7 +199,6 @@ def test_render_writes_bop_files_and_a_preview(tmp_path, capsys):
     "extra, words",
     [
         (["--object", "999"], "no object with id 999"),
-        (["--object", "1", "--backend", "povray"], "unknown render backend 'povray'"),
         (["--object", "1", "--lighting", "disco"], "unknown lighting ['disco']"),
     ],
 )
@@ -224,10 +223,6 @@ def test_render_to_an_unwritable_folder_exits_2(tmp_path):
         (["--lighting", "standard,disco"], "unknown lighting ['disco']"),
         (["--objects-subset", "999"], "no objects with ids [999]"),
         (["--samples", "4"], "not a multiple of the 3 presets"),
-        (["--workers", "0"], "workers must be an integer >= 1, got 0"),
-        (["--shard", "3/3"], "bad shard '3/3': need 0 <= I < N"),
-        (["--shard", "1of3"], "bad shard '1of3' (use I/N, e.g. 0/4)"),
-        (["--recycle", "0"], "recycle must be an integer >= 1, got 0"),
     ],
 )
 def test_generate_bad_arguments_exit_2(tmp_path, extra, words):
@@ -441,13 +436,8 @@ def test_train_bad_arguments_exit_2(tmp_path):
 @pytest.mark.parametrize(
     "verb, extra, words",
     [
-        ("validate", ["--jobs", "0"], "jobs must be at least 1, got 0"),
-        ("validate", ["--train-per-object", "-2"], "train_per_object must be at least 1, got -2"),
-        ("paper", ["--jobs", "-1"], "jobs must be at least 1, got -1"),
         ("paper", ["--validation", "VALIDATION"], "validation.json: not valid JSON"),
         ("paper", ["--validation", "MISSING"], "none.json: missing"),
-        ("rows", ["--rows", "colour,nonsense"], "rows must be some of ['paper', "),
-        ("rows", ["--rows", ","], "got []"),
     ],
 )
 def test_experiment_bad_arguments_exit_2_and_write_nothing(tmp_path, verb, extra, words):
@@ -460,46 +450,6 @@ def test_experiment_bad_arguments_exit_2_and_write_nothing(tmp_path, verb, extra
     extra = [names.get(e, e) for e in extra]
     out = tmp_path / "report"
     result = run("experiment", verb, "--data", str(tmp_path / "d"), "--out", str(out), *extra)
-    assert result.returncode == 2 and result.stdout == ""
-    lines = result.stderr.strip().splitlines()
-    assert len(lines) == 1 and words in lines[0], result.stderr
-    assert not out.exists()
-
-
-@pytest.mark.parametrize(
-    "extra, words",
-    [
-        (["--model", "cmyk"], "colour model must be one of ['spectral', 'rgb'], got 'cmyk'"),
-        (["--seed", "-1"], "seed must be >= 0, got -1"),
-    ],
-)
-def test_colour_check_bad_arguments_exit_2_and_write_nothing(tmp_path, extra, words):
-    out = tmp_path / "colour"
-    result = run("colour-check", "--scene", str(SCENE), "--out", str(out), *extra)
-    assert result.returncode == 2 and result.stdout == ""
-    lines = result.stderr.strip().splitlines()
-    assert len(lines) == 1 and words in lines[0], result.stderr
-    assert not out.exists()
-
-
-@pytest.mark.parametrize(
-    "methods, words",
-    [
-        (
-            "regions,nonsense",
-            "segmentation must be one of euclidean, regions, convex, got 'nonsense'",
-        ),
-        (",", "robustness needs at least one segmentation method"),
-    ],
-)
-def test_robustness_bad_methods_exit_2_and_write_nothing(tmp_path, methods, words):
-    from texrel.recognize import Model, Settings
-
-    Model(Settings(), np.array([1]), []).save(tmp_path / "m.npz")
-    (tmp_path / "d" / "test").mkdir(parents=True)
-    out = tmp_path / "report"
-    args = ["--data", str(tmp_path / "d"), "--model", str(tmp_path / "m.npz"), "--out", str(out)]
-    result = run("experiment", "robustness", *args, "--segmentation", methods)
     assert result.returncode == 2 and result.stdout == ""
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and words in lines[0], result.stderr

@@ -17,6 +17,13 @@ import sys
 from importlib.metadata import entry_points
 from pathlib import Path
 
+from texrel.arguments import (
+    choice_of,
+    choices_of,
+    id_ranges,
+    non_negative_int,
+    positive_int,
+)
 from texrel.defaults import (
     CALIBRATION,
     CLUTTER_SEGMENTATIONS,
@@ -29,7 +36,7 @@ from texrel.defaults import (
 from texrel.errors import TexrelError
 from texrel.workers import limit_threads
 
-__all__ = ["add_verb", "id_ranges", "main"]
+__all__ = ["add_verb", "main"]
 
 VERB_PLUGINS = "texrel.verbs"  # entry point group of the verbs other packages add
 
@@ -38,26 +45,9 @@ def _settings(args):
     from texrel.features import PRESETS
     from texrel.recognize import Settings
 
-    if args.features not in PRESETS:
-        raise TexrelError(f"unknown --features {args.features!r}; choose from {list(PRESETS)}")
     views = tuple(v.strip() for v in (args.views or "").split(",") if v.strip())
     spec = PRESETS[args.features]
     return Settings(args.sensor, views, not args.no_calibration, spec, args.calibration)
-
-
-def id_ranges(text: str) -> tuple[int, ...]:
-    """``1-20,25`` -> (1, ..., 20, 25)."""
-    out = []
-    for part in text.split(","):
-        lo, _, hi = part.strip().partition("-")
-        try:
-            a, b = int(lo), int(hi or lo)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"bad id range {part!r} (use e.g. 1-20,25)") from None
-        if a < 1 or b < a:
-            raise argparse.ArgumentTypeError(f"bad id range {part!r}")
-        out += range(a, b + 1)
-    return tuple(out)
 
 
 def _names(text):
@@ -221,8 +211,7 @@ def _rows(args) -> int:
     data = BopDataset(args.data, args.split)
     plan = Plan.quick() if args.quick else Plan()
     log = lambda line: print(line, file=sys.stderr)  # noqa: E731
-    keys = [k for k in args.rows.split(",") if k]
-    rows = run_rows(data, args.cache or args.out / "cache", plan, keys, args.jobs, log)
+    rows = run_rows(data, args.cache or args.out / "cache", plan, args.rows, args.jobs, log)
     report = write_rows(rows, data, plan, time.perf_counter() - t0, args.out)
     print(", ".join(f"{r.key} {100 * r.mean:.1f} %" for r in rows) + f": {report}")
     return 0
@@ -295,10 +284,9 @@ def _robustness(args) -> int:
     from texrel.recognize import load_model
     from texrel.robustness import run
 
-    methods = tuple(m for m in args.segmentation.split(",") if m)
     model = load_model(args.model)
     log = lambda line: print(line, file=sys.stderr)  # noqa: E731
-    result = run(args.data, model, args.out, methods, log)
+    result = run(args.data, model, args.out, args.segmentation, log)
     for group, by_method in result["groups"].items():
         line = ", ".join(
             f"{m} {f['segmentation']['correct']}/{f['segmentation']['instances']} segmented"
@@ -388,15 +376,22 @@ def _add_dataset(parser, split: str, what: str = "dataset folder") -> None:
     parser.add_argument("--split", default=split, help=f"dataset split (default {split})")
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse's parser, with a bad argument reported on one line (no usage)."""
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
 def _parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="texrel",
         description="Multi-view object instance recognition and pose estimation, "
         "with a simulated robot work cell.",
     )
     parser.add_argument(
         "--threads",
-        type=int,
+        type=positive_int,
         default=THREADS,
         help=f"library threads of this process (default {THREADS}; worker processes run one each)",
     )
@@ -406,28 +401,35 @@ def _parser() -> argparse.ArgumentParser:
     tr.add_argument("--out", type=Path, required=True, help="model file (.npz)")
     tr.add_argument("--sensor", choices=("kinect", "stereo"), default="kinect")
     tr.add_argument("--views", help="comma-separated sensor names or stereo pairs (default all)")
-    tr.add_argument("--features", default=SIGNATURE, help="preset: texrel, paper, colour, shape")
+    tr.add_argument(
+        "--features",
+        type=choice_of("texrel.features", "PRESETS"),
+        default=SIGNATURE,
+        help="preset: texrel, paper, colour, shape",
+    )
     tr.add_argument("--no-calibration", action="store_true", help="skip colour calibration")
     tr.add_argument("--calibration", choices=("linear", "paper"), default=CALIBRATION)
     tr.add_argument("--lighting", help="train on these presets only, e.g. standard,dark")
-    tr.add_argument("--samples-per-object", type=int, help="images per object (default all)")
+    tr.add_argument(
+        "--samples-per-object", type=positive_int, help="images per object (default all)"
+    )
     tr.add_argument(
         "--objects", type=id_ranges, metavar="IDS", help="train on these objects only, e.g. 1-20"
     )
-    tr.add_argument("--seed", type=int, default=0)
-    tr.add_argument("--jobs", type=int, default=1, help="feature extraction processes")
+    tr.add_argument("--seed", type=non_negative_int, default=0)
+    tr.add_argument("--jobs", type=positive_int, default=1, help="feature extraction processes")
 
     ev = add_verb(verbs, "evaluate", _evaluate)
     _add_dataset(ev, "train")
     ev.add_argument("--model", type=Path, required=True)
     ev.add_argument("--lighting", help="evaluate on these presets only, e.g. bright")
     ev.add_argument("--out", type=Path, required=True, help="results JSON")
-    ev.add_argument("--jobs", type=int, default=1, help="feature extraction processes")
+    ev.add_argument("--jobs", type=positive_int, default=1, help="feature extraction processes")
 
     rc = add_verb(verbs, "recognize", _recognize)
     _add_dataset(rc, "train")
-    rc.add_argument("--scene", dest="scene_id", type=int, required=True)
-    rc.add_argument("--image", type=int, required=True)
+    rc.add_argument("--scene", dest="scene_id", type=non_negative_int, required=True)
+    rc.add_argument("--image", type=non_negative_int, required=True)
     rc.add_argument("--model", type=Path, required=True)
 
     po = add_verb(verbs, "pose", _pose)
@@ -451,7 +453,7 @@ def _parser() -> argparse.ArgumentParser:
     )
     ss.add_argument("--out", type=Path, required=True, help="report folder")
     ss.add_argument("--reference", type=Path, help="the source the others are held against")
-    ss.add_argument("--limit", type=int, help="captures read per source (default all)")
+    ss.add_argument("--limit", type=positive_int, help="captures read per source (default all)")
 
     ex = verbs.add_parser("experiment", help="run the paper's experiments")
     studies = ex.add_subparsers(dest="experiment", required=True)
@@ -462,12 +464,21 @@ def _parser() -> argparse.ArgumentParser:
     va = add_verb(studies, "validate", _validate)
     _add_dataset(va, "train", "validation dataset (another seed than the reported one)")
     va.add_argument("--out", type=Path, required=True, help="folder for validation.json")
-    va.add_argument("--train-per-object", type=int, metavar="N", help="(default 20, quick 4)")
-    va.add_argument("--test-per-object", type=int, metavar="N", help="(default 10, quick 2)")
+    va.add_argument(
+        "--train-per-object", type=positive_int, metavar="N", help="(default 20, quick 4)"
+    )
+    va.add_argument(
+        "--test-per-object", type=positive_int, metavar="N", help="(default 10, quick 2)"
+    )
     rows = add_verb(studies, "rows", _rows)
     _add_dataset(rows, "train", "dataset from texrel generate")
     rows.add_argument("--out", type=Path, required=True, help="report folder")
-    rows.add_argument("--rows", required=True, help="comma-separated, e.g. paper,combined,colour")
+    rows.add_argument(
+        "--rows",
+        type=choices_of("texrel.experiment", "CONFIGURATIONS"),
+        required=True,
+        help="comma-separated, e.g. paper,combined,colour",
+    )
     for study in (paper, va, rows):
         study.add_argument("--cache", type=Path, help="feature cache (default OUT/cache)")
     re_ = add_verb(studies, "realism", _realism)
@@ -479,13 +490,16 @@ def _parser() -> argparse.ArgumentParser:
     ro.add_argument("--out", type=Path, required=True, help="report folder")
     ro.add_argument(
         "--segmentation",
+        type=choices_of("texrel.defaults", "SEGMENTATIONS"),
         default=",".join(CLUTTER_SEGMENTATIONS),
         help=f"comma-separated methods of {','.join(SEGMENTATIONS)} "
         f"(default {','.join(CLUTTER_SEGMENTATIONS)})",
     )
     for study in (paper, va, rows, re_):
         study.add_argument("--quick", action="store_true", help="a small subset (tests, demo)")
-        study.add_argument("--jobs", type=int, default=1, help="feature extraction processes")
+        study.add_argument(
+            "--jobs", type=positive_int, default=1, help="feature extraction processes"
+        )
 
     for plugin in entry_points(group=VERB_PLUGINS):
         plugin.load()(verbs)

@@ -38,6 +38,12 @@ def select(
     """(scene_id, im_id) of the images kept: under ``lighting`` (any when
     None), of the ``objects`` ids only (any when None), at most
     ``per_object`` per scene, drawn with ``seed``."""
+    if per_object is not None and (not isinstance(per_object, int) or per_object < 1):
+        raise TexrelError(f"images per object must be an integer >= 1, got {per_object!r}")
+    if not isinstance(seed, int) or seed < 0:
+        raise TexrelError(f"seed must be an integer >= 0, got {seed!r}")
+    if objects is not None and not len(objects):
+        raise TexrelError("objects: an empty subset")
     rng = np.random.default_rng(seed)
     chosen = []
     for scene_id in dataset.scene_ids():
@@ -110,6 +116,8 @@ def extract_features(
     ``clouds``), and is counted in ``missed``: training skips it, evaluation
     counts it as a wrong answer.
     """
+    if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1:
+        raise TexrelError(f"jobs must be an integer >= 1, got {jobs!r}")
     chosen = select(dataset, lighting, per_object, seed, objects)
     t0 = time.perf_counter()
     jobs_ = [(dataset.root, dataset.split, settings, s, i, keep_clouds) for s, i in chosen]
