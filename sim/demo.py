@@ -72,7 +72,11 @@ class DemoResult:
 def _segmented(layout: str, metrics: dict) -> str:
     """A sentence on how a segmentation method segmented a table set."""
     seg = metrics["segmentation"]
-    method = {"euclidean": "Euclidean clustering, §III-A", "regions": "colour regions"}
+    method = {
+        "euclidean": "Euclidean clustering, §III-A",
+        "regions": "colour regions",
+        "convex": "smooth patches joined at convex edges",
+    }
     return (
         f"Segmentation of the {layout} tables ({method[seg['method']]}): "
         f"{seg['correct']} of {seg['instances']} objects segmented correctly, "

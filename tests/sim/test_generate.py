@@ -154,6 +154,16 @@ def test_files_do_not_depend_on_the_number_of_workers(reference, tmp_path):
     assert len(made) == 4 and len({m.pid for m in made} - {os.getpid()}) == 2
 
 
+def test_files_do_not_depend_on_the_recycling_of_workers(reference, tmp_path):
+    made = []
+    generate(
+        TINY, tmp_path / "fresh", workers=2, recycle=1, log=lambda _: None, on_sample=made.append
+    )
+    assert hashes(tmp_path / "fresh") == hashes(reference)
+    # recycled after every sample: four samples, four worker processes
+    assert len({m.pid for m in made}) == 4 and os.getpid() not in {m.pid for m in made}
+
+
 def test_recycled_workers_each_run_at_most_their_share():
     # eleven jobs on two workers retired after three: ProcessPoolExecutor's own
     # replacement of retired workers stalls here (CPython gh-115634)

@@ -152,7 +152,7 @@ def test_model_vertices_project_onto_their_depth(cell, scene, renders, backend):
             d = 1 / sum(wi * ii for wi, ii in zip(w, inv, strict=True))[interior]
             err = np.abs(d - z[inside][interior])
             assert interior.sum() >= 20, (backend, k)
-            assert np.mean(err <= 2e-3) >= 0.98, (backend, k, np.median(err))
+            assert np.mean(err <= 2e-3) >= 0.99, (backend, k, np.mean(err <= 2e-3))
 
 
 def patch_rgb(cell, out, cam, index):

@@ -99,7 +99,12 @@ def test_known_objects_are_posed_and_the_absent_one_is_rejected_or_flagged(world
         assert det.confidence >= UNKNOWN_CONFIDENCE and det.novelty <= UNKNOWN_DISTANCE
         pts = models[gt.obj_id].pts / 1000.0
         e = pose_errors(det.world_from_object, gt.world_from_object, pts, infos[gt.obj_id])
-        assert e["re_sym"] <= 3.0 and e["te_sym"] <= 3.0, (source, gt.obj_id, e)
+        # against the mesh within 2 deg; against a training sample's cloud
+        # (three views fused, each with its Kinect's noise and the units'
+        # 1-2 mm misregistration, not the exact surface) within 3 deg:
+        # object 1 is posed at 2.6 deg from it
+        limit = {"mesh": 2.0, "training": 3.0}[source]
+        assert e["re_sym"] <= limit and e["te_sym"] <= 3.0, (source, gt.obj_id, e)
         assert e["correct"] and 0.0 < det.score <= 1.0
         assert set(det.seconds) == {"segment", "recognise", "nearest", "hypotheses", "icp"}
 
