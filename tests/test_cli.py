@@ -91,16 +91,18 @@ def test_objects_list_shows_the_hundred_objects(capsys):
     assert out[-1] == "100 objects" and len(out) == 102
     assert main(["objects", "list", "--objects", str(OBJECTS), "--json"]) == 0
     rows = json.loads(capsys.readouterr().out)
-    assert len(rows) == 100 and set(rows[0]) == {
-        "id",
-        "name",
-        "source",
-        "size_mm",
-        "diameter_mm",
-        "colour",
-        "textured",
-        "symmetry",
-    }
+    # the rows are the file's objects, in its order, read here with tomllib
+    import tomllib
+
+    declared = tomllib.loads(OBJECTS.read_text())["objects"]
+    assert [r["id"] for r in rows] == [o["id"] for o in declared] == list(range(1, 101))
+    assert [r["name"] for r in rows] == [o["name"] for o in declared]
+    red = rows[0]  # the red block: a box of 80 x 60 x 40 mm, its colour as written
+    assert red["size_mm"] == pytest.approx([80, 60, 40], abs=0.01)
+    assert red["diameter_mm"] == pytest.approx(np.linalg.norm([80, 60, 40]), abs=0.01)
+    assert red["colour"] == "#b8262b" and red["symmetry"] == "discrete"
+    for r in rows:  # a diameter spans the largest extent and at most the box diagonal
+        assert max(r["size_mm"]) - 0.01 <= r["diameter_mm"] <= np.linalg.norm(r["size_mm"]) + 0.01
 
 
 def test_objects_list_bad_file_exits_2(tmp_path):
@@ -321,8 +323,26 @@ def test_train_evaluate_recognize(tmp_path, capsys):
         == 0
     )
     scores = json.loads(results.read_text())
-    assert scores["samples"] == 4 and 0.0 <= scores["accuracy"] <= 1.0
-    assert np.array(scores["confusion"]).sum() == 4
+    # the accuracy is the trace mean of the row-normalised confusion matrix
+    # (paper §IV), and the matrix counts the model's own answers on the
+    # bright samples, recomputed here through the library
+    from texrel.dataset import BopDataset
+    from texrel.recognize import load_model
+    from texrel.training import extract_features
+
+    trained = load_model(model)
+    feats = extract_features(BopDataset(data, "train"), trained.settings, {"bright"})
+    found = ~np.isnan(feats["X"]).any(axis=1)
+    answers = np.zeros(len(found), int)  # 0: no object found
+    answers[found] = trained.classes[np.argmax(trained.votes(feats["X"][found]), axis=1)]
+    labels = [int(c) for c in scores["labels"]]
+    expected = np.zeros((len(labels), len(labels)), int)
+    for truth, answer in zip(feats["y"], answers, strict=True):
+        expected[labels.index(int(truth)), labels.index(int(answer))] += 1
+    assert scores["samples"] == 4 and np.array(scores["confusion"]).tolist() == expected.tolist()
+    rows = expected.sum(axis=1)
+    per_class = np.diag(expected)[rows > 0] / rows[rows > 0]
+    assert scores["accuracy"] == pytest.approx(per_class.mean())
     capsys.readouterr()
     assert (
         main(
@@ -341,7 +361,16 @@ def test_train_evaluate_recognize(tmp_path, capsys):
         == 0
     )
     out = capsys.readouterr().out
-    assert out.startswith(("object ", "unknown"))  # four samples train no real forest
+    # the line says what the library answers for that capture
+    answer = trained.recognise(BopDataset(data, "train").read(4, 0).capture)
+    if answer.obj_id is None:
+        assert out == f"unknown (confidence {answer.confidence:.2f})\n"
+    else:
+        cands = ", ".join(f"{o} ({c:.2f})" for o, c in answer.candidates)
+        assert (
+            out
+            == f"object {answer.obj_id} confidence {answer.confidence:.2f}; candidates: {cands}\n"
+        )
     tables, posed = tmp_path / "t", tmp_path / "p"
     args = ["--objects-subset", "1,4", "--per-table", "2-2", "--seed", "3"]
     assert main(["generate-tables", "--tables", "1", "--out", str(tables), *args]) == 0

@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 from scipy import ndimage
 
+import sim.render.mitsuba as mitsuba
 from sim.config import LightSpec
 from sim.objects import build_mesh
 from sim.render import RenderScene, SceneObject
@@ -28,8 +29,6 @@ from sim.textures import hex_to_rgb
 from texrel.camera import Camera
 from texrel.colour import srgb_to_linear
 from texrel.errors import TexrelError
-
-mitsuba = pytest.importorskip("sim.render.mitsuba")
 
 FOCAL, WIDTH, HEIGHT = 400.0, 160, 120
 CAMERA = "kinect1"  # a camera of the cell, so its sensitivities are the cell's

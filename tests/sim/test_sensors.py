@@ -7,7 +7,7 @@ import pytest
 from sim.calibration import DepthDistortion, depth_distortion, units
 from sim.cell import sense, workspace
 from sim.config import load_cell
-from sim.defaults import DISPARITY_STEP, IR_DETECTION, IR_FOCAL, VIBRATION_CONTRAST
+from sim.defaults import DISPARITY_STEP, IR_DETECTION, IR_FOCAL
 from sim.objects import ObjectSpec
 from sim.placement import Placer, place_table
 from sim.render import RenderScene, SceneObject, create_renderer
@@ -314,7 +314,6 @@ def test_three_vibrating_units_cut_the_interference_error_by_82_percent(cell, cl
 
     cut = 1.0 - error(shaken) / error(still)
     assert cut == pytest.approx(0.82, abs=0.05)
-    assert VIBRATION_CONTRAST == pytest.approx(0.18)
 
 
 def _table_height(cell, view, world_box) -> float:

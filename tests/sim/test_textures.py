@@ -157,7 +157,8 @@ def test_raycast_shades_the_finish_where_the_rays_hit(cell, model):
 
 @pytest.mark.parametrize("model", ["spectral", "rgb"])
 def test_mitsuba_renders_the_same_finish(cell, model):
-    mitsuba = pytest.importorskip("sim.render.mitsuba")
+    import sim.render.mitsuba as mitsuba
+
     dark = LightSpec("point", (0.0, 0.0, 1.5), 0.0, "A", 0.0)
     cam = down_camera()
     ratio = []

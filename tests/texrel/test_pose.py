@@ -12,6 +12,7 @@ from sim.objects import ObjectSet, export_models, load_objects
 from sim.placement import Placer
 from sim.render import create_renderer
 from texrel.bop import read_json, read_model_ply
+from texrel.camera import transform_points
 from texrel.classifier import TexletForest
 from texrel.clouds import References
 from texrel.defaults import (
@@ -95,8 +96,19 @@ def test_known_objects_are_posed_and_the_absent_one_is_rejected_or_flagged(world
             assert not det.known
             continue
         assert det.obj_id == gt.obj_id and det.verified
-        # three training rests need not hold the table's: only the signature is held here
         assert det.confidence >= UNKNOWN_CONFIDENCE and det.novelty <= UNKNOWN_DISTANCE
+        # the open-set height check, against the ground truth: the object's
+        # true top on the table against its training samples' true tops
+        pts = models[gt.obj_id].pts / 1000.0
+        top = transform_points(gt.world_from_object, pts)[:, 2].max()
+        tops = [transform_points(T, pts)[:, 2].max() for T in refs.poses[refs.obj_ids == gt.obj_id]]
+        nearest = min(abs(top - t) for t in tops)
+        if det.height_error is None:  # its foot unseen: not held against its height
+            assert det.known, det
+        elif nearest <= UNKNOWN_HEIGHT / 2:  # a rest the training saw: kept
+            assert det.height_error <= UNKNOWN_HEIGHT and det.known, (gt.obj_id, nearest, det)
+        elif nearest >= 2 * UNKNOWN_HEIGHT:  # a rest it never saw: flagged by its height
+            assert det.height_error > UNKNOWN_HEIGHT and not det.known, (gt.obj_id, nearest, det)
         pts = models[gt.obj_id].pts / 1000.0
         e = pose_errors(det.world_from_object, gt.world_from_object, pts, infos[gt.obj_id])
         # against the mesh within 2 deg; against a training sample's cloud
