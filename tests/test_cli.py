@@ -399,6 +399,9 @@ def test_train_evaluate_recognize(tmp_path, capsys):
             "0"
         ]
     )
+    # results.csv holds the clusters the open-set rule keeps, and no other
+    assert metrics["false_clusters"] == 0
+    assert len(lines) - 1 == sum(i["clustered"] and i["known"] for i in instances)
     for i in instances:  # the smallest visible fraction over the Kinects, BOP's scene_gt_info
         want = min(v[i["instance"] - 1]["visib_fract"] for v in info.values())
         assert i["visib_fract"] == pytest.approx(want) and i["trained"]

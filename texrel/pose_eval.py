@@ -12,14 +12,18 @@ ground-truth instance of a trained object, missed or misrecognised ones as
 failures; unlike BOP's evaluation, which keeps only instances with a visible
 fraction of at least 0.1, an instance the frame camera cannot see counts
 too (its VSD is 1 whatever the pose). Objects absent from the model's classes count towards the
-rejection rate: the share of them reported unknown.
+rejection rate: the share of them reported unknown. A cluster the open-set
+rule flags (:attr:`texrel.pose.Detection.known` false) is not reported: it
+has no row in ``results.csv`` and no pose is scored for it (its instance
+counts as a failure), while ``instances.json`` keeps what the rule weighed.
 
 Outputs: ``results.csv`` (BOP results: ``scene_id,im_id,obj_id,score,R,t,
 time``, pose in the frame of one sensor, by default the dataset's first
 RGBD sensor in name order (:meth:`~texrel.dataset.BopDataset.rgbd_sensors`),
 t in mm, R row-major, time in seconds per image), ``metrics.json`` and
 ``overlays/*.png`` (the sensor's colour image, the aligned models in
-purple, the ground truth outlined in green, unknown clusters outlined in red)
+purple, the ground truth outlined in green, unknown and flagged clusters
+outlined in red)
 and ``instances.json``: per ground-truth instance its object, whether it was
 trained, the lighting, its smallest ``visib_fract`` over the RGBD sensors
 (BOP's ``scene_gt_info``), whether one cluster holds it (``segmented``: more
@@ -200,7 +204,7 @@ def run(
                     "height_error": det.height_error,
                     "seconds": det.seconds,
                 }
-                if det.world_from_object is not None:
+                if det.world_from_object is not None and det.known:  # reported
                     T = invert_pose(camera.world_from_camera) @ det.world_from_object
                     rows.append(
                         PoseRow(
@@ -221,7 +225,7 @@ def run(
                         info = infos[det.obj_id]
                         rec["errors"] = pose_errors(*args, mesh(det.obj_id).pts / 1000.0, info)
                         rec["bop"] = bop_errors(*args, mesh(det.obj_id), info, view)
-                elif det.obj_id is None and frame in det.cluster.masks:
+                elif frame in det.cluster.masks:  # unknown or flagged
                     outlines.append((det.cluster.masks[frame], _RED))
                 records.append(rec)
             mine = {r["instance"]: r for r in records[len(records) - len(owners) :]}
