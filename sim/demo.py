@@ -53,20 +53,30 @@ class DemoResult:
     seconds: float
 
     def summary(self) -> list[str]:
-        """A line each: held-out recognition, pose recall, that of each clutter table, time."""
-        recall = self.pose["pose"].get("recall", 0)
+        """A line each: held-out recognition, pose recall on the separated
+        tables and on each clutter table, time."""
         return [
             f"recognition accuracy {100 * self.scores['accuracy']:.1f} % "
             f"(held-out {self.held_out} light)",
-            f"pose recall {100 * recall:.1f} % at 0.1 d ({self.pose['clusters']} clusters)",
+            f"separated tables: {_recall(self.pose)}",
             *(
-                f"{layout} table, {method} segmentation: pose recall "
-                f"{100 * m['pose'].get('recall', 0):.1f} % at 0.1 d ({m['clusters']} clusters)"
+                f"{layout} table, {method} segmentation: {_recall(m)}"
                 for layout, by_method in self.clutter.items()
                 for method, m in by_method.items()
             ),
             f"time {self.seconds:.0f} s",
         ]
+
+
+def _recall(metrics: dict) -> str:
+    """ADD(-S) recall at 0.1 d over every trained instance on the tables, and
+    among the clusters recognised right (``pose.count`` of them)."""
+    overall, right = metrics["recall_over_all_instances"], metrics["pose"]
+    return (
+        f"ADD(-S) recall {100 * (overall or 0):.1f} % at 0.1 d of {metrics['trained_instances']} "
+        f"trained instances ({100 * right.get('recall', 0):.1f} % of the "
+        f"{right['count']} recognised right)"
+    )
 
 
 def _segmented(layout: str, metrics: dict) -> str:
@@ -96,10 +106,9 @@ def _own_runs(result: DemoResult, out: Path) -> list[str]:
         f"{100 * scores['top_k_accuracy']:.1f} %).",
         "",
         f"Pose on {pose['images']} tables ({pose['clusters']} clusters): recognition "
-        f"{100 * (pose['recognition_accuracy'] or 0):.1f} %, ADD(-S) recall at 0.1 d "
-        f"{100 * p.get('recall', 0):.1f} %, "
+        f"{100 * (pose['recognition_accuracy'] or 0):.1f} %, {_recall(pose)}, "
         f"median rotation error {p.get('median_re_sym', 0):.2f}°, "
-        f"median translation error {p.get('median_te_sym', 0):.2f} mm "
+        f"median translation error {p.get('median_te_sym', 0):.2f} mm among those "
         "(symmetry-aware; all figures in `pose/metrics.json`).",
         "",
     ]
@@ -108,12 +117,11 @@ def _own_runs(result: DemoResult, out: Path) -> list[str]:
     lines += [_segmented("separated", pose), ""]
     for layout, by_method in result.clutter.items():
         for method, metrics in by_method.items():
-            q, right = metrics["pose"], metrics["recognition_accuracy"] or 0
+            right = metrics["recognition_accuracy"] or 0
             folder = f"pose-{layout}-{method}"
             lines += [
                 f"The {layout} table, {method} segmentation: recognition {100 * right:.1f} %, "
-                f"ADD(-S) recall at 0.1 d {100 * q.get('recall', 0):.1f} % "
-                f"(`{folder}/metrics.json`). {_segmented(layout, metrics)}",
+                f"{_recall(metrics)} (`{folder}/metrics.json`). {_segmented(layout, metrics)}",
                 "",
             ]
             for png in sorted((out / folder / "overlays").glob("*.png")):

@@ -395,6 +395,7 @@ def _metrics(
         "absent_clusters": len(absent),
         "pose": summarise(errors),
         "instances": len(targets),
+        "trained_instances": len(trained),
         **bop_scores([e for o, e in targets if o in known], width),
         "recall_over_all_instances": (
             sum(e["correct"] for e in errors) / len(trained) if trained else None

@@ -14,3 +14,16 @@ def test_every_segmentation_method_has_its_sentence(method):
     assert sentence.endswith(
         "3 of 4 objects segmented correctly, 5 clusters, 1 merged, 0 split objects."
     )
+
+
+def test_pose_recall_is_over_every_trained_instance_and_labels_the_conditional_one():
+    from sim.demo import _recall
+
+    metrics = {
+        "recall_over_all_instances": 0.5,
+        "trained_instances": 8,
+        "pose": {"count": 5, "recall": 0.8},
+    }
+    assert _recall(metrics) == (
+        "ADD(-S) recall 50.0 % at 0.1 d of 8 trained instances (80.0 % of the 5 recognised right)"
+    )
