@@ -9,7 +9,7 @@ are taken from a finished report: its stages after ``features`` (forest
 fitting and prediction, signatures from the cached counts). The sum is a
 floor: segmentation, texlets, calibration and relation counts come on top.
 
-The baseline is the issue's target for the cold experiment (900 s, 15 min); the
+The baseline is the target for the cold experiment (900 s, 15 min); the
 ratio says how far the floor alone is from it.
 
 Without ``--data`` a small set is generated (objects 1-6, 12 samples over the

@@ -4,9 +4,9 @@ Runs the command twice on one dataset: first into an empty report folder
 (cold: every texlet and relation count is computed), then again into the
 same folder (warm: the features come from its cache). The baseline is one
 pass reading every sample's Kinect and stereo images from disk in the same
-process, the least a cold run must do. Target (issue: the paper's
-experiments): <= 20 minutes from cold features on the full benchmark
-(100 objects x 30 samples), with ``--jobs 2``.
+process, the least a cold run must do. Target: <= 15 minutes (900 s) from
+cold features on the full benchmark (100 objects x 30 samples), with
+``--jobs 2``.
 
 Without ``--data`` a small set is generated (objects 1-6, 12 samples over the
 three presets) and the experiments run with ``--quick``.
@@ -66,7 +66,7 @@ def main():
                 "read_all_samples_s": round(read, 1),
                 "cold_over_read": round(cold / read, 2),
                 "warm_over_cold": round(warm / cold, 3),
-                "target_cold_s": 1200,
+                "target_cold_s": 900,
             }
         )
     )

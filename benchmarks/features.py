@@ -9,7 +9,7 @@ the pairwise kernel binning every histogram of the signature, colour ones
 included, over every pair (the path the sorted colour counting replaced),
 in the same run. Capture to label is also timed whole, as a user calls it:
 ``describe`` (undistortion, segmentation, texlets, calibration, signature)
-and the forest's vote. Targets (issue: speed and scale): <= 60 ms per 3-view
+and the forest's vote. Targets: <= 60 ms per 3-view
 object, capture to label; >= 100 million relation pairs per second on one
 core. A texlet-free pass over the same samples (reading them) is the
 baseline of the per-object time.

@@ -2,7 +2,7 @@
 
 Samples per second with 1 and 2 workers (three Kinects and three stereo
 pairs, raycast backend, every file written), and the peak resident memory of
-the generating process. Target (issue: dataset generation): >= 2 samples/s
+the generating process. Target: >= 2 samples/s
 with 2 workers, so that the paper-size set (100 objects x 30 samples) takes
 <= 25 minutes. The 1-worker run is the baseline of the speed-up; it runs in
 this process, on texrel's default library threads as the CLI does.

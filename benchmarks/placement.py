@@ -1,6 +1,6 @@
 """Physics placement speed on the default cell and object set; prints JSON figures.
 
-Targets (issue: physics placement): one object <= 50 ms median, a 6-object
+Targets: one object <= 50 ms median, a 6-object
 table <= 300 ms median. The baseline in the same process is one simulated
 second of a lone box in a reset pybullet world, the floor any placement pays.
 """

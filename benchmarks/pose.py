@@ -4,7 +4,7 @@ For every table of a dataset and both model sources: seconds per object of
 each stage of ``texrel.pose.estimate`` (segmentation and texlets shared out
 over the table's clusters, recognition, nearest training sample, hypotheses
 (RANSAC and the resting turns), ICP), their median and p95, and the median
-total. Target (issue: speed and scale): median <= 100 ms per object (the
+total. Target: median <= 100 ms per object (the
 paper: < 500 ms). Reading the tables from disk is the baseline.
 
 Without ``--data`` and ``--model`` a small set is generated and trained on

@@ -1,10 +1,9 @@
 """Render speed of one 640x480 view of a 5-object scene, per backend; prints JSON.
 
-Targets (issue: rendering): raycast at least 4x faster than pybullet's
+Targets: raycast at least 4x faster than pybullet's
 TinyRenderer per view with shading and shadows; the three RGBD views of a
 capture in <= 150 ms with raycast. pybullet, rendered in the same process
-on the same scene, is the baseline of the ratio. Spectral colour (issue:
-spectral colour): a raycast view in the spectral model takes at most 1.2x
+on the same scene, is the baseline of the ratio. Spectral colour: a raycast view in the spectral model takes at most 1.2x
 one in the RGB model, the same scene rendered in the same run.
 """
 

@@ -6,8 +6,7 @@ visibility and interference for the Kinects, Kinect depth, and the colour
 response of all nine. It is timed with every effect of the cell on
 (calibration error, structured light, IR dropout, exposure limit, Bayer,
 lens) and with every effect off, in the same process, on the same scene.
-Targets: all on at most 1.3x all off (issue: sensor realism); a capture
-within 0.5 s (issue: speed).
+Targets: all on at most 1.3x all off; a capture within 0.5 s.
 """
 
 import dataclasses

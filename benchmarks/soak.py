@@ -5,7 +5,7 @@ Makes single-object samples of objects 1-100, ``--per-object`` each over the
 samples, the paper's protocol at 12 instead of 30 samples per object), with
 two workers recycled after ``--recycle`` samples, and records every
 sample's worker peak resident set (``ru_maxrss``, the process's peak so
-far). Target (issue: speed and scale): the peak RSS of the last 100 samples
+far). Target: the peak RSS of the last 100 samples
 within 10 % of that of the first 100 in the same run, i.e. flat memory.
 Also prints the rate (samples/s). ``--out`` keeps the dataset (e.g. to time
 ``texrel experiment paper`` on it).

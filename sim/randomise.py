@@ -1,6 +1,6 @@
 """Randomised conditions (``--randomise``): light, table and head poses drawn per sample.
 
-For training sets and robustness tests (issue: randomised conditions) each
+For training sets and robustness tests each
 sample of a dataset can be taken under conditions drawn from ranges in the
 cell file's ``[randomise]`` section (:class:`RandomiseSpec`, defaults in
 :data:`sim.defaults.RANDOMISE`): every light of the sample's preset moved
