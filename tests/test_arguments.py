@@ -84,6 +84,11 @@ CASES = [
         "--segmentation",
         ["regions,nonsense", ",", "convex,convex"],
     ),
+    (
+        ["experiment", "open-set", "--dev", "DATA", "--test", "M", "--model", "M", "--out", OUT],
+        "--segmentation",
+        ["kmeans", ","],
+    ),
     (["render", "--object", "1", "--out", OUT], "--seed", ["-1"]),
     (["render", "--object", "1", "--out", OUT], "--backend", ["povray"]),
     (["render", "--out", OUT], "--object", ["0", "-5"]),

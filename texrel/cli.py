@@ -276,6 +276,25 @@ def _realism(args) -> int:
     return 0
 
 
+def _open_set(args) -> int:
+    """choose the open-set rule's values on dev tables and report them on test
+    tables (the grid of texrel.defaults.OPEN_SET_GRID; writes OUT/open_set.json
+    and OUT/open_set.md, and each set's robustness runs under OUT/dev, OUT/test)"""
+    from texrel.open_set import run
+    from texrel.recognize import load_model
+
+    model = load_model(args.model)
+    log = lambda line: print(line, file=sys.stderr)  # noqa: E731
+    result = run(args.dev, args.test, model, args.out, args.segmentation, log)
+    test = result["test_chosen"]
+    print(
+        f"chosen {result['chosen']}: test distractors flagged "
+        f"{100 * (test['distractors']['share'] or 0):.1f} %, right answers flagged "
+        f"{100 * (test['right']['share'] or 0):.1f} %: {args.out / 'open_set.md'}"
+    )
+    return 0
+
+
 def _robustness(args) -> int:
     """segmentation, recognition, rejection and pose under clutter: every
     table of DATA (a dataset of tables or a folder of them, one group each,
@@ -488,13 +507,19 @@ def _parser() -> argparse.ArgumentParser:
     ro.add_argument("--data", type=Path, required=True, help="tables, or a folder of table sets")
     ro.add_argument("--model", type=Path, required=True, help="model from texrel train")
     ro.add_argument("--out", type=Path, required=True, help="report folder")
-    ro.add_argument(
-        "--segmentation",
-        type=choices_of("texrel.defaults", "SEGMENTATIONS"),
-        default=",".join(CLUTTER_SEGMENTATIONS),
-        help=f"comma-separated methods of {','.join(SEGMENTATIONS)} "
-        f"(default {','.join(CLUTTER_SEGMENTATIONS)})",
-    )
+    os_ = add_verb(studies, "open-set", _open_set)
+    os_.add_argument("--dev", type=Path, required=True, help="tables the values are chosen on")
+    os_.add_argument("--test", type=Path, required=True, help="tables of another seed, reported")
+    os_.add_argument("--model", type=Path, required=True, help="model from texrel train")
+    os_.add_argument("--out", type=Path, required=True, help="report folder")
+    for clutter in (ro, os_):
+        clutter.add_argument(
+            "--segmentation",
+            type=choices_of("texrel.defaults", "SEGMENTATIONS"),
+            default=",".join(CLUTTER_SEGMENTATIONS),
+            help=f"comma-separated methods of {','.join(SEGMENTATIONS)} "
+            f"(default {','.join(CLUTTER_SEGMENTATIONS)})",
+        )
     for study in (paper, va, rows, re_):
         study.add_argument("--quick", action="store_true", help="a small subset (tests, demo)")
         study.add_argument(

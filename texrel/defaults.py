@@ -31,6 +31,8 @@ __all__ = [
     "GRID_STEP",
     "NORMAL_JUMP",
     "NORMAL_STEP",
+    "OPEN_SET_GRID",
+    "OPEN_SET_RIGHT_FLAGGED",
     "PART_SEGMENTATION",
     "PCD_INTRINSICS_TOLERANCE",
     "PCD_TABLE_SHARE",
@@ -171,6 +173,16 @@ UNKNOWN_DISTANCE = 2.0
 UNKNOWN_HEIGHT = 0.008  # m
 UNKNOWN_SUPPORT = 0.016  # m, twice the table clearance
 TOP_PERCENTILE = 98.0
+# `texrel experiment open-set`: the grid its dev tables are searched over
+# (vote share, novelty, height error in m or None for no height check) and
+# its criterion: the values flagging the most distractors while flagging at
+# most this share of the trained objects recognised right
+OPEN_SET_GRID = (
+    (0.3, 0.4, 0.5, 0.6, 0.7),
+    (0.75, 1.0, 1.5, 2.0, 2.5, 3.0),
+    (0.004, 0.006, 0.008, 0.010, 0.015, None),
+)
+OPEN_SET_RIGHT_FLAGGED = 0.02
 
 # Segmentation (§III-A)
 SEGMENT_STRIDE = 16  # the table plane is fitted to every 16th point of the fused cloud

@@ -75,7 +75,17 @@ from texrel.recognize import Model, signature, table_objects
 from texrel.segmentation import Cluster
 from texrel.texlets import Texlets
 
-__all__ = ["SOURCES", "STAGES", "Detection", "align", "estimate", "height_error", "mesh_cloud"]
+__all__ = [
+    "OPEN_SET_RULE",
+    "SOURCES",
+    "STAGES",
+    "Detection",
+    "align",
+    "estimate",
+    "height_error",
+    "mesh_cloud",
+    "passes_open_set",
+]
 
 SOURCES = ("training", "mesh")
 STAGES = ("segment", "recognise", "nearest", "hypotheses", "icp")
@@ -125,12 +135,37 @@ class Detection:
     @property
     def known(self) -> bool:
         """Recognised confidently, near a training signature, as tall as trained."""
-        return (
-            self.obj_id is not None
-            and self.confidence >= UNKNOWN_CONFIDENCE
-            and self.novelty <= UNKNOWN_DISTANCE
-            and (self.height_error is None or self.height_error <= UNKNOWN_HEIGHT)
+        return self.obj_id is not None and passes_open_set(
+            self.confidence, self.novelty, self.height_error
         )
+
+
+OPEN_SET_RULE = (UNKNOWN_CONFIDENCE, UNKNOWN_DISTANCE, UNKNOWN_HEIGHT)
+
+
+def passes_open_set(confidence, novelty, height_error, rule=OPEN_SET_RULE) -> bool:
+    """The open-set rule on one recognised cluster's cues.
+
+    Parameters
+    ----------
+    confidence : float
+        Its vote share.
+    novelty : float or None
+        L1 distance to the recognised object's nearest training signature
+        (None or inf: not recognised).
+    height_error : float or None
+        Its top's distance (m) to the nearest trained top (None: not judged).
+    rule : (float, float, float or None)
+        Least vote share, largest novelty, largest height error (None: no
+        height check).
+    """
+    least, farthest, tallest = rule
+    return (
+        novelty is not None
+        and confidence >= least
+        and novelty <= farthest
+        and (tallest is None or height_error is None or height_error <= tallest)
+    )
 
 
 def height_error(cloud: Texlets | None, refs: References, obj_id: int | None) -> float | None:
