@@ -50,7 +50,8 @@ def wilson(k: int, n: int) -> tuple[float, float]:
     p = k / n
     centre = (p + _Z**2 / (2 * n)) / (1 + _Z**2 / n)
     half = _Z * np.sqrt(p * (1 - p) / n + _Z**2 / (4 * n * n)) / (1 + _Z**2 / n)
-    return float(centre - half), float(centre + half)
+    # within [0, 1]: at k = 0 or n the bound is exact, rounding aside
+    return max(0.0, float(centre - half)), min(1.0, float(centre + half))
 
 
 def share(flags) -> dict:

@@ -10,6 +10,8 @@ def test_wilson_interval_matches_the_published_examples():
     assert wilson(81, 263) == pytest.approx((0.2553, 0.3662), abs=1e-4)
     assert wilson(15, 148) == pytest.approx((0.0624, 0.1605), abs=1e-4)
     assert wilson(0, 20) == pytest.approx((0.0, 0.1611), abs=1e-4)
+    # the bounds at no and at every success are 0 and 1 exactly (never -0 in a report)
+    assert wilson(0, 72)[0] == 0.0 and str(wilson(0, 72)[0]) == "0.0" and wilson(9, 9)[1] == 1.0
 
 
 def test_share_counts_and_brackets_its_estimate():
