@@ -105,7 +105,9 @@ class Baseline:
     def __init__(self, request: pytest.FixtureRequest):
         self._request = request
 
-    def figures(self, values: dict, tolerances=None, default_tolerance=None, basename=None):
+    def figures(
+        self, values: dict, tolerances=None, default_tolerance=None, basename=None, floors=None
+    ):
         """Compare figures (name -> number) with their baseline (``num_regression``).
 
         Parameters
@@ -116,8 +118,24 @@ class Baseline:
             For the figures without their own (default rtol 1e-6).
         basename : str, optional
             File name of the baseline (default the test's name).
+        floors : dict of name -> (">=" or "<=", limit), optional
+            What the figures must reach against the ground truth whatever the
+            baseline holds (the test's own limits): a figure beyond its floor
+            fails the test, and is neither compared nor stored, so that
+            ``--force-regen`` cannot record it.
         """
         __tracebackhide__ = True
+        broken = []
+        for name, (op, limit) in (floors or {}).items():
+            if op not in (">=", "<="):
+                raise ValueError(f"floor of {name!r}: use '>=' or '<=', got {op!r}")
+            value = float(values[name])
+            if not (value >= limit if op == ">=" else value <= limit):
+                broken.append(f"{name} = {value:g}, needs {op} {limit:g}")
+        if broken:
+            raise AssertionError(
+                "figures break their ground-truth floors (not stored): " + "; ".join(broken)
+            )
         check = self._request.getfixturevalue("num_regression")
         data = {k: np.atleast_1d(np.asarray(v, np.float64)) for k, v in values.items()}
         check.check(

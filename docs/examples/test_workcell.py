@@ -59,5 +59,15 @@ def test_figures_and_render_hold_their_baseline(workcell, model, texrel_baseline
     # stage times depend on the machine and its load: only a tenfold slowdown fails
     times = {k: {"rtol": 9.0, "atol": 0.25} for k in values if k.startswith("seconds_")}
     errors = {"median_re_deg": {"atol": 1.0}, "median_te_mm": {"atol": 1.0}, "ar": {"atol": 0.05}}
-    texrel_baseline.figures(values, tolerances=times | errors, default_tolerance={"atol": 1e-9})
+    # the example's own limits, against the ground truth: a baseline that
+    # breaks them is refused, whatever --force-regen asks
+    floors = {
+        "recognised": (">=", 1.0),  # test_every_part_on_a_scenario_table_is_recognised
+        "add_s_recall": (">=", 1.0),  # test_every_part_is_posed_within_a_tenth_of_its_diameter
+        "median_re_deg": ("<=", 10.0),  # the gear's limits, for the median part
+        "median_te_mm": ("<=", 10.0),
+    }
+    texrel_baseline.figures(
+        values, tolerances=times | errors, default_tolerance={"atol": 1e-9}, floors=floors
+    )
     texrel_baseline.render(table.capture.view("kinect1").rgb, max_difference=0.5)

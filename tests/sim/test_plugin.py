@@ -64,6 +64,36 @@ def test_baselines_not_reached_fail_naming_what_was_expected_and_found(pytester)
     pytester.runpytest_subprocess().assert_outcomes(passed=2)
 
 
+FLOORS = """
+def test_posed(texrel_baseline):
+    texrel_baseline.figures(
+        {"add_s_recall": RECALL, "median_re_deg": 2.0},
+        floors={"add_s_recall": (">=", 1.0), "median_re_deg": ("<=", 10.0)},
+    )
+"""
+
+
+def test_a_baseline_beyond_its_floor_fails_and_is_not_stored(pytester):
+    # a pose that breaks the test's own limit fails whatever the baseline
+    # holds, and --force-regen does not record it
+    stored = pytester.path / "test_texrel_floors" / "test_posed.csv"
+    pytester.makepyfile(test_texrel_floors=FLOORS.replace("RECALL", "0.5"))
+    for flags in ((), ("--force-regen",)):
+        result = pytester.runpytest_subprocess(*flags)
+        result.assert_outcomes(failed=1)
+        result.stdout.fnmatch_lines(
+            [
+                "*figures break their ground-truth floors (not stored): add_s_recall = 0.5, needs >= 1*"
+            ]
+        )
+        assert not stored.exists()
+    # within its floors it is stored (the first run fails as any new baseline does), then held
+    pytester.makepyfile(test_texrel_floors=FLOORS.replace("RECALL", "1.0"))
+    pytester.runpytest_subprocess().assert_outcomes(failed=1)
+    assert stored.read_text() == ",add_s_recall,median_re_deg\n0,1,2\n"
+    pytester.runpytest_subprocess().assert_outcomes(passed=1)
+
+
 CELL = """
 def test_cell(workcell):
     print("CELL", workcell.scene)
