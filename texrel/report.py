@@ -215,9 +215,11 @@ def _config_row(r: Row) -> str:
     """A markdown row of one configuration (see :class:`texrel.results.Row`)."""
     departs = "; ".join(r.departures) or "— (the paper's configuration)"
     diff = "" if r.paper is None else f"{100 * r.mean - r.paper:+.1f}"
+    above = " ✗ exceeded" if r.mean > r.ceiling else ""
     return (
         f"| {r.name} | {departs} | {100 * r.mean:.1f} ± {100 * r.std:.1f} % | {r.paper} % "
-        f"| {diff} | {100 * r.ceiling:.0f} % | {r.runs} | {r.n_no_object} / {r.n_train_no_object} |"
+        f"| {diff} | {100 * r.ceiling:.0f} %{above} | {r.runs} "
+        f"| {r.n_no_object} / {r.n_train_no_object} |"
     )
 
 
@@ -358,7 +360,12 @@ def _rows_table(rows: list[Row]) -> list[str]:
         "the best accuracy a signature can reach when objects that share every cue it "
         "sees cannot be told apart (shape from the dataset's models; colour from them "
         "and, for objects of one model colour, as the first Kinect saw them under the "
-        "held-out preset, mean over the presets).",
+        "held-out preset, mean over the presets). A row above its ceiling (✗ exceeded) "
+        "tells apart objects the ceiling counts as one: it sees more than the cues "
+        "the ceiling counts. Where that comes from is not traced yet; candidates are "
+        "the Kinect's holes, which follow each surface's near-infrared reflectance "
+        "(a material cue in the geometry), and the declared metamer pairs, which "
+        "differ in the images under the presets they are not matched for.",
         "",
         "| configuration | departs from the paper | ours | paper | difference | cue ceiling | runs "
         "| no object (test / train) |",

@@ -83,7 +83,8 @@ def test_a_baseline_beyond_its_floor_fails_and_is_not_stored(pytester):
         result.assert_outcomes(failed=1)
         result.stdout.fnmatch_lines(
             [
-                "*figures break their ground-truth floors (not stored): add_s_recall = 0.5, needs >= 1*"
+                "*figures break their ground-truth floors (not stored): "
+                "add_s_recall = 0.5, needs >= 1*"
             ]
         )
         assert not stored.exists()

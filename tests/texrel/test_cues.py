@@ -131,3 +131,28 @@ def test_colour_keys_compare_each_colours_share_of_the_surface():
     assert keys[1] == keys[3] != keys[2]
     # shares in 2 % steps: black is 2 x 80 x 60 of 20 800 mm² on the first
     assert dict(keys[1])[(34, 34, 34)] == round(9600 / 20800 / 0.02)
+
+
+def test_a_row_above_its_ceiling_is_flagged_in_the_report():
+    import dataclasses
+
+    from texrel.report import _config_row
+    from texrel.results import Row
+
+    fields = {f.name: None for f in dataclasses.fields(Row)}
+    base = fields | {
+        "key": "shape",
+        "name": "shape only",
+        "departures": ["shape relations only"],
+        "runs": 15,
+        "mean": 0.615,
+        "std": 0.02,
+        "n_no_object": 0,
+        "n_train_no_object": 0,
+        "ceiling": 0.60,
+        "paper": None,
+    }
+    above = _config_row(Row(**base))
+    assert "| 60 % ✗ exceeded |" in above and "61.5 ± 2.0 %" in above
+    within = _config_row(Row(**(base | {"mean": 0.59})))
+    assert "| 60 % |" in within and "exceeded" not in within
