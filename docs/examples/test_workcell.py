@@ -70,4 +70,6 @@ def test_figures_and_render_hold_their_baseline(workcell, model, texrel_baseline
     texrel_baseline.figures(
         values, tolerances=times | errors, default_tolerance={"atol": 1e-9}, floors=floors
     )
-    texrel_baseline.render(table.capture.view("kinect1").rgb, max_difference=0.5)
+    # below what one change of the cell does to this image (the table's speckle
+    # taken off: 0.14 % of full scale); the same code renders it to the bit
+    texrel_baseline.render(table.capture.view("kinect1").rgb, max_difference=0.05)

@@ -7,6 +7,7 @@ import shutil
 from pathlib import Path
 
 import numpy as np
+import pytest
 from PIL import Image
 
 ROOT = Path(__file__).parents[2]
@@ -122,3 +123,35 @@ def test_the_cell_works_without_pytests_cache(pytester):
     result = pytester.runpytest_subprocess("-s", "-p", "no:cacheprovider")
     result.assert_outcomes(passed=1)
     result.stdout.fnmatch_lines(["*CELL *workcell.toml"])
+
+
+def test_a_one_effect_change_of_the_cell_fails_the_examples_render_limit(tmp_path):
+    # the example's render limit is below what one change of the cell does:
+    # the table's speckle taken off moves the empty cell's Kinect image by
+    # 0.15 % of full scale (0.14 % on the example's table), the same capture
+    # again by nothing (captures are deterministic to the bit)
+    import dataclasses
+
+    from sim.calibration import as_built
+    from sim.cell import photograph
+    from sim.config import load_cell
+    from sim.pytest_plugin import _compare
+    from sim.render import RenderScene, create_renderer
+
+    limit = 0.05  # docs/examples/test_workcell.py, test_figures_and_render_hold_their_baseline
+    cell = load_cell(ROOT / "scenes" / "workcell.toml")
+    plain = dataclasses.replace(
+        cell, table_finish=dataclasses.replace(cell.table_finish, texture=None)
+    )
+    renderer = create_renderer("raycast")
+
+    def image(c, name):
+        scene = RenderScene(c, c.lighting["standard"])
+        rgb = photograph(scene, renderer, 0, as_built(c)).capture.view("kinect1").rgb
+        Image.fromarray(rgb).save(tmp_path / name)
+        return tmp_path / name
+
+    base, again, changed = image(cell, "a.png"), image(cell, "b.png"), image(plain, "c.png")
+    _compare(again, base, 0.0)  # the same capture, to the bit
+    with pytest.raises(AssertionError, match=r"render differs from its baseline by"):
+        _compare(changed, base, limit)
