@@ -25,7 +25,8 @@ A real cell's calibration error is what its calibration procedure leaves
    smooth disparity pattern over the image (the residual disparity of every
    board pixel, averaged under a Gaussian of
    :data:`~sim.defaults.FIELD_SMOOTHING` px where boards cover the image,
-   none where they do not) and ``z = gain · z_board + bias`` are fitted in
+   none where they do not, zero-mean over the board pixels) and
+   ``z = gain · z_board + bias`` are fitted in
    turn; the Kinect's depth is corrected by both: the pattern off its
    disparity, then the gain and bias.
 
@@ -278,6 +279,9 @@ def _fit_kinect_depth(measured, expected, pixels, shape, fb: float) -> dict:
         r = np.bincount(pixels, fb / measured - fb / modelled, shape[0] * shape[1])
         smooth = gaussian_filter(r.reshape(shape), FIELD_SMOOTHING, mode="constant")
         field = np.where(covered, smooth / np.maximum(weight, 1e-12), 0.0)
+        # zero mean over the board pixels: a constant belongs to the bias,
+        # which also corrects the pixels no board covers
+        field[covered] -= np.average(field[covered], weights=count[covered] + 1e-12)
         fit = _fit_depth(fb / (fb / measured - field.ravel()[pixels]), expected)
     coarse = field[FIELD_STEP // 2 :: FIELD_STEP, FIELD_STEP // 2 :: FIELD_STEP]
     return fit | {"field_px": coarse.tolist(), "field_rms_px": float(np.sqrt(np.mean(coarse**2)))}

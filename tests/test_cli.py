@@ -32,7 +32,10 @@ def test_check_cell_reports_a_usable_default_cell(capsys):
     rows = {line.split()[0]: line.split()[-1] for line in out.splitlines()[2:11]}
     assert "apart (mm)" in out.splitlines()[1] and rows["kinect1"] == "0.0/0.0"
     mid, top = apart["kinect2"]
-    assert rows["kinect2"] == f"{1000 * mid:.1f}/{1000 * top:.1f}" and 0 < mid < 0.005
+    assert rows["kinect2"] == f"{1000 * mid:.1f}/{1000 * top:.1f}" and 0 < mid
+    # every unit within 3 mm of the first Kinect at the median (a calibrated
+    # cell: published multi-sensor registrations leave 0.7-1.6 mm)
+    assert max(m for m, _ in apart.values()) <= 0.003, apart
     # the calibration procedure's residuals, one line per camera, pair and Kinect
     assert "calibration: procedure, 35 board poses (8 on the table register the units)" in out
     fit = check_cell(load_cell(SCENE)).calibration.cameras["stereo2_left"]

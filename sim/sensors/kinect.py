@@ -122,13 +122,15 @@ def _window_noise(shape, window: int, rng: np.random.Generator) -> np.ndarray:
     return cv2.blur(noise, (window, window), borderType=cv2.BORDER_REFLECT) * np.float32(window)
 
 
-def _depth_noise(shape, rng: np.random.Generator) -> np.ndarray:
+def _depth_noise(shape, rng: np.random.Generator, correlated: bool = True) -> np.ndarray:
     """(H, W) float32 unit-variance disparity noise: box means over the
     :data:`~sim.defaults.DEPTH_NOISE_WINDOWS`, summed with their shares of
-    the variance."""
+    the variance (i.i.d. when not ``correlated``: the same draws, unsmoothed,
+    so that every later draw of the camera is the same either way)."""
     total = np.zeros(shape, np.float32)
     for window, share in DEPTH_NOISE_WINDOWS:
-        total += np.float32(np.sqrt(share)) * _window_noise(shape, window, rng)
+        side = window if correlated else 1
+        total += np.float32(np.sqrt(share)) * _window_noise(shape, side, rng)
     return total
 
 
@@ -237,7 +239,7 @@ def kinect_depth(
     if effects.ir_dropout:
         valid &= (seen > IR_DETECTION) & (seen < IR_SATURATION)
     window = CORRELATION_WINDOW if lattice else 1
-    field = _depth_noise((h, w), rng) if lattice else _window_noise((h, w), 1, rng)
+    field = _depth_noise((h, w), rng, lattice)
     # a pixel's lateral offset is the window's: neighbours share most of it
     dv, du = _window_noise((h, w), window, rng), _window_noise((h, w), window, rng)
     wrong = rng.standard_normal((h, w), dtype=np.float32)

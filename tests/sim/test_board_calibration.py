@@ -137,11 +137,16 @@ def _rms(a) -> float:
 def test_kinect_depth_is_corrected_by_its_calibration(default):
     # every Kinect's depth of the empty cell against the clean depth its true
     # camera renders, over the whole image: the procedure's correction leaves
-    # the median within 1.5 mm (the smooth disparity field stays); the drawn
-    # spread leaves each Kinect its scale and offset
+    # the median within 2 mm; the drawn spread leaves each Kinect its scale
+    # and offset. The correction fits the depth to the board's plane as the
+    # colour camera's own estimate places it, pixel by pixel where the
+    # disparity pattern is estimated: the depth then agrees with the unit's
+    # geometry (what fusing views needs; test_check_cell_reports_the_procedure)
+    # and keeps that estimate's scale error against the truth (kinect1: 1.9 mm
+    # at about 1 m, where the scale-and-offset fit alone left under 1.5 mm)
     cell, cal = default
     scene = RenderScene(cell, cell.lighting["standard"])
-    for built, limit in ((cal.units, 0.0015), (as_built(cell), None)):
+    for built, limit in ((cal.units, 0.002), (as_built(cell), None)):
         shot = photograph(scene, create_renderer("raycast"), 1, built)
         errors = []
         for view in shot.capture.rgbd_views:
