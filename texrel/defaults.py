@@ -169,7 +169,11 @@ UNKNOWN_DISTANCE = 2.0
 # its top is farther than UNKNOWN_HEIGHT from every top of the recognised
 # object's training samples (tops: the TOP_PERCENTILE of the points' heights);
 # the three values were chosen on tables of another seed than any reported
-# (README, Pose under clutter)
+# (README, Pose under clutter). `texrel experiment open-set` on the
+# calibrated cell (2026-12-24, commit ff3258b; dev seed 7, test seed 11)
+# chose 0.4, 2.5 and 0.004 by OPEN_SET_RIGHT_FLAGGED: 85.7 % of the test
+# distractors and 3.2 % of the right answers flagged, against 86.4 and 4.0 %
+# for these; not adopted until the pose figures are measured with them
 UNKNOWN_HEIGHT = 0.008  # m
 UNKNOWN_SUPPORT = 0.016  # m, twice the table clearance
 TOP_PERCENTILE = 98.0
