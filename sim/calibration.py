@@ -57,9 +57,9 @@ class DepthDistortion:
         """These errors after the depth correction: the disparity pattern
         ``field`` ((H, W) px, an estimate of :attr:`field`) taken off the
         disparity, then ``z' = (z − bias) / gain``. The residual scale and
-        offset (a few 0.1 % and mm) are applied after the pattern as in the
-        Kinect, so the order of the two corrections is exact to their
-        product."""
+        offset (a few 0.1 % and mm) stay applied after the pattern, as the
+        Kinect applies its own: taking the pattern off first instead changes
+        the depth by their product with it only (below 0.001 mm at 1 m)."""
         rest = self.field if field is None else (self.field - field).astype(np.float32)
         return DepthDistortion((1.0 + self.scale) / gain - 1.0, (self.offset - bias) / gain, rest)
 

@@ -153,3 +153,9 @@ def test_the_library_refuses_the_same_values_from_python(tmp_path):
         select(None, seed=-2)
     with pytest.raises(TexrelError, match=r"^objects: an empty subset$"):
         select(None, objects=())
+    import numpy as np
+
+    with pytest.raises(TexrelError, match=r"^jobs must be an integer >= 1, got True$"):
+        extract_features(None, Settings(), jobs=True)
+    with pytest.raises(TexrelError, match=r"^objects: an empty subset$"):
+        select(None, per_object=np.int64(3), seed=np.int64(0), objects=())  # numpy ints pass

@@ -28,6 +28,11 @@ __all__ = ["NO_OBJECT", "evaluate", "extract_features", "sample_features", "sele
 NO_OBJECT = 0  # the confusion matrix's label for "no object found" (BOP ids start at 1)
 
 
+def _integer(value) -> bool:
+    """A Python or numpy integer, not a bool."""
+    return isinstance(value, int | np.integer) and not isinstance(value, bool)
+
+
 def select(
     dataset: BopDataset,
     lighting=None,
@@ -38,9 +43,9 @@ def select(
     """(scene_id, im_id) of the images kept: under ``lighting`` (any when
     None), of the ``objects`` ids only (any when None), at most
     ``per_object`` per scene, drawn with ``seed``."""
-    if per_object is not None and (not isinstance(per_object, int) or per_object < 1):
+    if per_object is not None and (not _integer(per_object) or per_object < 1):
         raise TexrelError(f"images per object must be an integer >= 1, got {per_object!r}")
-    if not isinstance(seed, int) or seed < 0:
+    if not _integer(seed) or seed < 0:
         raise TexrelError(f"seed must be an integer >= 0, got {seed!r}")
     if objects is not None and not len(objects):
         raise TexrelError("objects: an empty subset")
@@ -116,7 +121,7 @@ def extract_features(
     ``clouds``), and is counted in ``missed``: training skips it, evaluation
     counts it as a wrong answer.
     """
-    if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1:
+    if not _integer(jobs) or jobs < 1:
         raise TexrelError(f"jobs must be an integer >= 1, got {jobs!r}")
     chosen = select(dataset, lighting, per_object, seed, objects)
     t0 = time.perf_counter()
