@@ -3,8 +3,9 @@
 Targets: raycast at least 4x faster than pybullet's
 TinyRenderer per view with shading and shadows; the three RGBD views of a
 capture in <= 150 ms with raycast. pybullet, rendered in the same process
-on the same scene, is the baseline of the ratio. Spectral colour: a raycast view in the spectral model takes at most 1.2x
-one in the RGB model, the same scene rendered in the same run.
+on the same scene, is the baseline of the ratio. Spectral colour: a
+raycast view in the spectral model takes at most 1.2x one in the RGB model,
+the same scene rendered in the same run.
 """
 
 import json

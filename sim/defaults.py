@@ -239,7 +239,9 @@ METAMER_TERMS = 12  # cosines in the smooth basis of a metameric black
 COLOUR_CAMERA = "Nikon 5100 (NPL)"  # a head's cameras unless its section names others
 SRGB_LUT_SIZE = 16384  # entries of the linear -> sRGB8 table of the camera response
 MISREGISTRATION_WINDOW = 9  # px: a Kinect's measured depth at a point is the median of this square
-MISREGISTRATION_FRAMES = 8  # captures of the empty cell whose per-pixel median it is read on
+# captures of the empty cell whose per-pixel median it is read on (a choice
+# of the check, not a sensor fact)
+MISREGISTRATION_FRAMES = 8
 DISTORTION_GRID = (3, 4)  # cells (rows, columns) of a Kinect's disparity-distortion field
 # The calibration's estimate of that field from its board pixels (a choice of
 # the procedure, not a sensor fact): averaged under a Gaussian of this sigma,
