@@ -110,8 +110,8 @@ def run(dev, test, model, out, methods=CLUTTER_SEGMENTATIONS, log=None) -> dict:
         raise TexrelError(f"{test}: the test tables are the dev tables; use tables of another seed")
     for split, tables in (("dev", dev), ("test", test)):
         robustness_run(tables, model, out / split, methods, log)
-    chosen, scored = choose(_pooled(out / "dev"))
-    tested = _pooled(out / "test")
+    dev_instances, tested = _pooled(out / "dev"), _pooled(out / "test")
+    chosen, scored = choose(dev_instances)
     results = {
         "dev": str(dev),
         "test": str(test),
@@ -120,7 +120,7 @@ def run(dev, test, model, out, methods=CLUTTER_SEGMENTATIONS, log=None) -> dict:
         "chosen": list(chosen),
         "current": list(OPEN_SET_RULE),
         "dev_grid": [{"rule": list(rule), **r} for rule, r in scored],
-        "dev_chosen": rates(_pooled(out / "dev"), chosen),
+        "dev_chosen": rates(dev_instances, chosen),
         "test_chosen": rates(tested, chosen),
         "test_current": rates(tested, OPEN_SET_RULE),
     }
