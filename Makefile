@@ -23,14 +23,15 @@ debs:
 	  DEBIAN_FRONTEND=noninteractive $$sudo apt-get install -y -qq $$missing; \
 	fi
 
-$(STAMP): pyproject.toml
+$(STAMP): pyproject.toml simulator/pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
-	$(PY) -m pip install -q -e '.[dev,ray]'
+	$(PY) -m pip install -q -e '.[dev]' -e './simulator[ray]'
 	touch $@
 
-# numba kernels compiled once into their cache (sim/warmup.py), again after
-# any source change: not in every process that first calls them.
+# numba kernels compiled once into their cache (texrel/warmup.py,
+# sim/warmup.py), again after any source change: not in every process that
+# first calls them.
 $(JIT): $(STAMP) $(wildcard texrel/*.py sim/*.py sim/*/*.py)
 	$(PY) -m sim.warmup
 	touch $@

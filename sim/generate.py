@@ -40,7 +40,7 @@ import numpy as np
 
 from sim.defaults import ORPHAN_POLL, RECYCLE_AFTER
 from sim.output import SAMPLES, assemble_scene, pack_sample, unpack_sample, write_sample
-from texrel.bop import read_json, write_json
+from texrel.bop import DATASET_INFO, DatasetInfo, read_json, write_dataset_info, write_json
 from texrel.errors import TexrelError
 from texrel.workers import limit_threads
 
@@ -328,6 +328,16 @@ def manifest(config: GenerateConfig, tasks: list[Task]) -> dict:
     }
 
 
+def dataset_info(m: dict) -> DatasetInfo:
+    """What texrel reads of a manifest ``m`` (texrel's ``dataset_info.json``):
+    the generator, its arguments and versions; the seed; the effects off; and
+    the design, every argument but those and the input paths."""
+    config = m["config"]
+    design = {k: v for k, v in config.items() if k not in ("effects_off", "scene", "objects")}
+    made_by = {"tool": "texrel-sim", **{k: m[k] for k in ("generator", "config", "versions")}}
+    return DatasetInfo(made_by, config["seed"], tuple(config["effects_off"]), design)
+
+
 def _identity(m: dict) -> dict:
     """What must match for a re-run to continue a dataset: everything but the
     input paths (their contents are hashed), as JSON would hold it."""
@@ -455,7 +465,7 @@ def _execute_ray(config, todo, folder, workers, address, recycle, threads, done)
     try:
         import ray
     except ImportError:
-        raise TexrelError("--executor ray needs Ray: pip install 'texrel[ray]'") from None
+        raise TexrelError("--executor ray needs Ray: pip install 'texrel-sim[ray]'") from None
     if address:
         ray.init(address=address, log_to_driver=False)
     else:
@@ -506,6 +516,7 @@ def _prepare(out: Path, wanted: dict, overwrite: bool) -> None:
         shutil.rmtree(out)
     out.mkdir(parents=True, exist_ok=True)
     write_json(target, wanted)
+    write_dataset_info(out, dataset_info(wanted))
 
 
 def generate(
@@ -628,7 +639,8 @@ def merge_shards(shards, out, overwrite: bool = False) -> dict:
     for f in shards:
         for path in sorted(f.rglob("*")):
             rel = path.relative_to(f)
-            if not path.is_file() or rel.name == MANIFEST or rel.name.startswith(ASSEMBLED):
+            skip = rel.name in (MANIFEST, DATASET_INFO) or rel.name.startswith(ASSEMBLED)
+            if not path.is_file() or skip:
                 continue
             if rel in files and files[rel].read_bytes() != path.read_bytes():
                 raise TexrelError(f"{path}: differs from {files[rel]}")

@@ -4,28 +4,24 @@
 Each kernel compiles on its first call (``cache=True``), ≈ 20 s of one core
 for a sample's kernels, in every process that finds no cached copy: in a
 fresh clone that is every pytest worker, every generation worker and every
-``texrel`` command run before one of them has written the cache. One sample
-of the default cell generated, described and voted on by a two-sample forest
-compiles them all once, here.
+``texrel`` command run before one of them has written the cache. texrel's
+own warm-up (:mod:`texrel.warmup`) compiles the recognition kernels; one
+sample of the default cell generated compiles the simulator's.
 """
 
 import tempfile
 from pathlib import Path
 
-import numpy as np
-
 from sim.generate import GenerateConfig, generate
-from texrel.dataset import BopDataset
-from texrel.recognize import Settings, describe
-from texrel.training import train
-
-ROOT = Path(__file__).parents[1]
+from sim.workcell import SCENES
+from texrel import warmup
 
 
 def main() -> None:
+    warmup.main()
     config = GenerateConfig(
-        str(ROOT / "scenes" / "workcell.toml"),
-        str(ROOT / "scenes" / "objects100.toml"),
+        str(SCENES / "workcell.toml"),
+        str(SCENES / "objects100.toml"),
         "objects",
         0,
         ("standard",),
@@ -34,10 +30,6 @@ def main() -> None:
     )
     with tempfile.TemporaryDirectory() as tmp:
         generate(config, Path(tmp) / "d", log=lambda _: None)
-        (sample,) = BopDataset(Path(tmp) / "d", "train")
-        x = describe(sample.capture, Settings())
-    X = np.stack([x, x[::-1]])
-    train(X, np.array([1, 2]), Settings()).votes(X)
 
 
 if __name__ == "__main__":

@@ -14,6 +14,7 @@ from texrel.defaults import THREADS
 from texrel.workers import limit_threads
 
 SLOWEST_FIRST = (
+    "tests/test_texrel_alone.py",
     "tests/texrel/test_experiment.py",
     "tests/sim/test_plugin_example.py",
     "tests/sim/test_generate.py",

@@ -43,6 +43,14 @@ through trimesh. Pose results are BOP's CSV
   it colours cannot be calibrated;
 - pose results are given in the frame of the scene's first RGBD sensor in
   name order (the only sensor of a classic dataset).
+- ``dataset_info.json`` at the dataset's root, what made the dataset:
+  ``made_by`` (any JSON object: the tool, its settings and versions; reports
+  quote it, and its hash tells two datasets apart), ``seed`` (the random
+  seed of its samples, or null: two datasets of one seed share samples, so
+  a validation refuses to be reported on one made from its own seed),
+  ``effects_off`` (the names of the sensor effects switched off) and
+  ``design`` (any JSON object: the counts and seeds; the variants of one
+  realism study differ in ``effects_off`` alone);
 - a ``models_info.json`` entry's ``ir_reflectance``: the object's
   reflectance at the depth sensor's near-infrared wavelength (0-1; a
   structured-light sensor loses depth on surfaces near 0, e.g. carbon-black
@@ -71,7 +79,9 @@ from texrel.errors import TexrelError
 
 __all__ = [
     "CHECKER_FILE",
+    "DATASET_INFO",
     "DEPTH_SCALE",
+    "DatasetInfo",
     "MeshModel",
     "PoseRow",
     "camera_entry",
@@ -85,6 +95,7 @@ __all__ = [
     "models_info_path",
     "pose_from_gt",
     "read_checker",
+    "read_dataset_info",
     "read_depth",
     "read_image",
     "read_json",
@@ -94,6 +105,7 @@ __all__ = [
     "scene_sensors",
     "write_bytes",
     "write_checker",
+    "write_dataset_info",
     "write_depth",
     "write_json",
     "write_model_ply",
@@ -103,6 +115,7 @@ __all__ = [
 
 DEPTH_SCALE = 0.1  # mm per depth PNG unit: 0.1 mm steps up to 6.5 m
 CHECKER_FILE = "scene_checker.json"
+DATASET_INFO = "dataset_info.json"
 RESULT_COLUMNS = ("scene_id", "im_id", "obj_id", "score", "R", "t", "time")
 
 # ---------------------------------------------------------------- paths
@@ -187,6 +200,57 @@ def read_json(path) -> dict:
         raise TexrelError(f"{path}: missing") from None
     except (json.JSONDecodeError, UnicodeDecodeError) as exc:
         raise TexrelError(f"{path}: not valid JSON ({exc})") from None
+
+
+@dataclass(frozen=True)
+class DatasetInfo:
+    """``dataset_info.json``: what made a dataset (texrel's BOP extension)."""
+
+    made_by: dict
+    seed: int | None = None
+    effects_off: tuple[str, ...] = ()
+    design: dict | None = None
+
+
+def write_dataset_info(root, info: DatasetInfo) -> None:
+    """Write ``ROOT/dataset_info.json``."""
+    write_json(
+        Path(root) / DATASET_INFO,
+        {
+            "made_by": info.made_by,
+            "seed": info.seed,
+            "effects_off": list(info.effects_off),
+            "design": info.design,
+        },
+    )
+
+
+def read_dataset_info(root) -> DatasetInfo | None:
+    """``ROOT/dataset_info.json``, or None when the dataset has none; a
+    malformed file raises TexrelError naming the file and key."""
+    path = Path(root) / DATASET_INFO
+    if not path.exists():
+        return None
+    raw = read_json(path)
+    checks = {
+        "made_by": lambda v: isinstance(v, dict),
+        "seed": lambda v: v is None or (isinstance(v, int) and not isinstance(v, bool)),
+        "effects_off": lambda v: isinstance(v, list) and all(isinstance(e, str) for e in v),
+        "design": lambda v: v is None or isinstance(v, dict),
+    }
+    if not isinstance(raw, dict):
+        raise TexrelError(f"{path}: must be a JSON object")
+    unknown = sorted(set(raw) - set(checks))
+    if unknown:
+        raise TexrelError(f"{path}: {unknown[0]}: unknown key; known: {sorted(checks)}")
+    for key, ok in checks.items():
+        if key in raw and not ok(raw[key]):
+            raise TexrelError(f"{path}: {key}: not a valid value, got {raw[key]!r}")
+    if "made_by" not in raw:
+        raise TexrelError(f"{path}: made_by: missing")
+    return DatasetInfo(
+        raw["made_by"], raw.get("seed"), tuple(raw.get("effects_off", ())), raw.get("design")
+    )
 
 
 def write_png(path, image: np.ndarray) -> None:

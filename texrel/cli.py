@@ -3,8 +3,8 @@
 texrel's own verbs (train, evaluate, recognize, pose, experiment) work on
 any BOP dataset. Other packages add verbs through the ``texrel.verbs``
 entry point group: each entry is a function that takes the parser's
-sub-parsers and adds its verbs (the simulator's are in ``sim.cli``), so
-this module imports nothing of theirs. A :class:`~texrel.errors.TexrelError`
+sub-parsers and adds its verbs (the simulator's, ``sim.cli``, come with
+the texrel-sim distribution), so this module imports nothing of theirs. A :class:`~texrel.errors.TexrelError`
 (bad file, key, value or argument) is printed on one line and exits with
 status 2; a usable result exits 0 and a check that fails exits 1.
 """
@@ -409,8 +409,8 @@ class _Parser(argparse.ArgumentParser):
 def _parser() -> argparse.ArgumentParser:
     parser = _Parser(
         prog="texrel",
-        description="Multi-view object instance recognition and pose estimation, "
-        "with a simulated robot work cell.",
+        description="Multi-view object instance recognition and pose estimation "
+        "(the simulated work cell's verbs come with texrel-sim).",
     )
     parser.add_argument(
         "--threads",

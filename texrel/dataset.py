@@ -20,6 +20,8 @@ from pathlib import Path
 import numpy as np
 
 from texrel.bop import (
+    DATASET_INFO,
+    DatasetInfo,
     MeshModel,
     camera_from_entry,
     image_path,
@@ -28,6 +30,7 @@ from texrel.bop import (
     models_info_path,
     pose_from_gt,
     read_checker,
+    read_dataset_info,
     read_depth,
     read_image,
     read_json,
@@ -71,17 +74,21 @@ class BopDataset:
         if not self.folder.is_dir():
             raise TexrelError(f"{self.folder}: missing split folder")
 
-    def manifest(self) -> dict:
-        """The generator's ``manifest.json`` ({} when the dataset has none)."""
-        path = self.root / "manifest.json"
-        return read_json(path) if path.exists() else {}
+    def info(self) -> DatasetInfo | None:
+        """What made the dataset (``dataset_info.json``), None when it does not say."""
+        return read_dataset_info(self.root)
 
-    def manifest_hash(self) -> str:
-        """A hash of ``manifest.json`` and the split (of the folder path when
-        there is no manifest): what tells two datasets apart."""
-        path = self.root / "manifest.json"
+    def identity(self) -> str:
+        """A hash of ``dataset_info.json`` and the split (of the folder path
+        when there is none): what tells two datasets apart."""
+        path = self.root / DATASET_INFO
         ident = path.read_bytes() if path.exists() else str(self.root.resolve()).encode()
         return hashlib.sha256(ident + self.split.encode()).hexdigest()[:16]
+
+    def seed(self) -> int | None:
+        """The random seed the dataset's samples came from, when it says."""
+        info = self.info()
+        return None if info is None else info.seed
 
     def scene_ids(self) -> list[int]:
         """Scene ids of the split, ascending."""

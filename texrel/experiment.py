@@ -401,11 +401,10 @@ def validate(dataset: BopDataset, cache_folder, plan: Plan, jobs: int = 1, log=N
                     if log:
                         what = f"{name}, depth {depth}, calibration {calibration}"
                         log(f"validation, {what}: {100 * r.mean:.1f} ± {100 * r.std:.1f} %")
-    manifest = dataset.manifest()
     return Validation(
         dataset=str(dataset.root),
-        manifest=dataset.manifest_hash(),
-        seed=manifest.get("config", {}).get("seed"),
+        identity=dataset.identity(),
+        seed=dataset.seed(),
         samples=len(index),
         objects=objects,
         protocol=PROTOCOL,
@@ -422,10 +421,8 @@ def validate(dataset: BopDataset, cache_folder, plan: Plan, jobs: int = 1, log=N
 def check_disjoint(validation: Validation, dataset: BopDataset) -> None:
     """Raise when ``validation`` ran on ``dataset`` or on a dataset generated
     with the same seed (the same samples)."""
-    seed = dataset.manifest().get("config", {}).get("seed")
-    if validation.manifest == dataset.manifest_hash() or (
-        seed is not None and seed == validation.seed
-    ):
+    seed = dataset.seed()
+    if validation.identity == dataset.identity() or (seed is not None and seed == validation.seed):
         raise TexrelError(
             f"the validation ran on {validation.dataset} (seed {validation.seed}), which shares "
             f"its samples with {dataset.root} (seed {seed}): validate on another seed"

@@ -17,7 +17,7 @@ hash of everything it depends on:
   :meth:`texrel.features.FeatureSpec.from_counts`, so σ and bin sweeps cost
   no features.
 
-Keys hold the dataset (its manifest's hash), the sensor and views, every
+Keys hold the dataset (:meth:`~texrel.dataset.BopDataset.identity`), the sensor and views, every
 default of :mod:`texrel.defaults` that a signature depends on, and
 :func:`code_version`, a hash of the feature code's source: a changed
 default or algorithm never serves stale features. ``computed`` counts the
@@ -129,8 +129,8 @@ def _digest(obj) -> str:
 
 @lru_cache(maxsize=2)
 def _dataset(root: str, split: str, key: str) -> BopDataset:
-    """One dataset object per process and dataset version (``key``, the
-    manifest's hash), so its scene tables are parsed once, not per sample."""
+    """One dataset object per process and dataset version (``key``, its
+    identity), so its scene tables are parsed once, not per sample."""
     return BopDataset(root, split)
 
 
@@ -228,7 +228,7 @@ class FeatureCache:
             raise TexrelError(f"jobs must be at least 1, got {jobs}")
         self.folder, self.dataset, self.jobs, self.log = Path(folder), dataset, jobs, log
         self.folder.mkdir(parents=True, exist_ok=True)
-        self.dataset_key = dataset.manifest_hash()
+        self.dataset_key = dataset.identity()
         self.computed = 0
         self._pool = None
 

@@ -25,7 +25,7 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
-from texrel.bop import read_json, write_json
+from texrel.bop import read_dataset_info, write_json
 from texrel.dataset import BopDataset
 from texrel.defaults import FOREST_MAX_DEPTH, FOREST_PAPER_DEPTH
 from texrel.errors import TexrelError
@@ -45,8 +45,9 @@ def variants(root) -> list[str]:
 
     Raises TexrelError when ``root`` has no ``all/objects`` dataset, a
     variant's name does not say what it switches off, or (where the datasets
-    carry the simulator's ``manifest.json``) a variant was made with other
-    effects off than its name says, or from other seeds or counts than ``all``.
+    say what made them, ``dataset_info.json``) a variant was made with other
+    effects off than its name says, or to another design (seeds, counts)
+    than ``all``.
     """
     root = Path(root)
     if not root.is_dir():
@@ -60,29 +61,29 @@ def variants(root) -> list[str]:
             f"{root}: variant folders are {REFERENCE} or {_PREFIX}<effect>, got {bad}"
         )
     ordered = [REFERENCE] + [n for n in names if n != REFERENCE]
-    _check_manifests(root, ordered)
+    _check_made(root, ordered)
     return ordered
 
 
-def _check_manifests(root: Path, names: list[str]) -> None:
+def _check_made(root: Path, names: list[str]) -> None:
     """Each variant's datasets were made as its name says (when they say so)."""
     base: dict = {}
     for name in names:
         for part in ("objects", "tables"):
             folder = root / name / part
-            manifest = folder / "manifest.json"
-            config = read_json(manifest).get("config") if manifest.is_file() else None
-            if config is None:
+            info = read_dataset_info(folder) if folder.is_dir() else None
+            if info is None:
                 continue
             want = [] if name == REFERENCE else [name[len(_PREFIX) :]]
-            if list(config.get("effects_off", [])) != want:
+            if list(info.effects_off) != want:
                 raise TexrelError(
-                    f"{folder}: made with effects {config.get('effects_off')} off, "
+                    f"{folder}: made with effects {list(info.effects_off)} off, "
                     f"but its folder says {want}"
                 )
-            same = {k: v for k, v in config.items() if k not in ("effects_off", "scene", "objects")}
-            if base.setdefault(part, same) != same:
-                raise TexrelError(f"{folder}: made from other seeds or counts than {REFERENCE}")
+            if base.setdefault(part, info.design) != info.design:
+                raise TexrelError(
+                    f"{folder}: made to another design (seeds, counts) than {REFERENCE}"
+                )
 
 
 def _recognition(dataset: BopDataset, cache_folder, plan: Plan, jobs: int, log) -> dict:

@@ -276,7 +276,7 @@ def _validation(v: Validation | None) -> list[str]:
         ]
     verdict = "are" if v.agrees(DEFAULTS) else "are NOT"
     lines += [
-        f"On `{v.dataset}` (generation seed {v.seed}, manifest {v.manifest}; {v.objects} "
+        f"On `{v.dataset}` (generation seed {v.seed}, dataset {v.identity}; {v.objects} "
         f"objects, {v.samples} samples), which shares no sample with this dataset: {v.protocol}, "
         f"{v.train_per_object} training and {v.test_per_object} test samples per object, "
         f"{v.seeds} forest seeds per held-out preset. Best: signature {v.chosen.signature}, "
@@ -382,13 +382,9 @@ def _rows_table(rows: list[Row]) -> list[str]:
 
 
 def _generation(dataset: BopDataset) -> str:
-    manifest_path = dataset.root / "manifest.json"
-    manifest = json.loads(manifest_path.read_text()) if manifest_path.exists() else {}
-    return (
-        f"Generation: `{json.dumps(manifest.get('config', {}))}`; versions "
-        f"`{json.dumps(manifest.get('versions', {}))}`; "
-        f"this run on Python {platform.python_version()}."
-    )
+    info = dataset.info()
+    made_by = json.dumps(info.made_by) if info is not None else "not recorded"
+    return f"Made by: `{made_by}`; this run on Python {platform.python_version()}."
 
 
 def write_rows(rows: list[Row], dataset: BopDataset, plan: Plan, seconds: float, out: Path) -> Path:
@@ -399,7 +395,7 @@ def write_rows(rows: list[Row], dataset: BopDataset, plan: Plan, seconds: float,
     rows : list of Row
         From :func:`texrel.experiment.run_rows`.
     dataset : BopDataset
-        The set they ran on (its manifest is quoted).
+        The set they ran on (what made it is quoted).
     plan : Plan
         The protocol's plan.
     seconds : float

@@ -277,14 +277,14 @@ class Candidate:
 @dataclass(frozen=True)
 class Validation:
     """How the project's defaults were chosen: on the dataset ``dataset``
-    (its ``manifest.json`` hashed as ``manifest``, generated with ``seed``),
+    (:meth:`~texrel.dataset.BopDataset.identity` ``identity``, generated with ``seed``),
     under ``protocol`` with the training and test samples per object it
     had and ``seeds`` forests per held-out preset, among ``candidates``;
     ``chosen`` scored best, and ``defaults`` are the values the package
     held when it ran (see :meth:`agrees` for today's)."""
 
     dataset: str
-    manifest: str
+    identity: str
     seed: int | None
     samples: int
     objects: int

@@ -219,7 +219,7 @@ def test_cached_features_are_reused_and_recomputed_when_a_setting_changes(
     assert again.computed == 4 * len(ids)  # colour histograms only; texlets are kept
     again.signatures(ids, Settings(calibration="paper"))
     assert again.computed == 5 * len(ids)
-    # a different dataset (manifest) never reuses them
+    # a different dataset (identity) never reuses them
     other = FeatureCache(tmp_path / "c", dataset, jobs=1)
     other.dataset_key = "another"
     other.signatures(ids[:1], settings)
@@ -351,8 +351,8 @@ def test_validation_picks_the_best_candidate_and_never_the_reported_samples(data
     with pytest.raises(TexrelError, match=r"shares its samples with .* validate on another seed"):
         check_disjoint(v, dataset)
     with pytest.raises(TexrelError, match="shares its samples"):
-        check_disjoint(replace(v, manifest="another"), dataset)
-    other = replace(v, manifest="another", seed=6)
+        check_disjoint(replace(v, identity="another"), dataset)
+    other = replace(v, identity="another", seed=6)
     check_disjoint(other, dataset)
     with pytest.raises(TexrelError, match="shares its samples"):
         run(dataset, tmp_path / "cache", plan, validation=v)

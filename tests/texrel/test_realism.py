@@ -1,9 +1,9 @@
-import json
 import subprocess
 import sys
 
 import pytest
 
+from texrel.bop import DatasetInfo, write_dataset_info
 from texrel.errors import TexrelError
 from texrel.realism import variants, write_report
 
@@ -83,8 +83,9 @@ def test_the_report_compares_each_variant_with_every_effect_on(tmp_path):
 def test_a_variant_made_otherwise_than_its_name_says_is_refused(tmp_path):
     def made(name, off, seed=0):
         _variant(tmp_path, name)
-        config = {"seed": seed, "samples": 6, "subset": [1, 2], "effects_off": off}
-        (tmp_path / name / "objects" / "manifest.json").write_text(json.dumps({"config": config}))
+        design = {"seed": seed, "samples": 6, "subset": [1, 2]}
+        info = DatasetInfo({"tool": "test"}, seed, tuple(off), design)
+        write_dataset_info(tmp_path / name / "objects", info)
 
     made("all", [])
     made("no_lens", ["lens"])
@@ -92,7 +93,7 @@ def test_a_variant_made_otherwise_than_its_name_says_is_refused(tmp_path):
     made("no_bayer", ["lens"])
     with pytest.raises(TexrelError, match=r"no_bayer/objects: made with effects \['lens'\] off"):
         variants(tmp_path)
-    (tmp_path / "no_bayer" / "objects" / "manifest.json").unlink()
+    (tmp_path / "no_bayer" / "objects" / "dataset_info.json").unlink()
     made("no_ir_dropout", ["ir_dropout"], seed=1)
-    with pytest.raises(TexrelError, match="made from other seeds or counts than all"):
+    with pytest.raises(TexrelError, match=r"made to another design \(seeds, counts\) than all"):
         variants(tmp_path)

@@ -1,0 +1,362 @@
+"""Pairwise texlet relations binned into histograms (paper §III-E, F).
+
+For every pair of texlets i ≠ j:
+
+- ``angle``: the angle between the normals, 0–180°;
+- ``distance``: |p_i − p_j| in mm;
+- ``normal_distance``: min((p_j − p_i)·n_i, (p_i − p_j)·n_j) in mm, positive
+  when the surfaces face each other (inward), negative when they face away;
+- ``L``, ``a``, ``b`` (CIELAB) and ``H``, ``S``, ``V`` (HSV): the pair's mean
+  of that channel (the circular mean for hue).
+
+Every relation is symmetric in i and j, so each unordered pair is counted
+once; the ordered pairs of the paper give the same normalised histograms.
+Pairs are binned on the fly by a compiled kernel, never stored. A 1-D
+histogram of a colour relation needs no pair at all: a pair's mean lies
+below an edge e exactly when c_j < 2e - c_i, so counting, for every texlet,
+the sorted values below each such bound (one sweep over the sorted values
+per edge) and, for the hue, the arc of hues whose shorter-arc midpoint with
+it falls in a bin (binary searches) gives its counts in O(n) per edge and
+O(n log n) per hue bin, equal to the pairwise kernel's (tested against it).
+"""
+
+from __future__ import annotations
+
+from functools import lru_cache
+
+import numpy as np
+from numba import njit, prange
+
+import texrel.jit  # noqa: F401  (numba's threading layer)
+from texrel.defaults import RELATION_RANGES
+
+__all__ = ["COLOUR_RELATIONS", "RELATIONS", "relation_histograms", "relation_values"]
+
+RELATIONS = tuple(RELATION_RANGES)  # angle, distance, normal_distance, L, a, b, H, S, V
+COLOUR_RELATIONS = frozenset("LabHSV")  # the rest are shape relations
+_ANGLE, _DIST, _NDIST, _L, _A, _B, _H, _S, _V = range(9)
+
+
+@njit(cache=True, fastmath=True, inline="always")
+def _acos_degrees(c):
+    """arccos in degrees by Abramowitz & Stegun 4.4.46 (|error| <= 2e-8 rad),
+    several times faster than the library call that dominated the kernel."""
+    x = min(abs(c), 1.0)
+    p = -0.0012624911
+    for a in (
+        0.0066700901,
+        -0.0170881256,
+        0.0308918810,
+        -0.0501743046,
+        0.0889789874,
+        -0.2145988016,
+        1.5707963050,
+    ):
+        p = p * x + a
+    r = np.sqrt(1.0 - x) * p
+    return np.degrees(r if c >= 0 else np.pi - r)
+
+
+@njit(cache=True, inline="always")
+def _hue_mean(hi, hj):
+    """Circular mean of two hues (degrees): the midpoint of the shorter arc,
+    and of two opposite hues the point 90 degrees past the smaller."""
+    lo, delta = min(hi, hj), abs(hi - hj)
+    mean = lo + 0.5 * delta + (180.0 if delta > 180.0 else 0.0)
+    return mean - 360.0 if mean >= 360.0 else mean
+
+
+@njit(cache=True, fastmath=True, inline="always")
+def _values(code, i, P, N, C, row):
+    """``row[t]`` = relation ``code`` of texlets i and j = i + 1 + t, for every
+    j > i (positions ``P``, normals ``N``: (3, n); colours ``C``: (6, n))."""
+    n = P.shape[1]
+    s = i + 1
+    if code == _ANGLE:
+        a, b, c = N[0, i], N[1, i], N[2, i]
+        for j in range(s, n):
+            row[j - s] = _acos_degrees(a * N[0, j] + b * N[1, j] + c * N[2, j])
+    elif code == _DIST:
+        x, y, z = P[0, i], P[1, i], P[2, i]
+        for j in range(s, n):
+            dx, dy, dz = P[0, j] - x, P[1, j] - y, P[2, j] - z
+            row[j - s] = 1000.0 * np.sqrt(dx * dx + dy * dy + dz * dz)
+    elif code == _NDIST:
+        x, y, z = P[0, i], P[1, i], P[2, i]
+        a, b, c = N[0, i], N[1, i], N[2, i]
+        for j in range(s, n):
+            dx, dy, dz = P[0, j] - x, P[1, j] - y, P[2, j] - z
+            inward_i = dx * a + dy * b + dz * c
+            inward_j = -(dx * N[0, j] + dy * N[1, j] + dz * N[2, j])
+            row[j - s] = 1000.0 * min(inward_i, inward_j)
+    elif code == _H:
+        h = C[3, i]
+        for j in range(s, n):
+            row[j - s] = _hue_mean(h, C[3, j])
+    else:
+        k = code - _L
+        v = C[k, i]
+        for j in range(s, n):
+            row[j - s] = 0.5 * (v + C[k, j])
+
+
+_OUTSIDE = -(1 << 40)  # an axis cell outside its range: any bin index it enters stays < 0
+
+
+@njit(parallel=True, cache=True, fastmath=True)
+def _histograms(
+    P, N, C, codes, axis_codes, axis_bins, axes, dims, lows, highs, offsets, total, chunks
+):
+    """Pair counts of every histogram. For each texlet i, the relations
+    ``codes`` to every j > i are computed into rows, binned once per axis (a
+    (relation, bins) pair shared by the histograms using it), combined into
+    each histogram's bin index, each a branch-free loop over the row, and
+    only then counted."""
+    n, m, count = P.shape[1], len(dims), len(axis_codes)
+    factor = np.zeros(count)  # bins per unit of each axis
+    for a in range(count):
+        r = axis_codes[a]
+        factor[a] = axis_bins[a] / (highs[r] - lows[r])
+    out = np.zeros((chunks, total), np.int64)
+    for chunk in prange(chunks):
+        vals = np.empty((9, n))
+        cell = np.empty((count, n), np.int64)
+        index = np.empty(n, np.int64)
+        for i in range(chunk, n, chunks):
+            w = n - i - 1
+            for r in codes:
+                _values(r, i, P, N, C, vals[r])
+            for a in range(count):
+                r, b, f = axis_codes[a], axis_bins[a], factor[a]
+                lo, hi, row, cells = lows[r], highs[r], vals[r], cell[a]
+                for t in range(w):
+                    v = row[t]
+                    k = np.int64(np.floor((v - lo) * f))
+                    k = b - 1 if (k == b and v == hi) else k  # the top edge: the last bin
+                    cells[t] = k if (k >= 0 and k < b) else _OUTSIDE
+            for h in range(m):
+                first = cell[axes[h, 0]]
+                for t in range(w):
+                    index[t] = first[t]
+                for d in range(1, dims[h]):
+                    b, cells = axis_bins[axes[h, d]], cell[axes[h, d]]
+                    for t in range(w):
+                        index[t] = index[t] * b + cells[t]
+                o = offsets[h]
+                for t in range(w):
+                    if index[t] >= 0:
+                        out[chunk, o + index[t]] += 1
+    return out.sum(axis=0).astype(np.float64)
+
+
+@njit(cache=True)
+def _edges(lo, hi, bins):
+    return lo + (hi - lo) * np.arange(bins + 1) / bins
+
+
+@njit(cache=True)
+def _mean_counts(values, lo, hi, bins):
+    """Unordered pairs i < j per bin of the mean (v_i + v_j) / 2 over [lo, hi]
+    (the top edge in the last bin, means outside not counted).
+
+    For each edge e, the ordered pairs (self pairs included) with a mean below
+    it are those with v_j < 2e - v_i; over the sorted values that bound only
+    falls as i rises, so one pointer sweeps down once per edge.
+
+    Parameters
+    ----------
+    values : (n,) float64
+    lo, hi : float
+    bins : int
+
+    Returns
+    -------
+    (bins,) float64
+    """
+    v = np.sort(values)
+    n, edges = len(v), _edges(lo, hi, bins)
+    pairs = np.empty(bins + 1)
+    for e in range(bins + 1):
+        top = e == bins  # the top edge is in: v_j <= bound
+        below, j = 0, n
+        for i in range(n):
+            bound = 2.0 * edges[e] - v[i]
+            while j > 0 and (v[j - 1] > bound if top else v[j - 1] >= bound):
+                j -= 1
+            below += j
+        own = np.searchsorted(v, hi, side="right") if top else np.searchsorted(v, edges[e])
+        pairs[e] = (below - own) / 2  # ordered pairs i != j, each unordered one twice
+    return np.diff(pairs)
+
+
+@njit(cache=True, inline="always")
+def _circular_count(sorted_h, start, length, open_start):
+    """How many of ``sorted_h`` (degrees in [0, 360)) lie on the arc
+    [start, start + length), or (start, start + length) where ``open_start``;
+    start in [0, 360), 0 <= length <= 360."""
+    end = start + length
+    if open_start:
+        first = np.searchsorted(sorted_h, start, side="right")
+    else:
+        first = np.searchsorted(sorted_h, start)
+    inside = np.searchsorted(sorted_h, min(end, 360.0)) - first
+    if end > 360.0:
+        return inside + np.searchsorted(sorted_h, max(end - 360.0, 0.0))
+    return inside
+
+
+@njit(cache=True)
+def _hue_mean_counts(hues, bins):
+    """Unordered pairs per bin of the circular mean of two hues (degrees,
+    :func:`_hue_mean`): ``h_i + d / 2`` with d = h_j - h_i wrapped into
+    (-180, 180), and for opposite hues the smaller plus 90.
+
+    Parameters
+    ----------
+    hues : (n,) float64, degrees in [0, 360)
+    bins : int, over [0, 360)
+
+    Returns
+    -------
+    (bins,) float64
+    """
+    h = np.sort(np.mod(hues, 360.0))
+    width, lows = 360.0 / bins, _edges(0.0, 360.0, bins)
+    counts = np.zeros(bins)
+    for i in range(len(h)):
+        for k in range(bins):
+            rel = np.mod(lows[k] - h[i] + 180.0, 360.0) - 180.0  # in [-180, 180)
+            for shift in (-360.0, 0.0, 360.0):
+                # the bin's arc relative to h_i, where it meets (-90, 90): the
+                # midpoint lies in [a, b) exactly when d lies in [2a, 2b); d = -180
+                # (an opposite hue) is left to the count below
+                a = min(max(rel + shift, -90.0), 90.0)
+                b = min(max(rel + shift + width, -90.0), 90.0)
+                if b > a:
+                    start = np.mod(h[i] + 2.0 * a, 360.0)
+                    found = _circular_count(h, start, 2.0 * (b - a), a == -90.0)
+                    counts[k] += found - (2.0 * a <= 0.0 and 0.0 < 2.0 * b)
+    counts /= 2
+    for i in range(len(h)):
+        if h[i] < 180.0:
+            t = h[i] + 180.0
+            opposite = np.searchsorted(h, t, side="right") - np.searchsorted(h, t)
+            counts[min(int(np.floor((h[i] + 90.0) * (bins / 360.0))), bins - 1)] += opposite
+    return counts
+
+
+def _colours(rgb: np.ndarray) -> np.ndarray:
+    from texrel.colour import srgb_to_hsv, srgb_to_lab
+
+    return np.hstack([srgb_to_lab(rgb), srgb_to_hsv(rgb)])
+
+
+def relation_histograms(pts, normals, rgb, groups, threads: int | None = None) -> list[np.ndarray]:
+    """Counts of texlet pairs per histogram bin.
+
+    Parameters
+    ----------
+    pts : (n, 3) float, texlet positions (m).
+    normals : (n, 3) float, unit normals.
+    rgb : (n, 3) float, sRGB colours in [0, 1].
+    groups : sequence of (relations, bins)
+        Each a tuple of relation names (1 to 3, see :data:`RELATIONS`) and the
+        bins per dimension.
+    threads : int, optional
+        Chunks to split the pairs into (default: numba's thread count × 4).
+
+    Returns
+    -------
+    list of float64 arrays, one (bins,) * D array of pair counts per group.
+    Relations outside their range (:data:`texrel.defaults.RELATION_RANGES`)
+    are not counted.
+    """
+    colours = _colours(np.asarray(rgb, np.float64))
+    out = {}
+    for h, (rel, b) in enumerate(groups):
+        if len(rel) == 1 and rel[0] in COLOUR_RELATIONS:  # needs no pair (module notes)
+            values = colours[:, "LabHSV".index(rel[0])]
+            if rel[0] == "H":
+                out[h] = _hue_mean_counts(np.ascontiguousarray(values), b)
+            else:
+                lo, hi = RELATION_RANGES[rel[0]]
+                out[h] = _mean_counts(np.ascontiguousarray(values), float(lo), float(hi), b)
+    paired = [h for h in range(len(groups)) if h not in out]
+    if paired:
+        counts = _pairwise(pts, normals, colours, [groups[h] for h in paired], threads)
+        out.update(zip(paired, counts, strict=True))
+    return [out[h] for h in range(len(groups))]
+
+
+@lru_cache(maxsize=32)
+def _layout(groups: tuple) -> tuple:
+    """The kernel's arguments that depend on the histograms only (read-only
+    arrays): relation codes, the (relation, bins) axes and each histogram's
+    axes, dimensions and offset into the flat counts."""
+    dims = np.array([len(rel) for rel, _ in groups], np.int64)
+    axis_list = list(dict.fromkeys((RELATIONS.index(r), b) for rel, b in groups for r in rel))
+    axes = np.zeros((len(groups), 3), np.int64)
+    for h, (rel, b) in enumerate(groups):
+        axes[h, : len(rel)] = [axis_list.index((RELATIONS.index(r), b)) for r in rel]
+    bins = np.array([b for _, b in groups], np.int64)
+    sizes = bins**dims
+    offsets = np.concatenate([[0], np.cumsum(sizes)[:-1]]).astype(np.int64)
+    arrays = (
+        np.array(sorted({c for c, _ in axis_list}), np.int64),
+        np.array([c for c, _ in axis_list], np.int64),
+        np.array([b for _, b in axis_list], np.int64),
+        axes,
+        dims,
+        np.array([RELATION_RANGES[r][0] for r in RELATIONS], np.float64),
+        np.array([RELATION_RANGES[r][1] for r in RELATIONS], np.float64),
+        offsets,
+    )
+    for a in arrays:
+        a.setflags(write=False)
+    return arrays, int(sizes.sum()), bins.tolist(), dims.tolist(), sizes.tolist()
+
+
+def _pairwise(pts, normals, colours, groups, threads):
+    """The pair counts of ``groups`` by the compiled kernel over every pair."""
+    import numba
+
+    P = np.ascontiguousarray(np.asarray(pts, np.float64).T)
+    N = np.ascontiguousarray(np.asarray(normals, np.float64).T)
+    C = np.ascontiguousarray(np.asarray(colours, np.float64).T)
+    arrays, total, bins, dims, sizes = _layout(tuple((tuple(rel), int(b)) for rel, b in groups))
+    chunks = threads or numba.get_num_threads() * 4
+    flat = _histograms(P, N, C, *arrays, total, max(1, min(chunks, P.shape[1])))
+    offsets = arrays[-1]
+    return [
+        flat[o : o + s].reshape((b,) * d)
+        for o, s, b, d in zip(offsets, sizes, bins, dims, strict=True)
+    ]
+
+
+def relation_values(name: str, pts, normals, rgb) -> np.ndarray:
+    """All unordered-pair values of one relation, for inspection and tests.
+
+    Returns
+    -------
+    (n (n - 1) / 2,) float64, pairs (i, j) with i < j in row order.
+    """
+    pts, normals = np.asarray(pts, np.float64), np.asarray(normals, np.float64)
+    colours = _colours(np.asarray(rgb, np.float64))
+    i, j = np.triu_indices(len(pts), 1)
+    if name == "angle":
+        return np.degrees(np.arccos(np.clip(np.einsum("ij,ij->i", normals[i], normals[j]), -1, 1)))
+    d = pts[j] - pts[i]
+    if name == "distance":
+        return 1000.0 * np.linalg.norm(d, axis=1)
+    if name == "normal_distance":
+        a = np.einsum("ij,ij->i", d, normals[i])
+        b = -np.einsum("ij,ij->i", d, normals[j])
+        return 1000.0 * np.minimum(a, b)
+    k = RELATIONS.index(name) - _L
+    if name == "H":  # from the unit vectors; of opposite hues, 90 past the smaller
+        h = np.radians(colours[:, 3])
+        mean = np.degrees(np.arctan2(np.sin(h[i]) + np.sin(h[j]), np.cos(h[i]) + np.cos(h[j])))
+        opposite = np.abs(colours[i, 3] - colours[j, 3]) == 180.0
+        low = np.minimum(colours[i, 3], colours[j, 3])
+        return np.where(opposite, low + 90.0, mean % 360)
+    return 0.5 * (colours[i, k] + colours[j, k])

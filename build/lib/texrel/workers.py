@@ -1,0 +1,104 @@
+"""Thread limits of a process, and worker process pools for per-sample work.
+
+The pools' workers are spawned (no forked library state) and run every
+runtime on one thread, the pool being the parallelism: idle threads spin and
+starve the other workers (two Kinect texlet workers on two cores were 1.4x
+slower with them). The runtimes are numba's, OpenMP and BLAS (through
+threadpoolctl) and the TBB that Open3D's registration runs on; OpenCV keeps
+its threads, which SGBM gains from. On the 2-core machines measured, even a
+lone process is mostly faster on one thread than on two (one and two in
+turns: pose of one object 363-393 against 446-539 ms, a raycast view 198-207
+against 229-234 ms): waking a second thread for each small parallel loop
+costs more than the loop. Recognition of one capture is the exception, 17 %
+faster on two (README, Speed and scale).
+"""
+
+from __future__ import annotations
+
+import ctypes
+import importlib.util
+import multiprocessing
+import os
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+from texrel.errors import TexrelError
+
+__all__ = ["limit_threads", "process_pool", "tbb_threads"]
+
+_ENV = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+_MAX_ALLOWED_PARALLELISM = 0  # tbb::global_control::parameter
+
+
+class _GlobalControl(ctypes.Structure):
+    """oneTBB's ``tbb::detail::d1::global_control``: value, reserved, parameter."""
+
+    _fields_ = [("value", ctypes.c_size_t), ("reserved", ctypes.c_ssize_t), ("param", ctypes.c_int)]
+
+
+_tbb_limit: list[_GlobalControl] = []  # the one in force, kept alive while it is
+
+
+def _tbb() -> ctypes.CDLL | None:
+    """The TBB library Open3D loads (its wheel's own), or None without Open3D."""
+    spec = importlib.util.find_spec("open3d")
+    if spec is None or spec.origin is None:
+        return None
+    path = Path(spec.origin).parent / "libtbb.so.12"
+    return ctypes.CDLL(str(path)) if path.exists() else None
+
+
+def _limit_tbb(threads: int) -> None:
+    tbb = _tbb()
+    if tbb is None:
+        return
+    create = tbb._ZN3tbb6detail2r16createERNS0_2d114global_controlE
+    destroy = tbb._ZN3tbb6detail2r17destroyERNS0_2d114global_controlE
+    while _tbb_limit:
+        destroy(ctypes.byref(_tbb_limit.pop()))
+    control = _GlobalControl(threads, 0, _MAX_ALLOWED_PARALLELISM)
+    create(ctypes.byref(control))
+    _tbb_limit.append(control)
+
+
+def tbb_threads() -> int | None:
+    """TBB's thread limit in force, or None without Open3D's TBB."""
+    tbb = _tbb()
+    if tbb is None:
+        return None
+    active = tbb._ZN3tbb6detail2r127global_control_active_valueEi
+    active.restype = ctypes.c_size_t
+    return int(active(_MAX_ALLOWED_PARALLELISM))
+
+
+def limit_threads(threads: int) -> None:
+    """Run numba, OpenMP, BLAS and Open3D's TBB on at most ``threads`` threads
+    in this process, from now on (OpenCV is left as it is).
+
+    Raises
+    ------
+    TexrelError
+        ``threads`` < 1 or above the CPUs this process may use.
+    """
+    cpus = len(os.sched_getaffinity(0))
+    if not 1 <= threads <= cpus:
+        raise TexrelError(f"threads {threads}: must be 1 to {cpus}, the CPUs of this process")
+    os.environ.update({k: str(threads) for k in _ENV})  # for the runtimes loaded from now on
+    import numba
+    from threadpoolctl import threadpool_limits
+
+    import texrel.jit  # noqa: F401  (numba's threading layer, before the first use)
+
+    numba.set_num_threads(threads)  # starts numba's OpenMP runtime
+    threadpool_limits(threads)  # and the limit for the runtimes loaded already
+    _limit_tbb(threads)
+
+
+def _one_thread() -> None:
+    limit_threads(1)
+
+
+def process_pool(jobs: int) -> ProcessPoolExecutor:
+    """A pool of ``jobs`` spawned worker processes, one library thread each."""
+    context = multiprocessing.get_context("spawn")
+    return ProcessPoolExecutor(jobs, mp_context=context, initializer=_one_thread)
