@@ -17,7 +17,7 @@ from common import objects_config
 
 from sim.generate import generate
 from texrel.dataset import BopDataset
-from texrel.features_cache import FeatureCache
+from texrel.harness.features_cache import FeatureCache
 
 WARM = 8  # samples each run starts on before it is timed
 

@@ -23,11 +23,11 @@ from texrel.bop import write_bytes, write_json
 from texrel.dataset import BopDataset
 from texrel.defaults import SEGMENTATION, SEGMENTATIONS
 from texrel.errors import TexrelError
-from texrel.experiment import run, validate
-from texrel.pose_eval import run as pose_run
+from texrel.harness.experiment import run, validate
+from texrel.harness.pose_eval import run as pose_run
+from texrel.harness.report import write_report
+from texrel.harness.results import Plan
 from texrel.recognize import Settings
-from texrel.report import write_report
-from texrel.results import Plan
 from texrel.training import evaluate, extract_features, train
 
 __all__ = ["DemoResult", "run_demo"]
@@ -40,7 +40,7 @@ CLUTTER = ("touching", "occluding")  # a table of each besides the separated one
 class DemoResult:
     """What the demo wrote (``report``) and its figures: held-out accuracy
     ``scores`` (:func:`texrel.training.evaluate`), ``pose`` metrics
-    (:func:`texrel.pose_eval.run`) on the separated tables and, per
+    (:func:`texrel.harness.pose_eval.run`) on the separated tables and, per
     :data:`CLUTTER` layout and segmentation method, on its table
     (``clutter``), and its wall ``seconds``."""
 

@@ -38,9 +38,9 @@ from sim.render import BACKENDS, create_renderer
 from sim.scenario import check_layout, load_scenario
 from sim.version import code_version
 from texrel.capture import Capture, GroundTruth
-from texrel.checks import ObjectModel, read_models
 from texrel.dataset import BopDataset
 from texrel.errors import TexrelError
+from texrel.harness.checks import ObjectModel, read_models
 from texrel.recognize import Model, Settings, load_model
 
 __all__ = ["SCENES", "Table", "Workcell", "code_version"]

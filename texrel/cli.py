@@ -4,9 +4,9 @@ texrel's own verbs (train, evaluate, recognize, pose, experiment) work on
 any BOP dataset. Other packages add verbs through the ``texrel.verbs``
 entry point group: each entry is a function that takes the parser's
 sub-parsers and adds its verbs (the simulator's, ``sim.cli``, come with
-the texrel-sim distribution), so this module imports nothing of theirs. A :class:`~texrel.errors.TexrelError`
-(bad file, key, value or argument) is printed on one line and exits with
-status 2; a usable result exits 0 and a check that fails exits 1.
+the texrel-sim distribution), so this module imports nothing of theirs. A
+:class:`~texrel.errors.TexrelError` (bad file, key, value or argument) is
+printed on one line and exits with status 2; a usable result exits 0 and a check that fails exits 1.
 """
 
 from __future__ import annotations
@@ -147,7 +147,7 @@ def _pose(args) -> int:
     import json
 
     from texrel.dataset import BopDataset
-    from texrel.pose_eval import run
+    from texrel.harness.pose_eval import run
     from texrel.recognize import load_model
 
     model = load_model(args.model)
@@ -178,9 +178,9 @@ def _experiment(args) -> int:
     """§IV on a generated dataset: protocol, sweeps, learning curves, sensors
     (writes REPORT/results.json, the figures and REPORT/report.md)"""
     from texrel.dataset import BopDataset
-    from texrel.experiment import run
-    from texrel.report import write_report
-    from texrel.results import Plan
+    from texrel.harness.experiment import run
+    from texrel.harness.report import write_report
+    from texrel.harness.results import Plan
 
     data = BopDataset(args.data, args.split)
     plan = Plan.quick() if args.quick else Plan()
@@ -204,9 +204,9 @@ def _rows(args) -> int:
     import time
 
     from texrel.dataset import BopDataset
-    from texrel.experiment import run_rows
-    from texrel.report import write_rows
-    from texrel.results import Plan
+    from texrel.harness.experiment import run_rows
+    from texrel.harness.report import write_rows
+    from texrel.harness.results import Plan
 
     t0 = time.perf_counter()
     data = BopDataset(args.data, args.split)
@@ -221,7 +221,7 @@ def _rows(args) -> int:
 def _read_validation(path: Path):
     """A ``validation.json`` of ``texrel experiment validate``."""
     from texrel.bop import read_json
-    from texrel.results import Validation
+    from texrel.harness.results import Validation
 
     try:
         return Validation.from_json(read_json(path))
@@ -239,8 +239,8 @@ def _validate(args) -> int:
 
     from texrel.bop import write_json
     from texrel.dataset import BopDataset
-    from texrel.experiment import DEFAULTS, validate
-    from texrel.results import Plan
+    from texrel.harness.experiment import DEFAULTS, validate
+    from texrel.harness.results import Plan
 
     data = BopDataset(args.data, args.split)
     plan = Plan.quick() if args.quick else Plan()
@@ -263,8 +263,8 @@ def _realism(args) -> int:
     datasets that differ in one effect (DATA/all/{objects,tables} with every
     effect on, DATA/no_<effect>/... with one off; writes OUT/realism.json,
     OUT/realism.md and OUT/realism.png)"""
-    from texrel.realism import run
-    from texrel.results import Plan
+    from texrel.harness.realism import run
+    from texrel.harness.results import Plan
 
     plan = Plan.quick() if args.quick else Plan()
     log = lambda line: print(line, file=sys.stderr)  # noqa: E731
@@ -281,7 +281,7 @@ def _open_set(args) -> int:
     """choose the open-set rule's values on dev tables and report them on test
     tables (the grid of texrel.defaults.OPEN_SET_GRID; writes OUT/open_set.json
     and OUT/open_set.md, and each set's robustness runs under OUT/dev, OUT/test)"""
-    from texrel.open_set import run
+    from texrel.harness.open_set import run
     from texrel.recognize import load_model
 
     model = load_model(args.model)
@@ -301,8 +301,8 @@ def _robustness(args) -> int:
     table of DATA (a dataset of tables or a folder of them, one group each,
     e.g. per layout) with each --segmentation method, per group, visible
     fraction and condition (writes OUT/robustness.md, .json and .png)"""
+    from texrel.harness.robustness import run
     from texrel.recognize import load_model
-    from texrel.robustness import run
 
     model = load_model(args.model)
     log = lambda line: print(line, file=sys.stderr)  # noqa: E731
@@ -333,7 +333,7 @@ def _segment(args) -> int:
     split, precision, recall; per capture, per database category, pooled):
     OUT/<capture>/clusters_<view>.png and overlay_<view>.png, OUT/segment.json
     and OUT/segment.md"""
-    from texrel.segment_report import run
+    from texrel.harness.segment_report import run
 
     report = run(args.data, args.out, args.segmentation)
     pooled = report["pooled"]
@@ -353,7 +353,7 @@ def _sensor_stats(args) -> int:
     PCD files or folders, BOP datasets): OUT/sensor_stats.json, .md and .png,
     each source against the first (or --reference) within its bands"""
     from texrel.bop import write_json
-    from texrel.sensor_stats import compare, measure, plot, table_markdown
+    from texrel.harness.sensor_stats import compare, measure, plot, table_markdown
 
     names = [str(p) for p in args.data]
     if len(set(names)) != len(names):
@@ -505,7 +505,7 @@ def _parser() -> argparse.ArgumentParser:
     rows.add_argument("--out", type=Path, required=True, help="report folder")
     rows.add_argument(
         "--rows",
-        type=choices_of("texrel.experiment", "CONFIGURATIONS"),
+        type=choices_of("texrel.harness.experiment", "CONFIGURATIONS"),
         required=True,
         help="comma-separated, e.g. paper,combined,colour",
     )

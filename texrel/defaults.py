@@ -279,7 +279,7 @@ THREADS = 1
 PCD_INTRINSICS_TOLERANCE = 0.5
 PCD_TABLE_SHARE = 0.2
 
-# Sensor statistics (texrel.sensor_stats): sRGB luma bins of object pixels,
+# Sensor statistics (texrel.harness.sensor_stats): sRGB luma bins of object pixels,
 # distance bins of table tiles (m, 0.1 m wide over the Object Segmentation
 # Database's range, 0.6-1.5 m; a bin is judged where both sides have
 # STATS_MIN_TILES tiles in it), the closing that fills a region's holes (px, the Kinect's
@@ -298,7 +298,7 @@ STATS_EDGE_JUMP, STATS_EDGE_REACH, STATS_FLYING = 0.02, 2, 0.01
 STATS_LAGS = (1, 2, 4, 8)
 STATS_BANDS = {"valid": 0.05, "sigma": 0.2, "acf": 0.08, "step": 0.15}
 
-# Cue ceilings (texrel.cues): objects of one model colour count as one colour
+# Cue ceilings (texrel.harness.cues): objects of one model colour count as one colour
 # under a preset where the camera saw them within this CIEDE2000 (the median
 # over up to SEEN_SAMPLES samples each); 5 is the separation the set's
 # metamer pairs are made to exceed under the light they are not matched for

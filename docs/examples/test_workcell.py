@@ -8,7 +8,7 @@ gives the ``workcell`` and ``texrel_baseline`` fixtures. Run them with
 
 import pytest
 
-from texrel.checks import assert_pose, assert_recognised, figures
+from texrel.harness.checks import assert_pose, assert_recognised, figures
 from texrel.pose import estimate
 
 PARTS = (1, 4, 29, 70)  # red block, yellow cylinder, beige spur gear, duck

@@ -22,8 +22,8 @@ from sim.objects import (
 from sim.shapes import build_shape
 from sim.textures import hex_to_rgb
 from texrel.bop import model_path, read_model_ply
-from texrel.cues import cue_keys
 from texrel.errors import ConfigError
+from texrel.harness.cues import cue_keys
 
 OBJECTS = Path(__file__).parents[2] / "scenes" / "objects100.toml"
 

@@ -12,7 +12,7 @@ import pytest
 from texrel.bop import read_json
 from texrel.cli import main
 from texrel.errors import TexrelError
-from texrel.sensor_stats import compare, declared_ir_black, measure
+from texrel.harness.sensor_stats import compare, declared_ir_black, measure
 
 ROOT = Path(__file__).parents[2]
 OSD = ROOT / "tests" / "data" / "osd"

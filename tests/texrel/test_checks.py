@@ -1,4 +1,4 @@
-"""Assertion helpers and figures (texrel.checks) on tables whose errors are known
+"""Assertion helpers and figures (texrel.harness.checks) on tables whose errors are known
 in closed form: a box of 80 x 60 x 40 mm (diameter sqrt(80² + 60² + 40²) mm)."""
 
 import numpy as np
@@ -9,8 +9,8 @@ from scipy.spatial.transform import Rotation
 from texrel.bop import MeshModel
 from texrel.camera import Camera, look_at
 from texrel.capture import Capture, GroundTruth, ObjectPose, View
-from texrel.checks import ObjectModel, assert_pose, assert_recognised, figures
 from texrel.errors import TexrelError
+from texrel.harness.checks import ObjectModel, assert_pose, assert_recognised, figures
 from texrel.pose import STAGES, Detection
 from texrel.recognize import Recognition
 from texrel.segmentation import Cluster

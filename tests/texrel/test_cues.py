@@ -1,4 +1,4 @@
-"""Cue ceilings (texrel.cues): which objects share a shape or a colour, and
+"""Cue ceilings (texrel.harness.cues): which objects share a shape or a colour, and
 the best mean per-object recall that leaves a signature seeing some cues."""
 
 import numpy as np
@@ -6,10 +6,10 @@ import pytest
 import trimesh
 
 from texrel.bop import MeshModel
-from texrel.cues import ceiling, cue_groups, cue_keys, cues, told_apart
-from texrel.experiment import _protocol
+from texrel.harness.cues import ceiling, cue_groups, cue_keys, cues, told_apart
+from texrel.harness.experiment import _protocol
+from texrel.harness.results import Plan
 from texrel.recognize import Settings
-from texrel.results import Plan
 
 
 def model(mesh: trimesh.Trimesh, rgb, order=None) -> MeshModel:
@@ -162,8 +162,8 @@ def test_colour_keys_compare_each_colours_share_of_the_surface():
 def test_a_row_above_its_ceiling_is_flagged_in_the_report():
     import dataclasses
 
-    from texrel.report import _config_row
-    from texrel.results import Row
+    from texrel.harness.report import _config_row
+    from texrel.harness.results import Row
 
     fields = {f.name: None for f in dataclasses.fields(Row)}
     base = fields | {

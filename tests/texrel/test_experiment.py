@@ -10,7 +10,8 @@ from texrel import defaults, features_cache
 from texrel.dataset import BopDataset
 from texrel.defaults import FOREST_MAX_DEPTH, FOREST_MIN_SPLIT, FOREST_PAPER_DEPTH
 from texrel.errors import TexrelError
-from texrel.experiment import (
+from texrel.features import FeatureSpec, HistogramSpec
+from texrel.harness.experiment import (
     COLOUR_ARRANGEMENTS,
     DEFAULTS,
     HSV,
@@ -25,13 +26,12 @@ from texrel.experiment import (
     validate,
     view_subsets,
 )
-from texrel.features import FeatureSpec, HistogramSpec
-from texrel.features_cache import FeatureCache, feature_defaults
+from texrel.harness.features_cache import FeatureCache, feature_defaults
+from texrel.harness.report import FIGURES, _validation, write_report, write_rows
+from texrel.harness.results import Plan, Validation
 from texrel.histograms import rebin
 from texrel.recognize import Settings, describe, table_objects
 from texrel.relations import relation_histograms
-from texrel.report import FIGURES, _validation, write_report, write_rows
-from texrel.results import Plan, Validation
 
 ROOT = Path(__file__).parents[2]
 
@@ -379,7 +379,7 @@ def test_index_lists_the_single_object_images(dataset):
 def test_the_protocol_pools_every_run_and_counts_distinct_samples_without_an_object():
     """Signatures for the fake index: a well separated blob per object, and
     no object found in every 7th sample."""
-    from texrel.experiment import _protocol
+    from texrel.harness.experiment import _protocol
     from texrel.training import NO_OBJECT
 
     index = fake_index()

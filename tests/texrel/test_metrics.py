@@ -123,8 +123,8 @@ def _view(depth):
 def test_ground_truth_as_the_estimate_scores_one():
     import trimesh
 
+    from texrel.harness.pose_eval import bop_errors
     from texrel.metrics import bop_scores, model_depth
-    from texrel.pose_eval import bop_errors
 
     box = _mesh(trimesh.creation.box((100.0, 80.0, 60.0)))
     info = {"diameter": float(np.linalg.norm([100, 80, 60]))}

@@ -1,9 +1,9 @@
-"""The open-set rule and its choice on dev tables (texrel.open_set)."""
+"""The open-set rule and its choice on dev tables (texrel.harness.open_set)."""
 
 import pytest
 
 from texrel.errors import TexrelError
-from texrel.open_set import choose, rates, run
+from texrel.harness.open_set import choose, rates, run
 from texrel.pose import OPEN_SET_RULE, Detection, passes_open_set
 
 

@@ -23,9 +23,9 @@ from texrel.defaults import (
     UNKNOWN_HEIGHT,
 )
 from texrel.errors import TexrelError
+from texrel.harness.pose_eval import match
 from texrel.metrics import pose_errors
 from texrel.pose import _fits, _turns, align, estimate, height_error, mesh_cloud
-from texrel.pose_eval import match
 from texrel.recognize import Model, Settings, signature, table_objects
 from texrel.texlets import Texlets
 from texrel.training import _object_frame

@@ -5,7 +5,7 @@ import pytest
 
 from texrel.bop import DatasetInfo, write_dataset_info
 from texrel.errors import TexrelError
-from texrel.realism import variants, write_report
+from texrel.harness.realism import variants, write_report
 
 
 def _variant(root, name, tables=False):

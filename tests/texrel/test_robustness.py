@@ -1,7 +1,7 @@
 import pytest
 
 from texrel.errors import TexrelError
-from texrel.robustness import groups, share, wilson
+from texrel.harness.robustness import groups, share, wilson
 
 
 def test_wilson_interval_matches_the_published_examples():
@@ -34,7 +34,7 @@ def test_groups_are_the_dataset_or_its_sub_datasets(tmp_path):
 
 def test_conditions_group_texts_by_value_and_numbers_by_terciles():
     from texrel.dataset import _scalars
-    from texrel.robustness import _conditions
+    from texrel.harness.robustness import _conditions
 
     recorded = {"spectrum": "FL11", "table_wear": {"amount": 0.2}, "lights": [1, 2], "on": True}
     assert dict(_scalars(recorded)) == {"spectrum": "FL11", "table_wear.amount": 0.2}

@@ -13,8 +13,8 @@ import pytest
 from pypcd4 import PointCloud
 
 from texrel.cli import main
+from texrel.harness.segment_report import OSD_CATEGORIES, category, run, score
 from texrel.pcd import read_pcd
-from texrel.segment_report import OSD_CATEGORIES, category, run, score
 from texrel.segmentation import segment, segmentation_scores
 from texrel.sources import Source, read_captures
 

@@ -8,7 +8,7 @@ from texrel.camera import Camera, look_at
 from texrel.capture import View
 from texrel.defaults import STATS_LAGS
 from texrel.errors import TexrelError
-from texrel.sensor_stats import compare, measure_view, pool
+from texrel.harness.sensor_stats import compare, measure_view, pool
 
 H, W = 240, 360
 K = np.array([[300.0, 0, (W - 1) / 2], [0, 300.0, (H - 1) / 2], [0, 0, 1]])

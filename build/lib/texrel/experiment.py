@@ -6,7 +6,7 @@
   The first row is the paper's configuration (its signature, a forest of
   depth 10, eqs. 1, 2); every other row names where it departs from it,
   and carries the ceiling of the cues its signature sees
-  (:mod:`texrel.cues`).
+  (:mod:`texrel.harness.cues`).
 - §IV-C: the studies of Figs. 9–12 with the paper's forest and calibration
   (see :func:`_studies`); like the paper, they choose their bins, σ and
   arrangements on the runs they report, and the row built from their
@@ -24,7 +24,7 @@ method) are chosen by :func:`validate` on another dataset; :func:`run`
 carries that validation into its results after checking that it saw none
 of the reported samples.
 
-Every figure's numbers go to ``results.json``; :mod:`texrel.report` draws
+Every figure's numbers go to ``results.json``; :mod:`texrel.harness.report` draws
 the plots and writes ``report.md``. ``quick`` runs the same code on a small
 subset (fewer objects, samples, sweep points and seeds).
 """
@@ -38,15 +38,13 @@ from dataclasses import replace
 import numpy as np
 
 from texrel.classifier import TexletForest
-from texrel.cues import ceiling, cue_groups, cue_keys, cues, seen_colours, told_apart
 from texrel.dataset import BopDataset
 from texrel.defaults import CALIBRATION, FOREST_MAX_DEPTH, FOREST_MIN_SPLIT, FOREST_PAPER_DEPTH
 from texrel.errors import TexrelError
 from texrel.features import DEFAULT, PRESETS, FeatureSpec, HistogramSpec
-from texrel.features_cache import FeatureCache
-from texrel.recognize import Model, Settings
-from texrel.relations import COLOUR_RELATIONS
-from texrel.results import (
+from texrel.harness.cues import ceiling, cue_groups, cue_keys, cues, seen_colours, told_apart
+from texrel.harness.features_cache import FeatureCache
+from texrel.harness.results import (
     PAPER,
     Best,
     Candidate,
@@ -61,6 +59,8 @@ from texrel.results import (
     SweepRow,
     Validation,
 )
+from texrel.recognize import Model, Settings
+from texrel.relations import COLOUR_RELATIONS
 from texrel.training import evaluate
 
 __all__ = [
@@ -750,8 +750,8 @@ def protocol_row(
 ) -> Row:
     """One row of ``results.json``'s ``rows``: a configuration under the §IV-B
     protocol, with the ceiling of its cues over the objects ``keys`` holds
-    (:func:`texrel.cues.cue_keys`), colours as the camera saw them
-    (:func:`texrel.cues.seen_colours`) where given."""
+    (:func:`texrel.harness.cues.cue_keys`), colours as the camera saw them
+    (:func:`texrel.harness.cues.seen_colours`) where given."""
     s = result.settings
     seen = cues(h["relations"] for h in s["spec"]["histograms"])
     return Row(

@@ -72,7 +72,7 @@ FEATURE_MODULES = (
     "texrel.colour",
     "texrel.dataset",
     "texrel.features",
-    "texrel.features_cache",
+    "texrel.harness.features_cache",
     "texrel.histograms",
     "texrel.jit",
     "texrel.recognize",

@@ -29,10 +29,10 @@ from texrel.bop import read_dataset_info, write_json
 from texrel.dataset import BopDataset
 from texrel.defaults import FOREST_MAX_DEPTH, FOREST_PAPER_DEPTH
 from texrel.errors import TexrelError
-from texrel.experiment import PAPER_SETTINGS, PROTOCOL, _index, _protocol
-from texrel.features_cache import FeatureCache
+from texrel.harness.experiment import PAPER_SETTINGS, PROTOCOL, _index, _protocol
+from texrel.harness.features_cache import FeatureCache
+from texrel.harness.results import Plan
 from texrel.recognize import Settings
-from texrel.results import Plan
 
 __all__ = ["REFERENCE", "run", "variants", "write_report"]
 
@@ -107,7 +107,7 @@ def _recognition(dataset: BopDataset, cache_folder, plan: Plan, jobs: int, log) 
 
 
 def _pose(objects: BopDataset, tables: BopDataset, out: Path, jobs: int, log) -> dict:
-    from texrel.pose_eval import run as pose_run
+    from texrel.harness.pose_eval import run as pose_run
     from texrel.training import extract_features, train
 
     settings = Settings()

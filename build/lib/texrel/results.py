@@ -1,7 +1,7 @@
 """Typed results of the paper's experiments (§IV) and the paper's own figures.
 
-:func:`texrel.experiment.run` returns an :class:`ExperimentResults`;
-:mod:`texrel.report` reads it by attribute and writes it as
+:func:`texrel.harness.experiment.run` returns an :class:`ExperimentResults`;
+:mod:`texrel.harness.report` reads it by attribute and writes it as
 ``results.json`` (:meth:`ExperimentResults.to_json`). :data:`PAPER` holds
 the figures the paper reports, which the report sets beside ours.
 """
@@ -165,9 +165,9 @@ class Row:
     own), its settings, the protocol and its ``runs``, mean ± std accuracy,
     the distinct test samples (``n_test``), how many of them and of the
     distinct training samples had no object, the ``ceiling`` of the cues
-    its signature sees (:func:`texrel.cues.ceiling`), the paper's figure
+    its signature sees (:func:`texrel.harness.cues.ceiling`), the paper's figure
     (percent) for it, and the groups of objects sharing every cue it sees
-    whose recalls sum above one (``told_apart``, :func:`texrel.cues.told_apart`)."""
+    whose recalls sum above one (``told_apart``, :func:`texrel.harness.cues.told_apart`)."""
 
     key: str
     name: str

@@ -4,7 +4,7 @@ A test holds what a cell found on a table (the :class:`~texrel.pose.Detection`
 list of :func:`texrel.pose.estimate`, or the :class:`~texrel.recognize.Recognition`
 of a single-object capture) against its :class:`~texrel.capture.GroundTruth`.
 Detections are paired with ground-truth instances by their masks
-(:func:`texrel.pose_eval.match`); a failed assertion names, per instance, the
+(:func:`texrel.harness.pose_eval.match`); a failed assertion names, per instance, the
 object expected and the one found, its confidence and its errors. Pose errors
 are those of :func:`texrel.metrics.pose_errors` (symmetry-aware rotation and
 translation, ADD(-S) as a fraction of the model's diameter).
@@ -24,9 +24,9 @@ import numpy as np
 from texrel.bop import MeshModel, read_json, read_model_ply
 from texrel.capture import Capture, GroundTruth
 from texrel.errors import TexrelError
+from texrel.harness.pose_eval import bop_errors, match
 from texrel.metrics import bop_scores, pose_errors
 from texrel.pose import STAGES, Detection
-from texrel.pose_eval import bop_errors, match
 from texrel.recognize import Recognition
 
 __all__ = ["ObjectModel", "assert_pose", "assert_recognised", "figures", "read_models"]

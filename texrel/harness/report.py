@@ -12,8 +12,8 @@ import numpy as np
 from texrel.bop import write_bytes, write_json
 from texrel.dataset import BopDataset
 from texrel.defaults import CALIBRATION
-from texrel.experiment import DEFAULTS, LAB, SHAPE
-from texrel.results import PAPER, ExperimentResults, Plan, Row, SweepRow, Validation
+from texrel.harness.experiment import DEFAULTS, LAB, SHAPE
+from texrel.harness.results import PAPER, ExperimentResults, Plan, Row, SweepRow, Validation
 from texrel.training import NO_OBJECT
 
 __all__ = ["FIGURES", "save_figure", "write_report"]
@@ -212,7 +212,7 @@ def _row(name, ours, paper, unit="%"):
 
 
 def _config_row(r: Row) -> str:
-    """A markdown row of one configuration (see :class:`texrel.results.Row`)."""
+    """A markdown row of one configuration (see :class:`texrel.harness.results.Row`)."""
     departs = "; ".join(r.departures) or "— (the paper's configuration)"
     diff = "" if r.paper is None else f"{100 * r.mean - r.paper:+.1f}"
     above = ""
@@ -393,7 +393,7 @@ def write_rows(rows: list[Row], dataset: BopDataset, plan: Plan, seconds: float,
     Parameters
     ----------
     rows : list of Row
-        From :func:`texrel.experiment.run_rows`.
+        From :func:`texrel.harness.experiment.run_rows`.
     dataset : BopDataset
         The set they ran on (what made it is quoted).
     plan : Plan

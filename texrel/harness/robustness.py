@@ -4,7 +4,7 @@ The tables folder holds one BOP dataset of tables (``texrel generate-tables``)
 or one per sub-folder, each a group named after its folder (one per layout,
 say ``separated``, ``touching``, ``occluding``, ``pile``). Every table is
 segmented by each chosen method (:data:`texrel.defaults.SEGMENTATIONS`),
-recognised and posed by one model (:func:`texrel.pose_eval.run`), and each
+recognised and posed by one model (:func:`texrel.harness.pose_eval.run`), and each
 ground-truth instance is scored. The report gives, per group and method:
 
 - segmentation: instances held whole by one cluster (``correct``), clusters
@@ -36,7 +36,7 @@ import numpy as np
 from texrel.bop import read_json, write_bytes, write_json
 from texrel.dataset import BopDataset
 from texrel.errors import TexrelError
-from texrel.report import save_figure
+from texrel.harness.report import save_figure
 from texrel.segmentation import check_segmentation
 
 __all__ = ["VISIBLE_BINS", "groups", "run", "share", "wilson"]
@@ -171,7 +171,7 @@ def run(tables, model, out, methods=("euclidean", "regions"), log=None) -> dict:
         raise TexrelError("robustness needs at least one segmentation method")
     for m in methods:
         check_segmentation(m)
-    from texrel.pose_eval import run as pose_run
+    from texrel.harness.pose_eval import run as pose_run
 
     out = Path(out)
     found = groups(tables)

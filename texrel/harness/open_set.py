@@ -2,7 +2,7 @@
 tables: ``texrel experiment open-set``.
 
 Both table sets are posed as ``texrel experiment robustness`` poses them
-(:func:`texrel.robustness.run`, every group and segmentation method, into
+(:func:`texrel.harness.robustness.run`, every group and segmentation method, into
 ``OUT/dev`` and ``OUT/test``). Pooled over groups and methods, every
 ground-truth instance's cluster carries what the rule weighs (vote share,
 novelty, height error, ``instances.json``). On the dev tables each rule of
@@ -24,9 +24,9 @@ from pathlib import Path
 from texrel.bop import read_json, write_bytes, write_json
 from texrel.defaults import CLUTTER_SEGMENTATIONS, OPEN_SET_GRID, OPEN_SET_RIGHT_FLAGGED
 from texrel.errors import TexrelError
+from texrel.harness.robustness import run as robustness_run
+from texrel.harness.robustness import share
 from texrel.pose import OPEN_SET_RULE, passes_open_set
-from texrel.robustness import run as robustness_run
-from texrel.robustness import share
 
 __all__ = ["choose", "rates", "run"]
 
@@ -44,7 +44,7 @@ def rates(instances: list[dict], rule) -> dict:
     -------
     dict of ``distractors`` (clusters of objects the model never saw),
     ``trained`` (trained objects held whole by one cluster) and ``right``
-    (of them recognised right), each a :func:`texrel.robustness.share` of
+    (of them recognised right), each a :func:`texrel.harness.robustness.share` of
     the flagged ones.
     """
     distractors = [i for i in instances if not i["trained"] and i["clustered"]]
