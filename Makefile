@@ -26,7 +26,7 @@ debs:
 $(STAMP): pyproject.toml simulator/pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
-	$(PY) -m pip install -q -e '.[dev]' -e './simulator[ray]'
+	$(PY) -m pip install -q -e '.[dev]' -e './simulator[testing,ray]'
 	touch $@
 
 # numba kernels compiled once into their cache (texrel/warmup.py,
