@@ -40,7 +40,8 @@ import numpy as np
 
 from sim.defaults import ORPHAN_POLL, RECYCLE_AFTER
 from sim.output import SAMPLES, assemble_scene, pack_sample, unpack_sample, write_sample
-from texrel.bop import DATASET_INFO, DatasetInfo, read_json, write_dataset_info, write_json
+from texrel.bop import read_json, write_json
+from texrel.dataset_info import DATASET_INFO, DatasetInfo, write_dataset_info
 from texrel.errors import TexrelError
 from texrel.workers import limit_threads
 

@@ -1,4 +1,8 @@
-"""BOP files (the BOP toolkit's formats): the one module that reads and writes them.
+"""BOP files (the BOP toolkit's formats): the paths, JSON, images, models and scene entries.
+
+This module reads and writes every BOP file but two: the pose results CSV
+(:mod:`texrel.bop_results`) and the extension's ``dataset_info.json``
+(:mod:`texrel.dataset_info`).
 
 Layout of a dataset (BOP's multi-sensor layout; a classic single-sensor
 dataset has the same names without ``_<sensor>``)::
@@ -18,7 +22,8 @@ Models are PLY meshes in millimetres, ASCII or binary, with or without
 normals (computed from the faces when absent), vertex colours or texture
 coordinates (colours sampled from the texture image), read and written
 through trimesh. Pose results are BOP's CSV
-``scene_id,im_id,obj_id,score,R,t,time`` (R row-major, t in mm).
+``scene_id,im_id,obj_id,score,R,t,time`` (R row-major, t in mm;
+:mod:`texrel.bop_results`).
 
 **The extension texrel reads** (all optional; plain BOP falls back):
 
@@ -43,14 +48,8 @@ through trimesh. Pose results are BOP's CSV
   it colours cannot be calibrated;
 - pose results are given in the frame of the scene's first RGBD sensor in
   name order (the only sensor of a classic dataset).
-- ``dataset_info.json`` at the dataset's root, what made the dataset:
-  ``made_by`` (any JSON object: the tool, its settings and versions; reports
-  quote it, and its hash tells two datasets apart), ``seed`` (the random
-  seed of its samples, or null: two datasets of one seed share samples, so
-  a validation refuses to be reported on one made from its own seed),
-  ``effects_off`` (the names of the sensor effects switched off) and
-  ``design`` (any JSON object: the counts and seeds; the variants of one
-  realism study differ in ``effects_off`` alone);
+- ``dataset_info.json`` at the dataset's root, what made the dataset
+  (:mod:`texrel.dataset_info`);
 - a ``models_info.json`` entry's ``ir_reflectance``: the object's
   reflectance at the depth sensor's near-infrared wavelength (0-1; a
   structured-light sensor loses depth on surfaces near 0, e.g. carbon-black
@@ -63,8 +62,6 @@ interrupted write leaves no half-written file.
 
 from __future__ import annotations
 
-import csv
-import io
 import json
 import os
 import tempfile
@@ -79,11 +76,8 @@ from texrel.errors import TexrelError
 
 __all__ = [
     "CHECKER_FILE",
-    "DATASET_INFO",
     "DEPTH_SCALE",
-    "DatasetInfo",
     "MeshModel",
-    "PoseRow",
     "camera_entry",
     "camera_from_entry",
     "gt_entries",
@@ -95,28 +89,22 @@ __all__ = [
     "models_info_path",
     "pose_from_gt",
     "read_checker",
-    "read_dataset_info",
     "read_depth",
     "read_image",
     "read_json",
     "read_model_ply",
-    "read_results",
     "scene_json_path",
     "scene_sensors",
     "write_bytes",
     "write_checker",
-    "write_dataset_info",
     "write_depth",
     "write_json",
     "write_model_ply",
     "write_png",
-    "write_results",
 ]
 
 DEPTH_SCALE = 0.1  # mm per depth PNG unit: 0.1 mm steps up to 6.5 m
 CHECKER_FILE = "scene_checker.json"
-DATASET_INFO = "dataset_info.json"
-RESULT_COLUMNS = ("scene_id", "im_id", "obj_id", "score", "R", "t", "time")
 
 # ---------------------------------------------------------------- paths
 
@@ -200,57 +188,6 @@ def read_json(path) -> dict:
         raise TexrelError(f"{path}: missing") from None
     except (json.JSONDecodeError, UnicodeDecodeError) as exc:
         raise TexrelError(f"{path}: not valid JSON ({exc})") from None
-
-
-@dataclass(frozen=True)
-class DatasetInfo:
-    """``dataset_info.json``: what made a dataset (texrel's BOP extension)."""
-
-    made_by: dict
-    seed: int | None = None
-    effects_off: tuple[str, ...] = ()
-    design: dict | None = None
-
-
-def write_dataset_info(root, info: DatasetInfo) -> None:
-    """Write ``ROOT/dataset_info.json``."""
-    write_json(
-        Path(root) / DATASET_INFO,
-        {
-            "made_by": info.made_by,
-            "seed": info.seed,
-            "effects_off": list(info.effects_off),
-            "design": info.design,
-        },
-    )
-
-
-def read_dataset_info(root) -> DatasetInfo | None:
-    """``ROOT/dataset_info.json``, or None when the dataset has none; a
-    malformed file raises TexrelError naming the file and key."""
-    path = Path(root) / DATASET_INFO
-    if not path.exists():
-        return None
-    raw = read_json(path)
-    checks = {
-        "made_by": lambda v: isinstance(v, dict),
-        "seed": lambda v: v is None or (isinstance(v, int) and not isinstance(v, bool)),
-        "effects_off": lambda v: isinstance(v, list) and all(isinstance(e, str) for e in v),
-        "design": lambda v: v is None or isinstance(v, dict),
-    }
-    if not isinstance(raw, dict):
-        raise TexrelError(f"{path}: must be a JSON object")
-    unknown = sorted(set(raw) - set(checks))
-    if unknown:
-        raise TexrelError(f"{path}: {unknown[0]}: unknown key; known: {sorted(checks)}")
-    for key, ok in checks.items():
-        if key in raw and not ok(raw[key]):
-            raise TexrelError(f"{path}: {key}: not a valid value, got {raw[key]!r}")
-    if "made_by" not in raw:
-        raise TexrelError(f"{path}: made_by: missing")
-    return DatasetInfo(
-        raw["made_by"], raw.get("seed"), tuple(raw.get("effects_off", ())), raw.get("design")
-    )
 
 
 def write_png(path, image: np.ndarray) -> None:
@@ -545,61 +482,3 @@ def read_checker(folder) -> CheckerGeometry | None:
         return CheckerGeometry(np.asarray(data["world_from_checker"]).reshape(4, 4), data["scale"])
     except (KeyError, ValueError, TypeError) as exc:
         raise TexrelError(f"{path}: bad checker entry ({exc})") from None
-
-
-# ---------------------------------------------------------------- pose results
-
-
-@dataclass(frozen=True, eq=False)
-class PoseRow:
-    """One row of a BOP results file: ``R`` (3, 3), ``t`` (3,) mm, camera frame."""
-
-    scene_id: int
-    im_id: int
-    obj_id: int
-    score: float
-    R: np.ndarray
-    t: np.ndarray
-    time: float
-
-
-def write_results(path, rows) -> None:
-    """Write PoseRows as BOP's results CSV, atomically."""
-    text = io.StringIO()
-    writer = csv.writer(text, lineterminator="\n")
-    writer.writerow(RESULT_COLUMNS)
-    for r in rows:
-        R = " ".join(f"{v:.8f}" for v in np.asarray(r.R).ravel())
-        t = " ".join(f"{v:.4f}" for v in np.asarray(r.t).ravel())
-        writer.writerow([r.scene_id, r.im_id, r.obj_id, f"{r.score:.4f}", R, t, f"{r.time:.4f}"])
-    write_bytes(path, text.getvalue().encode())
-
-
-def read_results(path) -> list[PoseRow]:
-    """The rows of a BOP results CSV (bop_toolkit's ``load_bop_results``)."""
-    path = Path(path)
-    try:
-        lines = path.read_text().splitlines()
-    except FileNotFoundError:
-        raise TexrelError(f"{path}: missing") from None
-    reader = csv.reader(lines)
-    if tuple(next(reader, ())) != RESULT_COLUMNS:
-        raise TexrelError(f"{path}: the header must be {','.join(RESULT_COLUMNS)}")
-    rows = []
-    for n, cells in enumerate(reader, start=2):
-        try:
-            s, i, o, score, R, t, seconds = cells
-            rows.append(
-                PoseRow(
-                    int(s),
-                    int(i),
-                    int(o),
-                    float(score),
-                    np.array(R.split(), np.float64).reshape(3, 3),
-                    np.array(t.split(), np.float64).reshape(3),
-                    float(seconds),
-                )
-            )
-        except ValueError as exc:
-            raise TexrelError(f"{path}: line {n}: bad result row ({exc})") from None
-    return rows

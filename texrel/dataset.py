@@ -20,8 +20,6 @@ from pathlib import Path
 import numpy as np
 
 from texrel.bop import (
-    DATASET_INFO,
-    DatasetInfo,
     MeshModel,
     camera_from_entry,
     image_path,
@@ -30,7 +28,6 @@ from texrel.bop import (
     models_info_path,
     pose_from_gt,
     read_checker,
-    read_dataset_info,
     read_depth,
     read_image,
     read_json,
@@ -40,6 +37,7 @@ from texrel.bop import (
 )
 from texrel.camera import undistort
 from texrel.capture import Capture, GroundTruth, ObjectPose, View
+from texrel.dataset_info import DATASET_INFO, DatasetInfo, read_dataset_info
 from texrel.errors import TexrelError
 
 __all__ = ["CLASSIC_SENSOR", "BopDataset", "Sample"]

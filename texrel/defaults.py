@@ -201,7 +201,7 @@ CLUSTER_MIN_POINTS = 200  # smaller clusters are noise
 CLUSTER_STRIDE = 4  # DBSCAN runs on every 4th point (an object has hundreds within eps)
 CLUSTER_CORE_POINTS = 3  # neighbours within eps of a DBSCAN core point, among those
 # Segmentation methods: the paper's Euclidean clustering, or its clusters split
-# into regions of one colour (texrel.segmentation.split_labels); the split's
+# into regions of one colour (texrel.cluster_split.split_labels); the split's
 # settings were chosen on tables of another seed than any reported (README)
 SEGMENTATIONS = ("euclidean", "regions", "convex")
 SEGMENTATION = "euclidean"  # the paper's: recognition and pose keep an object in one cluster

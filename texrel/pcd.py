@@ -24,7 +24,7 @@ from texrel.camera import Camera, invert_pose
 from texrel.capture import Capture, View
 from texrel.defaults import PCD_INTRINSICS_TOLERANCE, PCD_TABLE_SHARE, PLANE_DISTANCE
 from texrel.errors import TexrelError
-from texrel.segmentation import fit_plane
+from texrel.table import fit_plane
 
 __all__ = ["Scan", "read_pcd", "scan_from_points"]
 

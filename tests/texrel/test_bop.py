@@ -99,7 +99,7 @@ def test_a_textured_ply_gets_its_texture_as_vertex_colours(tmp_path):
 
 
 def test_results_csv_round_trip_and_bad_rows(tmp_path):
-    from texrel.bop import PoseRow, read_results, write_results
+    from texrel.bop_results import PoseRow, read_results, write_results
 
     R = trimesh.transformations.rotation_matrix(0.3, [0.2, 0.5, 1.0])[:3, :3]
     rows = [PoseRow(1, 2, 7, 0.5, R, np.array([10.0, -20.5, 900.25]), 0.125)]

@@ -3,7 +3,7 @@ import sys
 
 import pytest
 
-from texrel.bop import DatasetInfo, write_dataset_info
+from texrel.dataset_info import DatasetInfo, write_dataset_info
 from texrel.errors import TexrelError
 from texrel.harness.realism import variants, write_report
 

@@ -12,18 +12,11 @@ from sim.render import create_renderer
 from texrel.camera import undistort
 from texrel.capture import Capture, View
 from texrel.classifier import TexletForest
+from texrel.cluster_split import split_labels
 from texrel.errors import TexrelError
 from texrel.recognize import Model, Recognition, Settings, describe, load_model, texlets_of
-from texrel.segmentation import (
-    _above,
-    _plane_inliers,
-    cluster_labels,
-    fit_plane,
-    over_workspace,
-    segment,
-    segmentation_scores,
-    split_labels,
-)
+from texrel.segmentation import cluster_labels, segment, segmentation_scores
+from texrel.table import _plane_inliers, above_plane, fit_plane, over_workspace
 from texrel.training import evaluate
 
 ROOT = Path(__file__).parents[2]
@@ -295,7 +288,7 @@ def test_plane_inlier_counts_and_points_above_equal_numpy():
     assert np.array_equal(counts, ref)
     with np.errstate(invalid="ignore"):
         above = np.flatnonzero(cloud @ normals[0] + offsets[0] > 0.005)
-    assert np.array_equal(_above(cloud, normals[0], offsets[0], 0.005), above)
+    assert np.array_equal(above_plane(cloud, normals[0], offsets[0], 0.005), above)
 
 
 def test_the_plane_fit_finds_a_tilted_table_under_clutter():

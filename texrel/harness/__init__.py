@@ -6,5 +6,6 @@ signatures they share on disk), ``results`` (their records), ``report``,
 ``pose_eval`` (§V on tables), ``robustness`` and ``open_set`` (clutter and
 unseen objects), ``cues`` (what each configuration can tell apart),
 ``realism`` (one effect off at a time), ``sensor_stats`` (simulated against
-real depth), ``segment_report`` and ``checks`` (the integrators' asserts).
+real depth), ``segment_report``, ``checks`` (the integrators' asserts) and
+``cli`` (their verbs of the ``texrel`` command line).
 """

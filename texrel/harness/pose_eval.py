@@ -39,7 +39,8 @@ from pathlib import Path
 
 import numpy as np
 
-from texrel.bop import PoseRow, write_json, write_png, write_results
+from texrel.bop import write_json, write_png
+from texrel.bop_results import PoseRow, write_results
 from texrel.camera import invert_pose
 from texrel.dataset import BopDataset
 from texrel.defaults import SEGMENTATION

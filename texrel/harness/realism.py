@@ -25,8 +25,9 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
-from texrel.bop import read_dataset_info, write_json
+from texrel.bop import write_json
 from texrel.dataset import BopDataset
+from texrel.dataset_info import read_dataset_info
 from texrel.defaults import FOREST_MAX_DEPTH, FOREST_PAPER_DEPTH
 from texrel.errors import TexrelError
 from texrel.harness.experiment import PAPER_SETTINGS, PROTOCOL, _index, _protocol

@@ -51,7 +51,7 @@ from texrel.defaults import (
     STATS_TILE_FILL,
 )
 from texrel.errors import TexrelError
-from texrel.segmentation import fit_plane
+from texrel.table import fit_plane
 
 __all__ = [
     "SensorStats",
