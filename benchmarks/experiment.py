@@ -30,7 +30,7 @@ from pathlib import Path
 from common import run_experiment, small_set
 
 from texrel.dataset import BopDataset
-from texrel.recognize import SENSOR_KINDS
+from texrel.front_end import SENSOR_KINDS
 from texrel.stereo import sgbm_depth
 from texrel.workers import process_pool
 

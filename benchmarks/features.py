@@ -1,7 +1,7 @@
 """Feature extraction speed; prints JSON figures.
 
 Per 3-view object of a generated sample, the stages of
-``texrel.recognize.describe`` as it runs them: the library functions it
+``texrel.front_end.describe`` as it runs them: the library functions it
 calls (segmentation, texlets, the colour calibration with its occluded
 patches, fusion, the signature) are wrapped with timers for the call, and
 what remains of ``describe`` (undistortion, the views and their points) is
@@ -26,15 +26,15 @@ from pathlib import Path
 import numpy as np
 from common import median_time, objects_config
 
-import texrel.recognize as recognize
+import texrel.front_end as front_end
 from sim.generate import generate
 from texrel.dataset import BopDataset
 from texrel.features import DEFAULT
-from texrel.recognize import Settings, describe
+from texrel.front_end import Settings, describe
 from texrel.relations import _colours, _pairwise
 from texrel.training import extract_features, train
 
-# stage -> the functions of texrel.recognize that make it up
+# stage -> the functions of texrel.front_end that make it up
 STAGES = {
     "segmentation": ("segment",),
     "texlets": ("extract",),
@@ -46,7 +46,7 @@ STAGES = {
 
 @contextlib.contextmanager
 def stage_timers():
-    """Wrap the functions of ``STAGES`` in ``texrel.recognize`` with timers;
+    """Wrap the functions of ``STAGES`` in ``texrel.front_end`` with timers;
     yields the dict stage -> seconds spent, summed over calls. A call's time
     excludes that of the wrapped calls it makes (the calibration's colour
     correction runs inside fusion), so the stages add up to the whole."""
@@ -70,23 +70,23 @@ def stage_timers():
 
     for stage, names in STAGES.items():
         for name in names:
-            saved[name] = getattr(recognize, name)
-            setattr(recognize, name, timed(stage, saved[name]))
+            saved[name] = getattr(front_end, name)
+            setattr(front_end, name, timed(stage, saved[name]))
     try:
         yield spent
     finally:
         for name, fn in saved.items():
-            setattr(recognize, name, fn)
+            setattr(front_end, name, fn)
 
 
 def stages(sample, settings):
     """The signature of a sample's object, its texlet count and the seconds
-    of each stage of :func:`texrel.recognize.describe` (``STAGES`` + "read")."""
+    of each stage of :func:`texrel.front_end.describe` (``STAGES`` + "read")."""
     with stage_timers() as spent:
         t0 = time.perf_counter()
         x = describe(sample.capture, settings)
         whole = time.perf_counter() - t0
-    n = len(recognize.texlets_of(sample.capture, settings))
+    n = len(front_end.texlets_of(sample.capture, settings))
     return x, n, {"read": whole - sum(spent.values()), **spent}
 
 

@@ -24,8 +24,10 @@ from common import ROOT
 
 from sim.generate import GenerateConfig, generate
 from texrel.dataset import BopDataset
-from texrel.pose import SOURCES, STAGES, estimate, mesh_cloud
-from texrel.recognize import Settings, load_model
+from texrel.front_end import Settings
+from texrel.pose import STAGES, estimate
+from texrel.pose_targets import SOURCES, mesh_cloud
+from texrel.recognize import load_model
 from texrel.training import extract_features, train
 
 

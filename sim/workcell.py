@@ -40,8 +40,9 @@ from sim.version import code_version
 from texrel.capture import Capture, GroundTruth
 from texrel.dataset import BopDataset
 from texrel.errors import TexrelError
+from texrel.front_end import Settings
 from texrel.harness.checks import ObjectModel, read_models
-from texrel.recognize import Model, Settings, load_model
+from texrel.recognize import Model, load_model
 
 __all__ = ["SCENES", "Table", "Workcell", "code_version"]
 

@@ -148,7 +148,7 @@ def test_the_library_refuses_the_same_values_from_python(tmp_path):
     # before anything is read or written
     from sim.generate import GenerateConfig, check_run
     from texrel.errors import TexrelError
-    from texrel.recognize import Settings
+    from texrel.front_end import Settings
     from texrel.training import extract_features, select
 
     config = GenerateConfig(SCENE, str(ROOT / "scenes" / "objects100.toml"), "objects", -1, ())

@@ -4,8 +4,9 @@ The library works on :class:`~texrel.capture.Capture` objects, whether they
 come from a real work cell or from the simulator (the ``sim`` package of
 the texrel-sim distribution); it never imports ``sim``. The core reads a
 capture to a label and a pose (``capture``, ``colour``, ``segmentation``,
-``texlets``, ``relations``, ``histograms``, ``features``, ``classifier``,
-``recognize``, ``pose``, ``metrics``, ``bop``); :mod:`texrel.harness` is the
+``texlets``, ``relations``, ``histograms``, ``features``, ``front_end``,
+``classifier``, ``voting``, ``recognize``, ``registration``, ``pose``,
+``metrics``, ``bop``); :mod:`texrel.harness` is the
 paper's evaluation on top of it.
 """
 

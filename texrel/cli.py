@@ -44,7 +44,7 @@ VERB_PLUGINS = "texrel.verbs"  # entry point group of the verbs other packages a
 
 def _settings(args):
     from texrel.features import PRESETS
-    from texrel.recognize import Settings
+    from texrel.front_end import Settings
 
     views = tuple(v.strip() for v in (args.views or "").split(",") if v.strip())
     spec = PRESETS[args.features]

@@ -1,335 +1,28 @@
-"""From a capture to an object identity (paper §III-A, Fig. 2; §IV-F, §V step 1).
+"""From a capture to an object identity (paper §III-H, §IV-F, §V step 1).
 
-Per view: colour calibration on the checker (§III-C), then texlets of the
-object's cluster (§III-A, D); the views' texlets are fused, described by the
-feature spec's histograms (§III-E–G) and classified by the forest (§III-H).
-A capture with nothing on the table gives an explicit "no object" result; a
-confidence below 0.25 means "unknown" (§V).
-
-Model files are ``.npz`` archives of plain arrays (the trees' node tables, the
-classes, and the settings as JSON text), loaded with ``allow_pickle=False``:
-loading one never runs code.
+The front end (:mod:`texrel.front_end`) gives the signature of an object's
+fused texlets; the forest's trees (:mod:`texrel.voting`) vote on it. A
+capture with nothing on the table gives an explicit "no object" result; a
+confidence below 0.25 means "unknown" (§V). A model is saved and loaded as
+a file of plain arrays (:mod:`texrel.model_file`).
 """
 
 from __future__ import annotations
 
-import io
-import json
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from functools import cached_property
-from pathlib import Path
 
 import numpy as np
-from numba import njit
 
-import texrel.jit  # noqa: F401  (numba's threading layer)
-from texrel.bop import write_bytes
-from texrel.camera import Camera
-from texrel.capture import Capture, View
+from texrel.capture import Capture
 from texrel.classifier import TexletForest
-from texrel.clouds import References, fuse_clouds, view_cloud
-from texrel.colour import (
-    calibrate,
-    can_calibrate,
-    check_method,
-    correct_colours,
-    patches_in_frame,
-    patches_seen,
-    read_patches,
-    uncalibrated,
-)
-from texrel.defaults import CALIBRATION, CANDIDATE_THRESHOLD, SEGMENTATION
-from texrel.errors import TexrelError
-from texrel.features import DEFAULT, FeatureSpec
-from texrel.segmentation import Cluster, segment
-from texrel.stereo import sgbm_depth
-from texrel.texlets import Texlets, extract, fuse
+from texrel.clouds import References
+from texrel.defaults import CANDIDATE_THRESHOLD
+from texrel.front_end import Settings, describe
+from texrel.model_file import read_model, write_model
+from texrel.voting import node_tables, pack_trees, tree_votes
 
-__all__ = [
-    "SENSOR_KINDS",
-    "Model",
-    "Recognition",
-    "Settings",
-    "TableObject",
-    "ViewTexlets",
-    "corrected",
-    "describe",
-    "load_model",
-    "sensor_views",
-    "signature",
-    "table_objects",
-    "texlets_of",
-    "view_calibration",
-    "view_objects",
-    "workspace",
-]
-
-
-SENSOR_KINDS = {"kinect": ("rgbd",), "stereo": ("stereo-left", "stereo-right")}
-
-
-@dataclass(frozen=True)
-class Settings:
-    """How objects are described: ``sensor`` (``kinect`` or ``stereo``), the
-    ``views`` to use (RGBD view or stereo pair names; empty = all), whether to
-    ``calibrate`` colours, the feature ``spec`` and the ``calibration`` method
-    (see :mod:`texrel.colour`)."""
-
-    sensor: str = "kinect"
-    views: tuple[str, ...] = ()
-    calibrate: bool = True
-    spec: FeatureSpec = field(default=DEFAULT)
-    calibration: str = CALIBRATION
-
-    def __post_init__(self):
-        check_method(self.calibration)
-
-    @property
-    def kinds(self) -> tuple[str, ...]:
-        """The view kinds the sensor's depth comes from (what a dataset read needs)."""
-        if self.sensor not in SENSOR_KINDS:
-            raise TexrelError(f"sensor must be kinect or stereo, got {self.sensor!r}")
-        return SENSOR_KINDS[self.sensor]
-
-    def view_names(self) -> set[str] | None:
-        """The camera names the chosen ``views`` need read (None: every camera
-        of the sensor): an RGBD view's own name; a stereo pair ``p`` (or its
-        left camera ``p_left``) as ``p_left`` and ``p_right``, by the stereo
-        naming rule of :class:`~texrel.capture.Capture`."""
-        if not self.views:
-            return None
-        if self.kinds == SENSOR_KINDS["kinect"]:
-            return set(self.views)
-        pairs = {v.removesuffix("_left") for v in self.views}
-        return {f"{p}_{side}" for p in pairs for side in ("left", "right")}
-
-    def to_dict(self) -> dict:
-        return {
-            "sensor": self.sensor,
-            "views": list(self.views),
-            "calibrate": self.calibrate,
-            "spec": self.spec.to_dict(),
-            "calibration": self.calibration,
-        }
-
-    @staticmethod
-    def from_dict(d: dict) -> Settings:
-        return Settings(
-            d["sensor"],
-            tuple(d["views"]),
-            bool(d["calibrate"]),
-            FeatureSpec.from_dict(d["spec"]),
-            d.get("calibration", "paper"),  # files written before the linear method
-        )
-
-
-def sensor_views(capture: Capture, settings: Settings) -> list[View]:
-    """The depth-carrying views of the chosen sensor and views (stereo depth by SGBM).
-
-    ``settings.views`` names RGBD views, stereo pairs or their left cameras.
-    """
-    pairs = capture.stereo_pairs()
-    rgbd = settings.kinds == SENSOR_KINDS["kinect"]
-    if rgbd:  # each source by the names that choose it
-        sources = {v.name: {v.name} for v in capture.rgbd_views}
-    else:
-        sources = {pair: {pair, left.name} for pair, (left, _) in pairs.items()}
-    what = "RGBD views" if rgbd else "stereo pairs"
-    unknown = sorted(set(settings.views) - set().union(*sources.values()))
-    if not sources or unknown:
-        named = f" {unknown}" if unknown else ""
-        raise TexrelError(f"capture has no {what}{named}; it has {sorted(sources)}")
-    wanted = set(settings.views)
-    chosen = [k for k, names in sources.items() if not wanted or names & wanted]
-    if rgbd:
-        return [capture.view(name) for name in chosen]
-    return [
-        View(pairs[p][0].camera, pairs[p][0].rgb, sgbm_depth(*pairs[p]), "rgbd") for p in chosen
-    ]
-
-
-def workspace(capture: Capture, settings: Settings) -> tuple[Camera, ...]:
-    """The cameras bounding the workspace of the chosen sensor (§III-B):
-    the capture's own (``Capture.workspace``), else every RGBD camera, or
-    every stereo pair's left camera, of the capture, whichever views are chosen."""
-    if capture.workspace is not None:
-        return capture.workspace
-    if settings.kinds == SENSOR_KINDS["kinect"]:
-        return tuple(v.camera for v in capture.rgbd_views)
-    return tuple(left.camera for left, _ in capture.stereo_pairs().values())
-
-
-def view_calibration(view: View, checker, method: str):
-    """The ``method`` colour calibration of a view on the checker (§III-C),
-    fitted to the patches it sees (objects may stand before some:
-    :func:`patches_seen`); None when the checker is not fully in its frame
-    or too few patches are seen (:func:`texrel.colour.can_calibrate`)."""
-    if checker is None or not patches_in_frame(view, checker).all():
-        return None
-    seen = patches_seen(view, checker)
-    if not can_calibrate(seen, method):
-        return None
-    return calibrate(read_patches(view, checker), method, seen)
-
-
-def corrected(texlets: Texlets, calibration) -> Texlets:
-    """Texlets with their mean colours corrected by a calibration (None: as they are).
-
-    The texlet's mean colour is corrected: for the paper's affine map this
-    equals averaging the corrected pixels, for the linear one on a uniform patch.
-    """
-    if calibration is None or not len(texlets):
-        return texlets
-    return Texlets(texlets.pts, texlets.normals, correct_colours(texlets.rgb, calibration))
-
-
-@dataclass(frozen=True, eq=False)
-class ViewTexlets:
-    """One view's texlets of an object: ``raw`` (the camera's colours) and
-    the ``calibration`` that corrects them (None: uncorrected)."""
-
-    name: str
-    raw: Texlets
-    calibration: object | None = None
-
-    @property
-    def texlets(self) -> Texlets:
-        """The texlets with corrected colours."""
-        return corrected(self.raw, self.calibration)
-
-
-@dataclass(frozen=True, eq=False)
-class TableObject:
-    """One cluster of a table: its masks (None when read back from a store),
-    each view's texlets with its calibration and, when asked for, its fused
-    ``cloud`` (see :mod:`texrel.clouds`)."""
-
-    cluster: Cluster | None
-    views: tuple[ViewTexlets, ...]
-    cloud: Texlets | None = None
-
-    @cached_property
-    def texlets(self) -> Texlets:
-        """The views' calibrated texlets fused (§III-D)."""
-        return fuse(v.texlets for v in self.views)
-
-
-def table_objects(
-    capture: Capture,
-    settings: Settings,
-    limit: int | None = None,
-    clouds: bool = False,
-    segmentation: str = SEGMENTATION,
-) -> list[TableObject]:
-    """Every object on the table with its calibrated, fused texlets: the
-    recognition front end (§III-A, C, D), from a capture to texlets.
-
-    Parameters
-    ----------
-    capture : Capture
-    settings : Settings
-        Only the chosen sensor's chosen views are segmented, calibrated and fused.
-    limit : int, optional
-        Keep only this many clusters, largest first.
-    clouds : bool
-        Also build each object's point cloud (for pose estimation).
-    segmentation : {"euclidean", "regions"}
-        How the table is segmented (:func:`texrel.segmentation.segment`).
-
-    Returns
-    -------
-    list of TableObject, largest cluster first; empty for an empty table.
-    A view whose checker objects hide (too few patches seen) keeps its
-    colours uncalibrated; one that sees enough is calibrated on those.
-
-    Raises
-    ------
-    TexrelError
-        When calibrating and a view's checker is out of its frame.
-    """
-    views = sensor_views(capture.undistorted(), settings)
-    points = {v.name: v.points() for v in views}
-    return view_objects(capture, views, points, settings, limit, clouds, segmentation)
-
-
-def view_objects(
-    capture: Capture,
-    views: list[View],
-    points: dict,
-    settings: Settings,
-    limit: int | None = None,
-    clouds: bool = False,
-    segmentation: str = SEGMENTATION,
-) -> list[TableObject]:
-    """:func:`table_objects` from the chosen views, undistorted (with stereo
-    depth), and their ``points`` (view name -> :meth:`View.points`), so that
-    one read and lift serve several choices of views; ``capture`` gives the
-    lighting, the checker and the workspace: that of every depth camera of
-    the sensor, however few of them are chosen (:func:`workspace`)."""
-    only = Capture(tuple(views), capture.lighting, capture.checker, workspace(capture, settings))
-    clusters = segment(only, points=points, method=segmentation)[:limit]
-    calibrations = dict.fromkeys((v.name for v in views), None)
-    if settings.calibrate and clusters:
-        if capture.checker is None:
-            raise TexrelError(
-                "colour calibration needs the checker's geometry (scene_checker.json); "
-                "the capture has none (calibrate=False; texrel train --no-calibration)"
-            )
-        for view in views:
-            # a checker out of frame is the cell's fault; one that objects on
-            # this table hide (too few patches seen) leaves the view's colours
-            # as they are
-            if not patches_in_frame(view, capture.checker).all():
-                raise TexrelError(uncalibrated(view.name))
-            calibrations[view.name] = view_calibration(view, capture.checker, settings.calibration)
-    out = []
-    for cl in clusters:
-        parts = tuple(
-            ViewTexlets(
-                v.name,
-                extract(v, cl.masks[v.name], points=points[v.name]),
-                calibrations[v.name],
-            )
-            for v in views
-        )
-        cloud = None
-        if clouds:
-            cloud = fuse_clouds(
-                [
-                    view_cloud(v, cl.masks[v.name], points[v.name], calibrations[v.name])
-                    for v in views
-                    if cl.masks[v.name].any()
-                ]
-            )
-        out.append(TableObject(cl, parts, cloud))
-    return out
-
-
-def texlets_of(capture: Capture, settings: Settings, cluster: int = 0) -> Texlets | None:
-    """The fused texlets of one object of a capture, None when nothing is on the table.
-
-    Parameters
-    ----------
-    capture : Capture
-    settings : Settings
-    cluster : int
-        Which cluster, largest first.
-    """
-    objects = table_objects(capture, settings, limit=cluster + 1)
-    return objects[cluster].texlets if cluster < len(objects) else None
-
-
-def signature(texlets: Texlets, settings: Settings) -> np.ndarray | None:
-    """The signature of fused texlets, (spec.size,) float64; None below two texlets."""
-    if len(texlets) < 2:
-        return None
-    return settings.spec.signature(texlets.pts, texlets.normals, texlets.rgb)
-
-
-def describe(capture: Capture, settings: Settings, cluster: int = 0) -> np.ndarray | None:
-    """The object's signature, (spec.size,) float64, or None when there is no object."""
-    texlets = texlets_of(capture, settings, cluster)
-    return None if texlets is None else signature(texlets, settings)
+__all__ = ["Model", "Recognition", "load_model"]
 
 
 @dataclass(frozen=True)
@@ -340,19 +33,6 @@ class Recognition:
     obj_id: int | None
     confidence: float
     candidates: tuple[tuple[int, float], ...]
-
-
-@njit(cache=True)  # no fastmath: a NaN feature goes right, as in scikit-learn
-def _tree_votes(X, left, right, feature, threshold, leaf, roots, classes):
-    """(n, classes) votes of the trees packed by :attr:`Model._packed`."""
-    out = np.zeros((len(X), classes), np.int64)
-    for s in range(len(X)):
-        for root in roots:
-            node = root
-            while left[node] >= 0:
-                node = left[node] if X[s, feature[node]] <= threshold[node] else right[node]
-            out[s, leaf[node]] += 1
-    return out
 
 
 class Model:
@@ -372,44 +52,17 @@ class Model:
     def from_forest(
         settings: Settings, forest: TexletForest, references: References | None = None
     ) -> Model:
-        trees = []
-        for est in forest.estimators_:
-            t = est.tree_
-            leaf = est.classes_[np.argmax(t.value[:, 0, :], axis=1)].astype(np.int64)
-            trees.append(
-                {
-                    "left": t.children_left.astype(np.int64),
-                    "right": t.children_right.astype(np.int64),
-                    "feature": t.feature.astype(np.int64),
-                    "threshold": t.threshold.astype(np.float64),
-                    "leaf": leaf,
-                }
-            )
-        return Model(settings, forest.classes_, trees, references)
+        return Model(settings, forest.classes_, node_tables(forest), references)
 
     @cached_property
     def _packed(self) -> tuple[np.ndarray, ...]:
-        """The trees' node tables end to end (children as indices into them)
-        and each tree's root."""
-        sizes = [len(t["left"]) for t in self.trees]
-        roots = np.concatenate([[0], np.cumsum(sizes)[:-1]]).astype(np.int64)
-        children = [
-            np.concatenate(
-                [
-                    np.where(t[key] >= 0, t[key] + r, -1)
-                    for t, r in zip(self.trees, roots, strict=True)
-                ]
-            )
-            for key in ("left", "right")
-        ]
-        rest = [np.concatenate([t[key] for t in self.trees]) for key in ("feature", "threshold")]
-        leaf = np.concatenate([t["leaf"] for t in self.trees])
-        return (*children, *rest, leaf, roots)
+        """The trees packed for voting (:func:`texrel.voting.pack_trees`)."""
+        return pack_trees(self.trees)
 
     def votes(self, X: np.ndarray) -> np.ndarray:
         """(n, C) tree votes, the same as the forest's."""
         X = np.ascontiguousarray(np.atleast_2d(np.asarray(X, np.float64)))
-        return _tree_votes(X, *self._packed, len(self.classes))
+        return tree_votes(X, *self._packed, len(self.classes))
 
     def classify(self, x: np.ndarray | None, threshold: float = CANDIDATE_THRESHOLD) -> Recognition:
         """Identify a signature; None (no object) gives the "no object" result."""
@@ -431,42 +84,10 @@ class Model:
         return self.classify(describe(capture, self.settings, cluster), threshold)
 
     def save(self, path) -> None:
-        """Write the model as an ``.npz`` of plain arrays."""
-        arrays = {
-            "settings": np.array(json.dumps(self.settings.to_dict())),
-            "classes": self.classes,
-        }
-        for k, t in enumerate(self.trees):
-            for key, value in t.items():
-                arrays[f"tree{k:04d}_{key}"] = value
-        if self.references is not None:
-            arrays.update({f"ref_{k}": v for k, v in self.references.arrays().items()})
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        buffer = io.BytesIO()
-        np.savez_compressed(buffer, **arrays)
-        write_bytes(path, buffer.getvalue())
+        """Write the model as an ``.npz`` of plain arrays (:mod:`texrel.model_file`)."""
+        write_model(path, self.settings, self.classes, self.trees, self.references)
 
 
 def load_model(path) -> Model:
     """Read a model written by :meth:`Model.save` (no code is executed)."""
-    path = Path(path)
-    try:
-        with np.load(path, allow_pickle=False) as data:
-            settings = Settings.from_dict(json.loads(str(data["settings"])))
-            classes = data["classes"]
-            count = len([k for k in data.files if k.endswith("_leaf")])
-            trees = [
-                {
-                    key: data[f"tree{k:04d}_{key}"]
-                    for key in ("left", "right", "feature", "threshold", "leaf")
-                }
-                for k in range(count)
-            ]
-            refs = {k[4:]: data[k] for k in data.files if k.startswith("ref_")}
-            references = References(**refs) if refs else None
-    except FileNotFoundError:
-        raise TexrelError(f"{path}: missing") from None
-    except (OSError, ValueError, KeyError, TypeError) as exc:
-        raise TexrelError(f"{path}: not a texrel model ({exc})") from None
-    return Model(settings, classes, trees, references)
+    return Model(*read_model(path))

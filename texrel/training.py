@@ -19,7 +19,8 @@ from texrel.clouds import References
 from texrel.dataset import BopDataset
 from texrel.defaults import CANDIDATE_THRESHOLD
 from texrel.errors import TexrelError
-from texrel.recognize import Model, Settings, signature, table_objects
+from texrel.front_end import Settings, signature, table_objects
+from texrel.recognize import Model
 from texrel.texlets import Texlets
 from texrel.workers import process_pool
 

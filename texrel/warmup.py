@@ -14,7 +14,7 @@ import numpy as np
 
 from texrel.camera import Camera, look_at
 from texrel.capture import Capture, View
-from texrel.recognize import Settings, describe
+from texrel.front_end import Settings, describe
 from texrel.training import train
 
 __all__ = ["main", "warm_capture"]

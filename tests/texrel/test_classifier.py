@@ -4,7 +4,8 @@ from sklearn.utils.estimator_checks import parametrize_with_checks
 
 from texrel.classifier import TexletForest
 from texrel.defaults import FOREST_MAX_DEPTH
-from texrel.recognize import Model, Settings
+from texrel.front_end import Settings
+from texrel.recognize import Model
 
 
 @parametrize_with_checks([TexletForest(n_estimators=10, random_state=0)])

@@ -153,7 +153,7 @@ def test_patches_hidden_behind_an_object_are_left_out_of_the_calibration():
     # an object standing between camera and chart reads nearer than the
     # patches it hides and shows its own colour there: the fit leaves those
     # patches out, and a view seeing too few of them gets no calibration
-    from texrel.recognize import view_calibration
+    from texrel.front_end import view_calibration
 
     checker, _, cam = _chart_from_above()
     uv, z = cam.project(checker.centres)

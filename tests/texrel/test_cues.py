@@ -6,10 +6,10 @@ import pytest
 import trimesh
 
 from texrel.bop import MeshModel
+from texrel.front_end import Settings
 from texrel.harness.cues import ceiling, cue_groups, cue_keys, cues, told_apart
 from texrel.harness.experiment import _protocol
 from texrel.harness.results import Plan
-from texrel.recognize import Settings
 
 
 def model(mesh: trimesh.Trimesh, rgb, order=None) -> MeshModel:

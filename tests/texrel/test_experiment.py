@@ -6,11 +6,13 @@ import numpy as np
 import pytest
 
 from sim.generate import GenerateConfig, generate
-from texrel import defaults, features_cache
+from texrel import defaults
 from texrel.dataset import BopDataset
 from texrel.defaults import FOREST_MAX_DEPTH, FOREST_MIN_SPLIT, FOREST_PAPER_DEPTH
 from texrel.errors import TexrelError
 from texrel.features import FeatureSpec, HistogramSpec
+from texrel.front_end import Settings, describe, table_objects
+from texrel.harness import features_cache
 from texrel.harness.experiment import (
     COLOUR_ARRANGEMENTS,
     DEFAULTS,
@@ -30,7 +32,6 @@ from texrel.harness.features_cache import FeatureCache, feature_defaults
 from texrel.harness.report import FIGURES, _validation, write_report, write_rows
 from texrel.harness.results import Plan, Validation
 from texrel.histograms import rebin
-from texrel.recognize import Settings, describe, table_objects
 from texrel.relations import relation_histograms
 
 ROOT = Path(__file__).parents[2]

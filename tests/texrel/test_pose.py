@@ -5,7 +5,7 @@ import pytest
 from scipy.spatial import cKDTree
 from scipy.spatial.transform import Rotation
 
-import texrel.pose
+import texrel.registration
 from sim.cell import capture as shoot
 from sim.config import EFFECTS, load_cell
 from sim.objects import ObjectSet, export_models, load_objects
@@ -23,10 +23,13 @@ from texrel.defaults import (
     UNKNOWN_HEIGHT,
 )
 from texrel.errors import TexrelError
+from texrel.front_end import Settings, signature, table_objects
 from texrel.harness.pose_eval import match
 from texrel.metrics import pose_errors
-from texrel.pose import _fits, _turns, align, estimate, height_error, mesh_cloud
-from texrel.recognize import Model, Settings, signature, table_objects
+from texrel.pose import estimate, height_error
+from texrel.pose_targets import mesh_cloud
+from texrel.recognize import Model
+from texrel.registration import _fits, _turns, align
 from texrel.texlets import Texlets
 from texrel.training import _object_frame
 
@@ -271,8 +274,8 @@ def test_ransac_poses_an_object_no_resting_turn_fits(world, monkeypatch, tilt, r
         calls.append(1)
         return ransac_of(*args)
 
-    ransac_of = texrel.pose._ransac
-    monkeypatch.setattr(texrel.pose, "_ransac", counted)
+    ransac_of = texrel.registration._ransac
+    monkeypatch.setattr(texrel.registration, "_ransac", counted)
     turn = Rotation.from_euler("z", 4 * POSE_TURN_STEP, degrees=True)
     T = np.eye(4)
     T[:3, :3] = (turn * Rotation.from_euler("x", tilt, degrees=True)).as_matrix()

@@ -13,7 +13,8 @@ from texrel.camera import undistort
 from texrel.capture import Capture, View
 from texrel.classifier import TexletForest
 from texrel.errors import TexrelError
-from texrel.recognize import Model, Recognition, Settings, describe, load_model, texlets_of
+from texrel.front_end import Settings, describe, texlets_of
+from texrel.recognize import Model, Recognition, load_model
 from texrel.segmentation import (
     _above,
     _plane_inliers,
@@ -315,7 +316,7 @@ def test_a_chart_an_object_hides_from_one_view_leaves_only_that_view_uncalibrate
     # a tall box between kinect1 and the chart: its face reads 10 cm nearer
     # than the patches and shows its own colour there; the other views keep
     # their calibration
-    from texrel.recognize import table_objects
+    from texrel.front_end import table_objects
 
     _, _, capture, _ = captures[0]
     view = capture.view("kinect1").undistorted()

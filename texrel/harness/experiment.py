@@ -42,6 +42,7 @@ from texrel.dataset import BopDataset
 from texrel.defaults import CALIBRATION, FOREST_MAX_DEPTH, FOREST_MIN_SPLIT, FOREST_PAPER_DEPTH
 from texrel.errors import TexrelError
 from texrel.features import DEFAULT, PRESETS, FeatureSpec, HistogramSpec
+from texrel.front_end import Settings
 from texrel.harness.cues import ceiling, cue_groups, cue_keys, cues, seen_colours, told_apart
 from texrel.harness.features_cache import FeatureCache
 from texrel.harness.results import (
@@ -59,7 +60,7 @@ from texrel.harness.results import (
     SweepRow,
     Validation,
 )
-from texrel.recognize import Model, Settings
+from texrel.recognize import Model
 from texrel.relations import COLOUR_RELATIONS
 from texrel.training import evaluate
 

@@ -1,13 +1,13 @@
 """Features of a dataset's samples, computed once and kept on disk (paper §IV).
 
 A pure store of the recognition front end's output
-(:func:`texrel.recognize.table_objects`), at two levels, each keyed by a
+(:func:`texrel.front_end.table_objects`), at two levels, each keyed by a
 hash of everything it depends on:
 
 - texlets: per (sample, sensor, views), the largest object's raw texlets
   per view and each view's colour calibration by every method of
   :data:`texrel.colour.CALIBRATIONS`, one ``.npz`` per sample. A stored
-  object is read back as the front end's :class:`~texrel.recognize.TableObject`
+  object is read back as the front end's :class:`~texrel.front_end.TableObject`
   with the calibration asked for, so one extraction serves the raw and
   every calibrated experiment; several choices of views are made in one
   read of the sample (:meth:`FeatureCache.texlets_of_choices`).
@@ -45,13 +45,12 @@ from texrel.colour import (
 from texrel.dataset import BopDataset
 from texrel.errors import TexrelError
 from texrel.features import FeatureSpec
-from texrel.recognize import (
+from texrel.front_end import (
     Settings,
     TableObject,
     ViewTexlets,
-    sensor_views,
+    table_objects,
     view_calibration,
-    view_objects,
 )
 from texrel.relations import COLOUR_RELATIONS, relation_histograms
 from texrel.texlets import Texlets
@@ -72,10 +71,10 @@ FEATURE_MODULES = (
     "texrel.colour",
     "texrel.dataset",
     "texrel.features",
+    "texrel.front_end",
     "texrel.harness.features_cache",
     "texrel.histograms",
     "texrel.jit",
-    "texrel.recognize",
     "texrel.relations",
     "texrel.segmentation",
     "texrel.stereo",
@@ -144,15 +143,10 @@ def _texlet_job(job) -> None:
     names = [s.view_names() for s in chosen]
     read = None if None in names else set().union(*names)
     sample = _dataset(root, split, key).read(scene_id, im_id, chosen[0].kinds, False, read)
-    capture = sample.capture.undistorted()
+    capture = sample.capture.undistorted()  # once: the front end's undistortion is then a no-op
     points, calibrations, framed = {}, {}, {}
     for settings, path in zip(chosen, paths, strict=True):
-        views = sensor_views(capture, settings)
-        for v in views:
-            if v.name not in points:
-                points[v.name] = v.points()
-        mine = {v.name: points[v.name] for v in views}
-        found = view_objects(capture, views, mine, settings, limit=1)
+        found = table_objects(capture, settings, limit=1, points=points)
         parts = found[0].views if found else ()
         out = {"views": np.array([v.name for v in parts], dtype=str)}
         for k, part in enumerate(parts):

@@ -53,7 +53,8 @@ from texrel.metrics import (
     symmetry_transforms,
     vsd,
 )
-from texrel.pose import STAGES, Detection, estimate, mesh_cloud
+from texrel.pose import STAGES, Detection, estimate
+from texrel.pose_targets import mesh_cloud
 from texrel.recognize import Model
 from texrel.segmentation import check_segmentation, segmentation_scores, segmented_instances
 

@@ -29,10 +29,10 @@ from texrel.bop import read_dataset_info, write_json
 from texrel.dataset import BopDataset
 from texrel.defaults import FOREST_MAX_DEPTH, FOREST_PAPER_DEPTH
 from texrel.errors import TexrelError
+from texrel.front_end import Settings
 from texrel.harness.experiment import PAPER_SETTINGS, PROTOCOL, _index, _protocol
 from texrel.harness.features_cache import FeatureCache
 from texrel.harness.results import Plan
-from texrel.recognize import Settings
 
 __all__ = ["REFERENCE", "run", "variants", "write_report"]
 
