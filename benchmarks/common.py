@@ -14,7 +14,8 @@ from sim.cell import workspace
 from sim.config import load_cell
 from sim.generate import GenerateConfig, generate
 from sim.objects import load_objects
-from sim.placement import Placer, place_table
+from sim.placement.layouts import place_table
+from sim.placement.physics import Placer
 from sim.render import RenderScene, SceneObject
 from texrel.cli import main as texrel
 from texrel.defaults import THREADS

@@ -14,7 +14,8 @@ import numpy as np
 from sim.cell import workspace
 from sim.config import load_cell
 from sim.objects import load_objects
-from sim.placement import Placer, place_object, place_table
+from sim.placement.layouts import place_object, place_table
+from sim.placement.physics import Placer
 
 ROOT = Path(__file__).parents[1]
 

@@ -16,8 +16,8 @@ from common import default_scene, median_time
 
 from sim.calibration import units
 from sim.cell import sense
-from sim.config import EFFECTS
 from sim.render import create_renderer
+from sim.sensor_specs import EFFECTS
 
 
 def _capture_time(scene, renderer) -> dict:

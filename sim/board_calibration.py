@@ -55,8 +55,9 @@ from scipy.ndimage import gaussian_filter
 from threadpoolctl import threadpool_limits
 
 from sim.calibration import Unit, as_built
-from sim.config import BoardSpec, CellSpec
+from sim.cell_spec import CellSpec
 from sim.defaults import FIELD_COVER, FIELD_ROUNDS, FIELD_SMOOTHING, FIELD_STEP, IR_FOCAL
+from sim.sensor_specs import BoardSpec
 from sim.version import code_version
 from texrel.camera import Camera, invert_pose, transform_points
 from texrel.errors import TexrelError

@@ -27,7 +27,7 @@ from functools import lru_cache
 import cv2
 import numpy as np
 
-from sim.config import CellSpec
+from sim.cell_spec import CellSpec
 from sim.defaults import DISTORTION_GRID, IR_FOCAL, MISREGISTRATION_WINDOW
 from texrel.camera import Camera, remap, transform_points
 

@@ -1,6 +1,6 @@
 """The cell: its geometry checked, and its sensors' output (paper §III-B, Fig. 1b).
 
-:func:`check_cell` reports, for a loaded :class:`~sim.config.CellSpec`, each
+:func:`check_cell` reports, for a loaded :class:`~sim.cell_spec.CellSpec`, each
 sensor's distance and viewing angle, the workspace the three RGBD cameras
 share within the robot's reach, whether the colour checker is usable:
 fully in view of every camera, facing it, and off the workspace, and how far
@@ -25,11 +25,13 @@ import numpy as np
 
 from sim.board_calibration import Calibration, calibrate
 from sim.calibration import Unit, misregistration, moved, units
-from sim.config import CellSpec, KinectSpec
+from sim.cell_spec import CellSpec
 from sim.defaults import CHECKER_SAMPLES, MISREGISTRATION_FRAMES
-from sim.placement import Placer, place_table
+from sim.placement.layouts import place_table
+from sim.placement.physics import Placer
 from sim.randomise import Conditions
 from sim.render import Renderer, RenderOutput, RenderScene, SceneObject, create_renderer
+from sim.sensor_specs import KinectSpec
 from sim.sensors.kinect import kinect_depth, pattern_ratio, projector_centre, projector_reach
 from sim.sensors.lens import distort, lens_maps
 from sim.sensors.response import camera_response, expose
@@ -420,9 +422,9 @@ def capture(
     placer : Placer, optional
         A physics session to reuse (one is opened and closed otherwise).
     at : sequence of (x, y, yaw) or None, optional
-        Given spots (see :func:`sim.placement.place_table`).
+        Given spots (see :func:`sim.placement.layouts.place_table`).
     layout : str
-        How the objects lie, one of :data:`sim.placement.LAYOUTS`.
+        How the objects lie, one of :data:`sim.placement.layouts.LAYOUTS`.
     conditions : Conditions or None
         Randomised conditions (:func:`sim.randomise.draw_conditions`) to take
         it under: the objects are placed on the cell's own workspace, then

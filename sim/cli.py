@@ -254,7 +254,7 @@ def _merge_shards(args) -> int:
 
 def _effects_off(args) -> tuple[str, ...]:
     """The effects ``--off`` and ``--perfect-calibration`` switch off, in the cell's order."""
-    from sim.config import EFFECTS
+    from sim.sensor_specs import EFFECTS
 
     off = set(args.off or ()) | ({"calibration_error"} if args.perfect_calibration else set())
     return tuple(n for n in EFFECTS if n in off) + tuple(sorted(off - set(EFFECTS)))
@@ -353,7 +353,7 @@ def register(verbs) -> None:
             )
             gen.add_argument(
                 "--layout",
-                type=choice_of("sim.placement", "LAYOUTS"),
+                type=choice_of("sim.placement.layouts", "LAYOUTS"),
                 default="separated",
                 help="how a table's objects lie: separated (apart by 20 mm), touching (in "
                 "pairs, in contact), occluding (the shortest behind the tallest from one "
@@ -401,7 +401,7 @@ def register(verbs) -> None:
         gen.add_argument(
             "--off",
             action="append",
-            type=choice_of("sim.config", "EFFECTS"),
+            type=choice_of("sim.sensor_specs", "EFFECTS"),
             metavar="EFFECT",
             help="switch a sensor effect of the cell off (repeatable): calibration_error, "
             "structured_light, ir_dropout, exposure_limit, bayer, lens",
@@ -430,7 +430,7 @@ def register(verbs) -> None:
     )
     colour.add_argument(
         "--model",
-        type=choice_of("sim.config", "COLOUR_MODELS"),
+        type=choice_of("sim.cell_spec", "COLOUR_MODELS"),
         help="spectral | rgb (default: the cell's)",
     )
     colour.add_argument("--seed", type=non_negative_int, default=0, help="noise seed (default 0)")

@@ -23,7 +23,7 @@ import numpy as np
 
 from sim import spectra
 from sim.cell import check_lighting, photograph
-from sim.config import COLOUR_MODELS, CellSpec
+from sim.cell_spec import COLOUR_MODELS, CellSpec
 from sim.defaults import CHECKER_SPECTRA
 from sim.render import RenderScene, create_renderer
 from texrel.bop import write_bytes, write_json

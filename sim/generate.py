@@ -73,10 +73,10 @@ class GenerateConfig:
 
     ``kind`` is ``objects`` (one scene per object, ``samples`` images over the
     lighting presets) or ``tables`` (one scene per table of ``per_table``
-    objects in ``layout``, :data:`sim.placement.LAYOUTS`, presets in turn,
+    objects in ``layout``, :data:`sim.placement.layouts.LAYOUTS`, presets in turn,
     plus ``distractors`` objects of the set outside ``subset``: parts a model
     trained on ``subset`` has never seen). ``effects_off`` names the cell's
-    sensor effects (:data:`sim.config.EFFECTS`) switched off for this run;
+    sensor effects (:data:`sim.sensor_specs.EFFECTS`) switched off for this run;
     ``randomise`` draws each sample's conditions from the cell's
     ``[randomise]`` ranges (:mod:`sim.randomise`).
     """
@@ -137,9 +137,10 @@ def check_run(
     known kind, backend, executor and lighting presets of the cell, counts >= 1,
     a shard ``(i, n)`` with 0 <= i < n."""
     from sim.cell import check_lighting
-    from sim.config import EFFECTS, load_cell
-    from sim.placement import LAYOUTS
+    from sim.config import load_cell
+    from sim.placement.layouts import LAYOUTS
     from sim.render import BACKENDS
+    from sim.sensor_specs import EFFECTS
 
     if config.kind not in ("objects", "tables"):
         raise TexrelError(f"kind must be objects or tables, got {config.kind!r}")
@@ -249,7 +250,7 @@ class Worker:
     def __init__(self, config: GenerateConfig, threads: int | None = None):
         from sim.config import load_cell
         from sim.objects import load_objects
-        from sim.placement import Placer
+        from sim.placement.physics import Placer
         from sim.render import create_renderer
 
         if threads:  # the worker's share of the cores, at most its own node's

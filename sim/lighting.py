@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from sim import spectra
-from sim.config import CellSpec, LightingSpec
+from sim.cell_spec import CellSpec, LightingSpec
 
 __all__ = ["LightSamples", "channel_maps", "light_samples", "reflectance_response"]
 

@@ -10,7 +10,7 @@ naming the file and the key::
     [scenario]
     lighting = "dark"         # a preset of the cell
     seed = 3                  # placement and sensor noise
-    layout = "separated"      # one of sim.placement.LAYOUTS
+    layout = "separated"      # one of sim.placement.layouts.LAYOUTS
     backend = "raycast"       # optional
 
     [sensors]                 # optional
@@ -32,9 +32,9 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
-from sim.config import CellSpec
+from sim.cell_spec import CellSpec
 from sim.objects import ObjectSet
-from sim.placement import LAYOUTS
+from sim.placement.layouts import LAYOUTS
 from sim.render import BACKENDS
 from sim.schema import Section, read_toml
 from texrel.errors import TexrelError
@@ -141,7 +141,7 @@ def load_scenario(path, cell: CellSpec, objects: ObjectSet) -> Scenario:
 
 
 def check_layout(layout: str) -> str:
-    """``layout`` if it is one of :data:`sim.placement.LAYOUTS`, else TexrelError."""
+    """``layout`` if it is one of :data:`sim.placement.layouts.LAYOUTS`, else TexrelError."""
     if layout not in LAYOUTS:
         raise TexrelError(f"layout must be one of {list(LAYOUTS)}, got {layout!r}")
     return layout

@@ -33,7 +33,7 @@ from sim.cell import check_lighting
 from sim.config import load_cell
 from sim.objects import load_objects
 from sim.output import write_scene
-from sim.placement import Placer
+from sim.placement.physics import Placer
 from sim.render import BACKENDS, create_renderer
 from sim.scenario import check_layout, load_scenario
 from sim.version import code_version
@@ -166,9 +166,9 @@ class Workcell:
         backend : str
             A renderer of :data:`sim.render.BACKENDS`.
         layout : str
-            One of :data:`sim.placement.LAYOUTS`.
+            One of :data:`sim.placement.layouts.LAYOUTS`.
         at : sequence of (x, y, yaw) or None, optional
-            Given spots (see :func:`sim.placement.place_table`).
+            Given spots (see :func:`sim.placement.layouts.place_table`).
         off : sequence of str
             Kinects switched off; ``vibrating``: exactly the Kinects that vibrate.
 

@@ -48,10 +48,10 @@ def test_ranges_are_read_as_written():
 
 
 def test_choices_come_from_the_registries():
-    from sim.placement import LAYOUTS
+    from sim.placement.layouts import LAYOUTS
     from texrel.defaults import SEGMENTATIONS
 
-    layout = choice_of("sim.placement", "LAYOUTS")
+    layout = choice_of("sim.placement.layouts", "LAYOUTS")
     assert [layout(n) for n in LAYOUTS] == list(LAYOUTS)
     with pytest.raises(argparse.ArgumentTypeError, match=r"unknown 'heap'; choose from \["):
         layout("heap")

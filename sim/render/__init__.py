@@ -19,8 +19,9 @@ from typing import Protocol
 
 import numpy as np
 
-from sim.config import BoardSpec, CellSpec, LightingSpec
+from sim.cell_spec import CellSpec, LightingSpec
 from sim.objects import ObjectSpec
+from sim.sensor_specs import BoardSpec
 from sim.spectra import WAVELENGTHS
 from texrel.camera import Camera, as_pose
 from texrel.errors import TexrelError

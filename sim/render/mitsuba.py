@@ -69,7 +69,7 @@ from pathlib import Path
 import numpy as np
 import trimesh
 
-from sim.config import LightingSpec
+from sim.cell_spec import LightingSpec
 from sim.defaults import (
     LLVM_LIBRARY,
     MITSUBA_DEPTH_EDGE,

@@ -20,7 +20,7 @@ import numpy as np
 import trimesh
 
 from sim import defaults as D
-from sim.config import FixtureSpec
+from sim.cell_spec import FixtureSpec
 from sim.lighting import channel_maps, reflectance_response
 from sim.objects import ObjectSpec, build_mesh, surface_colour
 from sim.render import RenderScene

@@ -52,7 +52,6 @@ import numpy as np
 from scipy.special import ndtr
 
 from sim.calibration import DepthDistortion
-from sim.config import EffectsSpec, KinectSpec, SensorSpec
 from sim.defaults import (
     AXIAL_NOISE,
     CORRELATION_WINDOW,
@@ -74,6 +73,7 @@ from sim.defaults import (
     VIBRATION_CONTRAST,
     WARP_JUMP,
 )
+from sim.sensor_specs import EffectsSpec, KinectSpec, SensorSpec
 from sim.sensors import _kernels as kern
 from texrel.camera import Camera
 

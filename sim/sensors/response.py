@@ -31,9 +31,10 @@ import cv2
 import numpy as np
 
 from sim import spectra
-from sim.config import CellSpec, EffectsSpec, SensorSpec
+from sim.cell_spec import CellSpec
 from sim.defaults import LUMA as _LUMA
 from sim.defaults import RAW_BITS, SRGB_LUT_SIZE
+from sim.sensor_specs import EffectsSpec, SensorSpec
 from sim.sensors._kernels import channel_means, develop, raw_signal
 from sim.sensors.lens import distort, vignetting
 from texrel.colour import linear_to_srgb

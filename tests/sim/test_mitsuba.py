@@ -13,7 +13,7 @@ import pytest
 from scipy import ndimage
 
 import sim.render.mitsuba as mitsuba
-from sim.config import LightSpec
+from sim.cell_spec import LightSpec
 from sim.objects import build_mesh
 from sim.render import RenderScene, SceneObject
 from sim.render.raycast import RaycastRenderer

@@ -9,14 +9,9 @@ from sim import defaults as D
 from sim.cell import workspace
 from sim.config import load_cell
 from sim.objects import ObjectSpec, build_mesh, load_objects
-from sim.placement import (
-    Placer,
-    place_object,
-    place_table,
-    polygon_distance,
-    random_rotation,
-    surface_distance,
-)
+from sim.placement.geometry import polygon_distance, surface_distance
+from sim.placement.layouts import place_object, place_table
+from sim.placement.physics import Placer, random_rotation
 from texrel.camera import as_pose, transform_points
 from texrel.errors import TexrelError
 

@@ -14,7 +14,8 @@ from sim.cell import workspace
 from sim.config import load_cell
 from sim.generate import GenerateConfig, Task, _seeds, conditions_of, generate
 from sim.objects import load_objects
-from sim.placement import Placer, place_table
+from sim.placement.layouts import place_table
+from sim.placement.physics import Placer
 from sim.randomise import draw_conditions
 from sim.textures import hex_to_rgb
 from texrel.dataset import BopDataset

@@ -10,7 +10,8 @@ from sim.calibration import as_built
 from sim.cell import workspace
 from sim.defaults import BOX_MARGIN, FIXTURE_SECTIONS, SHADOW_OFFSET, TABLE_THICKNESS
 from sim.objects import build_mesh, load_objects
-from sim.placement import Placer, place_table
+from sim.placement.layouts import place_table
+from sim.placement.physics import Placer
 from sim.render import RenderOutput, RenderScene, SceneObject, create_renderer
 from sim.render import _kernels as K
 from sim.render.raycast import _box

@@ -7,7 +7,9 @@ import numpy as np
 import pytest
 
 from sim.cell import workspace
-from sim.placement import Placer, footprint, place_table
+from sim.placement.geometry import footprint
+from sim.placement.layouts import place_table
+from sim.placement.physics import Placer
 from sim.scenario import load_scenario
 from sim.workcell import SCENES, Workcell
 from texrel.camera import transform_points

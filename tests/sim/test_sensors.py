@@ -9,7 +9,8 @@ from sim.cell import sense, workspace
 from sim.config import load_cell
 from sim.defaults import DISPARITY_STEP, IR_DETECTION, IR_FOCAL
 from sim.objects import ObjectSpec
-from sim.placement import Placer, place_table
+from sim.placement.layouts import place_table
+from sim.placement.physics import Placer
 from sim.render import RenderScene, SceneObject, create_renderer
 from sim.sensors.kinect import (
     axial_sigma,

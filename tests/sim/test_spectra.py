@@ -9,9 +9,10 @@ import pytest
 
 from sim import spectra
 from sim.cell import workspace
+from sim.cell_spec import LightingSpec, LightSpec
 from sim.colour_check import measure, report
-from sim.config import LightingSpec, LightSpec
-from sim.placement import Placer, place_table
+from sim.placement.layouts import place_table
+from sim.placement.physics import Placer
 from sim.render import RenderScene, SceneObject, create_renderer
 from sim.sensors.response import camera_response, expose, grey_world
 from texrel.camera import Camera

@@ -9,7 +9,7 @@ import math
 import numpy as np
 import pytest
 
-from sim.config import LightSpec
+from sim.cell_spec import LightSpec
 from sim.objects import load_objects
 from sim.render import RenderScene, SceneObject
 from sim.render.raycast import RaycastRenderer

@@ -7,10 +7,11 @@ from scipy.spatial.transform import Rotation
 
 import texrel.pose
 from sim.cell import capture as shoot
-from sim.config import EFFECTS, load_cell
+from sim.config import load_cell
 from sim.objects import ObjectSet, export_models, load_objects
-from sim.placement import Placer
+from sim.placement.physics import Placer
 from sim.render import create_renderer
+from sim.sensor_specs import EFFECTS
 from texrel.bop import read_json, read_model_ply
 from texrel.camera import transform_points
 from texrel.classifier import TexletForest

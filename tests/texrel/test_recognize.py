@@ -7,7 +7,7 @@ import pytest
 from sim.cell import capture as shoot
 from sim.config import load_cell
 from sim.objects import load_objects
-from sim.placement import Placer
+from sim.placement.physics import Placer
 from sim.render import create_renderer
 from texrel.camera import undistort
 from texrel.capture import Capture, View
