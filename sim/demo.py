@@ -24,10 +24,11 @@ from texrel.dataset import BopDataset
 from texrel.defaults import SEGMENTATION, SEGMENTATIONS
 from texrel.errors import TexrelError
 from texrel.front_end import Settings
-from texrel.harness.experiment import run, validate
+from texrel.harness.experiment import run
 from texrel.harness.pose_eval import run as pose_run
 from texrel.harness.report import write_report
 from texrel.harness.results import Plan
+from texrel.harness.validation import validate
 from texrel.training import evaluate, extract_features, train
 
 __all__ = ["DemoResult", "run_demo"]

@@ -8,7 +8,7 @@ import trimesh
 from texrel.bop import MeshModel
 from texrel.front_end import Settings
 from texrel.harness.cues import ceiling, cue_groups, cue_keys, cues, told_apart
-from texrel.harness.experiment import _protocol
+from texrel.harness.protocol import _protocol
 from texrel.harness.results import Plan
 
 

@@ -13,24 +13,15 @@ from texrel.errors import TexrelError
 from texrel.features import FeatureSpec, HistogramSpec
 from texrel.front_end import Settings, describe, table_objects
 from texrel.harness import features_cache
-from texrel.harness.experiment import (
-    COLOUR_ARRANGEMENTS,
-    DEFAULTS,
-    HSV,
-    LAB,
-    SHAPE,
-    _index,
-    check_disjoint,
-    learning_split,
-    protocol_splits,
-    run,
-    run_rows,
-    validate,
-    view_subsets,
-)
+from texrel.harness.curves import view_subsets
+from texrel.harness.experiment import run, run_rows
 from texrel.harness.features_cache import FeatureCache, feature_defaults
-from texrel.harness.report import FIGURES, _validation, write_report, write_rows
+from texrel.harness.figures import FIGURES
+from texrel.harness.protocol import _index, learning_split, protocol_splits
+from texrel.harness.report import _validation, write_report, write_rows
 from texrel.harness.results import Plan, Validation
+from texrel.harness.studies import COLOUR_ARRANGEMENTS, HSV, LAB, SHAPE
+from texrel.harness.validation import DEFAULTS, check_disjoint, validate
 from texrel.histograms import rebin
 from texrel.relations import relation_histograms
 
@@ -380,7 +371,7 @@ def test_index_lists_the_single_object_images(dataset):
 def test_the_protocol_pools_every_run_and_counts_distinct_samples_without_an_object():
     """Signatures for the fake index: a well separated blob per object, and
     no object found in every 7th sample."""
-    from texrel.harness.experiment import _protocol
+    from texrel.harness.protocol import _protocol
     from texrel.training import NO_OBJECT
 
     index = fake_index()

@@ -84,8 +84,8 @@ def _validate(args) -> int:
 
     from texrel.bop import write_json
     from texrel.dataset import BopDataset
-    from texrel.harness.experiment import DEFAULTS, validate
     from texrel.harness.results import Plan
+    from texrel.harness.validation import DEFAULTS, validate
 
     data = BopDataset(args.data, args.split)
     plan = Plan.quick() if args.quick else Plan()
@@ -264,7 +264,7 @@ def add_verbs(verbs) -> None:
     rows.add_argument("--out", type=Path, required=True, help="report folder")
     rows.add_argument(
         "--rows",
-        type=choices_of("texrel.harness.experiment", "CONFIGURATIONS"),
+        type=choices_of("texrel.harness.protocol", "CONFIGURATIONS"),
         required=True,
         help="comma-separated, e.g. paper,combined,colour",
     )

@@ -31,8 +31,8 @@ from texrel.dataset_info import read_dataset_info
 from texrel.defaults import FOREST_MAX_DEPTH, FOREST_PAPER_DEPTH
 from texrel.errors import TexrelError
 from texrel.front_end import Settings
-from texrel.harness.experiment import PAPER_SETTINGS, PROTOCOL, _index, _protocol
 from texrel.harness.features_cache import FeatureCache
+from texrel.harness.protocol import PAPER_SETTINGS, PROTOCOL, _index, _protocol
 from texrel.harness.results import Plan
 
 __all__ = ["REFERENCE", "run", "variants", "write_report"]

@@ -1,8 +1,9 @@
 """Typed results of the paper's experiments (§IV) and the paper's own figures.
 
 :func:`texrel.harness.experiment.run` returns an :class:`ExperimentResults`;
-:mod:`texrel.harness.report` reads it by attribute and writes it as
-``results.json`` (:meth:`ExperimentResults.to_json`). :data:`PAPER` holds
+:mod:`texrel.harness.report` and :mod:`texrel.harness.figures` read it by
+attribute, and the report writes it as ``results.json``
+(:meth:`ExperimentResults.to_json`). :data:`PAPER` holds
 the figures the paper reports, which the report sets beside ours.
 """
 

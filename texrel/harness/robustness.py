@@ -36,7 +36,7 @@ import numpy as np
 from texrel.bop import read_json, write_bytes, write_json
 from texrel.dataset import BopDataset
 from texrel.errors import TexrelError
-from texrel.harness.report import save_figure
+from texrel.harness.figures import save_figure
 from texrel.segmentation import check_segmentation
 
 __all__ = ["VISIBLE_BINS", "groups", "run", "share", "wilson"]
