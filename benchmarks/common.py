@@ -12,7 +12,8 @@ import numpy as np
 
 from sim.cell import workspace
 from sim.config import load_cell
-from sim.generate import GenerateConfig, generate
+from sim.generate.plan import GenerateConfig
+from sim.generate.run import generate
 from sim.objects import load_objects
 from sim.placement.layouts import place_table
 from sim.placement.physics import Placer

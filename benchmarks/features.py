@@ -27,7 +27,7 @@ import numpy as np
 from common import median_time, objects_config
 
 import texrel.front_end as front_end
-from sim.generate import generate
+from sim.generate.run import generate
 from texrel.dataset import BopDataset
 from texrel.features import DEFAULT
 from texrel.front_end import Settings, describe

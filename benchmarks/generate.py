@@ -14,7 +14,8 @@ import tempfile
 import time
 from pathlib import Path
 
-from sim.generate import GenerateConfig, generate
+from sim.generate.plan import GenerateConfig
+from sim.generate.run import generate
 from texrel.defaults import THREADS
 from texrel.workers import limit_threads
 

@@ -22,7 +22,8 @@ from pathlib import Path
 import numpy as np
 from common import ROOT
 
-from sim.generate import GenerateConfig, generate
+from sim.generate.plan import GenerateConfig
+from sim.generate.run import generate
 from texrel.dataset import BopDataset
 from texrel.front_end import Settings
 from texrel.pose import STAGES, estimate

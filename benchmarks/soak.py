@@ -20,7 +20,8 @@ from pathlib import Path
 import numpy as np
 
 from sim.defaults import RECYCLE_AFTER
-from sim.generate import GenerateConfig, generate
+from sim.generate.plan import GenerateConfig
+from sim.generate.run import generate
 
 ROOT = Path(__file__).parents[1]
 

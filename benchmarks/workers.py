@@ -15,7 +15,7 @@ from pathlib import Path
 
 from common import objects_config
 
-from sim.generate import generate
+from sim.generate.run import generate
 from texrel.dataset import BopDataset
 from texrel.harness.features_cache import FeatureCache
 

@@ -199,7 +199,8 @@ def _generate(args) -> int:
     lighting presets, paper §IV-A; every sensor is written, re-running the
     same command finishes an interrupted run, the files do not depend on
     --workers or the executor)"""
-    from sim.generate import GenerateConfig, generate
+    from sim.generate.plan import GenerateConfig
+    from sim.generate.run import generate
 
     tables = args.verb == "generate-tables"
     config = GenerateConfig(
@@ -241,7 +242,7 @@ def _merge_shards(args) -> int:
     """join the shard folders of one dataset
     (folders made by generate or generate-tables with --shard I/N and the same
     other arguments; OUT gets the files one run makes)"""
-    from sim.generate import merge_shards
+    from sim.generate.manifest import merge_shards
 
     counts = merge_shards(args.shards, args.out, args.overwrite)
     missing = f"; {counts['missing']} still missing" if counts["missing"] else ""
@@ -377,7 +378,7 @@ def register(verbs) -> None:
         )
         gen.add_argument(
             "--executor",
-            type=choice_of("sim.generate", "EXECUTORS"),
+            type=choice_of("sim.generate.executors", "EXECUTORS"),
             default="local",
             help="local (processes) or ray",
         )

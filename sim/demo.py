@@ -18,7 +18,8 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 
 from sim.config import load_cell
-from sim.generate import GenerateConfig, generate
+from sim.generate.plan import GenerateConfig
+from sim.generate.run import generate
 from texrel.bop import write_bytes, write_json
 from texrel.dataset import BopDataset
 from texrel.defaults import SEGMENTATION, SEGMENTATIONS

@@ -12,7 +12,8 @@ sample of the default cell generated compiles the simulator's.
 import tempfile
 from pathlib import Path
 
-from sim.generate import GenerateConfig, generate
+from sim.generate.plan import GenerateConfig
+from sim.generate.run import generate
 from sim.workcell import SCENES
 from texrel import warmup
 

@@ -253,7 +253,8 @@ class Workcell:
         Model
             With the training references pose estimation needs.
         """
-        from sim.generate import GenerateConfig, generate
+        from sim.generate.plan import GenerateConfig
+        from sim.generate.run import generate
         from texrel.training import extract_features, train
 
         ids, seed = _ids(objects), _seed(seed)

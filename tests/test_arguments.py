@@ -146,7 +146,7 @@ def test_every_bad_argument_exits_2_on_one_line_writing_nothing(tmp_path, capsys
 def test_the_library_refuses_the_same_values_from_python(tmp_path):
     # the checks behind the CLI's types hold for callers of the library too,
     # before anything is read or written
-    from sim.generate import GenerateConfig, check_run
+    from sim.generate.plan import GenerateConfig, check_run
     from texrel.errors import TexrelError
     from texrel.front_end import Settings
     from texrel.training import extract_features, select

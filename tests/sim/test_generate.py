@@ -18,15 +18,10 @@ import pytest
 
 from sim.cell import capture
 from sim.config import load_cell
-from sim.generate import (
-    GenerateConfig,
-    _check_inputs,
-    _recycled_pool,
-    _sha256,
-    generate,
-    merge_shards,
-    plan,
-)
+from sim.generate.executors import _check_inputs, _recycled_pool
+from sim.generate.manifest import merge_shards, sha256
+from sim.generate.plan import GenerateConfig, plan
+from sim.generate.run import generate
 from sim.objects import load_objects
 from sim.output import assemble_scene, write_sample
 from sim.render import create_renderer
@@ -202,7 +197,7 @@ def test_shards_merge_to_the_files_of_one_run(reference, tmp_path):
 
 
 def test_a_node_with_other_inputs_is_named(tmp_path):
-    hashes = {"scene": _sha256(SCENE), "objects": _sha256(OBJECTS)}
+    hashes = {"scene": sha256(SCENE), "objects": sha256(OBJECTS)}
     _check_inputs(TINY, hashes, "node-a")  # the same files: nothing to say
     with pytest.raises(
         TexrelError, match=re.escape(f"node node-b: {OBJECTS}: differs from the driver")

@@ -12,7 +12,8 @@ import pytest
 
 from sim.cell import workspace
 from sim.config import load_cell
-from sim.generate import GenerateConfig, Task, _seeds, conditions_of, generate
+from sim.generate.plan import GenerateConfig, Task, conditions_of, seed_of
+from sim.generate.run import generate
 from sim.objects import load_objects
 from sim.placement.layouts import place_table
 from sim.placement.physics import Placer
@@ -195,7 +196,7 @@ def test_a_randomised_dataset_records_its_conditions_and_places_as_without(tmp_p
     assert grouped["spectrum"] == want.spectrum and "lights" not in grouped
     assert grouped["table_texture.pattern"] == want.finish.texture.pattern
     assert grouped["table_lightness"] == pytest.approx(want.table_lightness)
-    rng = np.random.default_rng(_seeds(CONFIG, Task(1, 0, "standard", (1,))))
+    rng = np.random.default_rng(seed_of(CONFIG, Task(1, 0, "standard", (1,))))
     with Placer() as placer:
         (pose,), _ = place_table(placer, [load_objects(OBJECTS).get(1)], workspace(plain), rng)
     assert np.allclose(sample.truth.objects[0].world_from_object, pose, atol=1e-6)

@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 import trimesh
 
-from sim.generate import GenerateConfig, generate
+from sim.generate.plan import GenerateConfig
+from sim.generate.run import generate
 from texrel.bop import mask_path, model_path, read_image
 from texrel.dataset import BopDataset
 
