@@ -1,6 +1,7 @@
 """The documents name what exists: every ``texrel.…`` or ``sim.…`` name they
-quote in backticks imports, every relative link between them resolves, and
-the README stays a README (at most 320 lines)."""
+quote in backticks and every name their Python examples import from texrel
+or sim exist, every relative link between them resolves, and the README
+stays a README (at most 320 lines)."""
 
 import importlib
 import re
@@ -12,6 +13,7 @@ ROOT = Path(__file__).parents[1]
 DOCS = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
 DOTTED = re.compile(r"`((?:texrel|sim)(?:\.[A-Za-z_][A-Za-z0-9_]*)+)(?:\(\))?`")
 LINK = re.compile(r"\]\(([^)#\s]+)(?:#[^)]*)?\)")
+IMPORT = re.compile(r"^from ((?:texrel|sim)[\w.]*) import ([\w, ]+)$", re.M)
 NOT_MODULES = {"texrel.verbs"}  # the entry point group other packages add verbs through
 
 
@@ -34,7 +36,9 @@ def _resolves(name: str) -> bool:
 @pytest.mark.parametrize("doc", DOCS, ids=lambda p: p.name)
 def test_every_quoted_name_and_link_exists(doc):
     text = doc.read_text()
-    missing = sorted({n for n in DOTTED.findall(text) if n not in NOT_MODULES and not _resolves(n)})
+    quoted = {n for n in DOTTED.findall(text) if n not in NOT_MODULES}
+    imported = {f"{m}.{n.strip()}" for m, names in IMPORT.findall(text) for n in names.split(",")}
+    missing = sorted(n for n in quoted | imported if not _resolves(n))
     assert not missing, f"{doc.name} names what does not exist: {missing}"
     links = [m for m in LINK.findall(text) if not re.match(r"[a-z]+:", m)]
     broken = sorted({m for m in links if not (doc.parent / m).exists()})

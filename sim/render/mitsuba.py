@@ -54,7 +54,6 @@ from pathlib import Path
 import numpy as np
 
 from sim.defaults import (
-    LLVM_LIBRARY,
     MITSUBA_DEPTH_EDGE,
     MITSUBA_FAR,
     MITSUBA_MAX_DEPTH,
@@ -62,15 +61,13 @@ from sim.defaults import (
     MITSUBA_SPP,
 )
 from sim.render import RenderOutput, RenderScene
+
+# Mitsuba (mi) is loaded by mitsuba_scene, once Dr.Jit knows where libLLVM is
+from sim.render.mitsuba_scene import emitters, mean_light, mi, part_shapes, step_spectrum
 from sim.render.scene import scene_parts
 from sim.spectra import WAVELENGTHS, camera_sensitivities
 from texrel.camera import Camera, remap
 from texrel.errors import TexrelError
-
-os.environ.setdefault("DRJIT_LIBLLVM_PATH", LLVM_LIBRARY)  # read when Mitsuba loads
-import mitsuba as mi
-
-from sim.render.mitsuba_scene import emitters, mean_light, part_shapes, step_spectrum
 
 __all__ = ["MitsubaRenderer", "choose_variant"]
 

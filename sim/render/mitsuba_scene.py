@@ -1,7 +1,8 @@
 """The render scene as Mitsuba sees it: the parts' meshes and BSDFs, and the lights.
 
-Imported by :mod:`sim.render.mitsuba`, which points Dr.Jit at libLLVM before
-Mitsuba loads; the variant (and so the colour model) is set there too.
+Mitsuba loads here, with Dr.Jit pointed at libLLVM first
+(``DRJIT_LIBLLVM_PATH``, :data:`sim.defaults.LLVM_LIBRARY` unless set);
+:mod:`sim.render.mitsuba` sets the variant (and so the colour model).
 
 Lights: point lights, area lights as emitting squares facing down, the
 ambient term as a constant environment (:func:`emitters`). In the spectral
@@ -30,17 +31,20 @@ apart, so colours follow them) after splitting edges to at most
 
 from __future__ import annotations
 
+import os
 from functools import lru_cache
 
-import mitsuba as mi
 import numpy as np
 import trimesh
 
 from sim.cell_spec import LightingSpec
-from sim.defaults import MITSUBA_STEP_RAMP, TABLE_TEXEL, TEXTURE_EDGE_MM
+from sim.defaults import LLVM_LIBRARY, MITSUBA_STEP_RAMP, TABLE_TEXEL, TEXTURE_EDGE_MM
 from sim.render.scene import Part, albedo_at
 from sim.spectra import WAVELENGTHS, illuminant, mallett_basis, spectrum_rgb
 from sim.textures import Finish, finish_factor
+
+os.environ.setdefault("DRJIT_LIBLLVM_PATH", LLVM_LIBRARY)  # read when Mitsuba loads
+import mitsuba as mi
 
 __all__ = ["emitters", "mean_light", "part_shapes", "step_spectrum"]
 
