@@ -40,7 +40,7 @@ $(JIT): $(STAMP) $(wildcard texrel/*.py sim/*.py sim/*/*.py)
 # and 5 tables, train, evaluate, pose, run the paper's experiments (--quick)
 # and write out/demo/report.md.
 demo: setup
-	$(VENV)/bin/texrel check-cell --scene scenes/workcell.toml
+	$(VENV)/bin/texrel check-cell --cell scenes/workcell.toml
 	$(VENV)/bin/texrel demo --out out/demo
 
 # pytest exits 5 when it collects nothing: a pass only while no test file exists.
@@ -74,16 +74,16 @@ bench: setup
 # `texrel experiment realism`. REALISM_SET sets the size of each variant.
 REALISM ?= out/realism
 REALISM_WORKERS ?= 2
-REALISM_SET ?= --objects-subset 1-20 --samples 9
-REALISM_TABLES ?= --objects-subset 1-20 --tables 6 --per-table 3-5
+REALISM_SET ?= --object-ids 1-20 --samples 9
+REALISM_TABLES ?= --object-ids 1-20 --tables 6 --per-table 3-5
 REALISM_OFF ?= calibration_error structured_light ir_dropout exposure_limit bayer lens
 realism: setup
 	@set -e; for v in all $(REALISM_OFF); do \
 	  if [ $$v = all ]; then off=""; dir=all; else off="--off $$v"; dir=no_$$v; fi; \
-	  $(VENV)/bin/texrel generate --scene scenes/workcell.toml --objects scenes/objects100.toml \
+	  $(VENV)/bin/texrel generate --cell scenes/workcell.toml --object-set scenes/objects100.toml \
 	    $(REALISM_SET) --seed 0 --workers $(REALISM_WORKERS) $$off --out $(REALISM)/data/$$dir/objects; \
-	  $(VENV)/bin/texrel generate-tables --scene scenes/workcell.toml \
-	    --objects scenes/objects100.toml $(REALISM_TABLES) --seed 0 --workers $(REALISM_WORKERS) $$off \
+	  $(VENV)/bin/texrel generate-tables --cell scenes/workcell.toml \
+	    --object-set scenes/objects100.toml $(REALISM_TABLES) --seed 0 --workers $(REALISM_WORKERS) $$off \
 	    --out $(REALISM)/data/$$dir/tables; \
 	done
 	$(VENV)/bin/texrel experiment realism --data $(REALISM)/data --out $(REALISM)/report --jobs 2

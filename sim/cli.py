@@ -16,6 +16,7 @@ from pathlib import Path
 
 from sim.defaults import RECYCLE_AFTER
 from texrel.arguments import (
+    add_renamed,
     choice_of,
     count_range,
     id_ranges,
@@ -30,13 +31,20 @@ DEFAULT_SCENE = "scenes/workcell.toml"
 DEFAULT_OBJECTS = "scenes/objects100.toml"
 
 
-def _add_inputs(parser: argparse.ArgumentParser, scene: bool = True) -> None:
-    if scene:
-        parser.add_argument(
-            "--scene", default=DEFAULT_SCENE, help=f"cell TOML (default {DEFAULT_SCENE})"
-        )
-    parser.add_argument(
-        "--objects", default=DEFAULT_OBJECTS, help=f"object-set TOML (default {DEFAULT_OBJECTS})"
+def _add_cell(parser: argparse.ArgumentParser, **kwargs) -> None:
+    kwargs.setdefault("default", DEFAULT_SCENE)
+    add_renamed(parser, "--cell", "--scene", help=f"cell TOML (default {DEFAULT_SCENE})", **kwargs)
+
+
+def _add_inputs(parser: argparse.ArgumentParser, cell: bool = True) -> None:
+    if cell:
+        _add_cell(parser)
+    add_renamed(
+        parser,
+        "--object-set",
+        "--objects",
+        default=DEFAULT_OBJECTS,
+        help=f"object-set TOML (default {DEFAULT_OBJECTS})",
     )
 
 
@@ -51,7 +59,7 @@ def _check_cell(args) -> int:
     from sim.cell import check_cell
     from sim.config import load_cell
 
-    report = check_cell(load_cell(args.scene))
+    report = check_cell(load_cell(args.cell))
     spec, ws = report.spec, report.workspace
     print(f"cell {spec.name!r} from {spec.file}: {len(spec.heads)} sensor heads")
     print(
@@ -119,7 +127,7 @@ def _objects_list(args) -> int:
 
     from sim.objects import load_objects, object_info
 
-    rows = [object_info(obj) for obj in load_objects(args.objects).objects]
+    rows = [object_info(obj) for obj in load_objects(args.object_set).objects]
     if args.json:
         print(json.dumps(rows, indent=1))
         return 0
@@ -143,7 +151,7 @@ def _objects_export(args) -> int:
     OUT/models/models_info.json with diameters, boxes and symmetries)"""
     from sim.objects import export_models, load_objects
 
-    objects = load_objects(args.objects)
+    objects = load_objects(args.object_set)
     export_models(objects, args.out)
     print(f"wrote {len(objects.objects)} models and models_info.json to {args.out / 'models'}")
     return 0
@@ -179,8 +187,8 @@ def _render(args) -> int:
     from sim.output import check_writable, write_scene
     from sim.render import create_renderer
 
-    cell = load_cell(args.scene)
-    objects = load_objects(args.objects)
+    cell = load_cell(args.cell)
+    objects = load_objects(args.object_set)
     specs = [objects.get(i) for i in args.object]
     renderer = create_renderer(args.backend)
     check_writable(args.out)
@@ -204,14 +212,14 @@ def _generate(args) -> int:
 
     tables = args.verb == "generate-tables"
     config = GenerateConfig(
-        scene=str(args.scene),
-        objects=str(args.objects),
+        scene=str(args.cell),
+        objects=str(args.object_set),
         kind="tables" if tables else "objects",
         seed=args.seed,
         lighting=tuple(p.strip() for p in args.lighting.split(",") if p.strip()),
         backend=args.backend,
         samples=0 if tables else args.samples,
-        subset=args.objects_subset or (),
+        subset=args.object_ids or (),
         tables=args.tables if tables else 0,
         per_table=args.per_table if tables else (3, 6),
         effects_off=_effects_off(args),
@@ -270,7 +278,7 @@ def _colour_check(args) -> int:
     from sim.colour_check import report, run
     from sim.config import load_cell
 
-    print(report(run(load_cell(args.scene), args.out, args.model, args.seed)), end="")
+    print(report(run(load_cell(args.cell), args.out, args.colour_model, args.seed)), end="")
     return 0
 
 
@@ -290,9 +298,9 @@ def _demo(args) -> int:
     from sim.demo import run_demo
 
     result = run_demo(
-        args.scene,
-        args.objects_file,
-        args.objects,
+        args.cell,
+        args.object_set,
+        args.object_count,
         args.samples,
         args.tables,
         args.workers,
@@ -307,17 +315,15 @@ def _demo(args) -> int:
 def register(verbs) -> None:
     """Add the simulator's verbs to the ``texrel`` parser's sub-parsers ``verbs``."""
     check = add_verb(verbs, "check-cell", _check_cell)
-    check.add_argument(
-        "--scene", default=DEFAULT_SCENE, help=f"cell TOML (default {DEFAULT_SCENE})"
-    )
+    _add_cell(check)
 
     objects = verbs.add_parser("objects", help="inspect an object set")
     actions = objects.add_subparsers(dest="object_verb", metavar="ACTION", required=True)
     listing = add_verb(actions, "list", _objects_list)
-    _add_inputs(listing, scene=False)
+    _add_inputs(listing, cell=False)
     listing.add_argument("--json", action="store_true", help="print a JSON list instead")
     export = add_verb(actions, "export", _objects_export)
-    _add_inputs(export, scene=False)
+    _add_inputs(export, cell=False)
     export.add_argument("--out", type=Path, required=True, help="dataset folder")
 
     render = add_verb(verbs, "render", _render)
@@ -350,7 +356,7 @@ def register(verbs) -> None:
                 type=non_negative_int,
                 default=0,
                 metavar="K",
-                help="add K objects from outside --objects-subset to each table (default 0)",
+                help="add K objects from outside --object-ids to each table (default 0)",
             )
             gen.add_argument(
                 "--layout",
@@ -369,7 +375,14 @@ def register(verbs) -> None:
             "--seed", type=non_negative_int, default=0, help="dataset seed (default 0)"
         )
         gen.add_argument("--out", type=Path, required=True, help="dataset folder")
-        gen.add_argument("--objects-subset", type=id_ranges, metavar="IDS", help="e.g. 1-20,25")
+        add_renamed(
+            gen,
+            "--object-ids",
+            "--objects-subset",
+            type=id_ranges,
+            metavar="IDS",
+            help="only these objects of the set, e.g. 1-20,25",
+        )
         gen.add_argument(
             "--backend", type=_backend, default="raycast", help="raycast | pybullet | mitsuba"
         )
@@ -426,10 +439,10 @@ def register(verbs) -> None:
     merge.add_argument("--overwrite", action="store_true", help="replace another dataset")
 
     colour = add_verb(verbs, "colour-check", _colour_check)
-    colour.add_argument(
-        "--scene", default=DEFAULT_SCENE, help=f"cell TOML (default {DEFAULT_SCENE})"
-    )
-    colour.add_argument(
+    _add_cell(colour)
+    add_renamed(
+        colour,
+        "--colour-model",
         "--model",
         type=choice_of("sim.cell_spec", "COLOUR_MODELS"),
         help="spectral | rgb (default: the cell's)",
@@ -438,9 +451,18 @@ def register(verbs) -> None:
     colour.add_argument("--out", type=Path, required=True, help="report folder")
 
     demo = add_verb(verbs, "demo", _demo)
-    demo.add_argument("--scene", type=Path, default=Path(DEFAULT_SCENE), help="cell TOML")
-    demo.add_argument("--objects-file", type=Path, default=Path(DEFAULT_OBJECTS))
-    demo.add_argument("--objects", type=positive_int, default=20, help="objects 1..N (default 20)")
+    _add_cell(demo, type=Path, default=Path(DEFAULT_SCENE))
+    add_renamed(
+        demo,
+        "--object-set",
+        "--objects-file",
+        type=Path,
+        default=Path(DEFAULT_OBJECTS),
+        help=f"object-set TOML (default {DEFAULT_OBJECTS})",
+    )
+    add_renamed(
+        demo, "--object-count", "--objects", type=positive_int, default=20, help="objects 1..N"
+    )
     demo.add_argument(
         "--samples", type=positive_int, default=9, help="samples per object (default 9)"
     )

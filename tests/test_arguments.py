@@ -64,7 +64,7 @@ def test_choices_come_from_the_registries():
 
 OUT = "OUT"  # replaced by a folder that must not appear
 _DATA = ["--data", "DATA"]
-_TABLE = ["--scene", SCENE]
+_TABLE = ["--cell", SCENE]
 # (the verb's words and the arguments it needs, the bad argument, its bad values)
 CASES = [
     ([], "--threads", ["0", "-2", "two"]),
@@ -72,12 +72,12 @@ CASES = [
     (["train", *_DATA, "--out", OUT], "--jobs", ["0", "-4"]),
     (["train", *_DATA, "--out", OUT], "--samples-per-object", ["-3", "0"]),
     (["train", *_DATA, "--out", OUT], "--features", ["nonsense"]),
-    (["train", *_DATA, "--out", OUT], "--objects", ["0-3", "5-2"]),
+    (["train", *_DATA, "--out", OUT], "--object-ids", ["0-3", "5-2"]),
     (["train", *_DATA, "--out", OUT], "--sensor", ["sonar"]),
     (["train", *_DATA, "--out", OUT], "--calibration", ["cubic"]),
     (["evaluate", *_DATA, "--model", "M", "--out", OUT], "--jobs", ["0"]),
-    (["recognize", *_DATA, "--model", "M", "--image", "0"], "--scene", ["-1"]),
-    (["recognize", *_DATA, "--model", "M", "--scene", "0"], "--image", ["-1"]),
+    (["recognize", *_DATA, "--model", "M", "--image", "0"], "--scene-id", ["-1"]),
+    (["recognize", *_DATA, "--model", "M", "--scene-id", "0"], "--image", ["-1"]),
     (["pose", *_DATA, "--model", "M", "--out", OUT], "--segmentation", ["kmeans"]),
     (["pose", *_DATA, "--model", "M", "--out", OUT], "--model-source", ["cad"]),
     (["segment", *_DATA, "--out", OUT], "--segmentation", ["kmeans"]),
@@ -109,14 +109,14 @@ CASES = [
     (["generate", *_TABLE, "--out", OUT], "--recycle", ["0"]),
     (["generate", *_TABLE, "--out", OUT], "--shard", ["3/3", "1of3", "-1/2"]),
     (["generate", *_TABLE, "--out", OUT], "--off", ["colour"]),
-    (["generate", *_TABLE, "--out", OUT], "--objects-subset", ["0"]),
+    (["generate", *_TABLE, "--out", OUT], "--object-ids", ["0"]),
     (["generate-tables", *_TABLE, "--tables", "2", "--out", OUT], "--per-table", ["3,9", "5-3"]),
     (["generate-tables", *_TABLE, "--out", OUT], "--tables", ["0", "-1"]),
     (["generate-tables", *_TABLE, "--tables", "2", "--out", OUT], "--distractors", ["-1"]),
     (["generate-tables", *_TABLE, "--tables", "2", "--out", OUT], "--layout", ["heap"]),
     (["colour-check", *_TABLE, "--out", OUT], "--seed", ["-1"]),
-    (["colour-check", *_TABLE, "--out", OUT], "--model", ["cmyk"]),
-    (["demo", "--out", OUT], "--objects", ["0"]),
+    (["colour-check", *_TABLE, "--out", OUT], "--colour-model", ["cmyk"]),
+    (["demo", "--out", OUT], "--object-count", ["0"]),
     (["demo", "--out", OUT], "--samples", ["0"]),
     (["demo", "--out", OUT], "--tables", ["0"]),
     (["demo", "--out", OUT], "--workers", ["0"]),
@@ -168,3 +168,30 @@ def test_the_library_refuses_the_same_values_from_python(tmp_path):
         extract_features(None, Settings(), jobs=True)
     with pytest.raises(TexrelError, match=r"^objects: an empty subset$"):
         select(None, per_object=np.int64(3), seed=np.int64(0), objects=())  # numpy ints pass
+
+
+RENAMED = [  # (words, former spelling, spelling, value): one meaning per flag
+    (["check-cell"], "--scene", "--cell", SCENE),
+    (["objects", "list"], "--objects", "--object-set", "x.toml"),
+    (["generate", "--out", "D"], "--objects-subset", "--object-ids", "1-3"),
+    (["train", "--data", "D", "--out", "M"], "--objects", "--object-ids", "1-3"),
+    (["recognize", "--data", "D", "--model", "M", "--image", "0"], "--scene", "--scene-id", "2"),
+    (["colour-check", "--out", "D"], "--model", "--colour-model", "rgb"),
+    (["demo"], "--objects", "--object-count", "5"),
+    (["demo"], "--objects-file", "--object-set", "x.toml"),
+]
+
+
+@pytest.mark.parametrize(
+    "words, old, new, value", RENAMED, ids=lambda v: v if isinstance(v, str) else ""
+)
+def test_a_former_spelling_reads_as_the_flag_with_a_warning(capsys, words, old, new, value):
+    from texrel.cli import _parser
+
+    parser = _parser()
+    now = parser.parse_args([*words, new, value])
+    assert capsys.readouterr().err == ""
+    before = parser.parse_args([*words, old, value])
+    assert vars(before) == vars(now)
+    verb = " ".join(w for w in words[:2] if not w.startswith("-"))
+    assert capsys.readouterr().err == f"texrel {verb}: warning: {old} is now {new}\n"

@@ -21,7 +21,7 @@ def run(*args):
 
 
 def test_check_cell_reports_a_usable_default_cell(capsys):
-    assert main(["check-cell", "--scene", str(SCENE)]) == 0
+    assert main(["check-cell", "--cell", str(SCENE)]) == 0
     out = capsys.readouterr().out
     assert "cell usable: yes" in out and "workspace:" in out and "kinect3" in out
     # the units' misregistration, median/largest in mm, as sim.cell.check_cell reports it
@@ -49,14 +49,14 @@ def test_check_cell_exits_1_on_an_unusable_cell(tmp_path, capsys):
     path = tmp_path / "cell.toml"
     text = SCENE.read_text().replace('method = "procedure"', 'method = "spread"')  # no procedure
     path.write_text(text.replace("position = [0.0, -0.44]", "position = [0.0, 0.0]"))
-    assert main(["check-cell", "--scene", str(path)]) == 1
+    assert main(["check-cell", "--cell", str(path)]) == 1
     assert "overlaps the workspace" in capsys.readouterr().out
 
 
 def test_a_bad_file_gives_one_line_and_exit_2(tmp_path):
     path = tmp_path / "cell.toml"
     path.write_text(SCENE.read_text().replace("fx = 580.0", "fx = 0.0", 1))
-    result = run("check-cell", "--scene", str(path))
+    result = run("check-cell", "--cell", str(path))
     assert result.returncode == 2
     assert result.stdout == ""
     lines = result.stderr.strip().splitlines()
@@ -89,10 +89,10 @@ def test_help(args):
 
 
 def test_objects_list_shows_the_hundred_objects(capsys):
-    assert main(["objects", "list", "--objects", str(OBJECTS)]) == 0
+    assert main(["objects", "list", "--object-set", str(OBJECTS)]) == 0
     out = capsys.readouterr().out.splitlines()
     assert out[-1] == "100 objects" and len(out) == 102
-    assert main(["objects", "list", "--objects", str(OBJECTS), "--json"]) == 0
+    assert main(["objects", "list", "--object-set", str(OBJECTS), "--json"]) == 0
     rows = json.loads(capsys.readouterr().out)
     # the rows are the file's objects, in its order, read here with tomllib
     import tomllib
@@ -114,7 +114,7 @@ def test_objects_list_bad_file_exits_2(tmp_path):
         '[set]\nname = "x"\n[[objects]]\nid = 1\nname = "a"\nmesh = "none.obj"\n'
         'scale = 1.0\ncolour = "#ffffff"\n'
     )
-    result = run("objects", "list", "--objects", str(path))
+    result = run("objects", "list", "--object-set", str(path))
     assert result.returncode == 2 and "Traceback" not in result.stderr
     assert result.stderr.strip().splitlines() == [
         f"texrel objects: error: {path}: objects[0].mesh: file not found: 'none.obj' "
@@ -126,7 +126,7 @@ def test_objects_export_writes_bop_models(tmp_path):
     from sim.objects import build_mesh, load_objects
     from texrel.bop import read_model_ply
 
-    assert main(["objects", "export", "--objects", str(OBJECTS), "--out", str(tmp_path)]) == 0
+    assert main(["objects", "export", "--object-set", str(OBJECTS), "--out", str(tmp_path)]) == 0
     models = tmp_path / "models"
     info = json.loads((models / "models_info.json").read_text())
     assert sorted(map(int, info)) == list(range(1, 101))
@@ -151,7 +151,7 @@ def test_objects_export_writes_bop_models(tmp_path):
 def test_objects_export_to_an_unwritable_folder_exits_2(tmp_path):
     blocker = tmp_path / "file"
     blocker.write_text("")
-    result = run("objects", "export", "--objects", str(OBJECTS), "--out", str(blocker))
+    result = run("objects", "export", "--object-set", str(OBJECTS), "--out", str(blocker))
     assert result.returncode == 2 and "Traceback" not in result.stderr
     assert len(result.stderr.strip().splitlines()) == 1
 
@@ -165,9 +165,9 @@ def test_render_writes_bop_files_and_a_preview(tmp_path, capsys):
     out = tmp_path / "r"
     args = [
         "render",
-        "--scene",
+        "--cell",
         str(SCENE),
-        "--objects",
+        "--object-set",
         str(OBJECTS),
         "--object",
         "1",
@@ -235,12 +235,12 @@ def test_render_to_an_unwritable_folder_exits_2(tmp_path):
     "extra, words",
     [
         (["--lighting", "standard,disco"], "unknown lighting ['disco']"),
-        (["--objects-subset", "999"], "no objects with ids [999]"),
+        (["--object-ids", "999"], "no objects with ids [999]"),
         (["--samples", "4"], "not a multiple of the 3 presets"),
     ],
 )
 def test_generate_bad_arguments_exit_2(tmp_path, extra, words):
-    result = run("generate", "--out", str(tmp_path / "d"), "--objects-subset", "1", *extra)
+    result = run("generate", "--out", str(tmp_path / "d"), "--object-ids", "1", *extra)
     assert result.returncode == 2 and "Traceback" not in result.stderr
     assert words in result.stderr.strip().splitlines()[-1]
     assert not (tmp_path / "d").exists()
@@ -260,9 +260,7 @@ def test_merge_shards_of_no_dataset_exits_2_and_writes_nothing(tmp_path):
 def test_generate_refuses_a_foreign_folder(tmp_path):
     (tmp_path / "d").mkdir()
     (tmp_path / "d" / "notes.txt").write_text("mine")
-    result = run(
-        "generate", "--out", str(tmp_path / "d"), "--objects-subset", "1", "--samples", "3"
-    )
+    result = run("generate", "--out", str(tmp_path / "d"), "--object-ids", "1", "--samples", "3")
     assert result.returncode == 2 and "not empty and not a texrel dataset" in result.stderr
     assert (tmp_path / "d" / "notes.txt").read_text() == "mine"
 
@@ -279,11 +277,11 @@ def test_train_evaluate_recognize(tmp_path, capsys):
         main(
             [
                 "generate",
-                "--scene",
+                "--cell",
                 str(SCENE),
-                "--objects",
+                "--object-set",
                 str(OBJECTS),
-                "--objects-subset",
+                "--object-ids",
                 "1,4",
                 "--samples",
                 "4",
@@ -316,7 +314,7 @@ def test_train_evaluate_recognize(tmp_path, capsys):
     assert "trained on 4 samples of 2 objects" in capsys.readouterr().out
     one = tmp_path / "one.npz"
     argv = ["train", "--data", str(data), "--out", str(one), "--lighting", "standard"]
-    assert main([*argv, "--objects", "4"]) == 0
+    assert main([*argv, "--object-ids", "4"]) == 0
     assert "trained on 2 samples of 1 objects" in capsys.readouterr().out
     assert (
         main(
@@ -362,7 +360,7 @@ def test_train_evaluate_recognize(tmp_path, capsys):
                 "recognize",
                 "--data",
                 str(data),
-                "--scene",
+                "--scene-id",
                 "4",
                 "--image",
                 "0",
@@ -384,7 +382,7 @@ def test_train_evaluate_recognize(tmp_path, capsys):
             == f"object {answer.obj_id} confidence {answer.confidence:.2f}; candidates: {cands}\n"
         )
     tables, posed = tmp_path / "t", tmp_path / "p"
-    args = ["--objects-subset", "1,4", "--per-table", "2-2", "--seed", "3"]
+    args = ["--object-ids", "1,4", "--per-table", "2-2", "--seed", "3"]
     assert main(["generate-tables", "--tables", "1", "--out", str(tables), *args]) == 0
     capsys.readouterr()
     assert main(["pose", "--data", str(tables), "--model", str(model), "--out", str(posed)]) == 0

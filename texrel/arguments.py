@@ -5,15 +5,21 @@ before exiting with status 2, so a bad argument writes nothing.
 
 Choices come from the library's registries (``choice_of``), looked up when
 the argument is parsed, so that ``texrel --help`` imports none of them.
+
+Each flag has one meaning (``--cell`` a cell file, ``--object-set`` an
+object-set file, ``--object-ids`` an id set, ``--scene-id`` a BOP scene);
+:func:`add_renamed` keeps a flag's former spelling working with a warning.
 """
 
 from __future__ import annotations
 
 import argparse
+import sys
 from collections.abc import Callable
 from importlib import import_module
 
 __all__ = [
+    "add_renamed",
     "choice_of",
     "choices_of",
     "count_range",
@@ -116,3 +122,21 @@ def choices_of(module: str, name: str) -> Callable[[str], tuple[str, ...]]:
         return names
 
     return parse
+
+
+class _Renamed(argparse.Action):
+    """Stores the value; says on stderr when the former spelling was used."""
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        new, old = self.option_strings
+        if option_string == old:
+            print(f"{parser.prog}: warning: {old} is now {new}", file=sys.stderr)
+        setattr(namespace, self.dest, values)
+
+
+def add_renamed(parser: argparse.ArgumentParser, new: str, old: str, **kwargs) -> None:
+    """Add the option ``new`` (argparse keywords ``kwargs``), still read under
+    its former spelling ``old`` with a warning; ``--help`` names both."""
+    help_ = kwargs.pop("help", "")
+    kwargs["help"] = f"{help_} ({old}: former spelling)" if help_ else f"({old}: former spelling)"
+    parser.add_argument(new, old, action=_Renamed, **kwargs)

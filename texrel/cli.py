@@ -19,7 +19,7 @@ import sys
 from importlib.metadata import entry_points
 from pathlib import Path
 
-from texrel.arguments import choice_of, id_ranges, non_negative_int, positive_int
+from texrel.arguments import add_renamed, choice_of, id_ranges, non_negative_int, positive_int
 from texrel.defaults import CALIBRATION, SEGMENTATION, SEGMENTATIONS, SIGNATURE, THREADS
 from texrel.errors import TexrelError
 from texrel.workers import limit_threads
@@ -59,7 +59,7 @@ def _train(args) -> int:
         log=lambda line: print(line, file=sys.stderr),
         keep_clouds=True,
         jobs=args.jobs,
-        objects=args.objects,
+        objects=args.object_ids,
     )
     model = train(feats["X"], feats["y"], settings, args.seed, feats["clouds"], feats["poses"])
     model.save(args.out)
@@ -224,8 +224,13 @@ def _parser() -> argparse.ArgumentParser:
     tr.add_argument(
         "--samples-per-object", type=positive_int, help="images per object (default all)"
     )
-    tr.add_argument(
-        "--objects", type=id_ranges, metavar="IDS", help="train on these objects only, e.g. 1-20"
+    add_renamed(
+        tr,
+        "--object-ids",
+        "--objects",
+        type=id_ranges,
+        metavar="IDS",
+        help="train on these objects only, e.g. 1-20",
     )
     tr.add_argument("--seed", type=non_negative_int, default=0)
     tr.add_argument("--jobs", type=positive_int, default=1, help="feature extraction processes")
@@ -239,7 +244,7 @@ def _parser() -> argparse.ArgumentParser:
 
     rc = add_verb(verbs, "recognize", _recognize)
     add_dataset(rc, "train")
-    rc.add_argument("--scene", dest="scene_id", type=non_negative_int, required=True)
+    add_renamed(rc, "--scene-id", "--scene", type=non_negative_int, required=True)
     rc.add_argument("--image", type=non_negative_int, required=True)
     rc.add_argument("--model", type=Path, required=True)
 

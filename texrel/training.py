@@ -134,7 +134,7 @@ def extract_features(
     else:
         results = list(_logged(map(_work, jobs_), log))
     if not chosen:
-        raise TexrelError(f"{dataset.folder}: no samples (check --lighting and --objects)")
+        raise TexrelError(f"{dataset.folder}: no samples (check --lighting and --object-ids)")
     none = np.full(settings.spec.size, np.nan)
     out = {
         "X": np.array([none if r[1] is None else r[1] for r in results]),

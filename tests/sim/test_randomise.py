@@ -151,7 +151,7 @@ def test_a_bad_range_on_the_command_line_exits_2_with_one_line(tmp_path):
         TEXT.replace("texture_contrast = [0.0, 0.06]", "texture_contrast = [0.06, 0.0]")
     )
     out = tmp_path / "data"
-    args = ["generate-tables", "--scene", str(path), "--objects", str(OBJECTS), "--tables", "1"]
+    args = ["generate-tables", "--cell", str(path), "--object-set", str(OBJECTS), "--tables", "1"]
     result = subprocess.run(
         [sys.executable, "-m", "texrel.cli", *args, "--out", str(out), "--randomise"],
         capture_output=True,

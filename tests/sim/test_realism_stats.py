@@ -21,8 +21,8 @@ OSD = ROOT / "tests" / "data" / "osd"
 @pytest.fixture(scope="module")
 def simulated(tmp_path_factory):
     out = tmp_path_factory.mktemp("osd") / "tables"
-    args = ["generate-tables", "--scene", str(ROOT / "scenes" / "osd_kinect.toml")]
-    args += ["--objects", str(ROOT / "scenes" / "osd_objects.toml"), "--tables", "4"]
+    args = ["generate-tables", "--cell", str(ROOT / "scenes" / "osd_kinect.toml")]
+    args += ["--object-set", str(ROOT / "scenes" / "osd_objects.toml"), "--tables", "4"]
     args += ["--per-table", "2-4", "--seed", "0", "--out", str(out)]
     assert main(args) == 0
     return out

@@ -184,7 +184,7 @@ def test_train_evaluate_recognize_and_pose_on_a_plain_bop_dataset(dataset, tmp_p
     )
     assert json.loads(scores.read_text())["accuracy"] == 1.0  # its own training samples
     capsys.readouterr()
-    assert main(["recognize", "--data", str(dataset), "--scene", "2", "--image", "3",
+    assert main(["recognize", "--data", str(dataset), "--scene-id", "2", "--image", "3",
                  "--model", str(model)]) == 0  # fmt: skip
     assert capsys.readouterr().out.startswith("object 2 confidence")
     for source in ("training", "mesh"):
