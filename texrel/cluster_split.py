@@ -9,6 +9,8 @@ small parts then join a neighbour in both.
 
 from __future__ import annotations
 
+from functools import partial
+
 import numpy as np
 
 from texrel.colour import srgb_to_lab
@@ -167,22 +169,36 @@ def split_labels(pts: np.ndarray, rgb: np.ndarray, labels: np.ndarray) -> np.nda
     -------
     (n,) int labels, -1 for noise (where ``labels`` is -1).
     """
-    out = np.full(len(pts), -1)
-    keep = np.flatnonzero(labels >= 0)
-    if not len(keep):
-        return out
-    voxel, cluster = _voxels(pts[keep], labels[keep])
-    m = len(cluster)
-    centres = _means(voxel, pts[keep], m)
+    return _split(pts, labels, partial(_colour_parts, rgb))
+
+
+def _colour_parts(rgb, keep, voxel, centres, edges) -> np.ndarray:
+    """(m,) colour regions of the voxels (:func:`split_labels`)."""
+    m = len(centres)
     lab = srgb_to_lab(_means(voxel, rgb[keep] / 255.0, m)) * [SPLIT_LIGHTNESS, 1.0, 1.0]
-    edges = _voxel_edges(centres, cluster)
     smooth = _smoothed(lab, edges, SPLIT_SMOOTHING)
     part = np.empty(m, np.int64)
     connected = _components(m, edges)
     for c in np.unique(connected):
         members = np.flatnonzero(connected == c)
         part[members] = _colour_regions(smooth[members], _local(edges, members, m)) + m * c
-    out[keep] = _merged_small(part, edges, cluster)[voxel]
+    return part
+
+
+def _split(pts: np.ndarray, labels: np.ndarray, parts) -> np.ndarray:
+    """(n,) labels, -1 for noise: each cluster of ``labels`` (>= 0) as a
+    graph of voxels, cut by ``parts(keep, voxel, centres, edges)`` into (m,)
+    parts of its m voxels (``keep`` the points' indices, ``voxel`` each
+    point's voxel, ``centres`` (m, 3), ``edges`` the adjacent pairs), the
+    small parts then merged (:func:`_merged_small`)."""
+    out = np.full(len(pts), -1)
+    keep = np.flatnonzero(labels >= 0)
+    if not len(keep):
+        return out
+    voxel, cluster = _voxels(pts[keep], labels[keep])
+    centres = _means(voxel, pts[keep], len(cluster))
+    edges = _voxel_edges(centres, cluster)
+    out[keep] = _merged_small(parts(keep, voxel, centres, edges), edges, cluster)[voxel]
     return out
 
 
@@ -263,19 +279,17 @@ def convex_labels(pts: np.ndarray, normals: np.ndarray, labels: np.ndarray) -> n
     -------
     (n,) int labels, -1 for noise (where ``labels`` is -1).
     """
-    out = np.full(len(pts), -1)
-    keep = np.flatnonzero(labels >= 0)
-    if not len(keep):
-        return out
-    voxel, cluster = _voxels(pts[keep], labels[keep])
-    m = len(cluster)
-    centres = _means(voxel, pts[keep], m)
+    return _split(pts, labels, partial(_convex_parts, normals))
+
+
+def _convex_parts(normals, keep, voxel, centres, edges) -> np.ndarray:
+    """(m,) convex parts of the voxels (:func:`convex_labels`)."""
+    m = len(centres)
     known = np.isfinite(normals[keep]).all(axis=1)
     sums = np.column_stack(
         [np.bincount(voxel[known], normals[keep][known, c], m) for c in range(3)]
     )
     surface = np.bincount(voxel[known], minlength=m) > 0  # voxels off every depth edge
-    edges = _voxel_edges(centres, cluster)
     nrm = _smoothed(sums, edges, CONVEX_SMOOTHING)
     with np.errstate(invalid="ignore", divide="ignore"):
         nrm = nrm / np.linalg.norm(nrm, axis=1, keepdims=True)
@@ -298,5 +312,4 @@ def convex_labels(pts: np.ndarray, normals: np.ndarray, labels: np.ndarray) -> n
     )
     joined = keys[mean >= CONVEX_MARGIN]
     part = _components(patch.max() + 1, joined)[patch] if len(joined) else patch
-    out[keep] = _merged_small(part, edges, cluster)[voxel]
-    return out
+    return part

@@ -89,6 +89,13 @@ def _paired(result, truth: GroundTruth) -> dict[int, Detection | Recognition]:
     return {k: d for d, k in zip(result, owners, strict=True) if k}
 
 
+def _fail(title: str, wrong: list[str]) -> None:
+    """Raise AssertionError listing the ``wrong`` instances under ``title``, if any."""
+    __tracebackhide__ = True
+    if wrong:
+        raise AssertionError(f"{title}:\n" + "\n".join(wrong))
+
+
 def _found(found) -> str:
     if found is None:
         return "no cluster covers it"
@@ -124,8 +131,7 @@ def assert_recognised(result, truth: GroundTruth, obj_id=None) -> None:
         expected, found = truth.objects[k - 1].obj_id, paired.get(k)
         if found is None or found.obj_id != expected:
             wrong.append(f"  object {expected} (instance {k}): {_found(found)}")
-    if wrong:
-        raise AssertionError("not recognised:\n" + "\n".join(wrong))
+    _fail("not recognised", wrong)
 
 
 def assert_pose(
@@ -200,8 +206,7 @@ def assert_pose(
                 for limit, _, text, unit in checks
             ]
             wrong.append(f"{head}pose off: {', '.join(parts)}; {_found(found)}")
-    if wrong:
-        raise AssertionError("pose not within limits:\n" + "\n".join(wrong))
+    _fail("pose not within limits", wrong)
 
 
 def figures(

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import replace
+from itertools import combinations
 
 import numpy as np
 
@@ -39,34 +40,23 @@ __all__ = [
     "protocol_row",
 ]
 
+
+def _subsets(relations: dict[str, str]) -> dict[str, tuple[str, ...]]:
+    """Every non-empty subset of three relations (the paper's name -> the
+    relation), named by the paper's names joined with ``-``: each alone,
+    then the pairs, then all three, as the paper's figures order them."""
+    names = list(relations)
+    return {
+        "-".join(c): tuple(relations[n] for n in c)
+        for k in range(1, len(names) + 1)
+        for c in combinations(names, k)
+    }
+
+
 # the relation sets of §IV-C by the paper's names (Figs. 9, 10, 12)
-LAB = {
-    "a": ("a",),
-    "b": ("b",),
-    "L": ("L",),
-    "a-b": ("a", "b"),
-    "a-L": ("a", "L"),
-    "b-L": ("b", "L"),
-    "a-b-L": ("a", "b", "L"),
-}
-HSV = {
-    "Hue": ("H",),
-    "Saturation": ("S",),
-    "Value": ("V",),
-    "Hue-Saturation": ("H", "S"),
-    "Hue-Value": ("H", "V"),
-    "Saturation-Value": ("S", "V"),
-    "Hue-Saturation-Value": ("H", "S", "V"),
-}
-SHAPE = {
-    "Angle": ("angle",),
-    "Distance": ("distance",),
-    "NormalDistance": ("normal_distance",),
-    "Angle-Distance": ("angle", "distance"),
-    "Angle-NormalDistance": ("angle", "normal_distance"),
-    "Distance-NormalDistance": ("distance", "normal_distance"),
-    "Angle-Distance-NormalDistance": ("angle", "distance", "normal_distance"),
-}
+LAB = _subsets({"a": "a", "b": "b", "L": "L"})
+HSV = _subsets({"Hue": "H", "Saturation": "S", "Value": "V"})
+SHAPE = _subsets({"Angle": "angle", "Distance": "distance", "NormalDistance": "normal_distance"})
 # Fig. 11 and its shape counterpart (§IV-C text): three relations arranged
 # as 1D, 2D or 3D histograms
 COLOUR_ARRANGEMENTS = {
