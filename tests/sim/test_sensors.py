@@ -49,8 +49,12 @@ def plane_view(cell, z, step=None):
     return cam, kin, depth, normals
 
 
-def plane_depth(cell, z, seed, effects=None, albedo=0.8, step=None, normals=None, specular=0.0):
-    cam, kin, depth, flat = plane_view(cell, z, step)
+def plane_depth(
+    cell, z, seed, effects=None, albedo=0.8, step=None, normals=None, specular=0.0, depth=None
+):
+    """The default Kinect's depth of :func:`plane_view`'s plane (or of ``depth``)."""
+    cam, kin, plane, flat = plane_view(cell, z, step)
+    depth = plane if depth is None else depth
     n = flat if normals is None else normals
     return kinect_depth(
         depth,

@@ -1,11 +1,13 @@
 """Histogram normalisation, rebinning and the Gaussian kernel (texrel.histograms)
 against values worked by hand."""
 
+import warnings
+
 import numpy as np
 import pytest
 
 from texrel.errors import TexrelError
-from texrel.histograms import gaussian_kernel, normalise, rebin
+from texrel.histograms import gaussian_kernel, normalise, rebin, smooth
 
 
 def test_normalise_divides_each_histogram_by_its_own_sum():
@@ -57,3 +59,37 @@ def test_gaussian_kernel_spans_three_sigma_and_sums_to_one(sigma):
     expected = np.exp(-(x**2) / (2 * sigma**2))
     np.testing.assert_allclose(k, expected / expected.sum(), rtol=1e-12)
     assert np.array_equal(k, k[::-1])
+
+
+def test_normalise_divides_float32_counts_in_float64():
+    # the documented float64 result: 1/3 and 2/3 to double precision
+    out = normalise(np.array([1.0, 2.0], np.float32))
+    assert out.dtype == np.float64 and out.tolist() == [1 / 3, 2 / 3]
+    rows = normalise(np.array([[1.0, 2.0], [0.0, 0.0]], np.float32), batch=True)
+    assert rows.dtype == np.float64 and rows.tolist() == [[1 / 3, 2 / 3], [0.0, 0.0]]
+
+
+def test_normalise_of_empty_histograms_warns_of_nothing():
+    # an empty histogram (0 / 0) is an expected input, answered 0 without a warning
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert normalise(np.zeros(3)).tolist() == [0.0, 0.0, 0.0]
+        out = normalise(np.array([[0.0, 0.0], [1.0, 3.0]]), batch=True)
+    assert out.tolist() == [[0.0, 0.0], [0.25, 0.75]]
+
+
+def test_rebin_of_integer_counts_gives_float64():
+    # the documented float64 result, sums as worked by hand
+    out = rebin(np.arange(6), 3)
+    assert out.dtype == np.float64 and out.tolist() == [1.0, 5.0, 9.0]
+
+
+def test_smoothing_integer_counts_equals_the_float_convolution():
+    # np.convolve with the 3-sigma kernel on float64; integer counts must not be
+    # truncated to integers
+    counts = np.array([0, 0, 0, 3, 1, 0, 0, 0, 0])
+    ref = np.convolve(counts.astype(np.float64), gaussian_kernel(1.0), mode="same")
+    out = smooth(counts, 1.0)
+    assert out.dtype == np.float64 and np.allclose(out, ref, atol=1e-12)
+    same = smooth(counts, 0.0)
+    assert same.dtype == np.float64 and same.tolist() == counts.tolist()

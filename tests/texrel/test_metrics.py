@@ -332,3 +332,77 @@ def test_pose_errors_of_a_symmetric_object_take_its_nearest_symmetry():
     # the same estimate of an object without that symmetry is wrong
     plain = pose_errors(T_gt @ S, T_gt, pts, {"diameter": 100.0})
     assert plain["symmetric"] is False and plain["correct"] is False
+
+
+def test_rotation_error_of_equal_and_half_turned_rotations_is_0_and_180():
+    # closed form arccos((tr R - 1) / 2): tr = 3 for R_est = R_gt, -1 for a half
+    # turn; rounding puts the cosine just past +-1, which must read as 0 and 180
+    for k in range(20):
+        R = Rotation.random(random_state=k).as_matrix()
+        axis = Rotation.random(random_state=100 + k).apply([1.0, 0.0, 0.0])
+        half = Rotation.from_rotvec(np.pi * axis).as_matrix()
+        assert re(R, R) == pytest.approx(0.0, abs=1e-5)
+        assert re(half @ R, R) == pytest.approx(180.0, abs=1e-5)
+
+
+def test_a_pose_exactly_at_the_recall_threshold_is_not_correct():
+    # pose_errors' "ADD(-S) < 0.1 d" (bop_toolkit pose_matching.match_poses:
+    # an error below the threshold); binary fractions keep ADD exact
+    from texrel.defaults import RECALL_FRACTION
+
+    pts = np.array([[0.0, 0.0, 0.0], [0.0625, 0.0, 0.0], [0.0, 0.0625, 0.03125]])
+    info = {"diameter": 156.25}
+    assert RECALL_FRACTION * info["diameter"] == 15.625
+    at = pose_errors(pose(t=(0.015625, 0.0, 0.0)), pose(), pts, info)
+    # a pure translation moves every point by |t| = 15.625 mm
+    assert at["add"] == 15.625 and at["correct"] is False
+    below = pose_errors(pose(t=(0.015, 0.0, 0.0)), pose(), pts, info)
+    assert below["add"] == pytest.approx(15.0) and below["correct"] is True
+
+
+def test_summary_p95_is_the_linearly_interpolated_95th_percentile():
+    # the 95th percentile of 0, 1, ..., 20 by linear interpolation: rank 0.95 * 20 = 19
+    keys = ("re", "te", "re_sym", "te_sym", "add", "adi", "mssd")
+    rows = [dict({key: float(v) for key in keys}, correct=v < 10) for v in range(21)]
+    s = summarise(rows)
+    for key in keys:
+        assert s[f"p95_{key}"] == pytest.approx(19.0), key
+        assert s[f"median_{key}"] == pytest.approx(10.0), key
+    assert s["recall"] == pytest.approx(10 / 21)
+
+
+def test_vsd_counts_any_surface_however_near_the_camera():
+    # bop_toolkit visibility.py (bop19): a model pixel is a surface where its
+    # distance is > 0, and the estimate is also visible wherever the truth is
+    # visible and the estimate has a surface; here surfaces 0.5 and 0.8 mm away
+    from texrel.metrics import vsd
+
+    nan, d = np.nan, 100.0
+    est, gt, test, cam = _strip([0.0005], [0.0005], [nan])
+    assert vsd(est, gt, test, cam, d).tolist() == [0.0] * 10
+    # the estimate 0.3 mm behind the test surface, beyond delta = 0.1 mm: visible
+    # only through the truth; aligned to 0.3 mm / d = 0.003 < every tau
+    est, gt, test, cam = _strip([0.0008], [0.0005], [0.0005])
+    assert vsd(est, gt, test, cam, d, delta=0.1).tolist() == [0.0] * 10
+
+
+def test_symmetries_given_as_integers_in_the_json_are_read():
+    # models_info.json often holds discrete symmetries as integers (bop_toolkit
+    # misc.get_symmetry_transformations: t in mm)
+    flat = [-1, 0, 0, 20, 0, -1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1]
+    syms = symmetry_transforms({"diameter": 100.0, "symmetries_discrete": [flat]})
+    assert len(syms) == 2 and syms[1].dtype == np.float64
+    np.testing.assert_allclose(syms[1][:3, :3], np.diag([-1.0, -1.0, 1.0]))
+    np.testing.assert_allclose(syms[1][:3, 3], [0.02, 0.0, 0.0])
+
+
+def test_a_continuous_symmetry_without_an_offset_turns_about_the_origin():
+    # bop_toolkit: t = offset - R @ offset, 0 for an axis through the origin,
+    # whatever its direction (a symmetry about x leaves the origin in place)
+    info = {"diameter": 100.0, "symmetries_continuous": [{"axis": [1, 0, 0]}]}
+    syms = symmetry_transforms(info, step=np.pi / 4)
+    assert len(syms) == 4
+    for k, S in enumerate(syms):
+        R = Rotation.from_rotvec([np.pi / 2 * k, 0.0, 0.0]).as_matrix()
+        np.testing.assert_allclose(S[:3, :3], R, atol=1e-12)
+        np.testing.assert_allclose(S[:3, 3], 0.0, atol=1e-15)

@@ -1,6 +1,7 @@
 import numpy as np
 import pytest
 from scipy.ndimage import convolve
+from scipy.spatial.transform import Rotation
 
 from texrel.defaults import RELATION_RANGES
 from texrel.errors import TexrelError
@@ -189,3 +190,95 @@ def test_feature_specs_round_trip_and_validate():
     with pytest.raises(TexrelError, match="bad feature spec"):
         FeatureSpec.from_dict({"name": "x"})
     assert set(RELATIONS) == set(RELATION_RANGES)
+
+
+def test_a_normal_makes_0_degrees_with_itself_and_180_with_its_opposite():
+    # closed form: n·n = 1 and n·(-n) = -1, which rounding can put just past +-1
+    rng = np.random.default_rng(4)
+    normals = rng.normal(size=(30, 3))
+    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+    rgb = np.full((3, 3), 0.5)
+    for n in normals:
+        angles = relation_values("angle", np.zeros((3, 3)), np.array([n, n, -n]), rgb)
+        assert angles == pytest.approx([0.0, 180.0, 180.0], abs=1e-5)  # pairs 01, 02, 12
+
+
+def test_hue_means_of_the_six_primary_and_secondary_hues():
+    # red, yellow, green, cyan, blue, magenta: hues 0, 60, ..., 300 (HSV); each
+    # pair's mean by hand: the midpoint of the shorter arc, of opposite hues the
+    # smaller plus 90 (the module's definition)
+    rgb = np.array([[1, 0, 0], [1, 1, 0], [0, 1, 0], [0, 1, 1], [0, 0, 1], [1, 0, 1]], float)
+    hues = [0.0, 60.0, 120.0, 180.0, 240.0, 300.0]
+    want = []
+    for i in range(6):
+        for j in range(i + 1, 6):
+            lo, hi = hues[i], hues[j]
+            if hi - lo < 180:
+                want.append(lo + (hi - lo) / 2)
+            elif hi - lo > 180:
+                want.append((hi + (360 - hi + lo) / 2) % 360)
+            else:
+                want.append(lo + 90)
+    got = relation_values("H", np.zeros((6, 3)), np.tile([0.0, 0.0, 1.0], (6, 1)), rgb)
+    assert np.abs((got - np.array(want) + 180) % 360 - 180).max() < 1e-9
+
+
+def test_relation_values_of_float32_texlets_are_float64():
+    # the documented float64 result, against float64 values by an explicit loop
+    rng = np.random.default_rng(5)
+    pts = (rng.normal(size=(6, 3)) * 0.05).astype(np.float32)
+    normals = rng.normal(size=(6, 3))
+    normals = (normals / np.linalg.norm(normals, axis=1, keepdims=True)).astype(np.float32)
+    p, n = pts.astype(np.float64), normals.astype(np.float64)
+    pairs = [(i, j) for i in range(6) for j in range(i + 1, 6)]
+    want = {
+        "distance": [1000 * np.sqrt(np.sum((p[j] - p[i]) ** 2)) for i, j in pairs],
+        "normal_distance": [
+            1000 * min(np.dot(p[j] - p[i], n[i]), np.dot(p[i] - p[j], n[j])) for i, j in pairs
+        ],
+        "angle": [np.degrees(np.arccos(np.clip(np.dot(n[i], n[j]), -1, 1))) for i, j in pairs],
+    }
+    for name, ref in want.items():
+        got = relation_values(name, pts, normals, np.full((6, 3), 0.5))
+        assert got.dtype == np.float64, name
+        np.testing.assert_allclose(got, ref, rtol=1e-12, atol=1e-12, err_msg=name)
+
+
+def test_float32_texlets_are_binned_by_their_double_precision_relations():
+    # point clouds often come as float32: each pair is binned by its relation
+    # recomputed in float64 (float32 arithmetic moves pairs within ~1e-5 of an
+    # edge across it); pairs 25 mm or 10 degrees apart, the edge of bins 0 and 1
+    rng = np.random.default_rng(6)
+    grey, up = np.full((2, 3), 0.5), np.float32([[0, 0, 1], [0, 0, 1]])
+    for _ in range(100):
+        p = rng.uniform(-0.1, 0.1, 3)
+        u = rng.normal(size=3)
+        pair = np.float32([p, p + 0.025 * u / np.linalg.norm(u)])
+        d = 1000 * np.linalg.norm(pair[1].astype(np.float64) - pair[0].astype(np.float64))
+        (h,) = relation_histograms(pair, up, grey, [(("distance",), 12)])  # 25 mm bins
+        assert h[int(d // 25)] == 1, d
+    for _ in range(100):
+        a = rng.normal(size=3)
+        a /= np.linalg.norm(a)
+        axis = np.cross(a, rng.normal(size=3))  # normal to a
+        turn = np.radians(10 + rng.uniform(-3e-5, 3e-5)) * axis / np.linalg.norm(axis)
+        b = Rotation.from_rotvec(turn).apply(a)
+        normals = np.float32([a, b])
+        c = np.dot(normals[0].astype(np.float64), normals[1].astype(np.float64))
+        angle = np.degrees(np.arccos(c))
+        if abs(angle - 10) < 3e-6:  # the kernel's arccos is exact to 2e-8 rad (1.2e-6 deg)
+            continue
+        (h,) = relation_histograms(np.zeros((2, 3)), normals, grey, [(("angle",), 18)])
+        assert h[int(angle // 10)] == 1, angle
+
+
+def test_counts_do_not_depend_on_numba_s_thread_count(monkeypatch):
+    # the default chunking (numba's thread count x 4) against np.histogram of every pair
+    import numba
+
+    pts, normals, rgb = _texlets(40, 7)
+    ref, _ = np.histogram(relation_values("distance", pts, normals, rgb), 7, (0.0, 300.0))
+    for threads in (1, 2, 8, 64):
+        monkeypatch.setattr(numba, "get_num_threads", lambda t=threads: t)
+        (h,) = relation_histograms(pts, normals, rgb, [(("distance",), 7)])
+        assert np.array_equal(h, ref), threads
