@@ -5,7 +5,7 @@ Each kernel compiles on its first call (``cache=True``) in every process
 that finds no cached copy. Here one capture, three RGBD views of a box on a
 table cast with Open3D's ray caster, is segmented, described and voted on by
 a two-sample forest, which calls every kernel with the types the pipeline
-gives them.
+gives them (colour calibration has none: the capture has no checker).
 """
 
 from __future__ import annotations
@@ -50,9 +50,10 @@ def warm_capture() -> Capture:
 
 
 def main() -> None:
-    x = describe(warm_capture(), Settings())
+    settings = Settings(calibrate=False)  # no checker in view; calibration compiles nothing
+    x = describe(warm_capture(), settings)
     X = np.stack([x, x[::-1]])
-    train(X, np.array([1, 2]), Settings()).votes(X)
+    train(X, np.array([1, 2]), settings).votes(X)
 
 
 if __name__ == "__main__":

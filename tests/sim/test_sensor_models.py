@@ -218,9 +218,12 @@ def test_the_optical_blur_is_an_isotropic_gaussian_of_its_sigma(cell):
         assert (moment * d**2).sum() / moment.sum() == pytest.approx(
             sensors.optical_blur**2, rel=0.2
         )
-    # and no motion blur unless one is asked for
-    again, _ = expose(rgb, response, sensors, effects, np.random.default_rng(0), blur=0.0)
-    assert np.array_equal(img, again)
+    # and no motion blur unless one is asked for: not even a draw of its
+    # direction, so that the noise is the same with or without the argument
+    noisy = cell.effects.without(["bayer"])
+    default, _ = expose(rgb, response, cell.sensors, noisy, np.random.default_rng(0))
+    again, _ = expose(rgb, response, cell.sensors, noisy, np.random.default_rng(0), blur=0.0)
+    assert np.array_equal(default, again)
 
 
 def test_the_lens_stage_distorts_then_dims_the_corners_by_cos4(cell):

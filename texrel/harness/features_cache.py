@@ -156,7 +156,7 @@ def _texlet_job(job) -> None:
                 part.raw.rgb,
             )
             if part.name not in calibrations:
-                view, checker = sample.capture.view(part.name), sample.capture.checker
+                view, checker = capture.view(part.name), capture.checker  # as live: undistorted
                 calibrations[part.name] = {
                     m: view_calibration(view, checker, m) for m in CALIBRATIONS
                 }
