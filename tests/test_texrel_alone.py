@@ -8,6 +8,7 @@ and the plain-BOP test (``train``, ``evaluate``, ``recognize`` and ``pose``
 on a dataset made without the simulator) passes in it.
 """
 
+import shutil
 import subprocess
 import venv
 from pathlib import Path
@@ -27,10 +28,17 @@ def _run(cmd, cwd, timeout):
 @pytest.fixture(scope="module")
 def alone(tmp_path_factory):
     """The fresh environment's python, and a folder outside the checkout to run it in."""
-    env = tmp_path_factory.mktemp("texrel-alone") / "env"
-    venv.create(env, with_pip=True)
-    python = env / "bin" / "python"
-    _run([python, "-m", "pip", "install", "-q", f"{ROOT}[testing]"], env, 1200)
+    work = tmp_path_factory.mktemp("texrel-alone")
+    # the distribution's files, copied: pip builds in the source folder
+    source = work / "source"
+    shutil.copytree(
+        ROOT / "texrel", source / "texrel", ignore=shutil.ignore_patterns("__pycache__")
+    )
+    for name in ("pyproject.toml", "README.md"):
+        shutil.copy(ROOT / name, source / name)
+    venv.create(work / "env", with_pip=True)
+    python = work / "env" / "bin" / "python"
+    _run([python, "-m", "pip", "install", "-q", f"{source}[testing]"], work, 1200)
     return python, tmp_path_factory.mktemp("cwd")
 
 

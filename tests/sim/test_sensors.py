@@ -7,7 +7,7 @@ import pytest
 from sim.calibration import DepthDistortion, depth_distortion, units
 from sim.cell import sense, workspace
 from sim.config import load_cell
-from sim.defaults import DISPARITY_STEP, IR_DETECTION, IR_FOCAL
+from sim.defaults import CORRELATION_WINDOW, DISPARITY_STEP, IR_DETECTION, IR_FOCAL
 from sim.objects import ObjectSpec
 from sim.placement.layouts import place_table
 from sim.placement.physics import Placer
@@ -138,7 +138,7 @@ def test_a_step_edge_is_smoothed_over_the_window_and_a_cliff_stays_ragged(cell):
     # a 10 mm step at 1 m is 0.44 px of disparity: inside one window the match
     # averages it (a box of 9 px rises 10-90 % over 0.8 x 9 = 7.2 px)
     out = plane_depth(cell, 1.0, 4, step=0.01)
-    assert 5.0 <= _rise(out, 1.0, 0.99) <= 10.0
+    assert _rise(out, 1.0, 0.99) == pytest.approx(0.8 * CORRELATION_WINDOW, abs=1.0)
     iid = cell.effects.without(["structured_light"])
     assert _rise(plane_depth(cell, 1.0, 4, iid, step=0.01), 1.0, 0.99) <= 3.0
     # a 100 mm cliff (4.8 px) is two surfaces: every pixel reads one of them
