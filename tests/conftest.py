@@ -1,12 +1,12 @@
 """Test processes run texrel's default library threads, as its CLI does;
 test order: the slowest modules first.
 
-pytest-xdist hands whole modules (``--dist loadfile``) to its two workers in
+pytest-xdist hands whole modules (``--dist loadfile``) to its workers in
 collection order (``--no-loadscope-reorder``: by default it orders them by
 their number of tests, which put the one-test integrators' example last); a
 slow module handed out late leaves one worker running it alone at the end.
-Starting the slowest ones first (longest processing time first) keeps both
-busy to the end. The list holds the modules that took a
+Starting the slowest ones first (longest processing time first) keeps them
+all busy to the end. The list holds the modules that took a
 minute or more of one worker in a full run; the rest keep their order.
 """
 
