@@ -20,7 +20,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from sim.defaults import ORPHAN_POLL
-from sim.generate.manifest import sha256
+from sim.generate.manifest import input_hashes, sha256
 from sim.generate.plan import GenerateConfig, Task
 from sim.generate.worker import Worker
 from sim.output import pack_sample, unpack_sample
@@ -131,7 +131,7 @@ def _execute_ray(config, todo, folder, workers, address, recycle, threads, done)
         ray.init(address=address, log_to_driver=False)
     else:
         ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)
-    hashes = {"scene": sha256(config.scene), "objects": sha256(config.objects)}
+    hashes = input_hashes(config)
     try:
         # a lost worker or node is retried; an error of the pipeline would only recur
         @ray.remote(max_retries=3, num_cpus=1, max_calls=recycle)

@@ -24,7 +24,7 @@ from texrel.bop import read_json, write_json
 from texrel.dataset_info import DATASET_INFO, DatasetInfo, write_dataset_info
 from texrel.errors import TexrelError
 
-__all__ = ["dataset_info", "manifest", "merge_shards", "prepare", "sha256"]
+__all__ = ["dataset_info", "input_hashes", "manifest", "merge_shards", "prepare", "sha256"]
 
 MANIFEST = "manifest.json"
 # how a sample's seeds drive placement, rendering and sensing: a dataset made by
@@ -38,6 +38,11 @@ GENERATOR_VERSION = 7
 def sha256(path) -> str:
     """The SHA-256 of the file at ``path``, as hex digits."""
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+def input_hashes(config: GenerateConfig) -> dict[str, str]:
+    """The SHA-256 of the cell and object-set files a dataset is made from."""
+    return {"scene": sha256(config.scene), "objects": sha256(config.objects)}
 
 
 def _versions() -> dict:
@@ -61,7 +66,7 @@ def manifest(config: GenerateConfig, tasks: list[Task]) -> dict:
     return {
         "generator": GENERATOR_VERSION,
         "config": asdict(config),
-        "hashes": {"scene": sha256(config.scene), "objects": sha256(config.objects)},
+        "hashes": input_hashes(config),
         "versions": _versions(),
         "counts": {"scenes": len({t.scene_id for t in tasks}), "samples": len(tasks)},
     }
