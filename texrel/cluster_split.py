@@ -267,17 +267,9 @@ def convex_labels(pts: np.ndarray, normals: np.ndarray, labels: np.ndarray) -> n
     and a cylinder's side are convex, and a print does not matter. Voxels of
     depth-edge points only (no normal, :func:`view_normals`) join nothing;
     parts smaller than ``SPLIT_MIN_VOXELS`` join a neighbour as in
-    :func:`split_labels`.
-
-    Parameters
-    ----------
-    pts : (n, 3) float, world.
-    normals : (n, 3) float unit normals facing the cameras (NaN: unknown).
-    labels : (n,) int Euclidean cluster of each point, -1 for noise.
-
-    Returns
-    -------
-    (n,) int labels, -1 for noise (where ``labels`` is -1).
+    :func:`split_labels`, whose parameters and labels these are, with
+    ``normals`` ((n, 3) float unit normals facing the cameras, NaN where
+    unknown) in place of the colours.
     """
     return _split(pts, labels, partial(_convex_parts, normals))
 
