@@ -13,10 +13,13 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from pydantic.dataclasses import dataclass as declared
 
 from sim.defaults import IR_REFLECTANCE
 from sim.randomise import RandomiseSpec
+from sim.schema import STRICT, Choice, Number, Spectrum, Vector
 from sim.sensor_specs import CalibrationSpec, EffectsSpec, HeadSpec, SensorSpec
+from sim.spectra import illuminant
 from sim.textures import Finish
 from texrel.camera import Camera
 from texrel.capture import CheckerGeometry
@@ -68,7 +71,7 @@ COLOUR_MODELS = ("spectral", "rgb")
 WHITE_BALANCE = ("fixed", "grey_world")
 
 
-@dataclass(frozen=True)
+@declared(frozen=True, config=STRICT)
 class ColourSpec:
     """How colour is formed.
 
@@ -86,20 +89,20 @@ class ColourSpec:
         The illuminant fixed white balance is set for.
     """
 
-    model: str
-    white_balance: str
-    white_balance_light: str
+    model: Choice(COLOUR_MODELS)
+    white_balance: Choice(WHITE_BALANCE)
+    white_balance_light: Spectrum(illuminant)
 
 
-@dataclass(frozen=True)
+@declared(frozen=True, config=STRICT)
 class CheckerSpec:
     """The ColorChecker lying on the table: centre (x, y), yaw about z (deg),
     scale of the standard chart and board thickness (m)."""
 
-    position: tuple[float, float]
-    yaw_deg: float
-    scale: float
-    thickness: float
+    position: Vector(2, -10.0, 10.0)
+    yaw_deg: Number(-360.0, 360.0)
+    scale: Number(0, 10.0, lo_open=True)
+    thickness: Number(0, 0.05, lo_open=True)
 
     def geometry(self) -> CheckerGeometry:
         """Where the patch face lies in the world."""

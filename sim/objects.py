@@ -28,12 +28,13 @@ from sim.defaults import (
     SYMMETRY_TOL_MM,
     TEXTURE_EDGE_MM,
 )
-from sim.schema import Section, ir_reflectance, read_toml, spectrum_name
-from sim.shapes import FAMILIES, ShapeError, build_shape
+from sim.object_file import ObjectFile, SetFile, Shaped, locate
+from sim.schema import read_toml, validate
+from sim.shapes import ShapeError, build_shape
 from sim.spectra import reflectance, reflectance_rgb
-from sim.textures import PATTERNS, TextureSpec, hex_to_rgb, texture_rgb, triplanar_uv
+from sim.textures import TextureSpec, hex_to_rgb, texture_rgb, triplanar_uv
 from texrel.bop import model_info, model_path, models_info_path, write_json, write_model_ply
-from texrel.camera import as_pose, transform_points
+from texrel.camera import transform_points
 from texrel.colour import linear_to_srgb
 from texrel.errors import ConfigError, TexrelError
 
@@ -52,7 +53,6 @@ __all__ = [
 ]
 
 PARTS = ("top", "bottom", "side", "inner")
-PYBULLET_PREFIX = "pybullet_data:"
 
 
 @dataclass(frozen=True)
@@ -269,72 +269,7 @@ def export_models(objects: ObjectSet, root) -> None:
 # ---------------------------------------------------------------- loading
 
 
-def _resolve(sec: Section, key: str, root: Path) -> tuple[Path, str]:
-    ref = sec.string(key)
-    if ref.startswith(PYBULLET_PREFIX):
-        import pybullet_data
-
-        base, rel = Path(pybullet_data.getDataPath()).resolve(), ref[len(PYBULLET_PREFIX) :]
-    else:
-        base, rel = root.resolve(), ref
-    path = (base / rel).resolve()
-    if Path(rel).is_absolute() or not path.is_relative_to(base):
-        raise sec.error(key, f"path escapes its folder {str(base)!r}: {ref!r}")
-    if not path.is_file():
-        raise sec.error(key, f"file not found: {ref!r} (looked at {str(path)!r})")
-    return path, ref
-
-
-def _read_texture(sec: Section, root: Path) -> TextureSpec:
-    pattern = sec.string("pattern", PATTERNS)
-    if pattern == "image":
-        path, _ = _resolve(sec, "image", root)
-        spec = TextureSpec("image", None, sec.number("size", 0, lo_open=True), image=path)
-    else:
-        spec = TextureSpec(
-            pattern,
-            sec.colour("colour"),
-            sec.number("period", 0, lo_open=True),
-            sec.integer("seed", 0),
-        )
-    sec.done()
-    return spec
-
-
-def _read_transforms(sec: Section, key: str) -> tuple[tuple[float, ...], ...]:
-    out = []
-    for i, values in enumerate(sec.vector_list(key, 16)):
-        T = np.array(values).reshape(4, 4)
-        try:
-            as_pose(T)
-        except TexrelError as exc:
-            raise sec.error(f"{key}[{i}]", f"not a rigid transform ({exc})") from None
-        out.append(values)
-    return tuple(out)
-
-
-def _read_symmetry(obj: Section) -> Symmetry:
-    if not obj.has("symmetry") or obj.get("symmetry") == "none":
-        return Symmetry()
-    sec = obj.section("symmetry")
-    kind = sec.string("kind", ("none", "discrete", "continuous"))
-    if kind == "none":
-        sec.done()
-        return Symmetry()
-    transforms = _read_transforms(sec, "transforms") if sec.has("transforms") else ()
-    axis = None
-    if kind == "continuous":
-        a = np.array(sec.vector("axis", 3))
-        if np.linalg.norm(a) == 0:
-            raise sec.error("axis", "must not be the zero vector")
-        axis = tuple(float(v) for v in a / np.linalg.norm(a))
-    elif kind == "discrete" and not transforms:
-        raise sec.error("transforms", "a discrete symmetry needs at least one transform")
-    sec.done()
-    return Symmetry(transforms, axis)
-
-
-def _check_symmetry(sec: Section, mesh: trimesh.Trimesh, sym: Symmetry) -> None:
+def _check_symmetry(path, key: str, mesh: trimesh.Trimesh, sym: Symmetry) -> None:
     """A declared symmetry must map the surface onto itself."""
     import open3d as o3d
 
@@ -350,12 +285,14 @@ def _check_symmetry(sec: Section, mesh: trimesh.Trimesh, sym: Symmetry) -> None:
         checks += [
             ("axis", trimesh.transformations.rotation_matrix(a, sym.axis)) for a in SYMMETRY_ANGLES
         ]
-    for key, T in checks:
+    for name, T in checks:
         moved = transform_points(T, pts).astype(np.float32)
         err = float(scene.compute_distance(o3d.core.Tensor(moved)).numpy().max())
         if err > SYMMETRY_TOL_MM:
-            raise sec.error(
-                f"symmetry.{key}", f"does not map the object onto itself ({err:.2f} mm off)"
+            raise ConfigError(
+                path,
+                f"{key}.symmetry.{name}",
+                f"does not map the object onto itself ({err:.2f} mm off)",
             )
 
 
@@ -365,85 +302,76 @@ def _hex(rho: np.ndarray) -> str:
     return "#" + "".join(f"{v:02x}" for v in rgb)
 
 
-def _read_object(sec: Section, root: Path) -> ObjectSpec:
-    has_shape, has_mesh = sec.has("shape"), sec.has("mesh")
-    if has_shape == has_mesh:
-        raise sec.error("shape", "give exactly one of 'shape' or 'mesh'")
-    fields: dict = {"id": sec.integer("id", 1), "name": sec.string("name")}
-    if has_shape:
-        shape = sec.section("shape")
-        family = shape.string("family", tuple(FAMILIES))
-        dims = []
-        for key, kind in FAMILIES[family][1].items():
-            if kind == "count":
-                dims.append((key, shape.integer(key, 1, 1000)))
-            else:
-                dims.append((key, shape.number(key, 0, MAX_DIMENSION_MM, lo_open=True)))
-        shape.done()
-        fields.update(family=family, dims=tuple(dims))
+def _spec(m: ObjectFile, file) -> ObjectSpec:
+    """The spec of a validated ``[[objects]]`` entry."""
+    sym = m.symmetry
+    fields: dict = {
+        "id": m.id,
+        "name": m.name,
+        "colour": m.colour if m.spectrum is None else _hex(reflectance(m.spectrum)),
+        "spectrum": m.spectrum,
+        "symmetry": Symmetry(
+            tuple(getattr(sym, "transforms", ())),
+            tuple(float(v) for v in np.divide(sym.axis, np.linalg.norm(sym.axis)))
+            if sym.kind == "continuous"
+            else None,
+        ),
+        "ir": m.ir,
+    }
+    if isinstance(m, Shaped):
+        dims = m.shape.model_dump(exclude={"family"})
+        fields.update(family=m.shape.family, dims=tuple(dims.items()))
     else:
-        path, ref = _resolve(sec, "mesh", root)
+        path = locate(m.mesh, file)
         fields.update(
-            family="mesh",
-            mesh_path=path,
-            mesh_ref=ref,
-            scale=sec.number("scale", 0, lo_open=True),
-            watertight=sec.boolean("watertight", default=False),
+            family="mesh", mesh_path=path, mesh_ref=m.mesh, scale=m.scale, watertight=m.watertight
         )
-    if sec.has("spectrum"):
-        for key in ("colour", "colours", "texture"):
-            if sec.has(key):
-                raise sec.error(
-                    key, "an object with a spectrum is plain: give no colour or texture"
-                )
-        fields["spectrum"] = spectrum_name(sec, "spectrum", reflectance)
-        fields["colour"] = _hex(reflectance(fields["spectrum"]))
-    else:
-        fields["colour"] = sec.colour("colour")
-    if sec.has("colours"):
-        parts = sec.section("colours")
-        fields["part_colours"] = tuple((p, parts.colour(p)) for p in PARTS if parts.has(p))
-        parts.done()
-    if sec.has("texture"):
-        fields["texture"] = _read_texture(sec.section("texture"), root)
-    fields["symmetry"] = _read_symmetry(sec)
-    fields["ir"] = ir_reflectance(sec, "plastic")
-    sec.done()
-    spec = ObjectSpec(**fields)
-    key = "shape" if has_shape else "mesh"
+    if m.colours is not None:
+        given = m.colours.model_dump(exclude_none=True)
+        fields["part_colours"] = tuple((p, given[p]) for p in PARTS if p in given)
+    t = m.texture
+    if t is not None:
+        fields["texture"] = (
+            TextureSpec("image", None, t.size, image=locate(t.image, file))
+            if t.pattern == "image"
+            else TextureSpec(t.pattern, t.colour, t.period, t.seed)
+        )
+    return ObjectSpec(**fields)
+
+
+def _check_mesh(path, key: str, spec: ObjectSpec) -> None:
+    """The object's mesh builds, has a size within the library's range and
+    its declared symmetries map it onto itself."""
     try:
         mesh = build_mesh(spec)
     except ShapeError as exc:
-        raise sec.error(key, str(exc)) from None
+        raise ConfigError(path, key, str(exc)) from None
     except (ValueError, OSError) as exc:
-        raise sec.error(key, f"cannot read the mesh: {exc}") from None
+        raise ConfigError(path, key, f"cannot read the mesh: {exc}") from None
     lo, hi = float(mesh.extents.min()), float(mesh.extents.max())
     if lo < MIN_DIMENSION_MM or hi > MAX_DIMENSION_MM:
-        raise sec.error(
+        raise ConfigError(
+            path,
             key,
             f"object size {np.round(mesh.extents, 1).tolist()} mm must lie within "
             f"{MIN_DIMENSION_MM}-{MAX_DIMENSION_MM} mm",
         )
-    _check_symmetry(sec, mesh, spec.symmetry)
-    return spec
+    _check_symmetry(path, key.rsplit(".", 1)[0], mesh, spec.symmetry)
 
 
 def load_objects(path) -> ObjectSet:
     """The :class:`ObjectSet` of an object-set TOML file (``path``), validated:
     the first problem raises ConfigError naming the file, key path and bad value."""
-    root = Section(read_toml(path), path)
-    head = root.section("set")
-    name = head.name("name")
-    head.done()
-    folder = Path(path).parent
+    m: SetFile = validate(SetFile, read_toml(path), path)
     objects, seen = [], {}
-    for sec in root.sections("objects"):
-        obj = _read_object(sec, folder)
-        if obj.id in seen:
+    for i, entry in enumerate(m.objects):
+        at = f"objects[{i}]"
+        spec = _spec(entry, path)
+        _check_mesh(path, f"{at}.{'shape' if isinstance(entry, Shaped) else 'mesh'}", spec)
+        if spec.id in seen:
             raise ConfigError(
-                path, sec.key("id"), f"duplicate id {obj.id} (first at {seen[obj.id]})"
+                path, f"{at}.id", f"duplicate id {spec.id} (first at {seen[spec.id]})"
             )
-        seen[obj.id] = sec.path
-        objects.append(obj)
-    root.done()
-    return ObjectSet(name, str(path), tuple(objects))
+        seen[spec.id] = at
+        objects.append(spec)
+    return ObjectSet(m.set.name, str(path), tuple(objects))

@@ -18,22 +18,65 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
+from typing import Annotated
 
 import numpy as np
+from pydantic import AfterValidator, BeforeValidator, model_validator
+from pydantic.dataclasses import dataclass as declared
 
 from sim.defaults import BLACKBODY_RANGE, DAYLIGHT_RANGE, RANDOMISE
-from sim.schema import Section
+from sim.schema import STRICT, Vector, invalid
 from sim.spectra import illuminant
 from sim.textures import TABLE_PATTERNS, Finish, TableTexture, Wear, hex_to_rgb
 from texrel.errors import TexrelError
 
-__all__ = ["Conditions", "RandomiseSpec", "draw_conditions", "read_randomise"]
+__all__ = ["Conditions", "RandomiseSpec", "draw_conditions"]
 
 
-@dataclass(frozen=True)
+def _Span(lo: float, hi: float):
+    """A ``[min, max]`` pair within ``[lo, hi]``."""
+
+    def ordered(pair):
+        if pair[0] > pair[1]:
+            raise invalid(f"min must not exceed max, got {list(pair)}")
+        return pair
+
+    return Annotated[Vector(2, lo, hi), AfterValidator(ordered)]
+
+
+def _Names(problem):
+    """A non-empty list of names, none of which ``problem`` objects to."""
+
+    def check(value):
+        if not isinstance(value, list) or not value or not all(isinstance(v, str) for v in value):
+            raise invalid(f"must be a non-empty list of names, got {value!r}")
+        for v in value:
+            if why := problem(v):
+                raise invalid(f"{v!r}: {why}")
+        return tuple(value)
+
+    return Annotated[tuple[str, ...], BeforeValidator(check)]
+
+
+def _spectrum_problem(name: str) -> str | None:
+    if name in ("blackbody", "daylight"):
+        return None
+    try:
+        illuminant(name)
+    except TexrelError as exc:
+        return str(exc)
+    return None
+
+
+def _pattern_problem(name: str) -> str | None:
+    return None if name in TABLE_PATTERNS else f"not one of {list(TABLE_PATTERNS)}"
+
+
+@declared(frozen=True, config=STRICT)
 class RandomiseSpec:
     """Ranges of the conditions ``--randomise`` draws per sample, each
-    ``(min, max)``, drawn uniformly (:mod:`sim.randomise`).
+    ``(min, max)``, drawn uniformly (:mod:`sim.randomise`): the cell file's
+    ``[randomise]`` table, a key left out taking :data:`sim.defaults.RANDOMISE`.
 
     Attributes
     ----------
@@ -58,102 +101,32 @@ class RandomiseSpec:
         Added to each head's position and to the point it looks at, per axis (mm).
     """
 
-    light_shift_m: tuple[float, float]
-    light_lift_m: tuple[float, float]
-    intensity_scale: tuple[float, float]
-    spectra: tuple[str, ...]
-    temperature_k: tuple[float, float]
-    table_lightness: tuple[float, float]
-    table_chroma: tuple[float, float]
-    texture_patterns: tuple[str, ...]
-    texture_scale_mm: tuple[float, float]
-    texture_contrast: tuple[float, float]
-    wear_amount: tuple[float, float]
-    wear_contrast: tuple[float, float]
-    wear_scale_mm: tuple[float, float]
-    head_shift_mm: tuple[float, float]
-    head_aim_mm: tuple[float, float]
+    light_shift_m: _Span(-5.0, 5.0) = RANDOMISE["light_shift_m"]
+    light_lift_m: _Span(-5.0, 5.0) = RANDOMISE["light_lift_m"]
+    intensity_scale: _Span(0.0, 100.0) = RANDOMISE["intensity_scale"]
+    spectra: _Names(_spectrum_problem) = RANDOMISE["spectra"]
+    temperature_k: _Span(*BLACKBODY_RANGE) = RANDOMISE["temperature_k"]
+    table_lightness: _Span(-50.0, 50.0) = RANDOMISE["table_lightness"]
+    table_chroma: _Span(0.0, 50.0) = RANDOMISE["table_chroma"]
+    texture_patterns: _Names(_pattern_problem) = RANDOMISE["texture_patterns"]
+    texture_scale_mm: _Span(0.1, 1000.0) = RANDOMISE["texture_scale_mm"]
+    texture_contrast: _Span(0.0, 0.5) = RANDOMISE["texture_contrast"]
+    wear_amount: _Span(0.0, 1.0) = RANDOMISE["wear_amount"]
+    wear_contrast: _Span(-0.5, 0.5) = RANDOMISE["wear_contrast"]
+    wear_scale_mm: _Span(1.0, 1000.0) = RANDOMISE["wear_scale_mm"]
+    head_shift_mm: _Span(-100.0, 100.0) = RANDOMISE["head_shift_mm"]
+    head_aim_mm: _Span(-100.0, 100.0) = RANDOMISE["head_aim_mm"]
 
-
-def _span(sec: Section, key: str, lo: float, hi: float) -> tuple[float, float]:
-    """A ``[min, max]`` pair within ``[lo, hi]`` (default: :data:`RANDOMISE`)."""
-    pair = sec.vector(key, 2, lo, hi, default=list(RANDOMISE[key]))
-    if pair[0] > pair[1]:
-        raise sec.error(key, f"min must not exceed max, got {list(pair)}")
-    return pair
-
-
-def _choices(sec: Section, key: str, check) -> tuple[str, ...]:
-    """A non-empty list of strings, each accepted by ``check`` (default: :data:`RANDOMISE`)."""
-    value = sec.get(key, list(RANDOMISE[key]))
-    if not isinstance(value, list) or not value or not all(isinstance(v, str) for v in value):
-        raise sec.error(key, f"must be a non-empty list of names, got {value!r}")
-    for v in value:
-        problem = check(v)
-        if problem:
-            raise sec.error(key, f"{v!r}: {problem}")
-    return tuple(value)
-
-
-def _spectrum_problem(name: str) -> str | None:
-    if name in ("blackbody", "daylight"):
-        return None
-    try:
-        illuminant(name)
-    except TexrelError as exc:
-        return str(exc)
-    return None
-
-
-def read_randomise(sec: Section, lighting: dict) -> RandomiseSpec:
-    """The ``[randomise]`` section (absent keys: :data:`sim.defaults.RANDOMISE`);
-    ``lighting`` is the cell's presets (no light may be lifted below the table).
-
-    Raises
-    ------
-    ConfigError
-        Naming the file, the key and the bad value: an unknown key, a range
-        whose min exceeds its max or that leaves its bounds (a negative
-        intensity scale), an unknown spectrum or pattern.
-    """
-    spec = RandomiseSpec(
-        light_shift_m=_span(sec, "light_shift_m", -5.0, 5.0),
-        light_lift_m=_span(sec, "light_lift_m", -5.0, 5.0),
-        intensity_scale=_span(sec, "intensity_scale", 0.0, 100.0),
-        spectra=_choices(sec, "spectra", _spectrum_problem),
-        temperature_k=_span(sec, "temperature_k", *BLACKBODY_RANGE),
-        table_lightness=_span(sec, "table_lightness", -50.0, 50.0),
-        table_chroma=_span(sec, "table_chroma", 0.0, 50.0),
-        texture_patterns=_choices(
-            sec,
-            "texture_patterns",
-            lambda v: None if v in TABLE_PATTERNS else f"not one of {list(TABLE_PATTERNS)}",
-        ),
-        texture_scale_mm=_span(sec, "texture_scale_mm", 0.1, 1000.0),
-        texture_contrast=_span(sec, "texture_contrast", 0.0, 0.5),
-        wear_amount=_span(sec, "wear_amount", 0.0, 1.0),
-        wear_contrast=_span(sec, "wear_contrast", -0.5, 0.5),
-        wear_scale_mm=_span(sec, "wear_scale_mm", 1.0, 1000.0),
-        head_shift_mm=_span(sec, "head_shift_mm", -100.0, 100.0),
-        head_aim_mm=_span(sec, "head_aim_mm", -100.0, 100.0),
-    )
-    sec.done()
-    if "daylight" in spec.spectra and (
-        spec.temperature_k[1] < DAYLIGHT_RANGE[0] or spec.temperature_k[0] > DAYLIGHT_RANGE[1]
-    ):
-        raise sec.error(
-            "temperature_k",
-            f"daylight is defined in {DAYLIGHT_RANGE[0]:g}-{DAYLIGHT_RANGE[1]:g} K only, "
-            f"got {list(spec.temperature_k)}",
-        )
-    lowest = min((lt.position[2] for p in lighting.values() for lt in p.lights), default=1.0)
-    if lowest + spec.light_lift_m[0] <= 0:
-        raise sec.error(
-            "light_lift_m",
-            f"would put a light at z = {lowest + spec.light_lift_m[0]:g} m, below the table "
-            f"top, got {list(spec.light_lift_m)}",
-        )
-    return spec
+    @model_validator(mode="after")
+    def _daylight_in_range(self):
+        lo, hi = self.temperature_k
+        if "daylight" in self.spectra and (hi < DAYLIGHT_RANGE[0] or lo > DAYLIGHT_RANGE[1]):
+            raise invalid(
+                f"daylight is defined in {DAYLIGHT_RANGE[0]:g}-{DAYLIGHT_RANGE[1]:g} K only, "
+                f"got {list(self.temperature_k)}",
+                "temperature_k",
+            )
+        return self
 
 
 @dataclass(frozen=True)
@@ -276,13 +249,13 @@ class Conditions:
             "table_srgb8": [int(self.table_colour[i : i + 2], 16) for i in (1, 3, 5)],
             "table_texture": {
                 "pattern": texture.pattern,
-                "scale_mm": texture.scale,
+                "scale_mm": texture.scale_mm,
                 "contrast": texture.contrast,
             },
             "table_wear": {
                 "amount": wear.amount,
                 "contrast": wear.contrast,
-                "scale_mm": wear.scale,
+                "scale_mm": wear.scale_mm,
             },
             "finish_seeds": [texture.seed, wear.seed],
             "head_shift_mm": float(np.sqrt(np.mean(heads**2))) if heads.size else 0.0,
@@ -345,14 +318,14 @@ def draw_conditions(spec: RandomiseSpec, cell, lighting, rng: np.random.Generato
     hue = float(rng.uniform(0.0, 2 * np.pi))
     texture = TableTexture(
         pattern=spec.texture_patterns[int(rng.integers(len(spec.texture_patterns)))],
-        scale=float(_uniform(rng, spec.texture_scale_mm)),
+        scale_mm=float(_uniform(rng, spec.texture_scale_mm)),
         contrast=float(_uniform(rng, spec.texture_contrast)),
         seed=int(rng.integers(2**31)),
     )
     wear = Wear(
         amount=float(_uniform(rng, spec.wear_amount)),
         contrast=float(_uniform(rng, spec.wear_contrast)),
-        scale=float(_uniform(rng, spec.wear_scale_mm)),
+        scale_mm=float(_uniform(rng, spec.wear_scale_mm)),
         seed=int(rng.integers(2**31)),
     )
     head_shifts, head_aims = [], []

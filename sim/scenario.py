@@ -3,7 +3,7 @@
 A scenario names the objects on a table, where some of them lie (the others
 are placed by the seeded placement, as ``texrel generate-tables`` does), the
 layout, the lighting preset, the seed and which Kinects are on or vibrating.
-It is read with the cell file's strict reader: an unknown key, a bad value,
+It is read into declared models (:mod:`sim.schema`): an unknown key, a bad value,
 an object the set lacks or a preset or Kinect the cell lacks is one error
 naming the file and the key::
 
@@ -31,12 +31,25 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Annotated
+
+from pydantic import AfterValidator, Field, ValidationInfo, model_validator
 
 from sim.cell_spec import CellSpec
 from sim.objects import ObjectSet
 from sim.placement.layouts import LAYOUTS
 from sim.render import BACKENDS
-from sim.schema import Section, read_toml
+from sim.schema import (
+    Choice,
+    FileModel,
+    Integer,
+    Number,
+    Text,
+    Vector,
+    invalid,
+    read_toml,
+    validate,
+)
 from texrel.errors import TexrelError
 
 __all__ = ["Scenario", "check_layout", "load_scenario"]
@@ -76,14 +89,65 @@ class Scenario:
     vibrating: tuple[str, ...] | None
 
 
-def _names(sec: Section, key: str, known: list[str]) -> tuple[str, ...]:
-    value = sec.get(key)
-    if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
-        raise sec.error(key, f"must be a list of Kinect names, got {value!r}")
-    unknown = sorted(set(value) - set(known))
+def _preset(name: str, info: ValidationInfo) -> str:
+    if name not in info.context["lighting"]:
+        raise invalid(f"must be one of {info.context['lighting']}, got {name!r}")
+    return name
+
+
+def _kinects(names: tuple, info: ValidationInfo) -> tuple:
+    unknown = sorted(set(names) - set(info.context["kinects"]))
     if unknown:
-        raise sec.error(key, f"unknown Kinects {unknown}; the cell has {known}")
-    return tuple(value)
+        raise invalid(f"unknown Kinects {unknown}; the cell has {info.context['kinects']}")
+    return names
+
+
+def _in_set(obj_id: int, info: ValidationInfo) -> int:
+    if obj_id not in info.context["ids"]:
+        raise invalid(f"object {obj_id} is not in {info.context['objects']}")
+    return obj_id
+
+
+_Kinects = Annotated[tuple[Text, ...], AfterValidator(_kinects)]
+
+
+class _Head(FileModel):
+    lighting: Annotated[Text, AfterValidator(_preset)]
+    seed: Integer(0, 2**32 - 1)
+    layout: Choice(LAYOUTS) = LAYOUTS[0]
+    backend: Choice(BACKENDS) = "raycast"
+
+
+class _Sensors(FileModel):
+    off: _Kinects = ()
+    vibrating: _Kinects | None = None
+
+
+class _Object(FileModel):
+    id: Annotated[Integer(1), AfterValidator(_in_set)]
+    position: Vector(2) | None = None
+    yaw_deg: Number(-360.0, 360.0) | None = None
+
+    @model_validator(mode="after")
+    def _yaw_with_position(self):
+        if self.yaw_deg is not None and self.position is None:
+            raise invalid("needs a position", "yaw_deg")
+        return self
+
+
+class _ScenarioFile(FileModel):
+    scenario: _Head
+    sensors: _Sensors = _Sensors()
+    objects: Annotated[list[_Object], Field(min_length=1)]
+
+    @model_validator(mode="after")
+    def _spots_when_separated(self):
+        for i, obj in enumerate(self.objects):
+            if obj.position is not None and self.scenario.layout != "separated":
+                raise invalid(
+                    "objects are given spots only in a separated layout", f"objects[{i}].position"
+                )
+        return self
 
 
 def load_scenario(path, cell: CellSpec, objects: ObjectSet) -> Scenario:
@@ -94,49 +158,30 @@ def load_scenario(path, cell: CellSpec, objects: ObjectSet) -> Scenario:
     ConfigError
         Naming the file, the key and the bad value.
     """
-    top = Section(read_toml(path), path)
-    head = top.section("scenario")
-    lighting = head.string("lighting", choices=list(cell.lighting))
-    seed = head.integer("seed", 0, 2**32 - 1)
-    layout = head.string("layout", choices=LAYOUTS, default=LAYOUTS[0])
-    backend = head.string("backend", choices=list(BACKENDS), default="raycast")
-    head.done()
-    kinects = [h.kinect.name for h in cell.heads]
-    off, vibrating = (), None
-    if top.has("sensors"):
-        sensors = top.section("sensors")
-        off = _names(sensors, "off", kinects) if sensors.has("off") else ()
-        vibrating = _names(sensors, "vibrating", kinects) if sensors.has("vibrating") else None
-        sensors.done()
-    known = {o.id for o in objects.objects}
-    ids, at = [], []
-    for sec in top.sections("objects"):
-        obj_id = sec.integer("id", 1)
-        if obj_id not in known:
-            raise sec.error("id", f"object {obj_id} is not in {objects.file}")
-        spot = None
-        if sec.has("position"):
-            if layout != "separated":
-                raise sec.error("position", "objects are given spots only in a separated layout")
-            x, y = sec.vector("position", 2)
-            spot = (x, y, math.radians(sec.number("yaw_deg", -360.0, 360.0, default=0.0)))
-        elif sec.has("yaw_deg"):
-            raise sec.error("yaw_deg", "needs a position")
-        sec.done()
-        ids.append(obj_id)
-        at.append(spot)
-    top.done()
+    m: _ScenarioFile = validate(
+        _ScenarioFile,
+        read_toml(path),
+        path,
+        lighting=list(cell.lighting),
+        kinects=[h.kinect.name for h in cell.heads],
+        ids={o.id for o in objects.objects},
+        objects=objects.file,
+    )
+    head = m.scenario
     return Scenario(
         Path(path).stem,
         str(path),
-        tuple(ids),
-        tuple(at),
-        lighting,
-        seed,
-        layout,
-        backend,
-        off,
-        vibrating,
+        tuple(o.id for o in m.objects),
+        tuple(
+            None if o.position is None else (*o.position, math.radians(o.yaw_deg or 0.0))
+            for o in m.objects
+        ),
+        head.lighting,
+        head.seed,
+        head.layout,
+        head.backend,
+        m.sensors.off,
+        m.sensors.vibrating,
     )
 
 

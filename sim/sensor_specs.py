@@ -14,7 +14,10 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from pydantic import model_validator
+from pydantic.dataclasses import dataclass as declared
 
+from sim.schema import STRICT, Flag, Integer, Number, invalid
 from texrel.camera import Camera, look_at
 
 __all__ = [
@@ -77,7 +80,7 @@ class KinectSpec:
         return self.ir_offset + self.projector_baseline
 
 
-@dataclass(frozen=True)
+@declared(frozen=True, config=STRICT)
 class SensorSpec:
     """Sensor-model settings shared by the cell's cameras.
 
@@ -112,35 +115,33 @@ class SensorSpec:
         Gaussian point-spread σ (px) of every camera's lens.
     """
 
-    seed: int
-    interference_loss: float
-    interference_corrupt: float
-    mixing: float
-    white_balance_error: float
-    full_well: float
-    read_noise: float
-    exposure_target: float
-    photon_rate: float
-    max_exposure: float
-    lens_k1: float
-    lens_k2: float
-    lens_tangential: float
-    lens_spread: float
-    vibration_blur: float
-    optical_blur: float
+    seed: Integer(0)
+    interference_loss: Number(0.0, 1.0)
+    interference_corrupt: Number(0.0, 1.0)
+    mixing: Number(0.0, 0.5)
+    white_balance_error: Number(0.0, 0.5)
+    full_well: Number(0, lo_open=True)
+    read_noise: Number(0.0)
+    exposure_target: Number(0, 1.0, lo_open=True)
+    photon_rate: Number(0, lo_open=True)
+    max_exposure: Number(0, 10.0, lo_open=True)
+    lens_k1: Number(-1.0, 1.0)
+    lens_k2: Number(-2.0, 2.0)
+    lens_tangential: Number(0.0, 0.05)
+    lens_spread: Number(0.0, 1.0)
+    vibration_blur: Number(0.0, 20.0)
+    optical_blur: Number(0.0, 10.0)
+
+    @model_validator(mode="after")
+    def _interference(self):
+        if self.interference_loss + self.interference_corrupt > 1:
+            raise invalid(
+                "loss and corrupt probabilities exceed 1 together", "interference_corrupt"
+            )
+        return self
 
 
-EFFECTS = (
-    "calibration_error",
-    "structured_light",
-    "ir_dropout",
-    "exposure_limit",
-    "bayer",
-    "lens",
-)
-
-
-@dataclass(frozen=True)
+@declared(frozen=True, config=STRICT)
 class EffectsSpec:
     """Which departures from an ideal sensor the cell simulates; each switches off alone.
 
@@ -163,17 +164,20 @@ class EffectsSpec:
         Brown–Conrady distortion and cos⁴ vignetting.
     """
 
-    calibration_error: bool = True
-    structured_light: bool = True
-    ir_dropout: bool = True
-    exposure_limit: bool = True
-    bayer: bool = True
-    lens: bool = True
+    calibration_error: Flag = True
+    structured_light: Flag = True
+    ir_dropout: Flag = True
+    exposure_limit: Flag = True
+    bayer: Flag = True
+    lens: Flag = True
 
     def without(self, names) -> EffectsSpec:
         """These effects with ``names`` switched off."""
         return dataclasses.replace(self, **{n: False for n in names})
 
+
+EFFECTS = tuple(f.name for f in dataclasses.fields(EffectsSpec))
+"""The effects' names, in the order :class:`EffectsSpec` declares them."""
 
 CALIBRATION_METHODS = ("procedure", "spread")
 

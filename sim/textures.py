@@ -20,6 +20,9 @@ from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
+from pydantic.dataclasses import dataclass as declared
+
+from sim.schema import STRICT, Choice, Integer, Number
 
 __all__ = [
     "PATTERNS",
@@ -152,7 +155,7 @@ def texture_rgb(spec: TextureSpec, base: np.ndarray, uv_mm: np.ndarray) -> np.nd
     return base * (1 - ink) + hex_to_rgb(spec.colour) * ink
 
 
-@dataclass(frozen=True)
+@declared(frozen=True, config=STRICT)
 class TableTexture:
     """The pattern of a table top.
 
@@ -162,9 +165,9 @@ class TableTexture:
         One of :data:`TABLE_PATTERNS`: ``speckle`` (a laminate's fine
         mottle), ``wood`` (grain lines, warped), ``brushed`` (metal: streaks
         along one direction and a few long scratches).
-    scale : float
-        Size of the pattern's features in mm (speckle size, grain spacing,
-        streak width).
+    scale_mm : float
+        Size of the pattern's features (speckle size, grain spacing, streak
+        width).
     contrast : float
         Relative amplitude: the reflectance is scaled by ``1 + contrast·p``,
         ``p`` in [-1, 1].
@@ -172,22 +175,22 @@ class TableTexture:
         Seeds the pattern's direction, phase and noise.
     """
 
-    pattern: str
-    scale: float
-    contrast: float
-    seed: int = 0
+    pattern: Choice(TABLE_PATTERNS)
+    scale_mm: Number(0.1, 1000.0)
+    contrast: Number(0.0, 0.5)
+    seed: Integer(0, 2**32 - 1) = 0
 
 
-@dataclass(frozen=True)
+@declared(frozen=True, config=STRICT)
 class Wear:
     """Scuffs on a table top: elongated marks over about ``amount`` of it
-    (a share in [0, 1]), ``scale`` mm long, where the reflectance is scaled
+    (a share in [0, 1]), ``scale_mm`` long, where the reflectance is scaled
     by ``1 + contrast`` (negative: darker, positive: lighter)."""
 
-    amount: float
-    contrast: float
-    scale: float
-    seed: int = 0
+    amount: Number(0.0, 1.0)
+    contrast: Number(-0.5, 0.5)
+    scale_mm: Number(1.0, 1000.0)
+    seed: Integer(0, 2**32 - 1) = 0
 
 
 @dataclass(frozen=True)
@@ -242,16 +245,16 @@ def _table_pattern(texture: TableTexture, uv_mm: np.ndarray) -> np.ndarray:
     """(n,) float64 pattern value ``p`` in [-1, 1]."""
     lattice = _pattern_params(texture.seed)[2]
     if texture.pattern == "speckle":
-        return np.clip(4.0 * (_grid_octaves(uv_mm, texture.seed, texture.scale) - 0.5), -1, 1)
+        return np.clip(4.0 * (_grid_octaves(uv_mm, texture.seed, texture.scale_mm) - 0.5), -1, 1)
     if texture.pattern == "wood":
-        warp = _grid_octaves(uv_mm, texture.seed, 4.0 * texture.scale, 6.0)
-        across = _grid(uv_mm, texture.seed, texture.scale)[:, 1]
+        warp = _grid_octaves(uv_mm, texture.seed, 4.0 * texture.scale_mm, 6.0)
+        across = _grid(uv_mm, texture.seed, texture.scale_mm)[:, 1]
         grain = np.sin(2 * np.pi * (across + 3.0 * warp))
-        fibre = _grid(uv_mm, texture.seed, texture.scale / 4, 12.0, shift=1)
+        fibre = _grid(uv_mm, texture.seed, texture.scale_mm / 4, 12.0, shift=1)
         fibre = 2.0 * _value_noise(fibre, lattice) - 1
         return np.clip(0.8 * grain + 0.2 * fibre, -1, 1)
-    streaks = 2.0 * _grid_octaves(uv_mm, texture.seed, texture.scale, 40.0) - 1
-    lines = _value_noise(_grid(uv_mm, texture.seed, texture.scale / 2, 400.0, shift=7), lattice)
+    streaks = 2.0 * _grid_octaves(uv_mm, texture.seed, texture.scale_mm, 40.0) - 1
+    lines = _value_noise(_grid(uv_mm, texture.seed, texture.scale_mm / 2, 400.0, shift=7), lattice)
     scratches = np.clip((lines - 0.8) / 0.05, 0.0, 1.0)  # few, thin and long; lighter
     return np.clip(0.6 * streaks + scratches, -1, 1)
 
@@ -285,7 +288,7 @@ def finish_factor(finish: Finish, xy_mm: np.ndarray) -> np.ndarray:
         out *= 1.0 + finish.texture.contrast * _table_pattern(finish.texture, xy_mm)
     wear = finish.wear
     if wear is not None and wear.amount > 0 and wear.contrast:
-        noise = _grid_octaves(xy_mm, wear.seed, wear.scale / 4, 4.0)
+        noise = _grid_octaves(xy_mm, wear.seed, wear.scale_mm / 4, 4.0)
         mask = np.clip((noise - _wear_threshold(wear.seed, wear.amount)) / 0.02 + 0.5, 0.0, 1.0)
         out *= 1.0 + wear.contrast * mask
     return out
