@@ -10,8 +10,9 @@ apart the units' calibrations put the workspace.
 calibrated geometry a real cell would know), with its
 :class:`~texrel.capture.GroundTruth`;
 :func:`capture` is the one path from objects to that capture: it places
-(physics), renders every camera and senses, and every caller (the CLI, the
-dataset workers, the tests that need whole captures) goes through it.
+(physics), renders every camera (or those of the sensors chosen,
+:mod:`sim.sensor_names`) and senses, and every caller (the CLI, the dataset
+workers, the tests that need whole captures) goes through it.
 """
 
 from __future__ import annotations
@@ -31,6 +32,7 @@ from sim.placement.layouts import place_table
 from sim.placement.physics import Placer
 from sim.randomise import Conditions
 from sim.render import Renderer, RenderOutput, RenderScene, SceneObject, create_renderer
+from sim.sensor_names import kept_cameras
 from sim.sensor_specs import KinectSpec
 from sim.sensors.kinect import kinect_depth, pattern_ratio, projector_centre, projector_reach
 from sim.sensors.lens import distort, lens_maps
@@ -235,33 +237,40 @@ def _empty_depths(spec: CellSpec) -> dict[str, np.ndarray]:
         }
 
 
-def sense(scene, renders: dict, visibility, seed: int, built=None) -> tuple[Capture, GroundTruth]:
-    """Turn clean renderings of every camera into what the cell's sensors deliver.
+def sense(
+    scene, renders: dict, visibility, seed: int, built=None, sensors=None
+) -> tuple[Capture, GroundTruth]:
+    """Turn clean renderings of the cell's cameras into what its sensors deliver.
 
     Parameters
     ----------
     scene : RenderScene
     renders : dict camera name -> RenderOutput
-        For every camera of the cell, rendered with its true geometry
+        For every camera of ``sensors``, rendered with its true geometry
         (:func:`sim.calibration.units`).
     visibility : RaycastRenderer
         Prepared on ``scene``; answers the projectors' line-of-sight queries
         (and gives the IR reflectance and specular weight when a backend's renders
         lack them).
     seed : int
-        Seeds every camera's noise (one child seed per camera, in cell order).
+        Seeds every camera's noise (one child seed per camera of the whole
+        cell, by its place in the cell, so that a camera's draws do not
+        depend on which others are sensed).
     built : dict camera name -> Unit, optional
         The units (default :func:`sim.calibration.units` of the scene's cell).
+    sensors : sequence of str or None
+        The sensors to sense (:mod:`sim.sensor_names`; None: every one). The
+        others' projectors still shine on the Kinects sensed.
 
     Returns
     -------
     capture : Capture
-        Per head: the Kinect's RGBD view (noisy depth, corrected by its depth
-        calibration; camera-response colour) and the stereo pair's colour
-        views (rectified where their calibration rectifies them), each with
-        its calibrated camera and, where its images keep lens distortion, the
-        coefficients its calibration gives (``dist_coeffs`` in the view's
-        metadata).
+        Per head, of the sensors sensed: the Kinect's RGBD view (noisy
+        depth, corrected by its depth calibration; camera-response colour)
+        and the stereo pair's colour views (rectified where their
+        calibration rectifies them), each with its calibrated camera and,
+        where its images keep lens distortion, the coefficients its
+        calibration gives (``dist_coeffs`` in the view's metadata).
     truth : GroundTruth
         The objects' poses in the world (the physical truth; a dataset read
         back gives them as its first RGBD sensor's calibration sees them, the
@@ -269,7 +278,8 @@ def sense(scene, renders: dict, visibility, seed: int, built=None) -> tuple[Capt
         delivered (through the lens).
     """
     cell = scene.cell
-    sensors, effects = cell.sensors, cell.effects
+    keep = set(kept_cameras(cell, sensors))
+    models, effects = cell.sensors, cell.effects
     built = units(cell) if built is None else built
     cams = cell.cameras()
     rngs = dict(zip((c.name for c in cams), _rngs(seed, len(cams)), strict=True))
@@ -282,46 +292,48 @@ def sense(scene, renders: dict, visibility, seed: int, built=None) -> tuple[Capt
     views, masks = [], {}
     for head in cell.heads:
         kin_name, left, right = (c.name for c in head.cameras())
-        unit, out, rng = built[kin_name], renders[kin_name], rngs[kin_name]
-        kin = unit.true
-        reach = projector_reach(
-            kin, out.depth, out.normals, list(projectors.values()), visibility.visible_from
-        )
-        names = list(projectors)
-        own = names.index(kin_name) if kin_name in names else None
-        lit = reach[own] if own is not None else np.zeros(out.depth.shape, bool)
-        ratio = pattern_ratio(kin, out.depth, out.normals, reach, centres, own)
-        surface = out if out.ir is not None else visibility.render(scene, kin)
-        depth = kinect_depth(
-            out.depth,
-            out.normals,
-            surface.ir,
-            surface.specular,
-            kin,
-            head.kinect,
-            sensors,
-            effects,
-            lit,
-            ratio,
-            unit.depth,
-            rng,
-        )
-        maps = lens_maps(kin.K, unit.lens, kin.width, kin.height)
-        blur = sensors.vibration_blur if head.kinect.vibration else 0.0
-        rgb, exposure = expose(
-            out.rgb, camera_response(cell, kin_name), sensors, effects, rng, blur, maps, kin.K
-        )
-        meta = exposure.metadata() | _lens_metadata(unit)
-        views.append(View(unit.calibrated, rgb, distort(depth, maps, True), "rgbd", meta))
-        masks[kin_name] = distort(out.instances, maps, True)
-        for name, kind in ((left, "stereo-left"), (right, "stereo-right")):
+        if kin_name in keep:
+            unit, out, rng = built[kin_name], renders[kin_name], rngs[kin_name]
+            kin = unit.true
+            reach = projector_reach(
+                kin, out.depth, out.normals, list(projectors.values()), visibility.visible_from
+            )
+            names = list(projectors)
+            own = names.index(kin_name) if kin_name in names else None
+            lit = reach[own] if own is not None else np.zeros(out.depth.shape, bool)
+            ratio = pattern_ratio(kin, out.depth, out.normals, reach, centres, own)
+            surface = out if out.ir is not None else visibility.render(scene, kin)
+            depth = kinect_depth(
+                out.depth,
+                out.normals,
+                surface.ir,
+                surface.specular,
+                kin,
+                head.kinect,
+                models,
+                effects,
+                lit,
+                ratio,
+                unit.depth,
+                rng,
+            )
+            maps = lens_maps(kin.K, unit.lens, kin.width, kin.height)
+            blur = models.vibration_blur if head.kinect.vibration else 0.0
+            rgb, exposure = expose(
+                out.rgb, camera_response(cell, kin_name), models, effects, rng, blur, maps, kin.K
+            )
+            meta = exposure.metadata() | _lens_metadata(unit)
+            views.append(View(unit.calibrated, rgb, distort(depth, maps, True), "rgbd", meta))
+            masks[kin_name] = distort(out.instances, maps, True)
+        sides = ((left, "stereo-left"), (right, "stereo-right")) if left in keep else ()
+        for name, kind in sides:
             unit = built[name]
             cam = unit.true
             maps = lens_maps(cam.K, unit.lens, cam.width, cam.height)
             rgb, exposure = expose(
                 renders[name].rgb,
                 camera_response(cell, name),
-                sensors,
+                models,
                 effects,
                 rngs[name],
                 0.0,
@@ -405,8 +417,9 @@ def capture(
     at=None,
     layout: str = "separated",
     conditions: Conditions | None = None,
+    sensors=None,
 ) -> Shot:
-    """Place objects on the cell's table, render every camera and sense.
+    """Place objects on the cell's table, render the cameras and sense.
 
     Parameters
     ----------
@@ -429,15 +442,21 @@ def capture(
         Randomised conditions (:func:`sim.randomise.draw_conditions`) to take
         it under: the objects are placed on the cell's own workspace, then
         lit, coloured and seen as ``conditions`` make the cell and preset.
+    sensors : sequence of str or None
+        The sensors to render and sense, by name (:mod:`sim.sensor_names`;
+        None: every one); each camera's images are the same as with all.
 
     Returns
     -------
     Shot
     """
     (preset,) = check_lighting(cell, [lighting])
+    kept_cameras(cell, sensors)  # a bad choice fails before any work
     if placer is None:
         with Placer() as own:
-            return capture(cell, objects, lighting, renderer, rng, own, at, layout, conditions)
+            return capture(
+                cell, objects, lighting, renderer, rng, own, at, layout, conditions, sensors
+            )
     objects = tuple(objects)
     poses, _ = place_table(
         placer, objects, workspace(cell), rng, at=at, layout=layout, cameras=cell.rgbd_cameras()
@@ -447,17 +466,20 @@ def capture(
     if conditions is not None:
         seen, light = conditions.apply(cell, light)
         built = moved(built, seen)
-    shot = photograph(RenderScene(seen, light, placed), renderer, int(rng.integers(2**32)), built)
+    seed = int(rng.integers(2**32))
+    shot = photograph(RenderScene(seen, light, placed), renderer, seed, built, sensors)
     return shot if conditions is None else dataclasses.replace(shot, conditions=conditions)
 
 
-def photograph(scene: RenderScene, renderer: Renderer, seed: int, built=None) -> Shot:
-    """Render every camera of the scene's cell with its true geometry and
+def photograph(scene: RenderScene, renderer: Renderer, seed: int, built=None, sensors=None) -> Shot:
+    """Render the cameras of the scene's cell with their true geometry and
     sense, the sensors' noise seeded by ``seed`` (``built``: the units,
-    default :func:`sim.calibration.units` of the scene's cell)."""
+    default :func:`sim.calibration.units` of the scene's cell; ``sensors``:
+    the sensors to render and sense, None for every one)."""
     built = units(scene.cell) if built is None else built
-    renders = {name: renderer.render(scene, unit.true) for name, unit in built.items()}
+    keep = kept_cameras(scene.cell, sensors)
+    renders = {name: renderer.render(scene, built[name].true) for name in keep}
     visibility = projector_renderer(renderer)
     visibility.prepare(scene)
-    sensed, truth = sense(scene, renders, visibility, seed, built)
+    sensed, truth = sense(scene, renders, visibility, seed, built, sensors)
     return Shot(scene, renders, sensed, truth, built)
