@@ -204,9 +204,9 @@ def _render(args) -> int:
 def _generate(args) -> int:
     """make a single-object recognition dataset (BOP)
     (one scene per object, SAMPLES resting poses spread evenly over the
-    lighting presets, paper §IV-A; every sensor is written, re-running the
-    same command finishes an interrupted run, the files do not depend on
-    --workers or the executor)"""
+    lighting presets, paper §IV-A; every sensor is written unless --sensors
+    names some, re-running the same command finishes an interrupted run, the
+    files do not depend on --workers or the executor)"""
     from sim.generate.plan import GenerateConfig
     from sim.generate.run import generate
 
@@ -216,7 +216,7 @@ def _generate(args) -> int:
         objects=str(args.object_set),
         kind="tables" if tables else "objects",
         seed=args.seed,
-        lighting=tuple(p.strip() for p in args.lighting.split(",") if p.strip()),
+        lighting=_names(args.lighting),
         backend=args.backend,
         samples=0 if tables else args.samples,
         subset=args.object_ids or (),
@@ -226,6 +226,7 @@ def _generate(args) -> int:
         layout=args.layout if tables else "separated",
         distractors=args.distractors if tables else 0,
         randomise=args.randomise,
+        sensors=None if args.sensors is None else _names(args.sensors),
     )
     counts = generate(
         config,
@@ -244,6 +245,11 @@ def _generate(args) -> int:
         f"({counts['made']} made now)"
     )
     return 0
+
+
+def _names(text: str) -> tuple[str, ...]:
+    """``'a, b'`` -> ('a', 'b'): a comma-separated list (the library checks the names)."""
+    return tuple(p.strip() for p in text.split(",") if p.strip())
 
 
 def _merge_shards(args) -> int:
@@ -285,8 +291,8 @@ def _colour_check(args) -> int:
 def _generate_tables(args) -> int:
     """make a multi-object pose dataset (BOP)
     (one scene per table of objects in a --layout, separated by default as
-    in paper §V; every sensor is written, re-running the same command
-    finishes an interrupted run)"""
+    in paper §V; every sensor is written unless --sensors names some,
+    re-running the same command finishes an interrupted run)"""
     return _generate(args)
 
 
@@ -375,6 +381,13 @@ def register(verbs) -> None:
             "--seed", type=non_negative_int, default=0, help="dataset seed (default 0)"
         )
         gen.add_argument("--out", type=Path, required=True, help="dataset folder")
+        gen.add_argument(
+            "--sensors",
+            metavar="NAME,...",
+            help="only these sensors of the cell, comma-separated: Kinects (e.g. kinect1) and "
+            "stereo pairs (e.g. stereo1, both cameras); the others still light the cell "
+            "(default every sensor)",
+        )
         add_renamed(
             gen,
             "--object-ids",

@@ -62,10 +62,16 @@ def _versions() -> dict:
 
 
 def manifest(config: GenerateConfig, tasks: list[Task]) -> dict:
-    """What a dataset is made of: its arguments, input hashes, versions and counts."""
+    """What a dataset is made of: its arguments, input hashes, versions and
+    counts. ``config.sensors`` is recorded when some of the cell's sensors
+    were chosen; a dataset of every sensor has no ``sensors`` key, so its
+    manifest is the one it had before the choice existed."""
+    args = asdict(config)
+    if args["sensors"] is None:
+        del args["sensors"]
     return {
         "generator": GENERATOR_VERSION,
-        "config": asdict(config),
+        "config": args,
         "hashes": input_hashes(config),
         "versions": _versions(),
         "counts": {"scenes": len({t.scene_id for t in tasks}), "samples": len(tasks)},
@@ -75,7 +81,8 @@ def manifest(config: GenerateConfig, tasks: list[Task]) -> dict:
 def dataset_info(m: dict) -> DatasetInfo:
     """What texrel reads of a manifest ``m`` (texrel's ``dataset_info.json``):
     the generator, its arguments and versions; the seed; the effects off; and
-    the design, every argument but those and the input paths."""
+    the design, every argument but those and the input paths (with the
+    ``sensors`` written, when not every one)."""
     config = m["config"]
     design = {k: v for k, v in config.items() if k not in ("effects_off", "scene", "objects")}
     made_by = {"tool": "texrel-sim", **{k: m[k] for k in ("generator", "config", "versions")}}

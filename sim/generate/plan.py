@@ -46,7 +46,9 @@ class GenerateConfig:
     trained on ``subset`` has never seen). ``effects_off`` names the cell's
     sensor effects (:data:`sim.sensor_specs.EFFECTS`) switched off for this run;
     ``randomise`` draws each sample's conditions from the cell's
-    ``[randomise]`` ranges (:mod:`sim.randomise`).
+    ``[randomise]`` ranges (:mod:`sim.randomise`); ``sensors`` names the
+    sensors rendered and written (:mod:`sim.sensor_names`, in the cell's
+    order; None: every one).
     """
 
     scene: str
@@ -63,6 +65,7 @@ class GenerateConfig:
     layout: str = "separated"
     distractors: int = 0
     randomise: bool = False
+    sensors: tuple[str, ...] | None = None
 
 
 @dataclass(frozen=True)
@@ -88,13 +91,14 @@ def check_run(
     recycle: int = RECYCLE_AFTER,
 ) -> None:
     """Raise TexrelError, naming the bad value, unless the run can be made:
-    known kind, backend, executor and lighting presets of the cell, counts >= 1,
-    a shard ``(i, n)`` with 0 <= i < n."""
+    known kind, backend, executor, lighting presets and sensors of the cell,
+    counts >= 1, a shard ``(i, n)`` with 0 <= i < n."""
     from sim.cell import check_lighting
     from sim.config import load_cell
     from sim.generate.executors import EXECUTORS
     from sim.placement.layouts import LAYOUTS
     from sim.render import BACKENDS
+    from sim.sensor_names import check_sensors
     from sim.sensor_specs import EFFECTS
 
     if config.kind not in ("objects", "tables"):
@@ -111,7 +115,9 @@ def check_run(
     _check_int("shard index", index, 0)
     if index >= count:
         raise TexrelError(f"shard index must be below the shard count, got {index}/{count}")
-    check_lighting(load_cell(config.scene), config.lighting)
+    cell = load_cell(config.scene)
+    check_lighting(cell, config.lighting)
+    check_sensors(cell, config.sensors)
     unknown = sorted(set(config.effects_off) - set(EFFECTS))
     if unknown:
         raise TexrelError(f"unknown effects {unknown}; the cell's effects are {list(EFFECTS)}")

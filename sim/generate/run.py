@@ -11,6 +11,7 @@ from __future__ import annotations
 import sys
 import time
 from collections.abc import Callable
+from dataclasses import replace
 from pathlib import Path
 
 from sim.defaults import RECYCLE_AFTER
@@ -101,10 +102,14 @@ def generate(
     -------
     dict of counts: ``samples`` (of this shard), ``made`` (this run), ``scenes``.
     """
+    from sim.config import load_cell
     from sim.objects import ObjectSet, export_models, load_objects
+    from sim.sensor_names import check_sensors
 
     out = Path(out)
     check_run(config, workers, executor, shard, recycle)  # the cell first: a bad one fails fast
+    # the sensors in the cell's order, None for all: one choice, one dataset
+    config = replace(config, sensors=check_sensors(load_cell(config.scene), config.sensors))
     objects = load_objects(config.objects)
     everything = plan(config, [o.id for o in objects.objects])
     tasks = shard_of(everything, shard)

@@ -68,6 +68,7 @@ class Worker:
             self.placer,
             layout=self.config.layout,
             conditions=conditions_of(self.config, self.cell, task),
+            sensors=self.config.sensors,
         )
 
     def run(self, task: Task, folder: Path) -> None:
