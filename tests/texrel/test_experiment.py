@@ -18,8 +18,14 @@ from texrel.harness.curves import view_subsets
 from texrel.harness.experiment import run, run_rows
 from texrel.harness.features_cache import FeatureCache, feature_defaults
 from texrel.harness.figures import FIGURES
-from texrel.harness.protocol import _index, learning_split, protocol_splits
-from texrel.harness.report import _validation, write_report, write_rows
+from texrel.harness.protocol import (
+    _index,
+    has_stereo,
+    learning_split,
+    not_measured,
+    protocol_splits,
+)
+from texrel.harness.report import _row, _rows_table, _validation, write_report, write_rows
 from texrel.harness.results import Plan, Validation
 from texrel.harness.studies import COLOUR_ARRANGEMENTS, HSV, LAB, SHAPE
 from texrel.harness.validation import DEFAULTS, check_disjoint, validate
@@ -41,6 +47,24 @@ def dataset(tmp_path_factory):
         ("standard", "dark", "bright"),
         samples=6,
         subset=(1, 4, 52),
+    )
+    generate(config, folder, log=lambda _: None)
+    return BopDataset(folder, "train")
+
+
+@pytest.fixture(scope="module")
+def kinects_only(tmp_path_factory):
+    """One object, one sample per preset, made with the cell's Kinects only."""
+    folder = tmp_path_factory.mktemp("kinects") / "d"
+    config = GenerateConfig(
+        str(ROOT / "scenes" / "workcell.toml"),
+        str(ROOT / "scenes" / "objects100.toml"),
+        "objects",
+        5,
+        ("standard", "dark"),
+        samples=2,
+        subset=(4,),
+        sensors=("kinect1", "kinect2", "kinect3"),
     )
     generate(config, folder, log=lambda _: None)
     return BopDataset(folder, "train")
@@ -403,3 +427,33 @@ def test_the_protocol_pools_every_run_and_counts_distinct_samples_without_an_obj
         expected[held] = np.mean([len(f) / 10 for f in found])
     for one_run in result.runs:
         assert one_run.accuracy == pytest.approx(expected[one_run.held_out])
+
+
+def test_a_dataset_without_stereo_has_its_stereo_row_not_measured(kinects_only, tmp_path, capsys):
+    from texrel.cli import main
+
+    data = kinects_only
+    sample = data.read(4, 0)
+    assert len(sample.capture.rgbd_views) == 3 and sample.capture.stereo_pairs() == {}
+    assert not has_stereo(data)
+    with pytest.raises(TexrelError, match=r"no stereo pairs; it has \[\]"):
+        describe(sample.capture, Settings(sensor="stereo"))
+    (missing,) = not_measured(data)
+    assert (missing.key, missing.why) == ("stereo", "the dataset has no stereo images")
+    assert not_measured(data, ["paper", "colour"]) == []
+    # the stereo row alone: nothing to compute, and said so
+    assert run_rows(data, tmp_path / "cache", Plan.quick(), ["stereo"]) == []
+    assert not (tmp_path / "cache").exists()
+    out = tmp_path / "rows"
+    args = ["--data", str(data.root), "--split", "train", "--out", str(out), "--quick"]
+    assert main(["experiment", "rows", *args, "--rows", "stereo"]) == 0
+    assert "stereo not measured (the dataset has no stereo images)" in capsys.readouterr().out
+    said = "| stereo, the paper's configuration | not measured: the dataset has no stereo images |"
+    assert said in (out / "rows.md").read_text()
+    stored = json.loads((out / "rows.json").read_text())
+    assert stored["rows"] == [] and [m["key"] for m in stored["not_measured"]] == ["stereo"]
+    # the paper report lists it so, beside the rows measured
+    assert said in "\n".join(_rows_table([], [missing]))
+    assert _row("Kinect over stereo", None, 26.0, " pt") == (
+        "| Kinect over stereo | not measured | 26.0 pt | |"
+    )

@@ -50,6 +50,7 @@ def _rows(args) -> int:
 
     from texrel.dataset import BopDataset
     from texrel.harness.experiment import run_rows
+    from texrel.harness.protocol import not_measured
     from texrel.harness.report import write_rows
     from texrel.harness.results import Plan
 
@@ -58,8 +59,11 @@ def _rows(args) -> int:
     plan = Plan.quick() if args.quick else Plan()
     log = lambda line: print(line, file=sys.stderr)  # noqa: E731
     rows = run_rows(data, args.cache or args.out / "cache", plan, args.rows, args.jobs, log)
-    report = write_rows(rows, data, plan, time.perf_counter() - t0, args.out)
-    print(", ".join(f"{r.key} {100 * r.mean:.1f} %" for r in rows) + f": {report}")
+    missing = not_measured(data, args.rows)
+    report = write_rows(rows, data, plan, time.perf_counter() - t0, args.out, missing)
+    said = [f"{r.key} {100 * r.mean:.1f} %" for r in rows]
+    said += [f"{m.key} not measured ({m.why})" for m in missing]
+    print(", ".join(said) + f": {report}")
     return 0
 
 

@@ -8,8 +8,8 @@ calibration (:func:`_prefetch`); :func:`run_rows` only some rows of the
 - §IV-B: the protocol and its configurations, :mod:`texrel.harness.protocol`.
 - §IV-C: the studies of Figs. 9–12 and the rows, :mod:`texrel.harness.studies`.
 - §IV-D: learning curves, :mod:`texrel.harness.curves`.
-- §IV-E: Kinect vs stereo in the paper's configuration (when the dataset
-  has stereo pairs), a row of the protocol.
+- §IV-E: Kinect vs stereo in the paper's configuration, a row of the
+  protocol when the dataset has stereo pairs, else a row not measured.
 - §IV-F: the least recognised objects, their confusions
   (:mod:`texrel.harness.curves`).
 
@@ -45,6 +45,7 @@ from texrel.harness.protocol import (
     _index,
     _protocol,
     has_stereo,
+    not_measured,
 )
 from texrel.harness.results import PAPER, ExperimentResults, Plan, Row, Validation
 from texrel.harness.studies import SWEEP_CONFIG, _bases, _studies, protocol_row
@@ -96,7 +97,8 @@ def _run(
     subsets = view_subsets(dataset)
     timed("features", lambda: _prefetch(cache, dataset, index, bases, subsets))
 
-    keys_run = [k for k in CONFIGURATIONS if k != "stereo" or has_stereo(dataset)]
+    missing = not_measured(dataset)
+    keys_run = [k for k in CONFIGURATIONS if k not in {m.key for m in missing}]
     done = {k: timed(k, lambda k=k: _configuration(cache, index, plan, bases, k)) for k in keys_run}
     sweeps, best = timed("studies", lambda: _studies(cache, index, plan, bases))
     best_spec = FeatureSpec.from_dict(best.combined_spec)
@@ -152,6 +154,7 @@ def _run(
         validation=validation,
         features_computed=cache.computed,
         seconds={**timings, "total": time.perf_counter() - t0},
+        not_measured=missing,
     )
 
 
@@ -181,19 +184,23 @@ def run_rows(
     Returns
     -------
     list of Row
-        One per key, in order.
+        One per key the dataset can measure, in order; those it cannot
+        (stereo without stereo images) are left out, and
+        :func:`texrel.harness.protocol.not_measured` says why.
 
     Raises
     ------
     TexrelError
-        For an empty or unknown key, or stereo on a dataset without stereo pairs.
+        For an empty or unknown key.
     """
     keys = list(dict.fromkeys(keys))
     unknown = [k for k in keys if k not in CONFIGURATIONS]
     if not keys or unknown:
         raise TexrelError(f"rows must be some of {list(CONFIGURATIONS)}, got {keys}")
-    if "stereo" in keys and not has_stereo(dataset):
-        raise TexrelError(f"{dataset.root}: no stereo pairs for the stereo row")
+    missing = {m.key for m in not_measured(dataset, keys)}
+    keys = [k for k in keys if k not in missing]
+    if not keys:
+        return []
     index = _index(dataset, plan.objects)
     models = cue_keys({k: dataset.model(k) for k in sorted({r[2] for r in index})})
     colours = seen_colours(dataset, index, models)

@@ -7,7 +7,8 @@
 - The configurations of its rows (:data:`CONFIGURATIONS`): the first is the
   paper's configuration (its signature, a forest of depth 10, eqs. 1, 2);
   the stereo row is §IV-E, Kinect vs stereo in the paper's configuration
-  (when the dataset has stereo pairs, :func:`has_stereo`).
+  (when the dataset has stereo pairs, :func:`has_stereo`; else it is not
+  measured, :func:`not_measured`).
 - §IV-D's splits: nested training sets drawn across all presets
   (:func:`learning_split`).
 """
@@ -24,7 +25,7 @@ from texrel.defaults import FOREST_MAX_DEPTH, FOREST_MIN_SPLIT, FOREST_PAPER_DEP
 from texrel.errors import TexrelError
 from texrel.features import PRESETS
 from texrel.front_end import Settings
-from texrel.harness.results import PAPER, Plan, ProtocolResult, ProtocolRun
+from texrel.harness.results import PAPER, NotMeasured, Plan, ProtocolResult, ProtocolRun
 from texrel.recognize import Model
 from texrel.training import evaluate
 
@@ -34,6 +35,7 @@ __all__ = [
     "PROTOCOL",
     "has_stereo",
     "learning_split",
+    "not_measured",
     "protocol_splits",
 ]
 
@@ -229,3 +231,15 @@ def has_stereo(dataset: BopDataset) -> bool:
     """Whether the dataset's first scene has stereo pairs (§IV-E needs them)."""
     kinds = dataset.view_kinds(dataset.scene_ids()[0]).values()
     return "stereo-left" in kinds
+
+
+def not_measured(dataset: BopDataset, keys=None) -> list[NotMeasured]:
+    """The configurations of ``keys`` (default every one of
+    :data:`CONFIGURATIONS`) that the dataset cannot measure, with why: the
+    stereo row (§IV-E) on a dataset without stereo pairs (one generated with
+    only its Kinects, or a plain RGBD dataset)."""
+    keys = list(CONFIGURATIONS) if keys is None else list(keys)
+    if "stereo" not in keys or has_stereo(dataset):
+        return []
+    name, _, _, paper = CONFIGURATIONS["stereo"]
+    return [NotMeasured("stereo", name, "the dataset has no stereo images", paper)]

@@ -16,7 +16,7 @@ from texrel.bop import write_bytes, write_json
 from texrel.dataset import BopDataset
 from texrel.defaults import CALIBRATION
 from texrel.harness.figures import FIGURES, _figure, _object, write_figures
-from texrel.harness.results import PAPER, ExperimentResults, Plan, Row, Validation
+from texrel.harness.results import PAPER, ExperimentResults, NotMeasured, Plan, Row, Validation
 from texrel.harness.validation import DEFAULTS
 
 __all__ = ["write_report", "write_rows"]
@@ -24,7 +24,7 @@ __all__ = ["write_report", "write_rows"]
 
 def _row(name, ours, paper, unit="%"):
     if ours is None:
-        return f"| {name} | n/a | {paper}{unit} | |"
+        return f"| {name} | not measured | {paper}{unit} | |"
     return f"| {name} | {ours:.1f}{unit} | {paper}{unit} | {ours - paper:+.1f} |"
 
 
@@ -122,7 +122,12 @@ def write_report(results: ExperimentResults, dataset: BopDataset, out: Path) -> 
     return out / "report.md"
 
 
-def _rows_table(rows: list[Row]) -> list[str]:
+def _unmeasured_row(m: NotMeasured) -> str:
+    """A markdown row of a configuration the dataset cannot measure."""
+    return f"| {m.name} | not measured: {m.why} | — | {m.paper} % | | | | |"
+
+
+def _rows_table(rows: list[Row], missing: list[NotMeasured] = ()) -> list[str]:
     return [
         "Each configuration under the §IV-B protocol (held-out lighting); each row "
         "says where it departs from the paper's configuration (none for the "
@@ -144,6 +149,7 @@ def _rows_table(rows: list[Row]) -> list[str]:
         "| no object (test / train) |",
         "|---|---|---|---|---|---|---|---|",
         *(_config_row(r) for r in rows),
+        *(_unmeasured_row(m) for m in missing),
     ]
 
 
@@ -153,7 +159,14 @@ def _generation(dataset: BopDataset) -> str:
     return f"Made by: `{made_by}`; this run on Python {platform.python_version()}."
 
 
-def write_rows(rows: list[Row], dataset: BopDataset, plan: Plan, seconds: float, out: Path) -> Path:
+def write_rows(
+    rows: list[Row],
+    dataset: BopDataset,
+    plan: Plan,
+    seconds: float,
+    out: Path,
+    missing: list[NotMeasured] = (),
+) -> Path:
     """Write ``OUT/rows.json`` and ``OUT/rows.md``.
 
     Parameters
@@ -168,6 +181,9 @@ def write_rows(rows: list[Row], dataset: BopDataset, plan: Plan, seconds: float,
         Wall time of the run.
     out : Path
         The report folder (created).
+    missing : list of NotMeasured
+        The rows asked for that the dataset cannot measure
+        (:func:`texrel.harness.protocol.not_measured`), listed as not measured.
 
     Returns
     -------
@@ -175,7 +191,14 @@ def write_rows(rows: list[Row], dataset: BopDataset, plan: Plan, seconds: float,
         ``OUT/rows.md``.
     """
     out.mkdir(parents=True, exist_ok=True)
-    write_json(out / "rows.json", {"plan": asdict(plan), "rows": [asdict(r) for r in rows]})
+    write_json(
+        out / "rows.json",
+        {
+            "plan": asdict(plan),
+            "rows": [asdict(r) for r in rows],
+            "not_measured": [asdict(m) for m in missing],
+        },
+    )
     lines = [
         "# texrel: configurations of the paper's §IV-B protocol",
         "",
@@ -185,7 +208,7 @@ def write_rows(rows: list[Row], dataset: BopDataset, plan: Plan, seconds: float,
         "",
         _generation(dataset),
         "",
-        *_rows_table(rows),
+        *_rows_table(rows, missing),
     ]
     write_bytes(out / "rows.md", ("\n".join(lines) + "\n").encode())
     return out / "rows.md"
@@ -223,7 +246,7 @@ def _markdown(results: ExperimentResults, dataset: BopDataset) -> str:
         "",
         "## Our numbers next to the paper's",
         "",
-        *_rows_table(results.rows),
+        *_rows_table(results.rows, results.not_measured),
         "",
         "| figure | ours | paper | difference |",
         "|---|---|---|---|",

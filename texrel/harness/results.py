@@ -22,6 +22,7 @@ __all__ = [
     "CurvePoint",
     "ExperimentResults",
     "LeastRecognised",
+    "NotMeasured",
     "Paired",
     "Plan",
     "ProtocolResult",
@@ -192,6 +193,18 @@ class Row:
 
 
 @dataclass(frozen=True)
+class NotMeasured:
+    """A configuration the dataset cannot measure: its ``key`` and ``name``
+    (as a :class:`Row` would give them), ``why`` and the paper's figure
+    (percent) for it; e.g. the stereo row on a dataset without stereo images."""
+
+    key: str
+    name: str
+    why: str
+    paper: float | None
+
+
+@dataclass(frozen=True)
 class SweepRow:
     """One point of a §IV-C study: the ``figure`` it belongs to (``fig09``
     to ``fig12``, or ``colour_sigma``, ``shape_sigma`` and
@@ -331,7 +344,9 @@ class ExperimentResults:
     ``sweep_config`` the forest and calibration of the §IV-C studies
     (``sweeps``) and what their choice (``best``) was made on;
     ``validation`` how the defaults were chosen, on another dataset (None
-    when not given); ``seconds`` each stage's wall time."""
+    when not given); ``seconds`` each stage's wall time; ``not_measured``
+    the configurations the dataset could not measure (e.g. stereo without
+    stereo images)."""
 
     rows: list[Row]
     plan: Plan
@@ -349,6 +364,7 @@ class ExperimentResults:
     validation: Validation | None
     features_computed: int
     seconds: dict[str, float]
+    not_measured: list[NotMeasured] = field(default_factory=list)
 
     def row(self, key: str) -> Row | None:
         """The row of configuration ``key`` (None when it was not run, e.g. stereo)."""
