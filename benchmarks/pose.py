@@ -5,12 +5,15 @@ each stage of ``texrel.pose.estimate`` (segmentation and texlets shared out
 over the table's clusters, recognition, nearest training sample, hypotheses
 (RANSAC and the resting turns), ICP), their median and p95, and the median
 total. Target: median <= 100 ms per object (the
-paper: < 500 ms). Reading the tables from disk is the baseline.
+paper: < 500 ms). Reading the tables from disk is the baseline; so, for the
+ICP stage, is the search that refines every hypothesis to the end
+(``refine=(None, None)``, the search before 2026-12-24), run in turns with the
+default one (``--rounds`` of each) on the same tables in the same process.
 
 Without ``--data`` and ``--model`` a small set is generated and trained on
 (objects 1-20, 3 samples each (one per preset), and 4 tables of 3-6 of them).
 
-    python benchmarks/pose.py [--data TABLES --model MODEL]
+    python benchmarks/pose.py [--data TABLES --model MODEL] [--rounds 2]
 """
 
 import argparse
@@ -25,6 +28,7 @@ from common import ROOT
 from sim.generate.plan import GenerateConfig
 from sim.generate.run import generate
 from texrel.dataset import BopDataset
+from texrel.defaults import POSE_REFINE_MARGIN, POSE_REFINE_MOST
 from texrel.front_end import Settings
 from texrel.pose import STAGES, estimate
 from texrel.pose_targets import SOURCES, mesh_cloud
@@ -51,10 +55,22 @@ def _stats(values) -> dict:
     return {"median": float(np.median(values)), "p95": float(np.percentile(values, 95))}
 
 
+def _figures(per_object: list, read: float) -> dict:
+    totals = [sum(d.values()) for d in per_object]
+    return {
+        "objects": len(per_object),
+        **{stage: _stats([d[stage] for d in per_object]) for stage in STAGES},
+        "total": _stats(totals),
+        "total_over_read": float(np.median(totals) / read),
+        "meets_100ms": bool(np.median(totals) <= 0.100),
+    }
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--data", type=Path, help="dataset of tables")
     parser.add_argument("--model", type=Path, help="model with pose references")
+    parser.add_argument("--rounds", type=int, default=2, help="turns of each search")
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         if args.data and args.model:
@@ -70,20 +86,21 @@ def main():
         meshes = {o: mesh_cloud(data.model(o)) for o in data.models_info() if o in known}
         estimate(samples[0].capture, model)  # compile the relation kernels
         out = {"tables": len(samples), "read_seconds_per_table": read}
+        searches = {
+            "every_hypothesis": (None, None),
+            "default": (POSE_REFINE_MARGIN, POSE_REFINE_MOST),
+        }
         for source in SOURCES:
-            per_object = []
-            for s in samples:
-                for det in estimate(s.capture, model, source, meshes):
-                    if det.obj_id is not None:
-                        per_object.append(det.seconds)
-            totals = [sum(d.values()) for d in per_object]
-            out[source] = {
-                "objects": len(per_object),
-                **{stage: _stats([d[stage] for d in per_object]) for stage in STAGES},
-                "total": _stats(totals),
-                "total_over_read": float(np.median(totals) / read),
-                "meets_100ms": bool(np.median(totals) <= 0.100),
-            }
+            per_object = {name: [] for name in searches}
+            for _ in range(args.rounds):
+                for name, refine in searches.items():
+                    for s in samples:
+                        for det in estimate(s.capture, model, source, meshes, refine=refine):
+                            if det.obj_id is not None:
+                                per_object[name].append(det.seconds)
+            out[source] = {name: _figures(rows, read) for name, rows in per_object.items()}
+            medians = [out[source][name]["total"]["median"] for name in searches]
+            out[source]["default_over_every_hypothesis"] = medians[1] / medians[0]
     print(json.dumps(out, indent=2))
 
 

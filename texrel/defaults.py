@@ -56,6 +56,8 @@ __all__ = [
     "POSE_RANSAC_SKIP",
     "POSE_RANSAC_VOXEL",
     "POSE_REFERENCES",
+    "POSE_REFINE_MARGIN",
+    "POSE_REFINE_MOST",
     "POSE_REST_TOLERANCE",
     "POSE_SCORE_POINTS",
     "POSE_TIE",
@@ -258,6 +260,11 @@ POSE_DISTINCT = 20.0  # degrees between two refined hypotheses
 POSE_FIT_MARGIN = 0.15  # refined hypotheses fit at most this much worse than the best
 POSE_TIE = 0.02  # refined fits this close to the best are told apart by colour
 POSE_ICP_ITERATIONS = 15  # per ICP round (10 mm on the thinned cluster, then 5 mm on all of it)
+# after the first ICP round, hypotheses (of both training samples) fitting the
+# thinned cluster within this of the best take the second, at most POSE_REFINE_MOST
+# of them (None: every hypothesis takes both rounds, the search before 2026-12-24)
+POSE_REFINE_MARGIN = None
+POSE_REFINE_MOST = None
 POSE_MIN_FIT = 0.9  # a mesh pose fitting fewer cluster points within POSE_INLIER is unverified
 POSE_MIN_SCORE = 0.7  # a training-sample pose matching fewer of its points is unverified
 POSE_REFERENCES = 2  # nearest training samples aligned with source "training"

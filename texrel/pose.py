@@ -6,8 +6,9 @@
    marks it unknown and stops there.
 3. The models to align are the recognised object's nearest training samples
    or its mesh (:mod:`texrel.pose_targets`).
-4. Each is registered to the cluster: resting turns, RANSAC when none fits,
-   ICP (:mod:`texrel.registration`); the best fit wins.
+4. They are registered to the cluster together: resting turns, RANSAC when
+   none fits, a coarse ICP round for every hypothesis and a fine one for
+   the best few after it (:mod:`texrel.registration`); the best fit wins.
 5. Each detection carries obj_id, confidence, world_from_object, the score
    (fraction of model points within ``POSE_INLIER`` of the cluster) and the
    seconds spent per stage.
@@ -26,6 +27,8 @@ from texrel.defaults import (
     CANDIDATE_THRESHOLD,
     POSE_MIN_FIT,
     POSE_MIN_SCORE,
+    POSE_REFINE_MARGIN,
+    POSE_REFINE_MOST,
     SEGMENTATION,
     TOP_PERCENTILE,
     UNKNOWN_CONFIDENCE,
@@ -37,7 +40,7 @@ from texrel.errors import TexrelError
 from texrel.front_end import signature, table_objects
 from texrel.pose_targets import SOURCES, alignment_targets
 from texrel.recognize import Model
-from texrel.registration import align
+from texrel.registration import align_all
 from texrel.segmentation import Cluster
 from texrel.texlets import Texlets
 
@@ -162,6 +165,7 @@ def estimate(
     threshold: float = CANDIDATE_THRESHOLD,
     seed: int = 0,
     segmentation: str = SEGMENTATION,
+    refine: tuple = (POSE_REFINE_MARGIN, POSE_REFINE_MOST),
 ) -> list[Detection]:
     """Recognise and pose every object on a table.
 
@@ -181,6 +185,11 @@ def estimate(
     seed : int
     segmentation : {"euclidean", "regions"}
         How the table is segmented (:func:`texrel.segmentation.segment`).
+    refine : (float or None, int or None)
+        Which hypotheses take the fine ICP round after the coarse one: those
+        within this margin of the best fit, at most this many
+        (:func:`texrel.registration.align_all`); ``(None, None)`` refines
+        every hypothesis, the search before 2026-12-24.
 
     Returns
     -------
@@ -223,16 +232,13 @@ def estimate(
         if not candidates:  # recognised, but there is no mesh to align: no pose
             detections.append(unposed)
             continue
-        best = None
-        for k, (reference, target, rests) in enumerate(candidates):
-            # RANSAC and the axis-up rests once per cluster: the other
-            # references add their own resting orientation only
-            pose, fit, score, spent = align(found.cloud, target, rests, k == 0, seed)
-            for key, value in spent.items():
-                seconds[key] += value
-            if best is None or fit > best[1]:
-                best = (pose, fit, score, reference)
-        pose, fit, score, reference = best
+        # RANSAC and the axis-up rests once per cluster: the other
+        # references add their own resting orientation only
+        targets = [(target, rests, k == 0) for k, (_, target, rests) in enumerate(candidates)]
+        m, pose, fit, score, spent = align_all(found.cloud, targets, seed, *refine)
+        for key, value in spent.items():
+            seconds[key] += value
+        reference = candidates[m][0]
         verified = fit >= POSE_MIN_FIT if source == "mesh" else score >= POSE_MIN_SCORE
         detections.append(
             Detection(

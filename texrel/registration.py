@@ -7,9 +7,12 @@ When no turn fits ``POSE_RANSAC_SKIP`` of that sample (an object leaning or
 lying on another), pre-rejective RANSAC on local features adds one
 (Open3D's feature-matching RANSAC; FPFH histograms with the points' CIELAB
 colour appended; edge-length, distance and normal checkers reject a sampled
-triple before it is scored). The best few distinct hypotheses are refined
-by point-to-plane ICP, coarse to fine (the first round on the cluster
-thinned to ``POSE_RANSAC_VOXEL``), and the one that fits most cluster
+triple before it is scored). The best few distinct hypotheses of every
+model (the nearest training samples) are refined by point-to-plane ICP,
+coarse to fine: all of them by the first round, on the cluster thinned to
+``POSE_RANSAC_VOXEL``; only those fitting the thinned cluster within
+``POSE_REFINE_MARGIN`` of the best after it (at most ``POSE_REFINE_MOST``)
+by the second, on every point; and the one that fits most cluster
 points wins (ties go to the best colour correlation, which tells the turns
 of a printed object apart). The cluster is aligned to the model, not the
 model to the cluster, so the model's unseen side cannot attract
@@ -40,6 +43,8 @@ from texrel.defaults import (
     POSE_RANSAC_ITERATIONS,
     POSE_RANSAC_SKIP,
     POSE_RANSAC_VOXEL,
+    POSE_REFINE_MARGIN,
+    POSE_REFINE_MOST,
     POSE_REST_TOLERANCE,
     POSE_SCORE_POINTS,
     POSE_TIE,
@@ -48,7 +53,7 @@ from texrel.defaults import (
 )
 from texrel.texlets import Texlets
 
-__all__ = ["align"]
+__all__ = ["align", "align_all"]
 
 
 def _features(cloud):
@@ -170,77 +175,162 @@ def _colour_match(scene: Texlets, model: Texlets, index: np.ndarray, near: np.nd
     return float((a * b).sum() / np.sqrt((a * a).sum() * (b * b).sum() + 1e-12))
 
 
-def align(
-    scene: Texlets, model: Texlets, rests: np.ndarray, broad: bool = True, seed: int = 0
-) -> tuple[np.ndarray, float, float, dict]:
-    """Pose of an object model in a scene cluster.
+def _starts(scene: Texlets, targets: list, seed: int) -> tuple[list, list]:
+    """Each model's best few distinct resting turns (and RANSAC's hypothesis
+    where it is asked for and no turn fits): the pool of (model index,
+    object_from_world) starting poses, and each model's (Open3D cloud, tree)."""
+    rng = np.random.default_rng(seed)
+    probe = scene.pts[rng.choice(len(scene), min(POSE_SCORE_POINTS, len(scene)), replace=False)]
+    pool, prepared = [], []
+    for m, (model, rests, broad) in enumerate(targets):
+        target, tree = to_open3d(model), cKDTree(model.pts)
+        prepared.append((target, tree))
+        hypotheses = _turns(scene, model, _rests(rests, broad))
+        fits = _fits(tree, probe, hypotheses)
+        if broad and fits.max() < POSE_RANSAC_SKIP:
+            found = invert_pose(_ransac(to_open3d(scene), target, seed))[None]
+            hypotheses = np.concatenate([found, hypotheses])
+            fits = np.concatenate([_fits(tree, probe, found), fits])
+        pool += [(m, invert_pose(hypotheses[k])) for k in _distinct(hypotheses, fits)]
+    return pool, prepared
+
+
+def _icp(cloud, target, distance: float, T: np.ndarray) -> np.ndarray:
+    """One point-to-plane ICP round (object_from_world)."""
+    import open3d as o3d
+
+    reg = o3d.pipelines.registration
+    return np.asarray(
+        reg.registration_icp(
+            cloud,
+            target,
+            distance,
+            T,
+            reg.TransformationEstimationPointToPlane(),
+            reg.ICPConvergenceCriteria(max_iteration=POSE_ICP_ITERATIONS),
+        ).transformation
+    )
+
+
+def _first_round(scene: Texlets, pool: list, prepared: list) -> tuple[list, np.ndarray]:
+    """Every starting pose after the coarse round (10 mm correspondences on
+    the cluster thinned to ``POSE_RANSAC_VOXEL``), and the cheap score that
+    chooses which go on: the fraction of the thinned cluster's points within
+    ``POSE_INLIER`` of the model."""
+    coarse = to_open3d(scene).voxel_down_sample(POSE_RANSAC_VOXEL)
+    pts = np.asarray(coarse.points)
+    moved, cheap = [], []
+    for m, T in pool:
+        target, tree = prepared[m]
+        T = _icp(coarse, target, 2.0 * POSE_INLIER, T)
+        dist, _ = tree.query(pts @ T[:3, :3].T + T[:3, 3], distance_upper_bound=POSE_INLIER)
+        moved.append(T)
+        cheap.append(np.mean(dist <= POSE_INLIER))
+    return moved, np.array(cheap)
+
+
+def _chosen(cheap: np.ndarray, margin: float | None, most: int | None) -> list[int]:
+    """The pool entries refined to the end: those whose cheap score lies
+    within ``margin`` of the best, at most ``most`` of them, best first;
+    every entry when ``margin`` is None."""
+    order = [int(k) for k in np.argsort(-cheap, kind="stable")]
+    if margin is None:
+        return sorted(order)
+    kept = [k for k in order if cheap[k] >= cheap[order[0]] - margin]
+    return kept[:most] if most is not None else kept
+
+
+def _last_round(scene: Texlets, model: Texlets, target, tree, T: np.ndarray) -> tuple:
+    """The fine round (``POSE_INLIER`` correspondences on every cluster
+    point): (fit, colour correlation, world_from_object)."""
+    T = _icp(to_open3d(scene), target, POSE_INLIER, T)
+    world_from_object = invert_pose(T)
+    local = (scene.pts - world_from_object[:3, 3]) @ world_from_object[:3, :3]
+    dist, index = tree.query(local, distance_upper_bound=POSE_INLIER)
+    near = dist <= POSE_INLIER
+    return float(near.mean()), _colour_match(scene, model, index, near), world_from_object
+
+
+def _winner(refined: list) -> tuple[int, tuple]:
+    """(model index, (fit, colour, world_from_object)) of the refined poses
+    (model index, result): each model's own best (fits within ``POSE_TIE``
+    of its best told apart by colour), then the model whose best fits most
+    (the first on a tie)."""
+    best = None
+    for m in dict.fromkeys(m for m, _ in refined):
+        own = [r for n, r in refined if n == m]
+        top = max(r[0] for r in own)
+        mine = max((r for r in own if r[0] >= top - POSE_TIE), key=lambda r: r[1])
+        if best is None or mine[0] > best[1][0]:
+            best = (m, mine)
+    return best
+
+
+def align_all(
+    scene: Texlets,
+    targets: list,
+    seed: int = 0,
+    margin: float | None = POSE_REFINE_MARGIN,
+    most: int | None = POSE_REFINE_MOST,
+) -> tuple[int, np.ndarray, float, float, dict]:
+    """Pose of an object in a scene cluster from one or more of its models.
+
+    Every model's best distinct hypotheses take the coarse ICP round; those
+    whose fit after it lies within ``margin`` of the best (at most ``most``)
+    take the fine round, and the best fit wins.
 
     Parameters
     ----------
     scene : Texlets
         The cluster's cloud, world frame.
-    model : Texlets
-        The object's cloud, its own frame.
-    rests : (r, 3, 3) float
-        Orientations (world from object) the object was seen resting in.
-    broad : bool
-        Add the six axis-up resting orientations and, when no turn fits
+    targets : list of (model, rests, broad)
+        Each model: its cloud (Texlets, its own frame), the orientations (r,
+        3, 3; world from object) the object was seen resting in, and whether
+        to add the six axis-up resting orientations and, when no turn fits
         ``POSE_RANSAC_SKIP`` of the scored points, the feature-matching
         RANSAC hypothesis.
     seed : int
         Seeds the RANSAC sampling and the scoring sample.
+    margin : float or None
+        How much worse than the best a hypothesis may fit after the coarse
+        round and still take the fine round (``POSE_REFINE_MARGIN``); None
+        refines every hypothesis (the search before 2026-12-24).
+    most : int or None
+        At most this many take the fine round (``POSE_REFINE_MOST``; None:
+        no cap).
 
     Returns
     -------
-    world_from_object (4, 4); its fit (fraction of scene points within
-    ``POSE_INLIER`` of the model); its score (fraction of model points
-    within ``POSE_INLIER`` of the scene); seconds per stage (``hypotheses``,
-    ``icp``).
+    the index of the model aligned; world_from_object (4, 4); its fit
+    (fraction of scene points within ``POSE_INLIER`` of the model); its
+    score (fraction of model points within ``POSE_INLIER`` of the scene);
+    seconds per stage (``hypotheses``, ``icp``).
     """
-    import open3d as o3d
-
-    reg = o3d.pipelines.registration
     t0 = time.perf_counter()
-    source, target = to_open3d(scene), to_open3d(model)
-    hypotheses = _turns(scene, model, _rests(rests, broad))
-    tree = cKDTree(model.pts)
-    rng = np.random.default_rng(seed)
-    probe = scene.pts[rng.choice(len(scene), min(POSE_SCORE_POINTS, len(scene)), replace=False)]
-    fits = _fits(tree, probe, hypotheses)
-    if broad and fits.max() < POSE_RANSAC_SKIP:
-        found = invert_pose(_ransac(source, target, seed))[None]
-        hypotheses = np.concatenate([found, hypotheses])
-        fits = np.concatenate([_fits(tree, probe, found), fits])
-    best = _distinct(hypotheses, fits)
+    pool, prepared = _starts(scene, targets, seed)
     t1 = time.perf_counter()
-    coarse = source.voxel_down_sample(POSE_RANSAC_VOXEL)
+    moved, cheap = _first_round(scene, pool, prepared)
     refined = []
-    for k in best:
-        T = invert_pose(hypotheses[k])
-        for cloud, distance in ((coarse, 2.0 * POSE_INLIER), (source, POSE_INLIER)):
-            T = reg.registration_icp(
-                cloud,
-                target,
-                distance,
-                T,
-                reg.TransformationEstimationPointToPlane(),
-                reg.ICPConvergenceCriteria(max_iteration=POSE_ICP_ITERATIONS),
-            ).transformation
-        world_from_object = invert_pose(np.asarray(T))
-        local = (scene.pts - world_from_object[:3, 3]) @ world_from_object[:3, :3]
-        dist, index = tree.query(local, distance_upper_bound=POSE_INLIER)
-        near = dist <= POSE_INLIER
-        refined.append((near.mean(), _colour_match(scene, model, index, near), world_from_object))
-    top = max(fit for fit, _, _ in refined)
-    fit, _, world_from_object = max(
-        (r for r in refined if r[0] >= top - POSE_TIE), key=lambda r: r[1]
-    )
-    posed = model.pts @ world_from_object[:3, :3].T + world_from_object[:3, 3]
+    for k in _chosen(cheap, margin, most):
+        m = pool[k][0]
+        refined.append((m, _last_round(scene, targets[m][0], *prepared[m], moved[k])))
+    m, (fit, _, world_from_object) = _winner(refined)
+    posed = targets[m][0].pts @ world_from_object[:3, :3].T + world_from_object[:3, 3]
     dist, _ = cKDTree(scene.pts).query(posed, distance_upper_bound=POSE_INLIER)
     score = float(np.mean(dist <= POSE_INLIER))
-    return (
-        world_from_object,
-        float(fit),
-        score,
-        {"hypotheses": t1 - t0, "icp": time.perf_counter() - t1},
-    )
+    spent = {"hypotheses": t1 - t0, "icp": time.perf_counter() - t1}
+    return m, world_from_object, fit, score, spent
+
+
+def align(
+    scene: Texlets, model: Texlets, rests: np.ndarray, broad: bool = True, seed: int = 0
+) -> tuple[np.ndarray, float, float, dict]:
+    """Pose of one object model in a scene cluster, every hypothesis refined
+    (:func:`align_all` with one model).
+
+    Returns
+    -------
+    world_from_object (4, 4), its fit, its score and seconds per stage.
+    """
+    _, pose, fit, score, spent = align_all(scene, [(model, rests, broad)], seed, None)
+    return pose, fit, score, spent
