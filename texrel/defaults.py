@@ -263,8 +263,8 @@ POSE_ICP_ITERATIONS = 15  # per ICP round (10 mm on the thinned cluster, then 5 
 # after the first ICP round, hypotheses (of both training samples) fitting the
 # thinned cluster within this of the best take the second, at most POSE_REFINE_MOST
 # of them (None: every hypothesis takes both rounds, the search before 2026-12-24)
-POSE_REFINE_MARGIN = None
-POSE_REFINE_MOST = None
+POSE_REFINE_MARGIN = 0.05
+POSE_REFINE_MOST = 3
 POSE_MIN_FIT = 0.9  # a mesh pose fitting fewer cluster points within POSE_INLIER is unverified
 POSE_MIN_SCORE = 0.7  # a training-sample pose matching fewer of its points is unverified
 POSE_REFERENCES = 2  # nearest training samples aligned with source "training"

@@ -18,6 +18,8 @@ from texrel.classifier import TexletForest
 from texrel.clouds import References
 from texrel.defaults import (
     POSE_INLIER,
+    POSE_REFINE_MARGIN,
+    POSE_REFINE_MOST,
     POSE_TURN_STEP,
     UNKNOWN_CONFIDENCE,
     UNKNOWN_DISTANCE,
@@ -30,7 +32,17 @@ from texrel.metrics import pose_errors
 from texrel.pose import estimate, height_error
 from texrel.pose_targets import mesh_cloud
 from texrel.recognize import Model
-from texrel.registration import _fits, _turns, align
+from texrel.registration import (
+    _chosen,
+    _first_round,
+    _fits,
+    _last_round,
+    _starts,
+    _turns,
+    _winner,
+    align,
+    align_all,
+)
 from texrel.texlets import Texlets
 from texrel.training import _object_frame
 
@@ -289,3 +301,72 @@ def test_ransac_poses_an_object_no_resting_turn_fits(world, monkeypatch, tilt, r
     assert len(calls) == ransac
     assert e["re_sym"] <= 2.0 and e["te_sym"] <= 2.0, e
     assert fit > 0.95
+
+
+def test_the_fine_round_takes_the_hypotheses_within_the_margin_of_the_best():
+    cheap = np.array([0.50, 0.91, 0.80, 0.90, 0.89])
+    assert _chosen(cheap, None, None) == [0, 1, 2, 3, 4]  # every one, in pool order
+    assert _chosen(cheap, 0.05, None) == [1, 3, 4]  # best first
+    assert _chosen(cheap, 0.05, 2) == [1, 3]
+    assert _chosen(cheap, 0.0, None) == [1]
+
+
+def test_each_models_best_is_told_by_colour_then_the_best_fitting_model_wins():
+    pose = [np.eye(4) * k for k in range(5)]
+    refined = [
+        (0, (0.90, 0.1, pose[0])),
+        (0, (0.89, 0.8, pose[1])),  # within POSE_TIE of its model's best: colour decides
+        (1, (0.95, 0.0, pose[2])),
+        (1, (0.80, 0.9, pose[3])),  # beyond the tie
+        (2, (0.95, 0.5, pose[4])),  # as good as model 1's: the first model wins
+    ]
+    m, (fit, colour, T) = _winner(refined)
+    assert (m, fit, colour) == (1, 0.95, 0.0) and T is pose[2]
+    assert _winner(refined[:2])[1][2] is pose[1]
+
+
+def _posed(models, obj_id, turn_steps=4, seed=0):
+    """The upper half of an object's mesh cloud (what cameras above see),
+    resting upright, turned about the vertical, with 1 mm noise."""
+    model = mesh_cloud(models[obj_id], count=6000)
+    T = np.eye(4)
+    T[:3, :3] = Rotation.from_euler(
+        "z", turn_steps * POSE_TURN_STEP + 7.0, degrees=True
+    ).as_matrix()
+    T[:3, 3] = [0.05, -0.02, 0.04]
+    normals = model.normals @ T[:3, :3].T
+    up = normals[:, 2] > 0.0
+    noise = np.random.default_rng(seed).normal(0.0, 0.001, (int(up.sum()), 3))
+    pts = (model.pts @ T[:3, :3].T + T[:3, 3])[up] + noise
+    return model, Texlets(pts, normals[up], model.rgb[up]), T
+
+
+@pytest.mark.parametrize("obj_id", [1, 70])
+def test_the_hypotheses_refined_include_the_full_searchs_choice(world, obj_id):
+    # two models (the object's cloud and a copy missing a slab of it, as two
+    # training samples differ) of an object at a known pose: the hypotheses
+    # the default rule sends to the fine round include the one that refining
+    # every hypothesis chooses, and both searches give the same, right pose
+    # (the block's turns by 180 degrees fit alike: three hypotheses a model;
+    # the duck's do not: one)
+    _, models, infos, _, _ = world
+    model, scene, truth = _posed(models, obj_id)
+    partial = model.pts[:, 0] > model.pts[:, 0].min() + 0.01
+    other = Texlets(model.pts[partial], model.normals[partial], model.rgb[partial])
+    rests = np.eye(3)[None]
+    targets = [(model, rests, True), (other, rests, False)]
+    pool, prepared = _starts(scene, targets, 0)
+    moved, cheap = _first_round(scene, pool, prepared)
+    refined = [
+        (m, _last_round(scene, targets[m][0], *prepared[m], T))
+        for (m, _), T in zip(pool, moved, strict=True)
+    ]
+    full = _winner(refined)
+    chosen = _chosen(cheap, POSE_REFINE_MARGIN, POSE_REFINE_MOST)
+    assert len(chosen) < len(pool)  # some are left out
+    assert any(refined[k][1] is full[1] for k in chosen)
+    every = align_all(scene, targets, 0, None, None)
+    default = align_all(scene, targets)
+    assert every[0] == default[0] and np.allclose(every[1], default[1])
+    e = pose_errors(default[1], truth, models[obj_id].pts / 1000.0, infos[obj_id])
+    assert e["re_sym"] <= 2.0 and e["te_sym"] <= 2.0 and e["correct"], e
