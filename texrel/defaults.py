@@ -262,7 +262,9 @@ POSE_TIE = 0.02  # refined fits this close to the best are told apart by colour
 POSE_ICP_ITERATIONS = 15  # per ICP round (10 mm on the thinned cluster, then 5 mm on all of it)
 # after the first ICP round, hypotheses (of both training samples) fitting the
 # thinned cluster within this of the best take the second, at most POSE_REFINE_MOST
-# of them (None: every hypothesis takes both rounds, the search before 2026-12-24)
+# of them (None: every hypothesis takes both rounds, the search before 2026-12-24);
+# chosen on dev tables of seed 7 (benchmarks/pose_choice.py): as many right poses
+# as every hypothesis refined, 2.6 fine rounds a cluster against 5.0
 POSE_REFINE_MARGIN = 0.05
 POSE_REFINE_MOST = 3
 POSE_MIN_FIT = 0.9  # a mesh pose fitting fewer cluster points within POSE_INLIER is unverified
