@@ -19,6 +19,7 @@ hypothesis refined, counts its right poses on the same tables.
 
 import argparse
 import json
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -128,7 +129,7 @@ def main():
                                 e = pose_errors(pose, truth.world_from_object, meshes[o], infos[o])
                                 right[f"{m}/{most}"] += bool(e["correct"])
                                 runs[f"{m}/{most}"] += len(chosen)
-        print(f"{group}: {clusters} clusters so far", flush=True)
+        print(f"{group}: {clusters} clusters so far", file=sys.stderr, flush=True)
 
     def hist(ranks):
         values, counts = np.unique(ranks, return_counts=True)
