@@ -14,30 +14,56 @@ the pose it chooses is right (ADD(-S) below 0.1 of the diameter, as
 runs. Finally ``estimate`` itself, with the default rule and with every
 hypothesis refined, counts its right poses on the same tables.
 
-    python benchmarks/pose_choice.py --data DEV --model MODEL
+Without ``--data`` and ``--model`` a small dev set is generated and trained
+on (objects 1-20, 3 samples each (one per preset, seed 3), and 2 tables of
+3-5 of them plus 2 distractors per layout, seed 7); the figures of
+docs/pose.md come from 5 tables per layout and 6 samples per object.
+
+    python benchmarks/pose_choice.py [--data DEV --model MODEL]
 """
 
 import argparse
 import json
 import sys
+import tempfile
 from pathlib import Path
 
 import numpy as np
-from common import ROOT  # noqa: F401  (one library thread, as the CLI)
+from common import ROOT
 
+from sim.generate.plan import GenerateConfig
+from sim.generate.run import generate
 from texrel.camera import invert_pose
 from texrel.dataset import BopDataset
 from texrel.defaults import POSE_INLIER, POSE_REFINE_MARGIN, POSE_REFINE_MOST, POSE_SCORE_POINTS
-from texrel.front_end import signature, table_objects
+from texrel.front_end import Settings, signature, table_objects
 from texrel.harness.pose_eval import match
 from texrel.metrics import pose_errors
 from texrel.pose import estimate
 from texrel.pose_targets import alignment_targets
 from texrel.recognize import load_model
 from texrel.registration import _chosen, _first_round, _fits, _last_round, _starts, _winner
+from texrel.training import extract_features, train
 
 MARGINS = (0.0, 0.02, 0.05, 0.1, 0.2, None)
 MOSTS = (1, 2, 3, 4, None)
+
+
+def _small_dev_set(folder: Path):
+    """Dev tables of seed 7 (2 per layout) and a model of objects 1-20 (3 samples each)."""
+    scene = str(ROOT / "scenes" / "workcell.toml")
+    objects = str(ROOT / "scenes" / "objects100.toml")
+    presets, subset = ("standard", "dark", "bright"), tuple(range(1, 21))
+    single = GenerateConfig(scene, objects, "objects", 3, presets, samples=3, subset=subset)
+    generate(single, folder / "d", log=lambda _: None)
+    for layout in ("separated", "touching", "occluding", "pile"):
+        kind = {"tables": 2, "per_table": (3, 5), "layout": layout, "distractors": 2}
+        tables = GenerateConfig(scene, objects, "tables", 7, presets, subset=subset, **kind)
+        generate(tables, folder / "dev" / layout, log=lambda _: None)
+    feats = extract_features(BopDataset(folder / "d", "train"), Settings(), keep_clouds=True)
+    return folder / "dev", train(
+        feats["X"], feats["y"], Settings(), 0, feats["clouds"], feats["poses"]
+    )
 
 
 def _datasets(path: Path) -> list[tuple[str, BopDataset]]:
@@ -62,11 +88,19 @@ def _rank(scores: np.ndarray, k: int) -> int:
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--data", type=Path, required=True, help="dev tables")
-    parser.add_argument("--model", type=Path, required=True, help="model with pose references")
+    parser.add_argument("--data", type=Path, help="dev tables")
+    parser.add_argument("--model", type=Path, help="model with pose references")
     parser.add_argument("--segmentation", default="euclidean,regions")
     args = parser.parse_args()
-    model = load_model(args.model)
+    with tempfile.TemporaryDirectory() as tmp:
+        if args.data and args.model:
+            data, model = args.data, load_model(args.model)
+        else:
+            data, model = _small_dev_set(Path(tmp))
+        print(json.dumps(_measure(data, model, args.segmentation.split(",")), indent=2))
+
+
+def _measure(path: Path, model, segmentations: list) -> dict:
     refs = model.references
     rules = [(m, k) for m in MARGINS for k in MOSTS if m is not None or k is None]
     right = {f"{m}/{k}": 0 for m, k in rules}
@@ -74,13 +108,13 @@ def main():
     ranks_cheap, ranks_turn, pool_sizes = [], [], []
     estimated = {"default": 0, "every_hypothesis": 0}
     clusters = 0
-    for group, data in _datasets(args.data):
+    for group, data in _datasets(path):
         infos = data.models_info()
         meshes = {}
         for scene_id in data.scene_ids():
             for im_id in data.image_ids(scene_id):
                 sample = data.read(scene_id, im_id)
-                for seg in args.segmentation.split(","):
+                for seg in segmentations:
                     searches = {
                         "every_hypothesis": (None, None),
                         "default": (POSE_REFINE_MARGIN, POSE_REFINE_MOST),
@@ -146,7 +180,7 @@ def main():
         "estimate_right": estimated,
         "default_rule": [POSE_REFINE_MARGIN, POSE_REFINE_MOST],
     }
-    print(json.dumps(out, indent=2))
+    return out
 
 
 if __name__ == "__main__":
