@@ -189,19 +189,19 @@ def gather_columns(field, src, fill):
 
 
 @njit(parallel=True, cache=True, fastmath=True)
-def _window_range(depth, ok, fb, half):
-    """(H, W) float64 smallest and largest disparity ``fb / depth`` of the
-    detected pixels (``ok``) in the window of half side ``half`` around each
-    pixel (clipped to the image; +inf and -inf where it holds none), in two
+def _window_range(disparity, ok, half):
+    """(H, W) float64 smallest and largest ``disparity`` of the detected
+    pixels (``ok``) in the window of half side ``half`` around each pixel
+    (clipped to the image; +inf and -inf where it holds none), in two
     separable passes."""
-    h, w = depth.shape
+    h, w = disparity.shape
     row_lo, row_hi = np.empty((h, w)), np.empty((h, w))
     for i in prange(h):
         for j in range(w):
             a, b = np.inf, -np.inf
             for t in range(max(j - half, 0), min(j + half, w - 1) + 1):
                 if ok[i, t]:
-                    dk = fb / depth[i, t]
+                    dk = disparity[i, t]
                     a, b = min(a, dk), max(b, dk)
             row_lo[i, j], row_hi[i, j] = a, b
     lo, hi = np.empty((h, w)), np.empty((h, w))
@@ -277,7 +277,16 @@ def structured_light(
     h, w = depth.shape
     out = np.full((h, w), np.nan, np.float32)
     root12 = np.sqrt(12.0)
-    lo, hi = _window_range(depth, ok, fb, half)
+    # each detected dot's disparity, weight and weighted disparity (0
+    # elsewhere: the window sums below add them without a test per dot)
+    disparity, wt, wd = np.zeros((h, w)), np.zeros((h, w)), np.zeros((h, w))
+    for i in prange(h):
+        for j in range(w):
+            if ok[i, j]:
+                disparity[i, j] = fb / depth[i, j]
+                wt[i, j] = weight[i, j]
+                wd[i, j] = weight[i, j] * fb / depth[i, j]
+    lo, hi = _window_range(disparity, ok, half)
     for i in prange(h):
         for j in range(w):
             t0 = min(theta[i, j], grazing)
@@ -294,9 +303,8 @@ def structured_light(
             sw, sd = 0.0, 0.0
             for a in range(max(r - half, 0), min(r + half, h - 1) + 1):
                 for b in range(max(c - half, 0), min(c + half, w - 1) + 1):
-                    if ok[a, b]:
-                        sw += weight[a, b]
-                        sd += weight[a, b] * fb / depth[a, b]
+                    sw += wt[a, b]
+                    sd += wd[a, b]
             d = sd / sw
             # the two groups' means lie within the window's disparity range:
             # only a wider range can split them by more than ``edge``
@@ -305,7 +313,7 @@ def structured_light(
                 for a in range(max(r - half, 0), min(r + half, h - 1) + 1):
                     for b in range(max(c - half, 0), min(c + half, w - 1) + 1):
                         if ok[a, b]:
-                            dk = fb / depth[a, b]
+                            dk = disparity[a, b]
                             if dk < d:
                                 wl += weight[a, b]
                                 dl += weight[a, b] * dk

@@ -638,7 +638,7 @@ def test_window_disparity_range_is_the_brute_force_one():
     ok[:12, :12] = False  # windows with nothing detected
     fb, half = 580.0 * 0.075, 4
     disparity = fb / depth.astype(np.float64)
-    lo, hi = _window_range(depth, ok, fb, half)
+    lo, hi = _window_range(disparity, ok, half)
     pad = lambda a, v: np.pad(a, half, constant_values=v)  # noqa: E731
     want_lo = sliding_window_view(pad(np.where(ok, disparity, np.inf), np.inf), (9, 9)).min((2, 3))
     want_hi = sliding_window_view(pad(np.where(ok, disparity, -np.inf), -np.inf), (9, 9)).max(
