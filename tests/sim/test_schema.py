@@ -35,92 +35,90 @@ def message(tmp_path, load, text: str, old: str, new: str) -> str:
     return str(info.value)[len(prefix) :]
 
 
-@pytest.mark.parametrize(
-    "old, new, expected",
-    [
-        ("fx = 580.0", "fx = 0.0", "heads[0].kinect.fx: must be > 0, got 0.0"),
-        ("fx = 580.0", "fx = inf", "heads[0].kinect.fx: must be finite, got inf"),
-        ("width = 640", "width = 640.0", "heads[0].kinect.width: must be an integer, got 640.0"),
-        (
-            "z_range = [0.5, 4.0]",
-            "z_range = [0.5, true]",
-            "heads[0].kinect.z_range[1]: must be a number, got True",
-        ),
-        (
-            "z_range = [0.5, 4.0]",
-            "z_range = [0.5, 4.0, 5.0]",
-            "heads[0].kinect.z_range: must be a list of 2 numbers, got [0.5, 4.0, 5.0]",
-        ),
-        (
-            "vibration = true",
-            "vibration = true\nvibrate = false",
-            "heads[0].kinect.vibrate: unknown key (value False)",
-        ),
-        (
-            'kind = "box"',
-            'kind = "sphere"',
-            "fixtures[3].kind: must be one of ['box', 'cylinder'], got 'sphere'",
-        ),
-        ("radius = 0.075", "", "fixtures[0].radius: missing key"),
-        (
-            'kind = "area"',
-            'kind = "spot"',
-            "lighting.standard.lights[0].kind: must be one of ['point', 'area'], got 'spot'",
-        ),
-        (
-            "[lighting.dark]",
-            '[lighting."dark room"]',
-            "lighting.dark room: preset names must be identifiers",
-        ),
-        ("seed = 7", "seed = -1", "sensors.seed: must be >= 0, got -1"),
-        (
-            "scale_mm = 60.0, seed = 2",
-            "scale_mm = 60.0, seed = 2, depth = 1",
-            "table.wear.depth: unknown key (value 1)",
-        ),
-        (
-            "interference_corrupt = 0.01",
-            "interference_corrupt = 0.96",
-            "sensors.interference_corrupt: loss and corrupt probabilities exceed 1 together",
-        ),
-    ],
-)
-def test_a_bad_cell_value_gives_one_exact_line(tmp_path, old, new, expected):
-    assert message(tmp_path, load_cell, CELL, old, new) == expected
+CELL_CASES = [
+    ("fx = 580.0", "fx = 0.0", "heads[0].kinect.fx: must be > 0, got 0.0"),
+    ("fx = 580.0", "fx = inf", "heads[0].kinect.fx: must be finite, got inf"),
+    ("width = 640", "width = 640.0", "heads[0].kinect.width: must be an integer, got 640.0"),
+    (
+        "z_range = [0.5, 4.0]",
+        "z_range = [0.5, true]",
+        "heads[0].kinect.z_range[1]: must be a number, got True",
+    ),
+    (
+        "z_range = [0.5, 4.0]",
+        "z_range = [0.5, 4.0, 5.0]",
+        "heads[0].kinect.z_range: must be a list of 2 numbers, got [0.5, 4.0, 5.0]",
+    ),
+    (
+        "vibration = true",
+        "vibration = true\nvibrate = false",
+        "heads[0].kinect.vibrate: unknown key (value False)",
+    ),
+    (
+        'kind = "box"',
+        'kind = "sphere"',
+        "fixtures[3].kind: must be one of ['box', 'cylinder'], got 'sphere'",
+    ),
+    ("radius = 0.075", "", "fixtures[0].radius: missing key"),
+    (
+        'kind = "area"',
+        'kind = "spot"',
+        "lighting.standard.lights[0].kind: must be one of ['point', 'area'], got 'spot'",
+    ),
+    (
+        "[lighting.dark]",
+        '[lighting."dark room"]',
+        "lighting.dark room: preset names must be identifiers",
+    ),
+    ("seed = 7", "seed = -1", "sensors.seed: must be >= 0, got -1"),
+    (
+        "scale_mm = 60.0, seed = 2",
+        "scale_mm = 60.0, seed = 2, depth = 1",
+        "table.wear.depth: unknown key (value 1)",
+    ),
+    (
+        "interference_corrupt = 0.01",
+        "interference_corrupt = 0.96",
+        "sensors.interference_corrupt: loss and corrupt probabilities exceed 1 together",
+    ),
+]
+
+OBJECT_CASES = [
+    (
+        'shape = { family = "box", x = 80, y = 60, z = 40 }',
+        'shape = { family = "box", x = 80, y = 60, z = 40 }\nmesh = "box.obj"',
+        "objects[0].shape: give exactly one of 'shape' or 'mesh'",
+    ),
+    (
+        'shape = { family = "box", x = 80, y = 60, z = 40 }',
+        "",
+        "objects[0].shape: give exactly one of 'shape' or 'mesh'",
+    ),
+    ("x = 80", "x = -80", "objects[0].shape.x: must be > 0, got -80"),
+    ("x = 80", 'x = "80"', "objects[0].shape.x: must be a number, got '80'"),
+    ("z = 40 }", "z = 40, wall = 3 }", "objects[0].shape.wall: unknown key (value 3)"),
+    ('colour = "#a0b1c2"\n', "", "objects[0].colour: missing key"),
+    (
+        'colour = "#a0b1c2"\n',
+        'colour = "#a0b1c2"\nspectrum = "ColorChecker N Ohta/dark skin"\n',
+        "objects[0].colour: an object with a spectrum is plain: give no colour or texture",
+    ),
+    (
+        'colour = "#a0b1c2"\n',
+        'colour = "#a0b1c2"\nsymmetry = { kind = "discrete", transforms = [] }\n',
+        "objects[0].symmetry.transforms: a discrete symmetry needs at least one transform",
+    ),
+    ("id = 1", "id = 0", "objects[0].id: must be >= 1, got 0"),
+]
 
 
 @pytest.mark.parametrize(
-    "old, new, expected",
-    [
-        (
-            'shape = { family = "box", x = 80, y = 60, z = 40 }',
-            'shape = { family = "box", x = 80, y = 60, z = 40 }\nmesh = "box.obj"',
-            "objects[0].shape: give exactly one of 'shape' or 'mesh'",
-        ),
-        (
-            'shape = { family = "box", x = 80, y = 60, z = 40 }',
-            "",
-            "objects[0].shape: give exactly one of 'shape' or 'mesh'",
-        ),
-        ("x = 80", "x = -80", "objects[0].shape.x: must be > 0, got -80"),
-        ("x = 80", 'x = "80"', "objects[0].shape.x: must be a number, got '80'"),
-        ("z = 40 }", "z = 40, wall = 3 }", "objects[0].shape.wall: unknown key (value 3)"),
-        ('colour = "#a0b1c2"\n', "", "objects[0].colour: missing key"),
-        (
-            'colour = "#a0b1c2"\n',
-            'colour = "#a0b1c2"\nspectrum = "ColorChecker N Ohta/dark skin"\n',
-            "objects[0].colour: an object with a spectrum is plain: give no colour or texture",
-        ),
-        (
-            'colour = "#a0b1c2"\n',
-            'colour = "#a0b1c2"\nsymmetry = { kind = "discrete", transforms = [] }\n',
-            "objects[0].symmetry.transforms: a discrete symmetry needs at least one transform",
-        ),
-        ("id = 1", "id = 0", "objects[0].id: must be >= 1, got 0"),
-    ],
+    "load, text, old, new, expected",
+    [(load_cell, CELL, *case) for case in CELL_CASES]
+    + [(load_objects, BOX, *case) for case in OBJECT_CASES],
 )
-def test_a_bad_object_value_gives_one_exact_line(tmp_path, old, new, expected):
-    assert message(tmp_path, load_objects, BOX, old, new) == expected
+def test_a_bad_value_gives_one_exact_line(tmp_path, load, text, old, new, expected):
+    assert message(tmp_path, load, text, old, new) == expected
 
 
 class _Pair(FileModel):

@@ -35,39 +35,34 @@ from texrel.relations import relation_histograms
 ROOT = Path(__file__).parents[2]
 
 
-@pytest.fixture(scope="module")
-def dataset(tmp_path_factory):
-    """Three objects, six samples each (two per lighting preset)."""
-    folder = tmp_path_factory.mktemp("paper") / "d"
+def _objects_set(folder, lighting, samples, subset, sensors=None) -> BopDataset:
+    """A single-object set of the default cell and object set (seed 5)."""
     config = GenerateConfig(
         str(ROOT / "scenes" / "workcell.toml"),
         str(ROOT / "scenes" / "objects100.toml"),
         "objects",
         5,
-        ("standard", "dark", "bright"),
-        samples=6,
-        subset=(1, 4, 52),
+        lighting,
+        samples=samples,
+        subset=subset,
+        sensors=sensors,
     )
     generate(config, folder, log=lambda _: None)
     return BopDataset(folder, "train")
+
+
+@pytest.fixture(scope="module")
+def dataset(tmp_path_factory):
+    """Three objects, six samples each (two per lighting preset)."""
+    folder = tmp_path_factory.mktemp("paper") / "d"
+    return _objects_set(folder, ("standard", "dark", "bright"), 6, (1, 4, 52))
 
 
 @pytest.fixture(scope="module")
 def kinects_only(tmp_path_factory):
     """One object, one sample per preset, made with the cell's Kinects only."""
     folder = tmp_path_factory.mktemp("kinects") / "d"
-    config = GenerateConfig(
-        str(ROOT / "scenes" / "workcell.toml"),
-        str(ROOT / "scenes" / "objects100.toml"),
-        "objects",
-        5,
-        ("standard", "dark"),
-        samples=2,
-        subset=(4,),
-        sensors=("kinect1", "kinect2", "kinect3"),
-    )
-    generate(config, folder, log=lambda _: None)
-    return BopDataset(folder, "train")
+    return _objects_set(folder, ("standard", "dark"), 2, (4,), ("kinect1", "kinect2", "kinect3"))
 
 
 def fake_index():
