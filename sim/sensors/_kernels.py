@@ -133,12 +133,14 @@ def ir_mean(depth, normals, rays, albedo, specular, proj_x, cam_x, gain, shinine
             cos_p = (nx * px + ny * py + nz * pz) / rp
             if cos_p <= 0:
                 continue
-            cx, cy, cz = cam_x - x, -y, -z
-            rc = np.sqrt(cx * cx + cy * cy + cz * cz)
-            hx, hy, hz = px / rp + cx / rc, py / rp + cy / rc, pz / rp + cz / rc
-            hn = np.sqrt(hx * hx + hy * hy + hz * hz)
-            cos_h = max((nx * hx + ny * hy + nz * hz) / hn, 0.0)
-            lobe = specular[i, j] * (shininess + 8.0) / 8.0 * cos_h**shininess
+            lobe = 0.0
+            if specular[i, j] > 0:  # (the lobe's power is most of the cost)
+                cx, cy, cz = cam_x - x, -y, -z
+                rc = np.sqrt(cx * cx + cy * cy + cz * cz)
+                hx, hy, hz = px / rp + cx / rc, py / rp + cy / rc, pz / rp + cz / rc
+                hn = np.sqrt(hx * hx + hy * hy + hz * hz)
+                cos_h = max((nx * hx + ny * hy + nz * hz) / hn, 0.0)
+                lobe = specular[i, j] * (shininess + 8.0) / 8.0 * cos_h**shininess
             r_mm = rp * 1000.0
             out[i, j] = gain * cos_p / (r_mm * r_mm) * (albedo[i, j] + lobe)
     return out
@@ -189,29 +191,33 @@ def gather_columns(field, src, fill):
 
 
 @njit(parallel=True, cache=True, fastmath=True)
-def _window_range(disparity, ok, half):
-    """(H, W) float64 smallest and largest ``disparity`` of the detected
-    pixels (``ok``) in the window of half side ``half`` around each pixel
-    (clipped to the image; +inf and -inf where it holds none), in two
-    separable passes."""
+def _window_stats(disparity, ok, weight, weighted, half):
+    """Over the window of half side ``half`` around each pixel (clipped to
+    the image), in two separable passes: the smallest and largest
+    ``disparity`` of the detected pixels (``ok``; +inf and -inf where the
+    window holds none) and the sums of ``weight`` and of ``weighted``;
+    four (H, W) float64."""
     h, w = disparity.shape
-    row_lo, row_hi = np.empty((h, w)), np.empty((h, w))
+    row = np.empty((4, h, w))
     for i in prange(h):
         for j in range(w):
-            a, b = np.inf, -np.inf
+            lo, hi, sw, sd = np.inf, -np.inf, 0.0, 0.0
             for t in range(max(j - half, 0), min(j + half, w - 1) + 1):
                 if ok[i, t]:
-                    dk = disparity[i, t]
-                    a, b = min(a, dk), max(b, dk)
-            row_lo[i, j], row_hi[i, j] = a, b
-    lo, hi = np.empty((h, w)), np.empty((h, w))
+                    lo, hi = min(lo, disparity[i, t]), max(hi, disparity[i, t])
+                sw += weight[i, t]
+                sd += weighted[i, t]
+            row[0, i, j], row[1, i, j], row[2, i, j], row[3, i, j] = lo, hi, sw, sd
+    out = np.empty((4, h, w))
     for i in prange(h):
         for j in range(w):
-            a, b = np.inf, -np.inf
+            lo, hi, sw, sd = np.inf, -np.inf, 0.0, 0.0
             for t in range(max(i - half, 0), min(i + half, h - 1) + 1):
-                a, b = min(a, row_lo[t, j]), max(b, row_hi[t, j])
-            lo[i, j], hi[i, j] = a, b
-    return lo, hi
+                lo, hi = min(lo, row[0, t, j]), max(hi, row[1, t, j])
+                sw += row[2, t, j]
+                sd += row[3, t, j]
+            out[0, i, j], out[1, i, j], out[2, i, j], out[3, i, j] = lo, hi, sw, sd
+    return out[0], out[1], out[2], out[3]
 
 
 @njit(parallel=True, cache=True, fastmath=True)
@@ -286,7 +292,7 @@ def structured_light(
                 disparity[i, j] = fb / depth[i, j]
                 wt[i, j] = weight[i, j]
                 wd[i, j] = weight[i, j] * fb / depth[i, j]
-    lo, hi = _window_range(disparity, ok, half)
+    lo, hi, sum_wt, sum_wd = _window_stats(disparity, ok, wt, wd, half)
     for i in prange(h):
         for j in range(w):
             t0 = min(theta[i, j], grazing)
@@ -300,12 +306,7 @@ def structured_light(
             r, c = min(max(i + oi, 0), h - 1), min(max(j + oj, 0), w - 1)
             if not ok[r, c]:
                 continue
-            sw, sd = 0.0, 0.0
-            for a in range(max(r - half, 0), min(r + half, h - 1) + 1):
-                for b in range(max(c - half, 0), min(c + half, w - 1) + 1):
-                    sw += wt[a, b]
-                    sd += wd[a, b]
-            d = sd / sw
+            d = sum_wd[r, c] / sum_wt[r, c]
             # the two groups' means lie within the window's disparity range:
             # only a wider range can split them by more than ``edge``
             if half > 0 and hi[r, c] - lo[r, c] > edge - 1e-6:
@@ -413,7 +414,7 @@ def pattern_ratio(rays, depth, normals, world_from_camera, reach, centres, own):
                     continue
                 tx, ty, tz = centres[q, 0] - px, centres[q, 1] - py, centres[q, 2] - pz
                 r2 = tx * tx + ty * ty + tz * tz
-                bright = max(tx * wx + ty * wy + tz * wz, 0.0) / r2**1.5
+                bright = max(tx * wx + ty * wy + tz * wz, 0.0) / (r2 * np.sqrt(r2))
                 total += bright
                 if q == own:
                     mine = bright

@@ -624,13 +624,13 @@ def test_channel_means_are_numpys_to_the_bit():
         assert np.array_equal(channel_means(rgb), rgb.reshape(-1, 3).mean(axis=0, dtype=np.float64))
 
 
-def test_window_disparity_range_is_the_brute_force_one():
-    """The correlation window's smallest and largest disparity (two separable
-    passes) equal those of every clipped window taken whole, ±inf where a
-    window holds no detected pixel."""
+def test_window_stats_are_the_brute_force_ones():
+    """The correlation window's smallest and largest disparity and its sums
+    (two separable passes) equal those of every clipped window taken whole,
+    ±inf where a window holds no detected pixel."""
     from numpy.lib.stride_tricks import sliding_window_view
 
-    from sim.sensors._kernels import _window_range
+    from sim.sensors._kernels import _window_stats
 
     rng = np.random.default_rng(5)
     depth = rng.uniform(0.5, 1.5, (40, 50)).astype(np.float32)
@@ -638,14 +638,16 @@ def test_window_disparity_range_is_the_brute_force_one():
     ok[:12, :12] = False  # windows with nothing detected
     fb, half = 580.0 * 0.075, 4
     disparity = fb / depth.astype(np.float64)
-    lo, hi = _window_range(disparity, ok, half)
+    weight = np.where(ok, rng.uniform(10, 500, ok.shape), 0.0)
+    lo, hi, sw, sd = _window_stats(disparity, ok, weight, weight * disparity, half)
     pad = lambda a, v: np.pad(a, half, constant_values=v)  # noqa: E731
-    want_lo = sliding_window_view(pad(np.where(ok, disparity, np.inf), np.inf), (9, 9)).min((2, 3))
-    want_hi = sliding_window_view(pad(np.where(ok, disparity, -np.inf), -np.inf), (9, 9)).max(
-        (2, 3)
-    )
+    windows = lambda a, v: sliding_window_view(pad(a, v), (9, 9))  # noqa: E731
+    want_lo = windows(np.where(ok, disparity, np.inf), np.inf).min((2, 3))
+    want_hi = windows(np.where(ok, disparity, -np.inf), -np.inf).max((2, 3))
     assert np.array_equal(lo, want_lo) and np.array_equal(hi, want_hi)
     assert np.isinf(lo[:8, :8]).all()
+    np.testing.assert_allclose(sw, windows(weight, 0.0).sum((2, 3)), rtol=1e-12)
+    np.testing.assert_allclose(sd, windows(weight * disparity, 0.0).sum((2, 3)), rtol=1e-12)
 
 
 def test_grey_world_gains_equalise_the_channel_means_on_green():
