@@ -32,7 +32,8 @@ def raw_signal(rgb, mixing, electrons, gain, full_well, read_noise, noise, bayer
     electrons : float, photo-electrons per unit radiance over the exposure.
     gain : float, analogue gain applied before the ADC.
     full_well, read_noise : float, electrons.
-    noise : (H, W, 3) float32 standard normal draws.
+    noise : (H, W, 1) or (H, W, 3) float32 standard normal draws: one per
+        pixel, for the channel it samples (``bayer``), or one per channel.
     bayer : bool, sample one channel per pixel (RGGB) instead of all three.
     top : int, the ADC's largest code.
 
@@ -54,7 +55,7 @@ def raw_signal(rgb, mixing, electrons, gain, full_well, read_noise, noise, bayer
                 v = mixing[c, 0] * rgb[i, j, 0] + mixing[c, 1] * rgb[i, j, 1]
                 v += mixing[c, 2] * rgb[i, j, 2]
                 e = min(max(v * electrons, 0.0), full_well)
-                e += np.sqrt(e + read_noise * read_noise) * noise[i, j, c]
+                e += np.sqrt(e + read_noise * read_noise) * noise[i, j, c % noise.shape[2]]
                 s = min(max(gain * e / full_well, 0.0), 1.0)
                 out[i, j, c] = np.uint16(s * top + 0.5)
     return out
@@ -191,33 +192,36 @@ def gather_columns(field, src, fill):
 
 
 @njit(parallel=True, cache=True, fastmath=True)
-def _window_stats(disparity, ok, weight, weighted, half):
-    """Over the window of half side ``half`` around each pixel (clipped to
-    the image), in two separable passes: the smallest and largest
-    ``disparity`` of the detected pixels (``ok``; +inf and -inf where the
-    window holds none) and the sums of ``weight`` and of ``weighted``;
-    four (H, W) float64."""
-    h, w = disparity.shape
-    row = np.empty((4, h, w))
+def row_stats(depth, ok, weight, fb, half):
+    """(H, W, 4) float64: over the ``2 half + 1`` pixels of each pixel's row
+    around it (clipped to the image), the smallest and largest disparity
+    ``fb / depth`` of the detected pixels (``ok``; +inf and -inf where there
+    are none), the sum of their ``weight`` and of their weighted disparity."""
+    h, w = depth.shape
+    row = np.empty((h, w, 4))
     for i in prange(h):
         for j in range(w):
             lo, hi, sw, sd = np.inf, -np.inf, 0.0, 0.0
             for t in range(max(j - half, 0), min(j + half, w - 1) + 1):
                 if ok[i, t]:
-                    lo, hi = min(lo, disparity[i, t]), max(hi, disparity[i, t])
-                sw += weight[i, t]
-                sd += weighted[i, t]
-            row[0, i, j], row[1, i, j], row[2, i, j], row[3, i, j] = lo, hi, sw, sd
-    out = np.empty((4, h, w))
-    for i in prange(h):
-        for j in range(w):
-            lo, hi, sw, sd = np.inf, -np.inf, 0.0, 0.0
-            for t in range(max(i - half, 0), min(i + half, h - 1) + 1):
-                lo, hi = min(lo, row[0, t, j]), max(hi, row[1, t, j])
-                sw += row[2, t, j]
-                sd += row[3, t, j]
-            out[0, i, j], out[1, i, j], out[2, i, j], out[3, i, j] = lo, hi, sw, sd
-    return out[0], out[1], out[2], out[3]
+                    d = fb / depth[i, t]
+                    lo, hi = min(lo, d), max(hi, d)
+                    sw += weight[i, t]
+                    sd += weight[i, t] * fb / depth[i, t]
+            row[i, j, 0], row[i, j, 1], row[i, j, 2], row[i, j, 3] = lo, hi, sw, sd
+    return row
+
+
+@njit(cache=True, fastmath=True, inline="always")
+def window_stats(row, r, c, half):
+    """The statistics of :func:`row_stats` over the whole window of half side
+    ``half`` around pixel (r, c) (clipped to the image): four float64."""
+    lo, hi, sw, sd = np.inf, -np.inf, 0.0, 0.0
+    for t in range(max(r - half, 0), min(r + half, len(row) - 1) + 1):
+        lo, hi = min(lo, row[t, c, 0]), max(hi, row[t, c, 1])
+        sw += row[t, c, 2]
+        sd += row[t, c, 3]
+    return lo, hi, sw, sd
 
 
 @njit(parallel=True, cache=True, fastmath=True)
@@ -283,16 +287,7 @@ def structured_light(
     h, w = depth.shape
     out = np.full((h, w), np.nan, np.float32)
     root12 = np.sqrt(12.0)
-    # each detected dot's disparity, weight and weighted disparity (0
-    # elsewhere: the window sums below add them without a test per dot)
-    disparity, wt, wd = np.zeros((h, w)), np.zeros((h, w)), np.zeros((h, w))
-    for i in prange(h):
-        for j in range(w):
-            if ok[i, j]:
-                disparity[i, j] = fb / depth[i, j]
-                wt[i, j] = weight[i, j]
-                wd[i, j] = weight[i, j] * fb / depth[i, j]
-    lo, hi, sum_wt, sum_wd = _window_stats(disparity, ok, wt, wd, half)
+    row = row_stats(depth, ok, weight, fb, half)
     for i in prange(h):
         for j in range(w):
             t0 = min(theta[i, j], grazing)
@@ -306,15 +301,16 @@ def structured_light(
             r, c = min(max(i + oi, 0), h - 1), min(max(j + oj, 0), w - 1)
             if not ok[r, c]:
                 continue
-            d = sum_wd[r, c] / sum_wt[r, c]
+            lo, hi, sw, sd = window_stats(row, r, c, half)
+            d = sd / sw
             # the two groups' means lie within the window's disparity range:
             # only a wider range can split them by more than ``edge``
-            if half > 0 and hi[r, c] - lo[r, c] > edge - 1e-6:
+            if half > 0 and hi - lo > edge - 1e-6:
                 wl, dl, wh, dh = 0.0, 0.0, 0.0, 0.0
                 for a in range(max(r - half, 0), min(r + half, h - 1) + 1):
                     for b in range(max(c - half, 0), min(c + half, w - 1) + 1):
                         if ok[a, b]:
-                            dk = disparity[a, b]
+                            dk = fb / depth[a, b]
                             if dk < d:
                                 wl += weight[a, b]
                                 dl += weight[a, b] * dk

@@ -462,16 +462,18 @@ def test_vibration_blurs_the_colour_image(cell):
     assert sharpness(blurred) < 0.97 * sharpness(sharp)
 
 
-def _green_sites(img: np.ndarray) -> np.ndarray:
-    """(H, W) bool: where an RGGB mosaic samples green."""
+def _sites(img: np.ndarray, channel: int = 1) -> np.ndarray:
+    """(H, W) bool: where an RGGB mosaic samples ``channel`` (0 red, 1 green, 2 blue)."""
     v, u = np.mgrid[0 : img.shape[0], 0 : img.shape[1]]
-    return (v + u) % 2 == 1
+    return (v % 2) + (u % 2) == channel
 
 
-def test_image_noise_follows_shot_noise_from_the_photon_count(cell):
+@pytest.mark.parametrize("channel", [0, 1, 2])
+def test_image_noise_follows_shot_noise_from_the_photon_count(cell, channel):
     # Poisson photon counts: var(e) = e, so after analogue gain g and white
     # balance w the linear signal m has var = (w g / full_well) m + const
-    # (the RGB colour model: no colour matrix mixes the channels' noise)
+    # (the RGB colour model: no colour matrix mixes the channels' noise);
+    # each site of the mosaic draws the noise of the channel it samples
     cell = cell.with_colour(model="rgb")
     response = camera_response(cell, "kinect1")
     sensors = dataclasses.replace(cell.sensors, optical_blur=0.0)
@@ -479,17 +481,17 @@ def test_image_noise_follows_shot_noise_from_the_photon_count(cell):
     rgb = np.broadcast_to(np.repeat(levels, 80)[None, :, None], (480, 640, 3)).astype(np.float32)
     img, exposure = expose(rgb, response, sensors, cell.effects, np.random.default_rng(7))
     assert exposure.time == sensors.max_exposure and exposure.gain > 2
-    green = _green_sites(img)
+    sites = _sites(img, channel)
     means, variances = [], []
     for k in range(8):
         cols = slice(80 * k + 8, 80 * (k + 1) - 8)
-        code = img[:, cols, 1][green[:, cols]].astype(np.float64)
+        code = img[:, cols, channel][sites[:, cols]].astype(np.float64)
         lin = srgb_to_linear(code / 255.0)
         step = np.gradient(srgb_to_linear(np.arange(256) / 255.0))[int(np.rint(code.mean()))]
         means.append(lin.mean())
         variances.append(lin.var() - step**2 / 12)  # less 8-bit rounding
     slope = np.polyfit(means, variances, 1)[0]
-    model = response.white_balance(np.ones(3))[1] * exposure.gain / sensors.full_well
+    model = response.white_balance(np.ones(3))[channel] * exposure.gain / sensors.full_well
     assert slope == pytest.approx(model, rel=0.15)
 
 
@@ -497,7 +499,7 @@ def _patch_snr(cell, img, cam, index) -> float:
     uv, _ = cam.project(cell.checker.geometry().centres[index : index + 1])
     u, v = np.rint(uv[0]).astype(int)
     window = (slice(v - 5, v + 6), slice(u - 5, u + 6))
-    lin = srgb_to_linear(img[window][..., 1][_green_sites(img)[window]] / 255.0)
+    lin = srgb_to_linear(img[window][..., 1][_sites(img)[window]] / 255.0)
     return float(lin.mean() / lin.std())
 
 
@@ -626,28 +628,31 @@ def test_channel_means_are_numpys_to_the_bit():
 
 def test_window_stats_are_the_brute_force_ones():
     """The correlation window's smallest and largest disparity and its sums
-    (two separable passes) equal those of every clipped window taken whole,
-    ±inf where a window holds no detected pixel."""
+    (a pass along the rows, then the window's rows) equal those of every
+    clipped window taken whole, ±inf where a window holds no detected pixel."""
     from numpy.lib.stride_tricks import sliding_window_view
 
-    from sim.sensors._kernels import _window_stats
+    from sim.sensors._kernels import row_stats, window_stats
 
     rng = np.random.default_rng(5)
     depth = rng.uniform(0.5, 1.5, (40, 50)).astype(np.float32)
     ok = rng.random((40, 50)) < 0.3
     ok[:12, :12] = False  # windows with nothing detected
     fb, half = 580.0 * 0.075, 4
+    weight = rng.uniform(10, 500, ok.shape).astype(np.float32)
+    row = row_stats(depth, ok, weight, fb, half)
+    got = np.array([[window_stats(row, r, c, half) for c in range(50)] for r in range(40)])
     disparity = fb / depth.astype(np.float64)
-    weight = np.where(ok, rng.uniform(10, 500, ok.shape), 0.0)
-    lo, hi, sw, sd = _window_stats(disparity, ok, weight, weight * disparity, half)
     pad = lambda a, v: np.pad(a, half, constant_values=v)  # noqa: E731
     windows = lambda a, v: sliding_window_view(pad(a, v), (9, 9))  # noqa: E731
-    want_lo = windows(np.where(ok, disparity, np.inf), np.inf).min((2, 3))
-    want_hi = windows(np.where(ok, disparity, -np.inf), -np.inf).max((2, 3))
-    assert np.array_equal(lo, want_lo) and np.array_equal(hi, want_hi)
-    assert np.isinf(lo[:8, :8]).all()
-    np.testing.assert_allclose(sw, windows(weight, 0.0).sum((2, 3)), rtol=1e-12)
-    np.testing.assert_allclose(sd, windows(weight * disparity, 0.0).sum((2, 3)), rtol=1e-12)
+    lo = windows(np.where(ok, disparity, np.inf), np.inf).min((2, 3))
+    hi = windows(np.where(ok, disparity, -np.inf), -np.inf).max((2, 3))
+    np.testing.assert_allclose(got[..., 0], lo, rtol=1e-12)  # (inf where lo is)
+    np.testing.assert_allclose(got[..., 1], hi, rtol=1e-12)
+    assert np.isinf(got[:8, :8, :2]).all()
+    wt = np.where(ok, weight.astype(np.float64), 0.0)
+    np.testing.assert_allclose(got[..., 2], windows(wt, 0.0).sum((2, 3)), rtol=1e-12)
+    np.testing.assert_allclose(got[..., 3], windows(wt * disparity, 0.0).sum((2, 3)), rtol=1e-12)
 
 
 def test_grey_world_gains_equalise_the_channel_means_on_green():
