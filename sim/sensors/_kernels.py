@@ -32,8 +32,7 @@ def raw_signal(rgb, mixing, electrons, gain, full_well, read_noise, noise, bayer
     electrons : float, photo-electrons per unit radiance over the exposure.
     gain : float, analogue gain applied before the ADC.
     full_well, read_noise : float, electrons.
-    noise : (H, W, 1) or (H, W, 3) float32 standard normal draws: one per
-        pixel, for the channel it samples (``bayer``), or one per channel.
+    noise : (H, W, 3) float32 standard normal draws.
     bayer : bool, sample one channel per pixel (RGGB) instead of all three.
     top : int, the ADC's largest code.
 
@@ -55,7 +54,7 @@ def raw_signal(rgb, mixing, electrons, gain, full_well, read_noise, noise, bayer
                 v = mixing[c, 0] * rgb[i, j, 0] + mixing[c, 1] * rgb[i, j, 1]
                 v += mixing[c, 2] * rgb[i, j, 2]
                 e = min(max(v * electrons, 0.0), full_well)
-                e += np.sqrt(e + read_noise * read_noise) * noise[i, j, c % noise.shape[2]]
+                e += np.sqrt(e + read_noise * read_noise) * noise[i, j, c]
                 s = min(max(gain * e / full_well, 0.0), 1.0)
                 out[i, j, c] = np.uint16(s * top + 0.5)
     return out

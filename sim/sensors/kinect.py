@@ -233,9 +233,8 @@ def kinect_depth(
         intensity = kern.gather_columns(intensity, src, np.float32(0))
         valid = kern.gather_columns(valid, src, False)
         ratio = kern.gather_columns(ratio, src, np.float32(0))
-    speckle = rng.standard_gamma(IR_SPECKLE[0], (h, w), np.float32) * np.float32(IR_SPECKLE[1])
-    detector = rng.standard_normal((h, w), np.float32) * np.float32(IR_NOISE[1])
-    seen = intensity * speckle + (detector + np.float32(IR_NOISE[0]))
+    speckle = rng.gamma(IR_SPECKLE[0], IR_SPECKLE[1], (h, w)).astype(np.float32)
+    seen = intensity * speckle + rng.normal(IR_NOISE[0], IR_NOISE[1], (h, w)).astype(np.float32)
     seen = cv2.blur(seen, (IR_DOT, IR_DOT), borderType=cv2.BORDER_REFLECT)  # a dot's image
     if effects.ir_dropout:
         valid &= (seen > IR_DETECTION) & (seen < IR_SATURATION)

@@ -194,8 +194,7 @@ def expose(
     gains = response.white_balance(mean)
     # metered on the processed image, as a camera's statistics are (after white balance)
     exp = auto_exposure(float(LUMA @ matrix @ (gains * mean)), sensors, effects.exposure_limit)
-    # a mosaic samples one channel per pixel: one draw for it
-    noise = rng.standard_normal((h, w, 1 if effects.bayer else 3), dtype=np.float32)
+    noise = rng.standard_normal((h, w, 3), dtype=np.float32)
     raw = raw_signal(
         rgb,
         mixing,

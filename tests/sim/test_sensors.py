@@ -473,7 +473,7 @@ def test_image_noise_follows_shot_noise_from_the_photon_count(cell, channel):
     # Poisson photon counts: var(e) = e, so after analogue gain g and white
     # balance w the linear signal m has var = (w g / full_well) m + const
     # (the RGB colour model: no colour matrix mixes the channels' noise);
-    # each site of the mosaic draws the noise of the channel it samples
+    # at the sites of every channel of the mosaic
     cell = cell.with_colour(model="rgb")
     response = camera_response(cell, "kinect1")
     sensors = dataclasses.replace(cell.sensors, optical_blur=0.0)
