@@ -34,6 +34,7 @@ from common import ROOT
 from sim.generate.plan import GenerateConfig
 from sim.generate.run import generate
 from texrel.camera import invert_pose
+from texrel.clouds import to_open3d
 from texrel.dataset import BopDataset
 from texrel.defaults import POSE_INLIER, POSE_REFINE_MARGIN, POSE_REFINE_MOST, POSE_SCORE_POINTS
 from texrel.front_end import Settings, signature, table_objects
@@ -144,11 +145,12 @@ def _measure(path: Path, model, segmentations: list) -> dict:
                             x = signature(obj.texlets, model.settings)
                             cands = alignment_targets(refs, o, x, "training")
                             targets = [(t, r, k == 0) for k, (_, t, r) in enumerate(cands)]
-                            pool, prepared = _starts(obj.cloud, targets, 0)
-                            moved, cheap = _first_round(obj.cloud, pool, prepared)
+                            source = to_open3d(obj.cloud)
+                            pool, prepared = _starts(obj.cloud, source, targets, 0)
+                            moved, cheap = _first_round(source, pool, prepared)
                             turn = _turn_scores(obj.cloud, targets, pool, prepared)
                             refined = [
-                                (m, _last_round(obj.cloud, targets[m][0], *prepared[m], T))
+                                (m, _last_round(obj.cloud, source, targets[m][0], *prepared[m], T))
                                 for (m, _), T in zip(pool, moved, strict=True)
                             ]
                             full = _winner(refined)

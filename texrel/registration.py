@@ -175,10 +175,11 @@ def _colour_match(scene: Texlets, model: Texlets, index: np.ndarray, near: np.nd
     return float((a * b).sum() / np.sqrt((a * a).sum() * (b * b).sum() + 1e-12))
 
 
-def _starts(scene: Texlets, targets: list, seed: int) -> tuple[list, list]:
+def _starts(scene: Texlets, source, targets: list, seed: int) -> tuple[list, list]:
     """Each model's best few distinct resting turns (and RANSAC's hypothesis
     where it is asked for and no turn fits): the pool of (model index,
-    object_from_world) starting poses, and each model's (Open3D cloud, tree)."""
+    object_from_world) starting poses, and each model's (Open3D cloud, tree);
+    ``source`` is the cluster as an Open3D cloud."""
     rng = np.random.default_rng(seed)
     probe = scene.pts[rng.choice(len(scene), min(POSE_SCORE_POINTS, len(scene)), replace=False)]
     pool, prepared = [], []
@@ -188,7 +189,7 @@ def _starts(scene: Texlets, targets: list, seed: int) -> tuple[list, list]:
         hypotheses = _turns(scene, model, _rests(rests, broad))
         fits = _fits(tree, probe, hypotheses)
         if broad and fits.max() < POSE_RANSAC_SKIP:
-            found = invert_pose(_ransac(to_open3d(scene), target, seed))[None]
+            found = invert_pose(_ransac(source, target, seed))[None]
             hypotheses = np.concatenate([found, hypotheses])
             fits = np.concatenate([_fits(tree, probe, found), fits])
         pool += [(m, invert_pose(hypotheses[k])) for k in _distinct(hypotheses, fits)]
@@ -212,12 +213,12 @@ def _icp(cloud, target, distance: float, T: np.ndarray) -> np.ndarray:
     )
 
 
-def _first_round(scene: Texlets, pool: list, prepared: list) -> tuple[list, np.ndarray]:
+def _first_round(source, pool: list, prepared: list) -> tuple[list, np.ndarray]:
     """Every starting pose after the coarse round (10 mm correspondences on
-    the cluster thinned to ``POSE_RANSAC_VOXEL``), and the cheap score that
-    chooses which go on: the fraction of the thinned cluster's points within
-    ``POSE_INLIER`` of the model."""
-    coarse = to_open3d(scene).voxel_down_sample(POSE_RANSAC_VOXEL)
+    the cluster ``source``, an Open3D cloud, thinned to ``POSE_RANSAC_VOXEL``),
+    and the cheap score that chooses which go on: the fraction of the thinned
+    cluster's points within ``POSE_INLIER`` of the model."""
+    coarse = source.voxel_down_sample(POSE_RANSAC_VOXEL)
     pts = np.asarray(coarse.points)
     moved, cheap = [], []
     for m, T in pool:
@@ -240,10 +241,11 @@ def _chosen(cheap: np.ndarray, margin: float | None, most: int | None) -> list[i
     return kept[:most] if most is not None else kept
 
 
-def _last_round(scene: Texlets, model: Texlets, target, tree, T: np.ndarray) -> tuple:
-    """The fine round (``POSE_INLIER`` correspondences on every cluster
-    point): (fit, colour correlation, world_from_object)."""
-    T = _icp(to_open3d(scene), target, POSE_INLIER, T)
+def _last_round(scene: Texlets, source, model: Texlets, target, tree, T: np.ndarray) -> tuple:
+    """The fine round (``POSE_INLIER`` correspondences on every point of the
+    cluster, ``source`` its Open3D cloud): (fit, colour correlation,
+    world_from_object)."""
+    T = _icp(source, target, POSE_INLIER, T)
     world_from_object = invert_pose(T)
     local = (scene.pts - world_from_object[:3, 3]) @ world_from_object[:3, :3]
     dist, index = tree.query(local, distance_upper_bound=POSE_INLIER)
@@ -307,13 +309,14 @@ def align_all(
     seconds per stage (``hypotheses``, ``icp``).
     """
     t0 = time.perf_counter()
-    pool, prepared = _starts(scene, targets, seed)
+    source = to_open3d(scene)
+    pool, prepared = _starts(scene, source, targets, seed)
     t1 = time.perf_counter()
-    moved, cheap = _first_round(scene, pool, prepared)
+    moved, cheap = _first_round(source, pool, prepared)
     refined = []
     for k in _chosen(cheap, margin, most):
         m = pool[k][0]
-        refined.append((m, _last_round(scene, targets[m][0], *prepared[m], moved[k])))
+        refined.append((m, _last_round(scene, source, targets[m][0], *prepared[m], moved[k])))
     m, (fit, _, world_from_object) = _winner(refined)
     posed = targets[m][0].pts @ world_from_object[:3, :3].T + world_from_object[:3, 3]
     dist, _ = cKDTree(scene.pts).query(posed, distance_upper_bound=POSE_INLIER)

@@ -15,7 +15,7 @@ from sim.sensor_specs import EFFECTS
 from texrel.bop import read_json, read_model_ply
 from texrel.camera import transform_points
 from texrel.classifier import TexletForest
-from texrel.clouds import References
+from texrel.clouds import References, to_open3d
 from texrel.defaults import (
     POSE_INLIER,
     POSE_REFINE_MARGIN,
@@ -355,10 +355,11 @@ def test_the_hypotheses_refined_include_the_full_searchs_choice(world, obj_id):
     other = Texlets(model.pts[partial], model.normals[partial], model.rgb[partial])
     rests = np.eye(3)[None]
     targets = [(model, rests, True), (other, rests, False)]
-    pool, prepared = _starts(scene, targets, 0)
-    moved, cheap = _first_round(scene, pool, prepared)
+    source = to_open3d(scene)
+    pool, prepared = _starts(scene, source, targets, 0)
+    moved, cheap = _first_round(source, pool, prepared)
     refined = [
-        (m, _last_round(scene, targets[m][0], *prepared[m], T))
+        (m, _last_round(scene, source, targets[m][0], *prepared[m], T))
         for (m, _), T in zip(pool, moved, strict=True)
     ]
     full = _winner(refined)
