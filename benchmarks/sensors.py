@@ -7,21 +7,26 @@ response of all nine. It is timed with every effect of the cell on
 (calibration error, structured light, IR dropout, exposure limit, Bayer,
 lens) and with every effect off, in the same process, on the same scene,
 and with every effect on for the three Kinects alone (``--sensors
-kinect1,kinect2,kinect3``: the other units' projectors still shine).
+kinect1,kinect2,kinect3``: the other units' projectors still shine). A
+capture is :func:`sim.cell.photograph`: the cameras rendered and sensed at
+once on the process's task threads (``task_threads``, one library thread
+each); ``render_s`` and ``sense_s`` are the two stages apart.
 Targets: a Kinect-only capture within 0.5 s, a full one within 1.0 s
 (every effect on), all on at most 1.3x all off.
 """
 
 import dataclasses
 import json
+from functools import partial
 
 from common import default_scene, median_time
 
 from sim.calibration import units
-from sim.cell import sense
+from sim.cell import photograph, sense
 from sim.render import create_renderer
 from sim.sensor_names import kept_cameras
 from sim.sensor_specs import EFFECTS
+from texrel.workers import run_chains, task_threads
 
 
 def _capture_time(scene, renderer, sensors=None) -> dict:
@@ -29,7 +34,8 @@ def _capture_time(scene, renderer, sensors=None) -> dict:
     keep = kept_cameras(scene.cell, sensors)
 
     def render():
-        return {n: renderer.render(scene, built[n].true) for n in keep}
+        jobs = [[partial(renderer.render, scene, built[n].true)] for n in keep]
+        return dict(zip(keep, run_chains(jobs), strict=True))
 
     renders = render()
     renderer.prepare(scene)
@@ -37,7 +43,7 @@ def _capture_time(scene, renderer, sensors=None) -> dict:
     return {
         "render_s": median_time(render),
         "sense_s": median_time(lambda: sense(scene, renders, renderer, 1, built, sensors)),
-        "capture_s": median_time(lambda: sense(scene, render(), renderer, 2, built, sensors)),
+        "capture_s": median_time(lambda: photograph(scene, renderer, 2, built, sensors)),
     }
 
 
@@ -53,6 +59,7 @@ def main():
         json.dumps(
             {
                 "cameras": len(on.cell.cameras()),
+                "task_threads": task_threads(),
                 "effects": list(EFFECTS),
                 "all_off": {k: round(v, 4) for k, v in t_off.items()},
                 "all_on": {k: round(v, 4) for k, v in t_on.items()},

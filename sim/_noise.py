@@ -26,7 +26,7 @@ def _value(u, v, lattice):
     return (a * (1 - fu) + b * fu) * (1 - fv) + (c * (1 - fu) + d * fu) * fv
 
 
-@njit(parallel=True, cache=True)
+@njit(parallel=True, nogil=True, cache=True)
 def value_noise(uv: np.ndarray, lattice: np.ndarray) -> np.ndarray:
     """(n,) float64 bilinear value noise with a smoothstep fade.
 
@@ -42,7 +42,7 @@ def value_noise(uv: np.ndarray, lattice: np.ndarray) -> np.ndarray:
     return out
 
 
-@njit(parallel=True, cache=True)
+@njit(parallel=True, nogil=True, cache=True)
 def grid_octaves(xy, c, s, along, across, shift_u, shift_v, lattice):
     """(n,) float64 two octaves of value noise (0.65 and 0.35, the second at
     twice the frequency, offset by 17) on a turned, shifted and scaled grid.

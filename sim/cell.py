@@ -20,7 +20,7 @@ from __future__ import annotations
 import dataclasses
 import warnings
 from dataclasses import dataclass
-from functools import lru_cache
+from functools import lru_cache, partial
 
 import numpy as np
 
@@ -40,6 +40,7 @@ from sim.sensors.response import camera_response, expose
 from texrel.camera import Camera, transform_points
 from texrel.capture import VIEW_KINDS, Capture, GroundTruth, ObjectPose, View
 from texrel.errors import TexrelError
+from texrel.workers import run_chains
 from texrel.workspace import Workspace, compute_workspace
 
 __all__ = [
@@ -277,10 +278,23 @@ def sense(
         frame its poses are scored in) and each camera's instance map, as
         delivered (through the lens).
     """
+    built = units(scene.cell) if built is None else built
+    first = {name: partial(_given, out) for name, out in renders.items()}
+    _, capture, truth = _shoot(scene, first, visibility, seed, built, sensors)
+    return capture, truth
+
+
+def _given(out: RenderOutput) -> RenderOutput:
+    return out
+
+
+def _shoot(scene, first: dict, visibility, seed: int, built, sensors):
+    """Render (``first``: camera name -> a callable giving its clean render)
+    and sense each camera of ``sensors``, each camera's steps in turn and the
+    cameras at once (:func:`texrel.workers.run_chains`); the renders by camera
+    name, the capture and the truth (see :func:`sense`)."""
     cell = scene.cell
     keep = set(kept_cameras(cell, sensors))
-    models, effects = cell.sensors, cell.effects
-    built = units(cell) if built is None else built
     cams = cell.cameras()
     rngs = dict(zip((c.name for c in cams), _rngs(seed, len(cams)), strict=True))
     projectors = {
@@ -288,68 +302,93 @@ def sense(
         for h in cell.heads
         if h.kinect.active
     }
-    centres = np.array([p.centre for p in projectors.values()]).reshape(-1, 3)
-    views, masks = [], {}
+    names, chains = [], []  # per camera sensed, in the cell's order
     for head in cell.heads:
         kin_name, left, right = (c.name for c in head.cameras())
         if kin_name in keep:
-            unit, out, rng = built[kin_name], renders[kin_name], rngs[kin_name]
-            kin = unit.true
-            reach = projector_reach(
-                kin, out.depth, out.normals, list(projectors.values()), visibility.visible_from
-            )
-            names = list(projectors)
-            own = names.index(kin_name) if kin_name in names else None
-            lit = reach[own] if own is not None else np.zeros(out.depth.shape, bool)
-            ratio = pattern_ratio(kin, out.depth, out.normals, reach, centres, own)
-            surface = out if out.ir is not None else visibility.render(scene, kin)
-            depth = kinect_depth(
-                out.depth,
-                out.normals,
-                surface.ir,
-                surface.specular,
-                kin,
-                head.kinect,
-                models,
-                effects,
-                lit,
-                ratio,
-                unit.depth,
-                rng,
-            )
-            maps = lens_maps(kin.K, unit.lens, kin.width, kin.height)
-            blur = models.vibration_blur if head.kinect.vibration else 0.0
-            rgb, exposure = expose(
-                out.rgb, camera_response(cell, kin_name), models, effects, rng, blur, maps, kin.K
-            )
-            meta = exposure.metadata() | _lens_metadata(unit)
-            views.append(View(unit.calibrated, rgb, distort(depth, maps, True), "rgbd", meta))
-            masks[kin_name] = distort(out.instances, maps, True)
+            kinect = _Kinect(scene, visibility, built[kin_name], head.kinect, projectors)
+            names.append(kin_name)
+            chains.append([first[kin_name], kinect.reach, partial(kinect.sense, rngs[kin_name])])
         sides = ((left, "stereo-left"), (right, "stereo-right")) if left in keep else ()
         for name, kind in sides:
-            unit = built[name]
-            cam = unit.true
-            maps = lens_maps(cam.K, unit.lens, cam.width, cam.height)
-            rgb, exposure = expose(
-                renders[name].rgb,
-                camera_response(cell, name),
-                models,
-                effects,
-                rngs[name],
-                0.0,
-                maps,
-                cam.K,
-            )
-            meta = exposure.metadata() | _lens_metadata(unit)
-            instances = distort(renders[name].instances, maps, True)
-            views.append(View(unit.calibrated, unit.deliver(rgb), None, kind, meta))
-            masks[name] = unit.deliver(instances, True)
+            names.append(name)
+            chains.append([first[name], partial(_colour, cell, built[name], kind, rngs[name])])
+    shot = dict(zip(names, run_chains(chains), strict=True))  # name -> (render, view, mask)
     checker = cell.checker.geometry() if cell.checker else None
-    capture = Capture(tuple(views), scene.lighting.name, checker)
+    capture = Capture(tuple(v for _, v, _ in shot.values()), scene.lighting.name, checker)
+    masks = {name: mask for name, (_, _, mask) in shot.items()}
     truth = GroundTruth(
         tuple(ObjectPose(o.spec.id, o.world_from_object) for o in scene.objects), masks
     )
-    return capture, truth
+    return {name: out for name, (out, _, _) in shot.items()}, capture, truth
+
+
+@dataclass(frozen=True)
+class _Kinect:
+    """Sensing one Kinect in two steps (:meth:`reach`, :meth:`sense`): the
+    scene, the line-of-sight renderer, its unit, its spec and the active
+    projectors by unit name."""
+
+    scene: RenderScene
+    visibility: Renderer
+    unit: Unit
+    kinect: KinectSpec
+    projectors: dict
+
+    def reach(self, out: RenderOutput):
+        """The render, where the own projector reaches it (H, W) bool and the
+        others' brightness over the own there (H, W) float32."""
+        kin, name = self.unit.true, self.kinect.name
+        projectors = list(self.projectors.values())
+        reach = projector_reach(
+            kin, out.depth, out.normals, projectors, self.visibility.visible_from
+        )
+        names = list(self.projectors)
+        own = names.index(name) if name in names else None
+        lit = reach[own] if own is not None else np.zeros(out.depth.shape, bool)
+        centres = np.array([p.centre for p in projectors]).reshape(-1, 3)
+        return out, lit, pattern_ratio(kin, out.depth, out.normals, reach, centres, own)
+
+    def sense(self, rng: np.random.Generator, reached):
+        """The render, the Kinect's RGBD view and its instance map, as delivered."""
+        out, lit, ratio = reached
+        cell, unit, name = self.scene.cell, self.unit, self.kinect.name
+        models, effects, kin = cell.sensors, cell.effects, unit.true
+        surface = out if out.ir is not None else self.visibility.render(self.scene, kin)
+        depth = kinect_depth(
+            out.depth,
+            out.normals,
+            surface.ir,
+            surface.specular,
+            kin,
+            self.kinect,
+            models,
+            effects,
+            lit,
+            ratio,
+            unit.depth,
+            rng,
+        )
+        maps = lens_maps(kin.K, unit.lens, kin.width, kin.height)
+        blur = models.vibration_blur if self.kinect.vibration else 0.0
+        rgb, exposure = expose(
+            out.rgb, camera_response(cell, name), models, effects, rng, blur, maps, kin.K
+        )
+        meta = exposure.metadata() | _lens_metadata(unit)
+        view = View(unit.calibrated, rgb, distort(depth, maps, True), "rgbd", meta)
+        return out, view, distort(out.instances, maps, True)
+
+
+def _colour(cell: CellSpec, unit: Unit, kind: str, rng, out: RenderOutput):
+    """The render, a stereo camera's colour view and its instance map, as delivered."""
+    cam = unit.true
+    maps = lens_maps(cam.K, unit.lens, cam.width, cam.height)
+    rgb, exposure = expose(
+        out.rgb, camera_response(cell, cam.name), cell.sensors, cell.effects, rng, 0.0, maps, cam.K
+    )
+    meta = exposure.metadata() | _lens_metadata(unit)
+    view = View(unit.calibrated, unit.deliver(rgb), None, kind, meta)
+    return out, view, unit.deliver(distort(out.instances, maps, True), True)
 
 
 def _lens_metadata(unit: Unit) -> dict:
@@ -475,11 +514,18 @@ def photograph(scene: RenderScene, renderer: Renderer, seed: int, built=None, se
     """Render the cameras of the scene's cell with their true geometry and
     sense, the sensors' noise seeded by ``seed`` (``built``: the units,
     default :func:`sim.calibration.units` of the scene's cell; ``sensors``:
-    the sensors to render and sense, None for every one)."""
+    the sensors to render and sense, None for every one). The cameras are
+    rendered and sensed at once on the process's task threads
+    (:func:`texrel.workers.task_threads`; rendered in turn first where the
+    backend is not ``concurrent``), with the same result on any number."""
     built = units(scene.cell) if built is None else built
     keep = kept_cameras(scene.cell, sensors)
-    renders = {name: renderer.render(scene, built[name].true) for name in keep}
+    renderer.prepare(scene)
+    if renderer.concurrent:  # each camera rendered in its own chain
+        first = {name: partial(renderer.render, scene, built[name].true) for name in keep}
+    else:
+        first = {name: partial(_given, renderer.render(scene, built[name].true)) for name in keep}
     visibility = projector_renderer(renderer)
     visibility.prepare(scene)
-    sensed, truth = sense(scene, renders, visibility, seed, built, sensors)
+    renders, sensed, truth = _shoot(scene, first, visibility, seed, built, sensors)
     return Shot(scene, renders, sensed, truth, built)

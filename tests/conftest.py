@@ -1,5 +1,6 @@
-"""Test processes run texrel's default library threads, as its CLI does;
-test order: the slowest modules first.
+"""Test processes run texrel's default library threads, as its CLI does,
+and one task at a time, as a pool's workers do (pytest-xdist's workers are
+the parallelism); test order: the slowest modules first.
 
 pytest-xdist hands whole modules (``--dist loadfile``) to its workers in
 collection order (``--no-loadscope-reorder``: by default it orders them by
@@ -11,7 +12,7 @@ minute or more of one worker in a full run; the rest keep their order.
 """
 
 from texrel.defaults import THREADS
-from texrel.workers import limit_threads
+from texrel.workers import limit_tasks, limit_threads
 
 SLOWEST_FIRST = (
     "tests/test_texrel_alone.py",
@@ -31,3 +32,4 @@ def pytest_collection_modifyitems(items):
 
 def pytest_configure(config):
     limit_threads(THREADS)
+    limit_tasks(1)

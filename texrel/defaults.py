@@ -100,6 +100,7 @@ __all__ = [
     "STATS_TILE_FILL",
     "SYMMETRY_STEP",
     "TABLE_CLEARANCE",
+    "TASKS",
     "TEXLET_FLATNESS",
     "TEXLET_MIN_POINTS",
     "TEXLET_RADIUS",
@@ -281,6 +282,10 @@ SYMMETRY_STEP = 0.01  # bop_toolkit's max_sym_disc_step for continuous symmetrie
 # Library threads of a texrel process (numba, OpenMP, BLAS, Open3D's TBB;
 # texrel.workers.limit_threads): one, measured faster than two on 2 cores
 THREADS = 1
+# Tasks of one job run at once, each on one library thread (texrel.workers.
+# run_chains: a capture's cameras); None: the CPUs of the process. A pool's
+# workers run one each.
+TASKS = None
 
 # Organised clouds (texrel.pcd): an organised pinhole cloud's points fall on
 # their pixels within this (px, 99th percentile); its table plane holds at

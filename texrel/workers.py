@@ -1,4 +1,5 @@
-"""Thread limits of a process, and worker process pools for per-sample work.
+"""Thread limits of a process, worker process pools for per-sample work,
+and independent tasks of one job run at once on threads.
 
 The pools' workers are spawned (no forked library state) and run every
 runtime on one thread, the pool being the parallelism: idle threads spin and
@@ -11,6 +12,12 @@ turns: pose of one object 363-393 against 446-539 ms, a raycast view 198-207
 against 229-234 ms): waking a second thread for each small parallel loop
 costs more than the loop. Recognition of one capture is the exception, 17 %
 faster on two (README, Speed and scale).
+
+Coarser work uses the cores instead: :func:`run_chains` runs independent
+tasks (a capture's cameras, each rendered and sensed) on up to
+:func:`task_threads` threads of one process, each task on one library
+thread. A pool's workers run one task at a time, the pool being the
+parallelism there too.
 """
 
 from __future__ import annotations
@@ -19,12 +26,20 @@ import ctypes
 import importlib.util
 import multiprocessing
 import os
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, ThreadPoolExecutor, wait
 from pathlib import Path
 
+from texrel.defaults import TASKS
 from texrel.errors import TexrelError
 
-__all__ = ["limit_threads", "process_pool", "tbb_threads"]
+__all__ = [
+    "limit_tasks",
+    "limit_threads",
+    "process_pool",
+    "run_chains",
+    "task_threads",
+    "tbb_threads",
+]
 
 _ENV = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
 _MAX_ALLOWED_PARALLELISM = 0  # tbb::global_control::parameter
@@ -80,9 +95,7 @@ def limit_threads(threads: int) -> None:
     TexrelError
         ``threads`` < 1 or above the CPUs this process may use.
     """
-    cpus = len(os.sched_getaffinity(0))
-    if not 1 <= threads <= cpus:
-        raise TexrelError(f"threads {threads}: must be 1 to {cpus}, the CPUs of this process")
+    _check(threads)
     os.environ.update({k: str(threads) for k in _ENV})  # for the runtimes loaded from now on
     import numba
     from threadpoolctl import threadpool_limits
@@ -94,11 +107,93 @@ def limit_threads(threads: int) -> None:
     _limit_tbb(threads)
 
 
+def _cpus() -> int:
+    return len(os.sched_getaffinity(0))
+
+
+def _check(threads: int) -> int:
+    cpus = _cpus()
+    if not 1 <= threads <= cpus:
+        raise TexrelError(f"threads {threads}: must be 1 to {cpus}, the CPUs of this process")
+    return threads
+
+
+_tasks: list[int] = []  # the task limit in force, if one was set
+
+
+def limit_tasks(threads: int) -> None:
+    """Run at most ``threads`` tasks of one job at once in this process
+    (:func:`run_chains`), from now on.
+
+    Raises
+    ------
+    TexrelError
+        ``threads`` < 1 or above the CPUs this process may use.
+    """
+    _tasks[:] = [_check(threads)]
+
+
+def task_threads() -> int:
+    """The steps :func:`run_chains` runs at once: the limit set
+    (:func:`limit_tasks`), else :data:`~texrel.defaults.TASKS`, else the
+    CPUs this process may use."""
+    return _tasks[0] if _tasks else min(TASKS or _cpus(), _cpus())
+
+
+def run_chains(chains) -> list:
+    """Run chains of steps, up to :func:`task_threads` steps at once, each on
+    one library thread; the last step's result of each chain, in order.
+
+    A chain is a sequence of callables: its first takes no argument, each
+    next one the result of the one before. A chain's steps run in turn; the
+    steps of different chains interleave, so that no thread idles while
+    another chain has a step ready. The chains must be independent (no
+    shared random generator, no shared state written): the results are then
+    the same whatever the threads. Compiled kernels release the GIL (numba's
+    ``nogil``), so the steps run on separate cores; calls that keep it
+    (Open3D's ray casting) take turns.
+    """
+    chains = [list(chain) for chain in chains]
+    threads = min(task_threads(), len(chains))
+    if threads <= 1:
+        return [_run_chain(chain) for chain in chains]
+    import numba
+
+    import texrel.jit  # noqa: F401  (numba's threading layer, before the first use)
+
+    results: list = [None] * len(chains)
+    with ThreadPoolExecutor(threads, initializer=numba.set_num_threads, initargs=(1,)) as pool:
+        running = {pool.submit(chain[0]): (k, 0) for k, chain in enumerate(chains)}
+        try:
+            while running:
+                done, _ = wait(running, return_when=FIRST_COMPLETED)
+                for future in done:
+                    k, step = running.pop(future)
+                    value = future.result()
+                    if step + 1 < len(chains[k]):
+                        running[pool.submit(chains[k][step + 1], value)] = (k, step + 1)
+                    else:
+                        results[k] = value
+        except BaseException:
+            pool.shutdown(cancel_futures=True)
+            raise
+    return results
+
+
+def _run_chain(chain):
+    value = chain[0]()
+    for step in chain[1:]:
+        value = step(value)
+    return value
+
+
 def _one_thread() -> None:
     limit_threads(1)
+    limit_tasks(1)
 
 
 def process_pool(jobs: int) -> ProcessPoolExecutor:
-    """A pool of ``jobs`` spawned worker processes, one library thread each."""
+    """A pool of ``jobs`` spawned worker processes, one library thread and
+    one task at a time each."""
     context = multiprocessing.get_context("spawn")
     return ProcessPoolExecutor(jobs, mp_context=context, initializer=_one_thread)

@@ -16,7 +16,7 @@ import numpy as np
 
 from sim.generate.plan import GenerateConfig, Task, conditions_of, seed_of
 from sim.output import write_sample
-from texrel.workers import limit_threads
+from texrel.workers import limit_tasks, limit_threads
 
 __all__ = ["Worker"]
 
@@ -31,7 +31,9 @@ class Worker:
         from sim.render import create_renderer
 
         if threads:  # the worker's share of the cores, at most its own node's
-            limit_threads(min(threads, len(os.sched_getaffinity(0))))
+            share = min(threads, len(os.sched_getaffinity(0)))
+            limit_threads(share)
+            limit_tasks(share)  # its captures' cameras at once
         self.config = config
         self.cell = load_cell(config.scene).without(config.effects_off)
         self.objects = load_objects(config.objects)

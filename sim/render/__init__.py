@@ -127,9 +127,15 @@ class RenderOutput:
 
 
 class Renderer(Protocol):
-    """A render backend."""
+    """A render backend; ``concurrent``: after ``prepare(scene)``, it may
+    render several cameras of that scene at once from threads."""
 
     name: str
+    concurrent: bool
+
+    def prepare(self, scene: RenderScene) -> None:
+        """Build what rendering ``scene`` needs (once per scene)."""
+        ...
 
     def render(self, scene: RenderScene, camera: Camera) -> RenderOutput:
         """Render ``scene`` as ``camera`` sees it."""

@@ -14,7 +14,7 @@ import texrel.jit  # noqa: F401  (numba's threading layer)
 __all__ = ["scatter", "shade", "shadow_candidates", "shadow_rays", "surface", "table_hits"]
 
 
-@njit(parallel=True, cache=True, fastmath=True)
+@njit(parallel=True, nogil=True, cache=True, fastmath=True)
 def surface(centre, dirs, table_px, t_table, table_id, rest_px, t_rest, gid_rest, n_rest):
     """Gather the hits of a view: points, camera-facing normals, view vectors.
 
@@ -55,7 +55,7 @@ def surface(centre, dirs, table_px, t_table, table_id, rest_px, t_rest, gid_rest
     return pts, n, view, part, t, pixel
 
 
-@njit(parallel=True, cache=True, fastmath=True)
+@njit(parallel=True, nogil=True, cache=True, fastmath=True)
 def scatter(size, hit, rgb, t, n, part, camera_from_world, instance_of, ir_of, specular_of):
     """Full images from per-hit values.
 
@@ -96,7 +96,7 @@ def scatter(size, hit, rgb, t, n, part, camera_from_world, instance_of, ir_of, s
     return image, depth, normals, instances, ir, specular
 
 
-@njit(parallel=True, cache=True, fastmath=True)
+@njit(parallel=True, nogil=True, cache=True, fastmath=True)
 def shadow_rays(pts, n, which, lights, offset):
     """Shadow rays of (light, point) pairs.
 
@@ -137,7 +137,7 @@ def _response(i, p, s, varies, point_albedo, const, factor, maps):
     return const[p, s, 0] * f, const[p, s, 1] * f, const[p, s, 2] * f
 
 
-@njit(parallel=True, cache=True, fastmath=True)
+@njit(parallel=True, nogil=True, cache=True, fastmath=True)
 def shade(
     pts,
     n,
@@ -244,7 +244,7 @@ PARALLEL = 1e-12
 GROUP = 32
 
 
-@njit(cache=True, fastmath=True)
+@njit(nogil=True, cache=True, fastmath=True)
 def _meets(box, grow, ox, oy, oz, ex, ey, ez, reach):
     """Whether the segment o + t·e, 0 <= t <= reach, meets a box grown by
     ``grow`` on every side (slab test; o and e in the box's frame).
@@ -271,7 +271,7 @@ def _meets(box, grow, ox, oy, oz, ex, ey, ez, reach):
     return True
 
 
-@njit(cache=True, fastmath=True)
+@njit(nogil=True, cache=True, fastmath=True)
 def _in_box(box, x, y, z):
     """The point (x, y, z) in the frame of ``box``, three float64."""
     x, y, z = x - box[0, 0], y - box[0, 1], z - box[0, 2]
@@ -282,7 +282,7 @@ def _in_box(box, x, y, z):
     )
 
 
-@njit(cache=True, fastmath=True)
+@njit(nogil=True, cache=True, fastmath=True)
 def _ball(ends):
     """A ball around points, (cx, cy, cz, radius) float64: the centre and
     half diagonal of their bounding box. ends : (g, 3) float64, g >= 1."""
@@ -296,7 +296,7 @@ def _ball(ends):
     return (lo0 + hi0) / 2, (lo1 + hi1) / 2, (lo2 + hi2) / 2, r
 
 
-@njit(parallel=True, cache=True, fastmath=True)
+@njit(parallel=True, nogil=True, cache=True, fastmath=True)
 def shadow_candidates(pts, n, lights, offset, boxes, among):
     """Which segments from points to lights may be blocked.
 
@@ -359,7 +359,7 @@ def shadow_candidates(pts, n, lights, offset, boxes, among):
     return clear, test
 
 
-@njit(parallel=True, cache=True, fastmath=True)
+@njit(parallel=True, nogil=True, cache=True, fastmath=True)
 def table_hits(centre, dirs, half_x, half_y, thickness, boxes):
     """Rays settled without the general cast.
 

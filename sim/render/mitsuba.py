@@ -164,6 +164,7 @@ class MitsubaRenderer:
     """
 
     name = "mitsuba"
+    concurrent = False
 
     def __init__(self, spp: int = MITSUBA_SPP, variant: str | None = None):
         if variant is not None:

@@ -72,6 +72,7 @@ class PybulletRenderer:
     """
 
     name = "pybullet"
+    concurrent = False
 
     def __init__(self, shadows: bool = True):
         self.shadows = shadows

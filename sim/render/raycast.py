@@ -47,9 +47,15 @@ class RaycastRenderer:
         (:func:`texrel.workers.limit_threads`). Embree's own default follows
         the host, not this process's CPU affinity, and oversubscribes a small
         container (4x slower here).
+
+    After :meth:`prepare`, renders of that scene only read the renderer's
+    state, so several cameras may render at once from threads
+    (``concurrent``); Open3D keeps the GIL while it casts, the compiled
+    shading releases it.
     """
 
     name = "raycast"
+    concurrent = True
 
     def __init__(self, shadows: bool = True, soft_shadows: int = 1, threads: int | None = None):
         self.shadows, self.soft_shadows = shadows, int(soft_shadows)

@@ -21,7 +21,7 @@ __all__ = [
 ]
 
 
-@njit(parallel=True, cache=True, fastmath=True)
+@njit(parallel=True, nogil=True, cache=True, fastmath=True)
 def raw_signal(rgb, mixing, electrons, gain, full_well, read_noise, noise, bayer, top):
     """Linear radiance to raw ADC codes through a sensor.
 
@@ -60,7 +60,7 @@ def raw_signal(rgb, mixing, electrons, gain, full_well, read_noise, noise, bayer
     return out
 
 
-@njit(cache=True)
+@njit(nogil=True, cache=True)
 def channel_means(rgb):
     """(3,) float64 mean of each channel of ``rgb`` (H, W, 3) float32, summed
     pixel by pixel in row-major order: numpy's
@@ -76,7 +76,7 @@ def channel_means(rgb):
     return np.array([s0 / n, s1 / n, s2 / n])
 
 
-@njit(parallel=True, cache=True, fastmath=True)
+@njit(parallel=True, nogil=True, cache=True, fastmath=True)
 def develop(raw, gains, matrix, top, srgb_lut):
     """Raw codes (H, W, 3) to 8-bit sRGB as an image processor does:
     white-balance ``gains`` (3,), the camera-to-sRGB ``matrix`` (3, 3), then
@@ -96,7 +96,7 @@ def develop(raw, gains, matrix, top, srgb_lut):
     return out
 
 
-@njit(parallel=True, cache=True, fastmath=True)
+@njit(parallel=True, nogil=True, cache=True, fastmath=True)
 def surface_angle(normals, rays):
     """(H, W) angle (rad) between camera-frame normals and the rays back to the camera."""
     h, w = normals.shape[:2]
@@ -110,7 +110,7 @@ def surface_angle(normals, rays):
     return out
 
 
-@njit(parallel=True, cache=True)  # no fastmath: it tests for NaN
+@njit(parallel=True, nogil=True, cache=True)  # no fastmath: it tests for NaN
 def ir_mean(depth, normals, rays, albedo, specular, proj_x, cam_x, gain, shininess):
     """(H, W) float32 mean IR return of each pixel's dot (10-bit units).
 
@@ -146,7 +146,7 @@ def ir_mean(depth, normals, rays, albedo, specular, proj_x, cam_x, gain, shinine
     return out
 
 
-@njit(parallel=True, cache=True)  # no fastmath: it tests for NaN
+@njit(parallel=True, nogil=True, cache=True)  # no fastmath: it tests for NaN
 def warp_columns(depth, k, jump):
     """Forward warp along rows between two cameras offset along x.
 
@@ -179,7 +179,7 @@ def warp_columns(depth, k, jump):
     return src
 
 
-@njit(parallel=True, cache=True)
+@njit(parallel=True, nogil=True, cache=True)
 def gather_columns(field, src, fill):
     """(H, W) field[i, src[i, j]], ``fill`` where src < 0."""
     h, w = src.shape
@@ -190,7 +190,7 @@ def gather_columns(field, src, fill):
     return out
 
 
-@njit(parallel=True, cache=True, fastmath=True)
+@njit(parallel=True, nogil=True, cache=True, fastmath=True)
 def row_stats(depth, ok, weight, fb, half):
     """(H, W, 4) float64: over the ``2 half + 1`` pixels of each pixel's row
     around it (clipped to the image), the smallest and largest disparity
@@ -223,7 +223,7 @@ def window_stats(row, r, c, half):
     return lo, hi, sw, sd
 
 
-@njit(parallel=True, cache=True, fastmath=True)
+@njit(parallel=True, nogil=True, cache=True, fastmath=True)
 def structured_light(
     depth,
     theta,
@@ -339,7 +339,7 @@ def structured_light(
     return out
 
 
-@njit(parallel=True, cache=True, fastmath=True)
+@njit(parallel=True, nogil=True, cache=True, fastmath=True)
 def in_view(pts, n, camera_from_world, centres, K, width, height):
     """(m, k) bool: points inside each projector's field of view and facing it.
 
@@ -370,7 +370,7 @@ def in_view(pts, n, camera_from_world, centres, K, width, height):
     return out
 
 
-@njit(parallel=True, cache=True)
+@njit(parallel=True, nogil=True, cache=True)
 def pattern_ratio(rays, depth, normals, world_from_camera, reach, centres, own):
     """(H, W) float32: the other projectors' cos θ / r² at each pixel's surface
     point over the own projector's; 0 where the own one gives none or

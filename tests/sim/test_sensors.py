@@ -1,11 +1,12 @@
 import dataclasses
+import os
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from sim.calibration import DepthDistortion, depth_distortion, units
-from sim.cell import sense, workspace
+from sim.cell import photograph, sense, workspace
 from sim.config import load_cell
 from sim.defaults import CORRELATION_WINDOW, DISPARITY_STEP, IR_DETECTION, IR_FOCAL
 from sim.objects import ObjectSpec
@@ -24,8 +25,10 @@ from sim.sensors.response import LUMA, camera_response, expose, grey_world
 from texrel.camera import Camera, transform_points, undistort
 from texrel.colour import srgb_to_linear
 from texrel.stereo import sgbm_depth
+from texrel.workers import limit_tasks, task_threads
 
 ROOT = Path(__file__).parents[2]
+CPUS = len(os.sched_getaffinity(0))
 
 
 def place(cell, specs, seed):
@@ -613,6 +616,39 @@ def test_sense_is_deterministic_and_complete(cell, cluttered):
         assert np.allclose(
             transform_points(pose.world_from_object, [[0, 0, 0]]), obj.world_from_object[:3, 3]
         )
+
+
+@pytest.mark.skipif(CPUS < 2, reason="one CPU: one task at a time")
+def test_a_capture_is_the_same_to_the_bit_on_one_task_thread_and_on_two(cell, cluttered):
+    """photograph renders and senses the cameras at once (texrel.workers.run_chains);
+    every camera's render, images, depth and instance map are those of one
+    camera after another."""
+    scene, renderer, _ = cluttered
+    built = units(cell)
+    before = task_threads()
+    try:
+        shots = []
+        for threads in (1, 2):
+            limit_tasks(threads)
+            shots.append(photograph(scene, renderer, 5, built))
+    finally:
+        limit_tasks(before)
+    one, two = shots
+    assert list(one.renders) == list(two.renders) == [c.name for c in cell.cameras()]
+    for name, a in one.renders.items():
+        b = two.renders[name]
+        assert np.array_equal(a.rgb, b.rgb) and np.array_equal(a.depth, b.depth, equal_nan=True)
+    for a, b in zip(one.capture.views, two.capture.views, strict=True):
+        assert a.name == b.name and np.array_equal(a.rgb, b.rgb)
+        assert (a.depth is None) == (b.depth is None)
+        if a.depth is not None:
+            assert np.array_equal(a.depth, b.depth, equal_nan=True)
+    for name, mask in one.truth.masks.items():
+        assert np.array_equal(mask, two.truth.masks[name])
+    # and sense, given the renders, delivers what photograph delivered
+    again, _ = sense(scene, one.renders, renderer, 5, built)
+    for a, b in zip(one.capture.views, again.views, strict=True):
+        assert np.array_equal(a.rgb, b.rgb)
 
 
 def test_channel_means_are_numpys_to_the_bit():

@@ -1,10 +1,21 @@
 import os
+import threading
+from functools import partial
 
 import pytest
 from threadpoolctl import threadpool_info
 
 from texrel.errors import TexrelError
-from texrel.workers import limit_threads, process_pool, tbb_threads
+from texrel.workers import (
+    limit_tasks,
+    limit_threads,
+    process_pool,
+    run_chains,
+    task_threads,
+    tbb_threads,
+)
+
+CPUS = len(os.sched_getaffinity(0))
 
 
 def _threads(_):
@@ -14,10 +25,15 @@ def _threads(_):
     return numba.get_num_threads(), limits
 
 
-def test_pool_workers_run_one_library_thread():
+def test_pool_workers_run_one_library_thread_and_one_task():
     with process_pool(2) as pool:
         for numba_threads, limits in pool.map(_threads, range(4)):
             assert numba_threads == 1 and limits == {1}
+        assert set(pool.map(partial(_call, task_threads), range(2))) == {1}
+
+
+def _call(fn, _):
+    return fn()
 
 
 def _limited(threads):
@@ -37,3 +53,54 @@ def test_limit_threads_takes_only_the_cpus_of_the_process():
     for threads in (0, -1, len(os.sched_getaffinity(0)) + 1):
         with pytest.raises(TexrelError, match=f"threads {threads}: must be 1 to"):
             limit_threads(threads)
+
+
+@pytest.fixture
+def tasks():
+    """limit_tasks, the process's task limit restored afterwards."""
+    before = task_threads()
+    yield limit_tasks
+    limit_tasks(before)
+
+
+def _append(k, step, log):
+    return [*log, (k, step)]
+
+
+@pytest.mark.parametrize("threads", sorted({1, min(2, CPUS)}))
+def test_chains_run_their_steps_in_turn_and_keep_their_order(tasks, threads):
+    tasks(threads)
+    chains = [[partial(list)] + [partial(_append, k, i) for i in range(3)] for k in range(5)]
+    assert run_chains(chains) == [[(k, 0), (k, 1), (k, 2)] for k in range(5)]
+    assert run_chains([]) == []
+
+
+@pytest.mark.skipif(CPUS < 2, reason="one CPU: one task at a time")
+def test_chains_run_at_once_on_the_task_threads(tasks):
+    """Two chains meet at a barrier: only steps run at the same time pass it
+    (on one task thread the first would wait for the second in vain)."""
+    tasks(2)
+    meet = threading.Barrier(2, timeout=30)
+    assert sorted(run_chains([[meet.wait], [meet.wait]])) == [0, 1]  # each thread's arrival
+
+
+def _fail(_):
+    raise ValueError("step 1 of chain 1")
+
+
+@pytest.mark.parametrize("threads", sorted({1, min(2, CPUS)}))
+def test_a_failing_step_ends_the_run_with_its_error_and_runs_no_step_after_it(tasks, threads):
+    tasks(threads)
+    after = []
+    chains = [[partial(list)], [partial(list), _fail, after.append]]
+    with pytest.raises(ValueError, match="step 1 of chain 1"):
+        run_chains(chains)
+    assert after == []
+
+
+def test_limit_tasks_takes_only_the_cpus_of_the_process(tasks):
+    for threads in (0, -1, CPUS + 1):
+        with pytest.raises(TexrelError, match=f"threads {threads}: must be 1 to {CPUS}"):
+            tasks(threads)
+    tasks(1)
+    assert task_threads() == 1
