@@ -152,8 +152,16 @@ def run_chains(chains) -> list:
     the same whatever the threads. Compiled kernels release the GIL (numba's
     ``nogil``), so the steps run on separate cores; calls that keep it
     (Open3D's ray casting) take turns.
+
+    Raises
+    ------
+    TexrelError
+        A chain without steps.
     """
     chains = [list(chain) for chain in chains]
+    empty = [k for k, chain in enumerate(chains) if not chain]
+    if empty:
+        raise TexrelError(f"chains {empty}: a chain needs at least one step")
     threads = min(task_threads(), len(chains))
     if threads <= 1:
         return [_run_chain(chain) for chain in chains]

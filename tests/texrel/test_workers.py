@@ -98,6 +98,11 @@ def test_a_failing_step_ends_the_run_with_its_error_and_runs_no_step_after_it(ta
     assert after == []
 
 
+def test_a_chain_without_steps_is_named():
+    with pytest.raises(TexrelError, match=r"chains \[1\]: a chain needs at least one step"):
+        run_chains([[partial(list)], []])
+
+
 def test_limit_tasks_takes_only_the_cpus_of_the_process(tasks):
     for threads in (0, -1, CPUS + 1):
         with pytest.raises(TexrelError, match=f"threads {threads}: must be 1 to {CPUS}"):
