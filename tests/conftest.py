@@ -11,8 +11,10 @@ all busy to the end. The list holds the modules that took a
 minute or more of one worker in a full run; the rest keep their order.
 """
 
+import pytest
+
 from texrel.defaults import THREADS
-from texrel.workers import limit_tasks, limit_threads
+from texrel.workers import limit_tasks, limit_threads, task_threads
 
 SLOWEST_FIRST = (
     "tests/test_texrel_alone.py",
@@ -33,3 +35,11 @@ def pytest_collection_modifyitems(items):
 def pytest_configure(config):
     limit_threads(THREADS)
     limit_tasks(1)
+
+
+@pytest.fixture
+def tasks():
+    """limit_tasks, the process's task limit restored afterwards."""
+    before = task_threads()
+    yield limit_tasks
+    limit_tasks(before)

@@ -25,7 +25,6 @@ from sim.sensors.response import LUMA, camera_response, expose, grey_world
 from texrel.camera import Camera, transform_points, undistort
 from texrel.colour import srgb_to_linear
 from texrel.stereo import sgbm_depth
-from texrel.workers import limit_tasks, task_threads
 
 ROOT = Path(__file__).parents[2]
 CPUS = len(os.sched_getaffinity(0))
@@ -619,20 +618,16 @@ def test_sense_is_deterministic_and_complete(cell, cluttered):
 
 
 @pytest.mark.skipif(CPUS < 2, reason="one CPU: one task at a time")
-def test_a_capture_is_the_same_to_the_bit_on_one_task_thread_and_on_two(cell, cluttered):
+def test_a_capture_is_the_same_to_the_bit_on_one_task_thread_and_on_two(cell, cluttered, tasks):
     """photograph renders and senses the cameras at once (texrel.workers.run_chains);
     every camera's render, images, depth and instance map are those of one
     camera after another."""
     scene, renderer, _ = cluttered
     built = units(cell)
-    before = task_threads()
-    try:
-        shots = []
-        for threads in (1, 2):
-            limit_tasks(threads)
-            shots.append(photograph(scene, renderer, 5, built))
-    finally:
-        limit_tasks(before)
+    shots = []
+    for threads in (1, 2):
+        tasks(threads)
+        shots.append(photograph(scene, renderer, 5, built))
     one, two = shots
     assert list(one.renders) == list(two.renders) == [c.name for c in cell.cameras()]
     for name, a in one.renders.items():

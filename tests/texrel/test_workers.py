@@ -7,7 +7,6 @@ from threadpoolctl import threadpool_info
 
 from texrel.errors import TexrelError
 from texrel.workers import (
-    limit_tasks,
     limit_threads,
     process_pool,
     run_chains,
@@ -53,14 +52,6 @@ def test_limit_threads_takes_only_the_cpus_of_the_process():
     for threads in (0, -1, len(os.sched_getaffinity(0)) + 1):
         with pytest.raises(TexrelError, match=f"threads {threads}: must be 1 to"):
             limit_threads(threads)
-
-
-@pytest.fixture
-def tasks():
-    """limit_tasks, the process's task limit restored afterwards."""
-    before = task_threads()
-    yield limit_tasks
-    limit_tasks(before)
 
 
 def _append(k, step, log):
