@@ -128,12 +128,17 @@ class FeatureSpec:
         -------
         (n, size) float64
         """
-        parts = []
-        for h, group in zip(self.histograms, self.groups(bases), strict=True):
-            rows = np.asarray(counts[group], np.float64)
-            n, d = len(rows), len(h.relations)
-            hist = rebin(rows.reshape((n,) + (group[1],) * d), h.bins, batch=True)
-            parts.append(smooth(normalise(hist, batch=True), h.sigma, batch=True).reshape(n, -1))
+        alike = {}  # histograms of one shape and σ are rebinned, normalised and smoothed at once
+        for k, (h, group) in enumerate(zip(self.histograms, self.groups(bases), strict=True)):
+            alike.setdefault((len(h.relations), group[1], h.bins, h.sigma), []).append((k, group))
+        parts = [None] * len(self.histograms)
+        for (d, base, bins, sigma), members in alike.items():
+            rows = np.stack([np.asarray(counts[g], np.float64) for _, g in members], axis=1)
+            n, m = rows.shape[:2]
+            hist = rebin(rows.reshape((n * m,) + (base,) * d), bins, batch=True)
+            out = smooth(normalise(hist, batch=True), sigma, batch=True).reshape(n, m, -1)
+            for t, (k, _) in enumerate(members):
+                parts[k] = out[:, t]
         return np.hstack(parts)
 
     def signature(self, pts, normals, rgb) -> np.ndarray:

@@ -14,10 +14,12 @@ once; the ordered pairs of the paper give the same normalised histograms.
 Pairs are binned on the fly by a compiled kernel, never stored. A 1-D
 histogram of a colour relation needs no pair at all: a pair's mean lies
 below an edge e exactly when c_j < 2e - c_i, so counting, for every texlet,
-the sorted values below each such bound (one sweep over the sorted values
-per edge) and, for the hue, the arc of hues whose shorter-arc midpoint with
-it falls in a bin (binary searches) gives its counts in O(n) per edge and
-O(n log n) per hue bin, equal to the pairwise kernel's (tested against it).
+the sorted values below each such bound gives its counts in O(n) per edge
+(one pointer per edge sweeps the sorted values once; for the hue, the arc
+of hues whose shorter-arc midpoint with it falls in each bin, the same on
+the circle). Pairs whose mean lies on an edge to rounding are binned by the
+kernel's own arithmetic, so the counts are the pairwise kernel's to the
+pair (tested against it, on 8-bit colours whose means often lie on edges).
 """
 
 from __future__ import annotations
@@ -154,6 +156,18 @@ def _edges(lo, hi, bins):
     return lo + (hi - lo) * np.arange(bins + 1) / bins
 
 
+_TIE = 1e-9  # of a range's magnitude: a pair this near an edge is binned as the kernel bins it
+
+
+@njit(cache=True, inline="always")
+def _mean_bin(vi, vj, lo, hi, f, bins):
+    """The bin :func:`_histograms` gives the mean of ``vi`` and ``vj`` (f =
+    bins / (hi - lo)): below 0 or from ``bins`` on where it is outside."""
+    v = 0.5 * (vi + vj)
+    k = np.int64(np.floor((v - lo) * f))
+    return bins - 1 if (k == bins and v == hi) else k
+
+
 @njit(cache=True)
 def _mean_counts(values, lo, hi, bins):
     """Unordered pairs i < j per bin of the mean (v_i + v_j) / 2 over [lo, hi]
@@ -161,7 +175,9 @@ def _mean_counts(values, lo, hi, bins):
 
     For each edge e, the ordered pairs (self pairs included) with a mean below
     it are those with v_j < 2e - v_i; over the sorted values that bound only
-    falls as i rises, so one pointer sweeps down once per edge.
+    falls as i rises, so one pointer sweeps down once per edge. Values within
+    :data:`_TIE` of the bound are binned as the pairwise kernel bins them, one
+    run of equal values at a time, so the counts are the kernel's to the pair.
 
     Parameters
     ----------
@@ -174,35 +190,54 @@ def _mean_counts(values, lo, hi, bins):
     (bins,) float64
     """
     v = np.sort(values)
-    n, edges = len(v), _edges(lo, hi, bins)
+    n, edges, f = len(v), _edges(lo, hi, bins), bins / (hi - lo)
+    tie = _TIE * max(abs(lo), abs(hi))
+    own = np.empty(n, np.int64)  # the bin of each texlet's pair with itself
+    for i in range(n):
+        own[i] = _mean_bin(v[i], v[i], lo, hi, f, bins)
     pairs = np.empty(bins + 1)
     for e in range(bins + 1):
-        top = e == bins  # the top edge is in: v_j <= bound
         below, j = 0, n
         for i in range(n):
             bound = 2.0 * edges[e] - v[i]
-            while j > 0 and (v[j - 1] > bound if top else v[j - 1] >= bound):
+            while j > 0 and v[j - 1] >= bound - tie:
                 j -= 1
             below += j
-        own = np.searchsorted(v, hi, side="right") if top else np.searchsorted(v, edges[e])
-        pairs[e] = (below - own) / 2  # ordered pairs i != j, each unordered one twice
+            t = j
+            while t < n and v[t] < bound + tie:
+                run = np.searchsorted(v, v[t], side="right") - t
+                below += run * (_mean_bin(v[i], v[t], lo, hi, f, bins) < e)
+                t += run
+        pairs[e] = (below - np.sum(own < e)) / 2  # ordered pairs i != j, each unordered one twice
     return np.diff(pairs)
 
 
 @njit(cache=True, inline="always")
-def _circular_count(sorted_h, start, length, open_start):
-    """How many of ``sorted_h`` (degrees in [0, 360)) lie on the arc
-    [start, start + length), or (start, start + length) where ``open_start``;
-    start in [0, 360), 0 <= length <= 360."""
-    end = start + length
-    if open_start:
-        first = np.searchsorted(sorted_h, start, side="right")
-    else:
-        first = np.searchsorted(sorted_h, start)
-    inside = np.searchsorted(sorted_h, min(end, 360.0)) - first
-    if end > 360.0:
-        return inside + np.searchsorted(sorted_h, max(end - 360.0, 0.0))
-    return inside
+def _seek(line, p, x):
+    """How many members of the sorted ``line`` lie below ``x``, walked to
+    from ``p``, that count for a nearby x."""
+    while p > 0 and line[p - 1] >= x:
+        p -= 1
+    while p < len(line) and line[p] < x:
+        p += 1
+    return p
+
+
+@njit(cache=True)
+def _hue_ties(line, h, hi, first, limit, f, counts):
+    """Bin as the pairwise kernel does the pairs of ``hi`` with the members
+    of ``line`` (the sorted hues ``h`` unwrapped over turns) from the
+    ``first`` on, below ``limit``, one run of equal hues at a time; returns
+    the index after them."""
+    u = first
+    while line[u] < limit:
+        k = u % len(h)  # its hue: hues a rounding apart may meet once unwrapped
+        run = np.searchsorted(h, h[k], side="right") - k
+        b = np.int64(np.floor(_hue_mean(hi, h[k]) * f))
+        if 0 <= b < len(counts):
+            counts[b] += run
+        u += run
+    return u
 
 
 @njit(cache=True)
@@ -210,6 +245,15 @@ def _hue_mean_counts(hues, bins):
     """Unordered pairs per bin of the circular mean of two hues (degrees,
     :func:`_hue_mean`): ``h_i + d / 2`` with d = h_j - h_i wrapped into
     (-180, 180), and for opposite hues the smaller plus 90.
+
+    Seen from texlet i, the hues h_j of the arc (h_i - 180, h_i + 180) have
+    their means on (h_i - 90, h_i + 90), and the mean crosses the bin edge E
+    exactly where h_j crosses 2E - h_i: the arc splits at those points into
+    one run of hues per bin. As h_i rises, each split falls, so one pointer
+    per edge sweeps down the hues, three turns of them laid end to end. Hues
+    within :data:`_TIE` of a split or of the arc's ends (the opposite hue)
+    are binned as the pairwise kernel bins them, so the counts are the
+    kernel's to the pair. Every pair is seen from both of its texlets.
 
     Parameters
     ----------
@@ -221,28 +265,58 @@ def _hue_mean_counts(hues, bins):
     (bins,) float64
     """
     h = np.sort(np.mod(hues, 360.0))
-    width, lows = 360.0 / bins, _edges(0.0, 360.0, bins)
+    n, f, tie = len(h), bins / 360.0, 360.0 * _TIE
+    line = np.concatenate((h - 360.0, h, h + 360.0, np.array([np.inf])))
+    first = np.int64(np.floor(-90.0 * f)) - 1  # the lowest edge a split can come from
+    pointer = np.full(np.int64(np.ceil(450.0 * f)) + 2 - first, -1)  # per edge, once found
+    low, high = n, 2 * n  # the arc's ends
     counts = np.zeros(bins)
-    for i in range(len(h)):
-        for k in range(bins):
-            rel = np.mod(lows[k] - h[i] + 180.0, 360.0) - 180.0  # in [-180, 180)
-            for shift in (-360.0, 0.0, 360.0):
-                # the bin's arc relative to h_i, where it meets (-90, 90): the
-                # midpoint lies in [a, b) exactly when d lies in [2a, 2b); d = -180
-                # (an opposite hue) is left to the count below
-                a = min(max(rel + shift, -90.0), 90.0)
-                b = min(max(rel + shift + width, -90.0), 90.0)
-                if b > a:
-                    start = np.mod(h[i] + 2.0 * a, 360.0)
-                    found = _circular_count(h, start, 2.0 * (b - a), a == -90.0)
-                    counts[k] += found - (2.0 * a <= 0.0 and 0.0 < 2.0 * b)
-    counts /= 2
-    for i in range(len(h)):
-        if h[i] < 180.0:
-            t = h[i] + 180.0
-            opposite = np.searchsorted(h, t, side="right") - np.searchsorted(h, t)
-            counts[min(int(np.floor((h[i] + 90.0) * (bins / 360.0))), bins - 1)] += opposite
-    return counts
+    for i in range(n):
+        hi = h[i]
+        # runs counted by position lie on [start, end); the rest of the circle,
+        # [end, start + 360) about the opposite hue, and the tie zones about the
+        # splits x(k) = 2 E_k - h_i between them are binned hue by hue
+        start, end = hi - 180.0 + tie, hi + 180.0 - tie
+        k = np.int64(np.floor((hi - 90.0) * f))
+        while 2.0 * (360.0 * k / bins) - hi - tie < start:  # splits at the arc's start
+            start = max(start, 2.0 * (360.0 * k / bins) - hi + tie)
+            k += 1
+        low = _seek(line, low, start)
+        seen = low
+        while True:  # run k - 1 ends at the split of edge k
+            x = 2.0 * (360.0 * k / bins) - hi
+            if x + tie > end:
+                end = min(end, x - tie)
+                high = _seek(line, high, end)
+                counts[(k - 1) % bins] += high - seen
+                break
+            p = pointer[k - first]
+            upto = np.searchsorted(line, x - tie) if p < 0 else _seek(line, p, x - tie)
+            pointer[k - first] = upto
+            counts[(k - 1) % bins] += upto - seen
+            seen = _hue_ties(line, h, hi, upto, x + tie, f, counts)
+            k += 1
+        _hue_ties(line, h, hi, high, start + 360.0, f, counts)
+        own = np.int64(np.floor(hi * f))  # the pair of i with itself, as the kernel bins it
+        if own < bins:
+            counts[own] -= 1
+    return counts / 2
+
+
+@njit(cache=True)
+def _colour_counts(C, channels, lows, highs, bins, offsets, total):
+    """The 1-D histograms of colour means, one per entry of ``channels`` (rows
+    of ``C``: L, a, b, H, S, V), by :func:`_mean_counts` and
+    :func:`_hue_mean_counts`, concatenated at ``offsets``."""
+    out = np.empty(total)
+    for t in range(len(channels)):
+        c, b, o = channels[t], bins[t], offsets[t]
+        values = np.ascontiguousarray(C[c])
+        if c == _H - _L:
+            out[o : o + b] = _hue_mean_counts(values, b)
+        else:
+            out[o : o + b] = _mean_counts(values, lows[t], highs[t], b)
+    return out
 
 
 def _colours(rgb: np.ndarray) -> np.ndarray:
@@ -272,20 +346,39 @@ def relation_histograms(pts, normals, rgb, groups, threads: int | None = None) -
     are not counted.
     """
     colours = _colours(np.asarray(rgb, np.float64))
+    groups = tuple((tuple(rel), int(b)) for rel, b in groups)
+    single, channels, lows, highs, bins, offsets, total = _colour_layout(groups)
     out = {}
-    for h, (rel, b) in enumerate(groups):
-        if len(rel) == 1 and rel[0] in COLOUR_RELATIONS:  # needs no pair (module notes)
-            values = colours[:, "LabHSV".index(rel[0])]
-            if rel[0] == "H":
-                out[h] = _hue_mean_counts(np.ascontiguousarray(values), b)
-            else:
-                lo, hi = RELATION_RANGES[rel[0]]
-                out[h] = _mean_counts(np.ascontiguousarray(values), float(lo), float(hi), b)
+    if single:  # needs no pair (module notes)
+        flat = _colour_counts(colours.T, channels, lows, highs, bins, offsets, total)
+        out = {h: flat[o : o + b] for h, o, b in zip(single, offsets, bins, strict=True)}
     paired = [h for h in range(len(groups)) if h not in out]
     if paired:
         counts = _pairwise(pts, normals, colours, [groups[h] for h in paired], threads)
         out.update(zip(paired, counts, strict=True))
     return [out[h] for h in range(len(groups))]
+
+
+@lru_cache(maxsize=32)
+def _colour_layout(groups: tuple) -> tuple:
+    """The 1-D colour histograms of ``groups`` that :func:`_colour_counts`
+    counts: their positions in ``groups``, channels (rows of the colours),
+    ranges, bins and offsets into the flat counts, and the counts' length."""
+    single = [
+        h for h, (rel, _) in enumerate(groups) if len(rel) == 1 and rel[0] in COLOUR_RELATIONS
+    ]
+    names = [groups[h][0][0] for h in single]
+    bins = np.array([groups[h][1] for h in single], np.int64)
+    arrays = (
+        np.array(["LabHSV".index(r) for r in names], np.int64),
+        np.array([RELATION_RANGES[r][0] for r in names], np.float64),
+        np.array([RELATION_RANGES[r][1] for r in names], np.float64),
+        bins,
+        np.concatenate([[0], np.cumsum(bins)[:-1]]).astype(np.int64),
+    )
+    for a in arrays:
+        a.setflags(write=False)
+    return (tuple(single), *arrays, int(bins.sum()))
 
 
 @lru_cache(maxsize=32)

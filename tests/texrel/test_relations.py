@@ -96,6 +96,20 @@ def test_colour_means_counted_without_pairs_equal_every_pair(n, bins):
         (fast,) = relation_histograms(pts, normals, rgb, [((name,), bins)])
         (paired,) = _pairwise(pts, normals, _colours(rgb), [((name,), bins)], None)
         assert np.array_equal(fast, paired), name
+    # 8-bit colours and their means over a few pixels, as raw texlets have them:
+    # many pairs' means lie on a bin edge to rounding, where the kernel's own
+    # rounding decides, and greys repeat one hue (0) and one saturation (0)
+    rng = np.random.default_rng(n * bins)
+    pixels = rng.integers(1, 5, (n, 1))
+    for rgb in (
+        rng.integers(0, 256, (n, 3)) / 255.0,
+        rng.integers(0, 255 * pixels + 1, (n, 3)) / (255.0 * pixels),  # means of 1-4 pixels
+        np.repeat(rng.integers(0, 256, (n, 1)), 3, axis=1) / 255.0,
+    ):
+        for name in "LabHSV":
+            (fast,) = relation_histograms(pts, normals, rgb, [((name,), bins)])
+            (paired,) = _pairwise(pts, normals, _colours(rgb), [((name,), bins)], None)
+            assert np.array_equal(fast, paired), name
     pts, normals, rgb = _texlets(n, n + bins)
     for name in "LabHSV":
         (fast,) = relation_histograms(pts, normals, rgb, [((name,), bins)])
@@ -164,6 +178,23 @@ def test_smoothing_equals_an_explicit_nd_convolution():
         stack = np.stack([hist, 2 * hist, np.zeros_like(hist)])  # each smoothed on its own
         assert np.allclose(smooth(stack, sigma, batch=True), [ref, 2 * ref, 0 * ref], atol=1e-12)
     assert np.array_equal(smooth(hist, 0.0), hist)
+
+
+def test_a_signature_is_its_histograms_made_one_by_one():
+    # histograms of one shape and sigma are rebinned, normalised and smoothed
+    # together: the same to the bit as each on its own, a missing object NaN
+    pts, normals, rgb = _texlets(300, 3)
+    spec = PRESETS["texrel"]
+    alone = [FeatureSpec(h.name, (h,)).signature(pts, normals, rgb) for h in spec.histograms]
+    assert np.array_equal(spec.signature(pts, normals, rgb), np.concatenate(alone))
+    groups = spec.groups()
+    counts = relation_histograms(pts, normals, rgb, groups)
+    rows = {
+        g: np.stack([c.ravel(), np.full(c.size, np.nan)])
+        for g, c in zip(groups, counts, strict=True)
+    }
+    both = spec.from_counts(rows)
+    assert np.array_equal(both[0], np.concatenate(alone)) and np.isnan(both[1]).all()
 
 
 def test_normalised_histograms_do_not_depend_on_the_texlet_count():
