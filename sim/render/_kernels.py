@@ -242,23 +242,28 @@ FAR = 1e9
 PARALLEL = 1e-12
 # Consecutive points (pixels) culled together before one by one.
 GROUP = 32
+# A culled set's reach grows by this much (m) against rounding.
+MARGIN = 1e-6
+_EXACT = (0.0, 0.0, 0.0)  # a single segment's reach
 
 
 @njit(nogil=True, cache=True, fastmath=True)
 def _meets(box, grow, ox, oy, oz, ex, ey, ez, reach):
-    """Whether the segment o + t·e, 0 <= t <= reach, meets a box grown by
-    ``grow`` on every side (slab test; o and e in the box's frame).
+    """Whether the segment o + t·e, 0 <= t <= reach, meets a box grown on
+    each side by ``grow`` along each of its axes (slab test; o and e in the
+    box's frame).
 
     Parameters
     ----------
     box : (5, 3) float64, see :func:`shadow_candidates`.
-    grow, ox, oy, oz, ex, ey, ez, reach : float64
+    grow : three float64
+    ox, oy, oz, ex, ey, ez, reach : float64
     """
     lo, hi = 0.0, reach
     for o, e, h in (
-        (ox, ex, box[4, 0] + grow),
-        (oy, ey, box[4, 1] + grow),
-        (oz, ez, box[4, 2] + grow),
+        (ox, ex, box[4, 0] + grow[0]),
+        (oy, ey, box[4, 1] + grow[1]),
+        (oz, ez, box[4, 2] + grow[2]),
     ):
         if abs(e) <= PARALLEL:
             if abs(o) > h:
@@ -283,17 +288,35 @@ def _in_box(box, x, y, z):
 
 
 @njit(nogil=True, cache=True, fastmath=True)
-def _ball(ends):
-    """A ball around points, (cx, cy, cz, radius) float64: the centre and
-    half diagonal of their bounding box. ends : (g, 3) float64, g >= 1."""
+def _bounds(ends):
+    """The bounding box of points: its centre and half sizes, six float64.
+    ends : (g, 3) float64, g >= 1."""
     lo0, lo1, lo2 = ends[0, 0], ends[0, 1], ends[0, 2]
     hi0, hi1, hi2 = lo0, lo1, lo2
     for i in range(1, len(ends)):
         lo0, hi0 = min(lo0, ends[i, 0]), max(hi0, ends[i, 0])
         lo1, hi1 = min(lo1, ends[i, 1]), max(hi1, ends[i, 1])
         lo2, hi2 = min(lo2, ends[i, 2]), max(hi2, ends[i, 2])
-    r = np.sqrt((hi0 - lo0) ** 2 + (hi1 - lo1) ** 2 + (hi2 - lo2) ** 2) / 2
-    return (lo0 + hi0) / 2, (lo1 + hi1) / 2, (lo2 + hi2) / 2, r
+    return (
+        (lo0 + hi0) / 2,
+        (lo1 + hi1) / 2,
+        (lo2 + hi2) / 2,
+        (hi0 - lo0) / 2,
+        (hi1 - lo1) / 2,
+        (hi2 - lo2) / 2,
+    )
+
+
+@njit(nogil=True, cache=True, fastmath=True)
+def _spread(box, hx, hy, hz):
+    """How far a bounding box of half sizes (hx, hy, hz) reaches from its
+    centre along each of ``box``'s axes, with :data:`MARGIN` against
+    rounding: three float64."""
+    return (
+        abs(box[1, 0]) * hx + abs(box[1, 1]) * hy + abs(box[1, 2]) * hz + MARGIN,
+        abs(box[2, 0]) * hx + abs(box[2, 1]) * hy + abs(box[2, 2]) * hz + MARGIN,
+        abs(box[3, 0]) * hx + abs(box[3, 1]) * hy + abs(box[3, 2]) * hz + MARGIN,
+    )
 
 
 @njit(parallel=True, nogil=True, cache=True, fastmath=True)
@@ -304,9 +327,11 @@ def shadow_candidates(pts, n, lights, offset, boxes, among):
     ray starts, and ends at the light; only a segment that meets an
     occluder's box can be blocked, and only a point that faces a light
     (n · (light − point) > 0) is lit by it. Each ``GROUP`` consecutive
-    points are first tested together: their segments lie within the ball
-    around their starts of the segment from its centre, which misses a box
-    if it misses the box grown by the ball's radius.
+    points are first tested together: their segments lie within the
+    bounding box of their starts swept along the segment from its centre,
+    which misses a box if that segment misses the box grown on each side by
+    how far the bounding box reaches along that side's axis. (A point on a
+    face, the table top, sweeps nothing across it.)
 
     Parameters
     ----------
@@ -341,20 +366,21 @@ def shadow_candidates(pts, n, lights, offset, boxes, among):
                 for c in range(3):
                     facing += n[i, c] * (lights[j, c] - pts[i, c])
                 clear[j, i], test[j, i] = facing > 0 and among[j, i], False
-        cx, cy, cz, r = _ball(starts)
+        cx, cy, cz, hx, hy, hz = _bounds(starts)
         for q in range(s):
             box = boxes[q]
             gx, gy, gz = _in_box(box, cx, cy, cz)
+            grow = _spread(box, hx, hy, hz)
             for j in range(m):
                 lx, ly, lz = lit[q, j, 0], lit[q, j, 1], lit[q, j, 2]
-                if not _meets(box, r, gx, gy, gz, lx - gx, ly - gy, lz - gz, 1.0):
+                if not _meets(box, grow, gx, gy, gz, lx - gx, ly - gy, lz - gz, 1.0):
                     continue
                 for i in range(i0, i1):
                     if not clear[j, i]:
                         continue
                     x, y, z = starts[i - i0, 0], starts[i - i0, 1], starts[i - i0, 2]
                     ox, oy, oz = _in_box(box, x, y, z)
-                    if _meets(box, 0.0, ox, oy, oz, lx - ox, ly - oy, lz - oz, 1.0):
+                    if _meets(box, _EXACT, ox, oy, oz, lx - ox, ly - oy, lz - oz, 1.0):
                         clear[j, i], test[j, i] = False, True
     return clear, test
 
@@ -366,7 +392,7 @@ def table_hits(centre, dirs, half_x, half_y, thickness, boxes):
     Each ray is followed to the table top where it reaches z = 0 over the
     table, else to where it leaves the bounding box of all ``boxes``; each
     ``GROUP`` consecutive rays are first tested together (as in
-    :func:`shadow_candidates`, with the ball around their ends).
+    :func:`shadow_candidates`, with the bounding box of their ends).
 
     Parameters
     ----------
@@ -424,12 +450,13 @@ def table_hits(centre, dirs, half_x, half_y, thickness, boxes):
                 reach[i - i0] = leave if enter <= leave else 0.0
             for c in range(3):
                 ends[i - i0, c] = centre[c] + reach[i - i0] * d[c]
-        cx, cy, cz, r = _ball(ends)
+        cx, cy, cz, hx, hy, hz = _bounds(ends)
         for q in range(s):
             box = boxes[q]
             ex, ey, ez = _in_box(box, cx, cy, cz)
             ox, oy, oz = eye[q, 0], eye[q, 1], eye[q, 2]
-            if not _meets(box, r, ox, oy, oz, ex - ox, ey - oy, ez - oz, 1.0):
+            grow = _spread(box, hx, hy, hz)
+            if not _meets(box, grow, ox, oy, oz, ex - ox, ey - oy, ez - oz, 1.0):
                 continue
             for i in range(i0, i1):
                 if blocked[i - i0]:
@@ -438,7 +465,7 @@ def table_hits(centre, dirs, half_x, half_y, thickness, boxes):
                 e0 = box[1, 0] * dx + box[1, 1] * dy + box[1, 2] * dz
                 e1 = box[2, 0] * dx + box[2, 1] * dy + box[2, 2] * dz
                 e2 = box[3, 0] * dx + box[3, 1] * dy + box[3, 2] * dz
-                blocked[i - i0] = _meets(box, 0.0, ox, oy, oz, e0, e1, e2, reach[i - i0])
+                blocked[i - i0] = _meets(box, _EXACT, ox, oy, oz, e0, e1, e2, reach[i - i0])
         for i in range(i0, i1):
             out[i] = np.nan
             if blocked[i - i0]:
