@@ -62,10 +62,10 @@ def _watch_parent(parent: int) -> None:
     threading.Thread(target=watch, name="texrel-parent-watch", daemon=True).start()
 
 
-def _init(config: GenerateConfig, threads: int, parent: int) -> None:
+def _init(config: GenerateConfig, threads: int, parent: int, inputs) -> None:
     global _WORKER
     _watch_parent(parent)
-    _WORKER = Worker(config, threads)
+    _WORKER = Worker(config, threads, inputs)
 
 
 def _run(task: Task, folder: str) -> Made:
@@ -82,20 +82,23 @@ def _check_inputs(config: GenerateConfig, hashes: dict[str, str], node: str) -> 
             raise TexrelError(f"node {node}: {path}: differs from the driver's copy")
 
 
-def execute(config, todo, folder, workers, executor, ray_address, recycle, done) -> None:
+def execute(config, todo, folder, workers, executor, ray_address, recycle, done, inputs) -> None:
     """Make the samples ``todo`` into ``folder`` (the split's) with ``executor``,
-    calling ``done`` with the :class:`Made` of each, in completion order."""
+    calling ``done`` with the :class:`Made` of each, in completion order.
+    ``inputs``: the run's cell and objects (:func:`sim.generate.worker.
+    load_inputs`), handed to the workers of this machine."""
     threads = max(1, len(os.sched_getaffinity(0)) // workers)
     if executor == "ray":
         _execute_ray(config, todo, folder, workers, ray_address, recycle, threads, done)
     elif workers == 1:
-        worker = Worker(config)
+        worker = Worker(config, inputs=inputs)
         for task in todo:
             worker.run(task, folder / f"{task.scene_id:06d}")
             done(_made(task, socket.gethostname()))
     else:
         jobs = [(_run, (t, str(folder))) for t in todo]
-        for made in _recycled_pool(jobs, workers, recycle, _init, (config, threads, os.getpid())):
+        args = (config, threads, os.getpid(), inputs)
+        for made in _recycled_pool(jobs, workers, recycle, _init, args):
             done(made)
 
 

@@ -18,6 +18,7 @@ from sim.defaults import RECYCLE_AFTER
 from sim.generate.executors import Made, execute
 from sim.generate.manifest import manifest, prepare
 from sim.generate.plan import GenerateConfig, Task, check_run, plan, shard_of
+from sim.generate.worker import load_inputs
 from sim.output import SAMPLES, assemble_scene
 
 __all__ = ["generate"]
@@ -102,15 +103,15 @@ def generate(
     -------
     dict of counts: ``samples`` (of this shard), ``made`` (this run), ``scenes``.
     """
-    from sim.config import load_cell
-    from sim.objects import ObjectSet, export_models, load_objects
+    from sim.calibration import units
+    from sim.objects import ObjectSet, export_models
     from sim.sensor_names import check_sensors
 
     out = Path(out)
     check_run(config, workers, executor, shard, recycle)  # the cell first: a bad one fails fast
+    cell, objects = load_inputs(config)
     # the sensors in the cell's order, None for all: one choice, one dataset
-    config = replace(config, sensors=check_sensors(load_cell(config.scene), config.sensors))
-    objects = load_objects(config.objects)
+    config = replace(config, sensors=check_sensors(cell, config.sensors))
     everything = plan(config, [o.id for o in objects.objects])
     tasks = shard_of(everything, shard)
     prepare(out, manifest(config, everything), overwrite)
@@ -130,8 +131,10 @@ def generate(
 
     try:
         if todo:
-            _calibrate(config)  # once here, read from disk by the workers on this machine
-            execute(config, todo, folder, workers, executor, ray_address, recycle, done)
+            units(cell)  # calibrated once here, read from disk by the workers on this machine
+            execute(
+                config, todo, folder, workers, executor, ray_address, recycle, done, (cell, objects)
+            )
     finally:
         progress.close()
     scenes = sorted({t.scene_id for t in tasks})
@@ -141,12 +144,3 @@ def generate(
     used = [o for o in objects.objects if whole or o.id in config.subset]
     export_models(ObjectSet(objects.name, objects.file, tuple(used)), out)
     return {"samples": len(tasks), "made": len(todo), "scenes": len(scenes)}
-
-
-def _calibrate(config: GenerateConfig) -> None:
-    """Calibrate the workers' cell (:func:`sim.calibration.units`), so that its
-    estimates are on disk before they start."""
-    from sim.calibration import units
-    from sim.config import load_cell
-
-    units(load_cell(config.scene).without(config.effects_off))

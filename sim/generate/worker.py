@@ -18,15 +18,27 @@ from sim.generate.plan import GenerateConfig, Task, conditions_of, seed_of
 from sim.output import write_sample
 from texrel.workers import limit_tasks, limit_threads
 
-__all__ = ["Worker"]
+__all__ = ["Worker", "load_inputs"]
+
+
+def load_inputs(config: GenerateConfig):
+    """The run's cell (its ``effects_off`` switched off) and object set, read
+    from their files and validated."""
+    from sim.config import load_cell
+    from sim.objects import load_objects
+
+    return load_cell(config.scene).without(config.effects_off), load_objects(config.objects)
 
 
 class Worker:
-    """Makes samples in one process: the cell, the objects, a renderer and physics."""
+    """Makes samples in one process: the cell, the objects, a renderer and physics.
 
-    def __init__(self, config: GenerateConfig, threads: int | None = None):
-        from sim.config import load_cell
-        from sim.objects import load_objects
+    ``inputs`` are the cell and the object set as :func:`load_inputs` gives
+    them, when the process that starts the worker has them validated already
+    (a worker on this machine); None reads them from the files.
+    """
+
+    def __init__(self, config: GenerateConfig, threads: int | None = None, inputs=None):
         from sim.placement.physics import Placer
         from sim.render import create_renderer
 
@@ -35,8 +47,7 @@ class Worker:
             limit_threads(share)
             limit_tasks(share)  # its captures' cameras at once
         self.config = config
-        self.cell = load_cell(config.scene).without(config.effects_off)
-        self.objects = load_objects(config.objects)
+        self.cell, self.objects = inputs or load_inputs(config)
         self.renderer = create_renderer(config.backend)  # raycast: on the threads above
         self.placer = Placer()
 
