@@ -22,6 +22,7 @@ from sim.generate.executors import _check_inputs, _recycled_pool
 from sim.generate.manifest import merge_shards, sha256
 from sim.generate.plan import GenerateConfig, plan
 from sim.generate.run import generate
+from sim.generate.worker import Worker, load_inputs
 from sim.objects import load_objects
 from sim.output import assemble_scene, write_sample
 from sim.render import create_renderer
@@ -140,6 +141,23 @@ def test_write_then_read_round_trips(tmp_path):
         v.name for v in shot.capture.views if v.kind != "rgbd"
     }
     assert stereo.truth.masks == {} and len(stereo.truth.objects) == len(truth.objects)
+
+
+def test_a_worker_given_the_drivers_inputs_reads_no_file():
+    # the driver's validated cell and objects make the same sample as the
+    # files, with the files' paths gone
+    gone = dataclasses.replace(TINY, scene="/nowhere/cell.toml", objects="/nowhere/objects.toml")
+    task = plan(TINY, [4, 52])[0]
+    given = Worker(gone, inputs=load_inputs(TINY)).make(task)
+    read = Worker(TINY).make(task)
+    for a, b in zip(given.capture.views, read.capture.views, strict=True):
+        assert a.name == b.name and np.array_equal(a.rgb, b.rgb)
+        if a.depth is None:
+            assert b.depth is None
+        else:
+            assert np.array_equal(a.depth, b.depth, equal_nan=True)
+    with pytest.raises(TexrelError, match=re.escape("/nowhere/cell.toml")):
+        Worker(gone)
 
 
 def test_files_do_not_depend_on_the_number_of_workers(reference, tmp_path):
