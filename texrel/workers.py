@@ -16,8 +16,10 @@ faster on two (README, Speed and scale).
 Coarser work uses the cores instead: :func:`run_chains` runs independent
 tasks (a capture's cameras, each rendered and sensed) on up to
 :func:`task_threads` threads of one process, each task on one library
-thread. A pool's workers run one task at a time, the pool being the
-parallelism there too.
+thread but Open3D's TBB on all of them: its ray casts keep the GIL, so
+while one task casts the others wait, and the cast is the part left to
+share the cores (0.85-0.91x a capture, in turns). A pool's workers run one
+task at a time, the pool being the parallelism there too.
 """
 
 from __future__ import annotations
@@ -27,6 +29,7 @@ import importlib.util
 import multiprocessing
 import os
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, ThreadPoolExecutor, wait
+from functools import lru_cache
 from pathlib import Path
 
 from texrel.defaults import TASKS
@@ -54,6 +57,7 @@ class _GlobalControl(ctypes.Structure):
 _tbb_limit: list[_GlobalControl] = []  # the one in force, kept alive while it is
 
 
+@lru_cache(maxsize=1)
 def _tbb() -> ctypes.CDLL | None:
     """The TBB library Open3D loads (its wheel's own), or None without Open3D."""
     spec = importlib.util.find_spec("open3d")
@@ -151,7 +155,8 @@ def run_chains(chains) -> list:
     shared random generator, no shared state written): the results are then
     the same whatever the threads. Compiled kernels release the GIL (numba's
     ``nogil``), so the steps run on separate cores; calls that keep it
-    (Open3D's ray casting) take turns.
+    (Open3D's ray casting) take turns, each on as many TBB threads as the
+    run has (:func:`tbb_threads` until the run ends).
 
     Raises
     ------
@@ -169,8 +174,20 @@ def run_chains(chains) -> list:
 
     import texrel.jit  # noqa: F401  (numba's threading layer, before the first use)
 
+    tbb = tbb_threads()  # Open3D's casts keep the GIL: each on every thread of the run
+    if tbb is not None and tbb < threads:
+        _limit_tbb(threads)
+    try:
+        return _interleave(chains, threads, numba.set_num_threads)
+    finally:
+        if tbb is not None and tbb < threads:
+            _limit_tbb(tbb)
+
+
+def _interleave(chains: list, threads: int, one_thread) -> list:
+    """:func:`run_chains` on ``threads`` threads, each set up by ``one_thread(1)``."""
     results: list = [None] * len(chains)
-    with ThreadPoolExecutor(threads, initializer=numba.set_num_threads, initargs=(1,)) as pool:
+    with ThreadPoolExecutor(threads, initializer=one_thread, initargs=(1,)) as pool:
         running = {pool.submit(chain[0]): (k, 0) for k, chain in enumerate(chains)}
         try:
             while running:

@@ -18,6 +18,8 @@ analytically.
 
 from __future__ import annotations
 
+import os
+
 import numba
 import numpy as np
 import open3d as o3d
@@ -29,6 +31,7 @@ from sim.render import RenderOutput, RenderScene
 from sim.render import _kernels as K
 from sim.render.scene import Part, albedo_at, finish_at, part_responses, scene_parts
 from texrel.camera import Camera
+from texrel.workers import tbb_threads
 
 __all__ = ["RaycastRenderer"]
 
@@ -43,10 +46,11 @@ class RaycastRenderer:
     soft_shadows : int
         Samples per side of each area light; 1 gives hard shadows.
     threads : int or None
-        Embree threads; None: numba's limit in this process
-        (:func:`texrel.workers.limit_threads`). Embree's own default follows
-        the host, not this process's CPU affinity, and oversubscribes a small
-        container (4x slower here).
+        Embree threads; None: Open3D's TBB limit in force at each cast
+        (:func:`texrel.workers.tbb_threads`: the library threads, and a
+        capture's task threads while its cameras run at once), else numba's.
+        Embree's own default follows the host, not this process's CPU
+        affinity, and oversubscribes a small container (4x slower here).
 
     After :meth:`prepare`, renders of that scene only read the renderer's
     state, so several cameras may render at once from threads
@@ -59,10 +63,15 @@ class RaycastRenderer:
 
     def __init__(self, shadows: bool = True, soft_shadows: int = 1, threads: int | None = None):
         self.shadows, self.soft_shadows = shadows, int(soft_shadows)
-        self.threads = int(threads or numba.get_num_threads())
+        self.threads = threads
         self._scene: RenderScene | None = None
         self._parts: list[Part] = []
         self._rays: o3d.t.geometry.RaycastingScene | None = None
+
+    def _casting(self) -> int:
+        """Embree's threads for a cast (see ``threads``)."""
+        limit = tbb_threads() or numba.get_num_threads()
+        return int(self.threads or min(limit, len(os.sched_getaffinity(0))))
 
     def prepare(self, scene: RenderScene) -> None:
         """Build the ray-tracing structure of ``scene`` (done once per scene)."""
@@ -120,7 +129,7 @@ class RaycastRenderer:
         visible, candidates = K.shadow_candidates(pts, n, sources, offset, self._boxes, among)
         test = np.flatnonzero(candidates)  # all sources' rays in one cast
         rays = K.shadow_rays(pts, n, test, sources, offset)
-        hits = self._rays.test_occlusions(o3d.core.Tensor(rays), 0.0, 1.0, self.threads)
+        hits = self._rays.test_occlusions(o3d.core.Tensor(rays), 0.0, 1.0, self._casting())
         visible.reshape(-1)[test] = ~hits.numpy().astype(bool)
         return visible
 
@@ -144,7 +153,9 @@ class RaycastRenderer:
         )
         on_table = t_table > 0
         rest = np.flatnonzero(np.isnan(t_table))
-        hits = self._rays.cast_rays(_rays(centre, dirs.take(rest, axis=0)), nthreads=self.threads)
+        hits = self._rays.cast_rays(
+            _rays(centre, dirs.take(rest, axis=0)), nthreads=self._casting()
+        )
         gid = hits["geometry_ids"].numpy()
         found = gid != o3d.t.geometry.RaycastingScene.INVALID_ID
         pts, n, view, part, t, hit = K.surface(

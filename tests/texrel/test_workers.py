@@ -7,6 +7,7 @@ from threadpoolctl import threadpool_info
 
 from texrel.errors import TexrelError
 from texrel.workers import (
+    limit_tasks,
     limit_threads,
     process_pool,
     run_chains,
@@ -46,6 +47,21 @@ def test_limit_threads_bounds_every_runtime():
         for threads in range(1, min(2, len(os.sched_getaffinity(0))) + 1):
             (numba_threads, limits), tbb = pool.submit(_limited, threads).result()
             assert numba_threads == threads and limits == {threads} and tbb == threads
+
+
+def _casting(_):
+    # in a pool worker: one library thread, the capture's two task threads
+    limit_tasks(2)
+    during = run_chains([[tbb_threads], [tbb_threads]])
+    return during, tbb_threads()
+
+
+@pytest.mark.skipif(CPUS < 2, reason="two task threads need two CPUs")
+def test_chains_run_at_once_let_open3d_cast_on_each_of_their_threads():
+    # Open3D's casts keep the GIL: while chains run at once its TBB may use
+    # every thread of the run, and afterwards the library threads again
+    with process_pool(1) as pool:
+        assert pool.submit(_casting, 0).result() == ([2, 2], 1)
 
 
 def test_limit_threads_takes_only_the_cpus_of_the_process():
