@@ -18,7 +18,7 @@ tasks (a capture's cameras, each rendered and sensed) on up to
 :func:`task_threads` threads of one process, each task on one library
 thread but Open3D's TBB on all of them: its ray casts keep the GIL, so
 while one task casts the others wait, and the cast is the part left to
-share the cores (0.85-0.91x a capture, in turns). A pool's workers run one
+share the cores (a capture 0.7-0.9x, in turns). A pool's workers run one
 task at a time, the pool being the parallelism there too.
 """
 
