@@ -105,6 +105,16 @@ def _values(code, i, P, N, C, row):
 _OUTSIDE = -(1 << 40)  # an axis cell outside its range: any bin index it enters stays < 0
 
 
+@njit(cache=True, inline="always")
+def _bin(v, lo, hi, f, bins):
+    """The bin of value ``v`` on ``bins`` bins over [lo, hi] (f = bins / (hi -
+    lo)), the top edge in the last: below 0 or from ``bins`` on where ``v`` is
+    outside. The one binning of every histogram, so that the sorted colour
+    counts decide a value on an edge as the kernel does."""
+    k = np.int64(np.floor((v - lo) * f))
+    return bins - 1 if (k == bins and v == hi) else k
+
+
 @njit(parallel=True, cache=True, fastmath=True)
 def _histograms(
     P, N, C, codes, axis_codes, axis_bins, axes, dims, lows, highs, offsets, total, chunks
@@ -132,9 +142,7 @@ def _histograms(
                 r, b, f = axis_codes[a], axis_bins[a], factor[a]
                 lo, hi, row, cells = lows[r], highs[r], vals[r], cell[a]
                 for t in range(w):
-                    v = row[t]
-                    k = np.int64(np.floor((v - lo) * f))
-                    k = b - 1 if (k == b and v == hi) else k  # the top edge: the last bin
+                    k = _bin(row[t], lo, hi, f, b)
                     cells[t] = k if (k >= 0 and k < b) else _OUTSIDE
             for h in range(m):
                 first = cell[axes[h, 0]]
@@ -161,11 +169,9 @@ _TIE = 1e-9  # of a range's magnitude: a pair this near an edge is binned as the
 
 @njit(cache=True, inline="always")
 def _mean_bin(vi, vj, lo, hi, f, bins):
-    """The bin :func:`_histograms` gives the mean of ``vi`` and ``vj`` (f =
-    bins / (hi - lo)): below 0 or from ``bins`` on where it is outside."""
-    v = 0.5 * (vi + vj)
-    k = np.int64(np.floor((v - lo) * f))
-    return bins - 1 if (k == bins and v == hi) else k
+    """The bin :func:`_histograms` gives the mean of ``vi`` and ``vj``
+    (:func:`_bin`)."""
+    return _bin(0.5 * (vi + vj), lo, hi, f, bins)
 
 
 @njit(cache=True)
@@ -233,7 +239,7 @@ def _hue_ties(line, h, hi, first, limit, f, counts):
     while line[u] < limit:
         k = u % len(h)  # its hue: hues a rounding apart may meet once unwrapped
         run = np.searchsorted(h, h[k], side="right") - k
-        b = np.int64(np.floor(_hue_mean(hi, h[k]) * f))
+        b = _bin(_hue_mean(hi, h[k]), 0.0, 360.0, f, len(counts))
         if 0 <= b < len(counts):
             counts[b] += run
         u += run
@@ -297,8 +303,8 @@ def _hue_mean_counts(hues, bins):
             seen = _hue_ties(line, h, hi, upto, x + tie, f, counts)
             k += 1
         _hue_ties(line, h, hi, high, start + 360.0, f, counts)
-        own = np.int64(np.floor(hi * f))  # the pair of i with itself, as the kernel bins it
-        if own < bins:
+        own = _bin(_hue_mean(hi, hi), 0.0, 360.0, f, bins)  # the pair of i with itself
+        if 0 <= own < bins:
             counts[own] -= 1
     return counts / 2
 

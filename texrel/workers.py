@@ -170,24 +170,25 @@ def run_chains(chains) -> list:
     threads = min(task_threads(), len(chains))
     if threads <= 1:
         return [_run_chain(chain) for chain in chains]
+    tbb = tbb_threads()  # Open3D's casts keep the GIL: each on every thread of the run
+    raised = tbb is not None and tbb < threads
+    if raised:
+        _limit_tbb(threads)
+    try:
+        return _interleave(chains, threads)
+    finally:
+        if raised:
+            _limit_tbb(tbb)
+
+
+def _interleave(chains: list, threads: int) -> list:
+    """:func:`run_chains` on ``threads`` threads, each on one library thread."""
     import numba
 
     import texrel.jit  # noqa: F401  (numba's threading layer, before the first use)
 
-    tbb = tbb_threads()  # Open3D's casts keep the GIL: each on every thread of the run
-    if tbb is not None and tbb < threads:
-        _limit_tbb(threads)
-    try:
-        return _interleave(chains, threads, numba.set_num_threads)
-    finally:
-        if tbb is not None and tbb < threads:
-            _limit_tbb(tbb)
-
-
-def _interleave(chains: list, threads: int, one_thread) -> list:
-    """:func:`run_chains` on ``threads`` threads, each set up by ``one_thread(1)``."""
     results: list = [None] * len(chains)
-    with ThreadPoolExecutor(threads, initializer=one_thread, initargs=(1,)) as pool:
+    with ThreadPoolExecutor(threads, initializer=numba.set_num_threads, initargs=(1,)) as pool:
         running = {pool.submit(chain[0]): (k, 0) for k, chain in enumerate(chains)}
         try:
             while running:
