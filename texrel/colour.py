@@ -21,7 +21,9 @@ from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
+from numba import njit
 
+import texrel.jit  # noqa: F401  (numba's threading layer)
 from texrel.defaults import (
     CALIBRATION,
     CALIBRATION_MARGIN,
@@ -141,22 +143,35 @@ def srgb_to_hsv(rgb) -> np.ndarray:
     """(..., 3) sRGB in [0, 1] to (..., 3) float64 HSV: hue in degrees
     [0, 360), saturation and value in [0, 1] (as OpenCV's float conversion)."""
     rgb = np.asarray(rgb, dtype=np.float64)
-    v = rgb.max(axis=-1)
-    c = v - rgb.min(axis=-1)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        s = np.where(v > 0, c / v, 0.0)
-        r, g, b = np.moveaxis(rgb, -1, 0)
-        # the first case that holds, as np.select (several times slower here)
-        h = np.where(
-            c == 0,
-            0.0,
-            np.where(
-                v == r,
-                np.mod((g - b) / c, 6.0),
-                np.where(v == g, (b - r) / c + 2.0, (r - g) / c + 4.0),
-            ),
-        )
-    return np.stack([np.mod(60.0 * h, 360.0), s, v], axis=-1)
+    return _hsv(np.ascontiguousarray(rgb.reshape(-1, 3))).reshape(rgb.shape)
+
+
+@njit(cache=True)
+def _hsv(rgb):
+    """HSV of (n, 3) float64 sRGB in one pass: IEEE arithmetic without fast
+    math, so the values are those of the formulas over whole arrays (the sign
+    of a zero aside). Of a grey the hue is 0, of black the saturation too; a
+    colour with a NaN gives NaN hue and value, saturation 0."""
+    out = np.empty_like(rgb)
+    for p in range(rgb.shape[0]):
+        r, g, b = rgb[p, 0], rgb[p, 1], rgb[p, 2]
+        if np.isnan(r + g + b):
+            out[p, 0], out[p, 1], out[p, 2] = np.nan, 0.0, np.nan
+            continue
+        v = max(r, g, b)
+        c = v - min(r, g, b)
+        if c == 0:  # the first case that holds
+            h = 0.0
+        elif v == r:
+            h = np.mod((g - b) / c, 6.0)
+        elif v == g:
+            h = (b - r) / c + 2.0
+        else:
+            h = (r - g) / c + 4.0
+        out[p, 0] = np.mod(60.0 * h, 360.0)
+        out[p, 1] = c / v if v > 0 else 0.0
+        out[p, 2] = v
+    return out
 
 
 # ---------------------------------------------------------------- calibration (§III-C)

@@ -9,8 +9,10 @@ histogram is zero outside its range.
 
 from __future__ import annotations
 
+from functools import lru_cache
+
 import numpy as np
-from scipy.ndimage import gaussian_filter1d
+from scipy.ndimage import correlate1d
 
 from texrel.errors import TexrelError
 
@@ -36,8 +38,8 @@ def normalise(hist: np.ndarray, batch: bool = False) -> np.ndarray:
     hist = np.asarray(hist, dtype=np.float64)
     rows = hist.reshape(len(hist), -1) if batch else hist.reshape(1, -1)
     totals = rows.sum(axis=1, keepdims=True)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        out = np.where(totals > 0, rows / totals, 0.0)
+    out = np.zeros_like(rows)
+    np.divide(rows, totals, out=out, where=totals > 0)  # an empty row stays 0, a NaN one 0 here
     out[np.isnan(totals[:, 0])] = np.nan
     return out.reshape(hist.shape)
 
@@ -67,12 +69,17 @@ def rebin(counts: np.ndarray, bins: int, batch: bool = False) -> np.ndarray:
     return counts.reshape(lead + sum(((bins, f) for _ in range(d)), ())).sum(axis=axes)
 
 
+@lru_cache(maxsize=16)
 def gaussian_kernel(sigma: float) -> np.ndarray:
-    """(2r + 1,) normalised 1D Gaussian, r = round(3σ), as :func:`smooth` applies it."""
-    r = int(TRUNCATE * sigma + 0.5)
+    """(2r + 1,) normalised 1D Gaussian, r = round(3σ), as :func:`smooth`
+    applies it: the weights of ``scipy.ndimage.gaussian_filter1d`` (its
+    arithmetic, so that smoothing is that filter's to the bit). Read-only."""
+    r = int(TRUNCATE * float(sigma) + 0.5)
     x = np.arange(-r, r + 1)
-    k = np.exp(-0.5 * (x / sigma) ** 2)
-    return k / k.sum()
+    k = np.exp(-0.5 / (sigma * sigma) * x**2)
+    k = k / k.sum()
+    k.setflags(write=False)
+    return k
 
 
 def smooth(hist: np.ndarray, sigma: float, batch: bool = False) -> np.ndarray:
@@ -93,6 +100,7 @@ def smooth(hist: np.ndarray, sigma: float, batch: bool = False) -> np.ndarray:
     out = np.asarray(hist, dtype=np.float64)
     if sigma <= 0:
         return out.copy()
+    k = gaussian_kernel(sigma)  # symmetric: correlation is convolution
     for axis in range(int(batch), out.ndim):
-        out = gaussian_filter1d(out, sigma, axis=axis, mode="constant", truncate=TRUNCATE)
+        out = correlate1d(out, k, axis=axis, mode="constant")
     return out

@@ -71,35 +71,43 @@ def _hue_mean(hi, hj):
 @njit(cache=True, fastmath=True, inline="always")
 def _values(code, i, P, N, C, row):
     """``row[t]`` = relation ``code`` of texlets i and j = i + 1 + t, for every
-    j > i (positions ``P``, normals ``N``: (3, n); colours ``C``: (6, n))."""
+    j > i (positions ``P``, normals ``N``: (3, n); colours ``C``: (6, n)).
+    The loops run over t from 0, so that numba sees every index is not
+    negative and compiles them vectorised (an index it cannot bound below
+    gets a wraparound test, which keeps the loop scalar: 3-4x slower)."""
     n = P.shape[1]
     s = i + 1
     if code == _ANGLE:
         a, b, c = N[0, i], N[1, i], N[2, i]
-        for j in range(s, n):
-            row[j - s] = _acos_degrees(a * N[0, j] + b * N[1, j] + c * N[2, j])
+        for t in range(n - s):
+            j = s + t
+            row[t] = _acos_degrees(a * N[0, j] + b * N[1, j] + c * N[2, j])
     elif code == _DIST:
         x, y, z = P[0, i], P[1, i], P[2, i]
-        for j in range(s, n):
+        for t in range(n - s):
+            j = s + t
             dx, dy, dz = P[0, j] - x, P[1, j] - y, P[2, j] - z
-            row[j - s] = 1000.0 * np.sqrt(dx * dx + dy * dy + dz * dz)
+            row[t] = 1000.0 * np.sqrt(dx * dx + dy * dy + dz * dz)
     elif code == _NDIST:
         x, y, z = P[0, i], P[1, i], P[2, i]
         a, b, c = N[0, i], N[1, i], N[2, i]
-        for j in range(s, n):
+        for t in range(n - s):
+            j = s + t
             dx, dy, dz = P[0, j] - x, P[1, j] - y, P[2, j] - z
             inward_i = dx * a + dy * b + dz * c
             inward_j = -(dx * N[0, j] + dy * N[1, j] + dz * N[2, j])
-            row[j - s] = 1000.0 * min(inward_i, inward_j)
+            row[t] = 1000.0 * min(inward_i, inward_j)
     elif code == _H:
         h = C[3, i]
-        for j in range(s, n):
-            row[j - s] = _hue_mean(h, C[3, j])
+        for t in range(n - s):
+            j = s + t
+            row[t] = _hue_mean(h, C[3, j])
     else:
         k = code - _L
         v = C[k, i]
-        for j in range(s, n):
-            row[j - s] = 0.5 * (v + C[k, j])
+        for t in range(n - s):
+            j = s + t
+            row[t] = 0.5 * (v + C[k, j])
 
 
 _OUTSIDE = -(1 << 40)  # an axis cell outside its range: any bin index it enters stays < 0
@@ -134,7 +142,9 @@ def _histograms(
         vals = np.empty((9, n))
         cell = np.empty((count, n), np.int64)
         index = np.empty(n, np.int64)
-        for i in range(chunk, n, chunks):
+        for i in range(n):  # not range(chunk, n, chunks): i must be seen >= 0 (_values)
+            if i % chunks != chunk:
+                continue
             w = n - i - 1
             for r in codes:
                 _values(r, i, P, N, C, vals[r])

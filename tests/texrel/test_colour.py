@@ -344,6 +344,22 @@ def test_hsv_of_greys_and_black_raises_no_warning():
     assert np.array_equal(hsv, [[0, 0, 0], [0, 0, 0.3]])
 
 
+def test_hsv_of_an_image_is_that_of_each_pixel_and_a_nan_colour_stays_nan():
+    # colour-science's RGB_to_HSV (hue as a fraction of a turn) pixel by pixel;
+    # a colour with a NaN has no hue or value (saturation 0, as documented)
+    rng = np.random.default_rng(3)
+    img = np.round(rng.random((4, 5, 3)) * 255) / 255
+    hsv = srgb_to_hsv(img.astype(np.float32))
+    assert hsv.shape == img.shape and hsv.dtype == np.float64
+    ref = colour.RGB_to_HSV(img.astype(np.float32).astype(np.float64))
+    np.testing.assert_allclose(hsv[..., 1:], ref[..., 1:], rtol=0, atol=1e-12)
+    turn = np.abs((hsv[..., 0] / 360.0 - ref[..., 0] + 0.5) % 1.0 - 0.5)  # hue on the circle
+    assert turn.max() < 1e-12
+    nan = srgb_to_hsv([[0.2, np.nan, 0.4], [0.2, 0.3, 0.4]])
+    assert np.isnan(nan[0, [0, 2]]).all() and nan[0, 1] == 0.0
+    assert np.array_equal(nan[1], srgb_to_hsv([0.2, 0.3, 0.4]))
+
+
 def test_reference_srgb8_is_colour_sciences_chart_encoded_to_8_bits():
     # colour-science: the chart's D50 xyY, Bradford-adapted to sRGB (D65), IEC encoding x 255
     chart = colour.CCS_COLOURCHECKERS["ColorChecker24 - After November 2014"]

@@ -5,6 +5,7 @@ import warnings
 
 import numpy as np
 import pytest
+from scipy.ndimage import gaussian_filter1d
 
 from texrel.errors import TexrelError
 from texrel.histograms import gaussian_kernel, normalise, rebin, smooth
@@ -93,3 +94,21 @@ def test_smoothing_integer_counts_equals_the_float_convolution():
     assert out.dtype == np.float64 and np.allclose(out, ref, atol=1e-12)
     same = smooth(counts, 0.0)
     assert same.dtype == np.float64 and same.tolist() == counts.tolist()
+
+
+@pytest.mark.parametrize("sigma", [0.3, 0.5, 1.0, 1.5, 2.0])
+def test_smoothing_is_scipys_gaussian_filter_to_the_bit(sigma):
+    # scipy.ndimage.gaussian_filter1d along each histogram axis, zero outside,
+    # truncated at 3 sigma: the same doubles, one histogram or a batch
+    rng = np.random.default_rng(4)
+    for shape, batch in (
+        ((10,), False),
+        ((12, 12), False),
+        ((5, 7, 7), True),
+        ((3, 6, 6, 6), True),
+    ):
+        hist = rng.integers(0, 40, shape).astype(np.float64)
+        ref = hist
+        for axis in range(int(batch), hist.ndim):
+            ref = gaussian_filter1d(ref, sigma, axis=axis, mode="constant", truncate=3.0)
+        assert smooth(hist, sigma, batch=batch).tobytes() == ref.tobytes()
