@@ -213,19 +213,35 @@ def _mean_counts(values, lo, hi, bins):
         own[i] = _mean_bin(v[i], v[i], lo, hi, f, bins)
     pairs = np.empty(bins + 1)
     for e in range(bins + 1):
-        below, j = 0, n
-        for i in range(n):
-            bound = 2.0 * edges[e] - v[i]
-            while j > 0 and v[j - 1] >= bound - tie:
-                j -= 1
-            below += j
-            t = j
-            while t < n and v[t] < bound + tie:
-                run = np.searchsorted(v, v[t], side="right") - t
-                below += run * (_mean_bin(v[i], v[t], lo, hi, f, bins) < e)
-                t += run
+        two = 2.0 * edges[e]
+        if n == 0 or two < 2.0 * (v[0] - tie):  # every mean above the edge, none near it
+            below = 0
+        elif two > 2.0 * (v[-1] + tie):  # every mean below it
+            below = n * n
+        else:
+            below = _ordered_below(v, two, tie, e, lo, hi, f, bins)
         pairs[e] = (below - np.sum(own < e)) / 2  # ordered pairs i != j, each unordered one twice
     return np.diff(pairs)
+
+
+@njit(cache=True)
+def _ordered_below(v, two, tie, e, lo, hi, f, bins):
+    """Ordered pairs (self pairs included) of the sorted ``v`` whose mean the
+    kernel bins below edge ``e`` (at ``two`` / 2): one pointer sweeping down
+    for v_j < two - v_i, the pairs within ``tie`` of it binned one by one."""
+    n = len(v)
+    below, j = 0, n
+    for i in range(n):
+        bound = two - v[i]
+        while j > 0 and v[j - 1] >= bound - tie:
+            j -= 1
+        below += j
+        t = j
+        while t < n and v[t] < bound + tie:
+            run = np.searchsorted(v, v[t], side="right") - t
+            below += run * (_mean_bin(v[i], v[t], lo, hi, f, bins) < e)
+            t += run
+    return below
 
 
 @njit(cache=True, inline="always")
