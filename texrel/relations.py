@@ -279,13 +279,17 @@ def _hue_mean_counts(hues, bins):
     (-180, 180), and for opposite hues the smaller plus 90.
 
     Seen from texlet i, the hues h_j of the arc (h_i - 180, h_i + 180) have
-    their means on (h_i - 90, h_i + 90), and the mean crosses the bin edge E
-    exactly where h_j crosses 2E - h_i: the arc splits at those points into
-    one run of hues per bin. As h_i rises, each split falls, so one pointer
-    per edge sweeps down the hues, three turns of them laid end to end. Hues
-    within :data:`_TIE` of a split or of the arc's ends (the opposite hue)
-    are binned as the pairwise kernel bins them, so the counts are the
-    kernel's to the pair. Every pair is seen from both of its texlets.
+    their means on (h_i - 90, h_i + 90), and the mean crosses the bin edge
+    E_k exactly where h_j crosses 2 E_k - h_i: the arc splits at those points
+    into one run of hues per bin, counted by position on the sorted hues,
+    three turns of them laid end to end. The run from the split of edge k - 1
+    to that of edge k falls in bin k - 1, so a split inside an arc adds its
+    position to one bin and takes it from the next; these are summed edge by
+    edge, where, as h_i rises, the split falls and one pointer sweeps down the
+    hues. The runs at the arc's ends are counted texlet by texlet. Hues within
+    :data:`_TIE` of a split or of the arc's ends (the opposite hue) are binned
+    as the pairwise kernel bins them, so the counts are the kernel's to the
+    pair. Every pair is seen from both of its texlets.
 
     Parameters
     ----------
@@ -298,11 +302,14 @@ def _hue_mean_counts(hues, bins):
     """
     h = np.sort(np.mod(hues, 360.0))
     n, f, tie = len(h), bins / 360.0, 360.0 * _TIE
-    line = np.concatenate((h - 360.0, h, h + 360.0, np.array([np.inf])))
-    first = np.int64(np.floor(-90.0 * f)) - 1  # the lowest edge a split can come from
-    pointer = np.full(np.int64(np.ceil(450.0 * f)) + 2 - first, -1)  # per edge, once found
-    low, high = n, 2 * n  # the arc's ends
     counts = np.zeros(bins)
+    if n == 0:
+        return counts
+    line = np.concatenate((h - 360.0, h, h + 360.0, np.array([np.inf])))
+    lowest = np.int64(np.floor(-90.0 * f)) - 1  # the lowest edge a split can come from
+    twice = 2.0 * (360.0 * np.arange(lowest, np.int64(np.ceil(450.0 * f)) + 2) / bins)  # 2 E_k
+    first, last = np.empty(n, np.int64), np.empty(n, np.int64)  # each arc's inner splits
+    low, high = n, 2 * n  # the arc's ends
     for i in range(n):
         hi = h[i]
         # runs counted by position lie on [start, end); the rest of the circle,
@@ -310,28 +317,41 @@ def _hue_mean_counts(hues, bins):
         # splits x(k) = 2 E_k - h_i between them are binned hue by hue
         start, end = hi - 180.0 + tie, hi + 180.0 - tie
         k = np.int64(np.floor((hi - 90.0) * f))
-        while 2.0 * (360.0 * k / bins) - hi - tie < start:  # splits at the arc's start
-            start = max(start, 2.0 * (360.0 * k / bins) - hi + tie)
+        while twice[k - lowest] - hi - tie < start:  # splits at the arc's start
+            start = max(start, twice[k - lowest] - hi + tie)
             k += 1
-        low = _seek(line, low, start)
-        seen = low
-        while True:  # run k - 1 ends at the split of edge k
-            x = 2.0 * (360.0 * k / bins) - hi
-            if x + tie > end:
-                end = min(end, x - tie)
-                high = _seek(line, high, end)
-                counts[(k - 1) % bins] += high - seen
-                break
-            p = pointer[k - first]
-            upto = np.searchsorted(line, x - tie) if p < 0 else _seek(line, p, x - tie)
-            pointer[k - first] = upto
-            counts[(k - 1) % bins] += upto - seen
-            seen = _hue_ties(line, h, hi, upto, x + tie, f, counts)
+        first[i] = k
+        while twice[k - lowest] - hi + tie <= end:  # splits inside the arc
             k += 1
+        last[i] = k
+        end = min(end, twice[k - lowest] - hi - tie)
+        low, high = _seek(line, low, start), _seek(line, high, end)
+        counts[(first[i] - 1) % bins] -= low  # the run from the arc's start
+        counts[(k - 1) % bins] += high  # the run to its end
         _hue_ties(line, h, hi, high, start + 360.0, f, counts)
         own = _bin(_hue_mean(hi, hi), 0.0, 360.0, f, bins)  # the pair of i with itself
         if 0 <= own < bins:
             counts[own] -= 1
+    a = b = 0  # split k lies inside the arcs of texlets a to b - 1
+    for k in range(first[0], last[-1]):
+        while last[a] <= k:
+            a += 1
+        while b < n and first[b] <= k:
+            b += 1
+        if a >= b:
+            continue
+        two = twice[k - lowest]
+        p = np.searchsorted(line, two - h[a] - tie)
+        up = down = 0
+        for i in range(a, b):
+            x = two - h[i]
+            while p > 0 and line[p - 1] >= x - tie:
+                p -= 1
+            up += p
+            if line[p] < x + tie:  # hues at the split
+                down += _hue_ties(line, h, h[i], p, x + tie, f, counts) - p
+        counts[(k - 1) % bins] += up  # the runs up to the split
+        counts[k % bins] -= up + down  # and those from after it
     return counts / 2
 
 
