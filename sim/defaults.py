@@ -70,7 +70,6 @@ __all__ = [
     "OCCLUDED_VISIBLE",
     "OCCLUDING_GAP",
     "OCCLUDING_SPREAD",
-    "ORPHAN_POLL",
     "PATCH_LIFT",
     "PILE_ATTEMPTS",
     "PILE_CONTACT",
@@ -272,7 +271,6 @@ TEXTURE_EDGE_MM = 4.0  # longest edge of a printed object's exported model
 
 # Generation workers
 RECYCLE_AFTER = 100  # samples a worker process makes before a fresh one replaces it
-ORPHAN_POLL = 1.0  # s between a worker's checks that the run that started it still lives
 
 # Randomised conditions (``--randomise``): the cell's [randomise] ranges, each
 # [min, max] and drawn uniformly per sample, where the file gives none

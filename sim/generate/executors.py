@@ -1,9 +1,13 @@
 """Where a run's samples are made: this process, a pool of worker processes, or Ray.
 
 With one worker the samples are made in the calling process; with more,
-spawned worker processes make them and are replaced after ``recycle``
-samples (:func:`_recycled_pool`), and leave when the run that started them
-dies. Ray workers write nothing to the dataset's disk: each sample's files
+worker processes make them and are replaced after ``recycle`` samples
+(:func:`_recycled_pool`), and leave when the run that started them dies.
+The workers are forked from a fork server that has imported the modules
+they run on (:data:`PRELOAD`) and nothing else: no library state or thread
+of the run's process, and a replaced worker starts without importing
+them again. :func:`start_fork_server` starts it while the run checks and
+loads its inputs. Ray workers write nothing to the dataset's disk: each sample's files
 come back to the driver (:func:`sim.output.pack_sample`), so the nodes need
 the inputs (the cell and object files, at the same paths and with the same
 contents, which each worker checks) but no shared disk.
@@ -13,20 +17,19 @@ from __future__ import annotations
 
 import os
 import resource
+import select
 import socket
 import threading
-import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from sim.defaults import ORPHAN_POLL
 from sim.generate.manifest import input_hashes, sha256
 from sim.generate.plan import GenerateConfig, Task
 from sim.generate.worker import Worker
 from sim.output import pack_sample, unpack_sample
 from texrel.errors import TexrelError
 
-__all__ = ["EXECUTORS", "Made", "execute"]
+__all__ = ["EXECUTORS", "PRELOAD", "Made", "execute", "start_fork_server"]
 
 
 @dataclass(frozen=True)
@@ -52,14 +55,32 @@ _WORKER: Worker | None = None
 
 
 def _watch_parent(parent: int) -> None:
-    """Leave when the process that started this one is gone (a killed run)."""
+    """Leave when the process that started the run is gone (a killed run): a
+    pid file descriptor turns readable when its process ends."""
+    try:
+        fd = os.pidfd_open(parent)
+    except ProcessLookupError:
+        os._exit(1)
 
     def watch() -> None:
-        while os.getppid() == parent:
-            time.sleep(ORPHAN_POLL)
+        select.select([fd], [], [])
         os._exit(1)
 
     threading.Thread(target=watch, name="texrel-parent-watch", daemon=True).start()
+
+
+# what a worker runs on: the fork server imports them once for every worker
+PRELOAD = ("sim.generate.executors", "sim.cell", "sim.render", "sim.placement.physics", "colour")
+
+
+def start_fork_server() -> None:
+    """Start the fork server of the local pools (once per process) with
+    :data:`PRELOAD` imported; it imports them while the caller goes on."""
+    import multiprocessing
+    import multiprocessing.forkserver
+
+    multiprocessing.set_forkserver_preload(list(PRELOAD))
+    multiprocessing.forkserver.ensure_running()
 
 
 def _init(config: GenerateConfig, threads: int, parent: int, inputs) -> None:
@@ -104,18 +125,20 @@ def execute(config, todo, folder, workers, executor, ray_address, recycle, done,
 
 def _recycled_pool(jobs, workers: int, recycle: int, initializer=None, initargs=()):
     """Results of ``fn(*args)`` for every (fn, args) of ``jobs``, in completion
-    order, from ``workers`` spawned processes that each run at most ``recycle``
-    jobs: a fresh pool per batch of ``workers * recycle`` jobs (the executor's
-    own replacement of retired workers can stall, CPython gh-115634; a batch
+    order, from ``workers`` processes forked from the fork server
+    (:func:`start_fork_server`) that each run at most ``recycle`` jobs: a
+    fresh pool per batch of ``workers * recycle`` jobs (the executor's own
+    replacement of retired workers can stall, CPython gh-115634; a batch
     never needs one)."""
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
+    start_fork_server()
     batch = workers * recycle
     for start in range(0, len(jobs), batch):
         with ProcessPoolExecutor(
             workers,
-            mp_context=multiprocessing.get_context("spawn"),
+            mp_context=multiprocessing.get_context("forkserver"),
             initializer=initializer,
             initargs=initargs,
             max_tasks_per_child=recycle,

@@ -15,7 +15,7 @@ from dataclasses import replace
 from pathlib import Path
 
 from sim.defaults import RECYCLE_AFTER
-from sim.generate.executors import Made, execute
+from sim.generate.executors import Made, execute, start_fork_server
 from sim.generate.manifest import manifest, prepare
 from sim.generate.plan import GenerateConfig, Task, check_run, plan, shard_of
 from sim.generate.worker import load_inputs
@@ -108,6 +108,8 @@ def generate(
     from sim.sensor_names import check_sensors
 
     out = Path(out)
+    if executor == "local" and workers > 1:
+        start_fork_server()  # the workers' imports made meanwhile
     check_run(config, workers, executor, shard, recycle)  # the cell first: a bad one fails fast
     cell, objects = load_inputs(config)
     # the sensors in the cell's order, None for all: one choice, one dataset

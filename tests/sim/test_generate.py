@@ -226,15 +226,20 @@ def test_a_node_with_other_inputs_is_named(tmp_path):
         _check_inputs(moved, hashes, "node-c")
 
 
-def _children(pid: int) -> set[int]:
-    found = set()
+def _descendants(pid: int) -> set[int]:
+    parent = {}
     for stat in Path("/proc").glob("[0-9]*/stat"):
         try:
             fields = stat.read_text().rsplit(")", 1)[1].split()
         except (OSError, IndexError):
             continue
-        if int(fields[1]) == pid:
-            found.add(int(stat.parent.name))
+        parent[int(stat.parent.name)] = int(fields[1])
+    found, todo = set(), [pid]
+    while todo:
+        p = todo.pop()
+        kids = {c for c, q in parent.items() if q == p} - found
+        found |= kids
+        todo.extend(kids)
     return found
 
 
@@ -274,14 +279,14 @@ def test_a_killed_run_resumes_to_the_same_files(reference, tmp_path):
     deadline = time.time() + 120
     while time.time() < deadline and not list(out.glob("train/*/.samples/*.json")):
         time.sleep(0.05)
-    workers = _children(proc.pid)
+    workers = _descendants(proc.pid)  # the fork server, its workers, the resource tracker
     proc.send_signal(signal.SIGKILL)
     proc.wait()
     # the workers of a killed run leave too, their samples unfinished
     deadline = time.time() + 10
     while time.time() < deadline and any(_alive(w) for w in workers):
         time.sleep(0.1)
-    assert len(workers) >= 2 and not any(_alive(w) for w in workers)
+    assert len(workers) >= 3 and not any(_alive(w) for w in workers)
     done = len(list(out.glob("train/*/.samples/*.json")))
     assert 1 <= done < 4
     counts = generate(TINY, out, workers=1, log=lambda _: None)
