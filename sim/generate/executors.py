@@ -3,12 +3,12 @@
 With one worker the samples are made in the calling process; with more,
 worker processes make them and are replaced after ``recycle`` samples
 (:func:`_recycled_pool`), and leave when the run that started them dies.
-The workers are forked from a fork server that has imported the modules
-they run on (:data:`PRELOAD`) and nothing else: no library state or thread
-of the run's process, and a replaced worker starts without importing
-them again. :func:`start_fork_server` starts it while the run checks and
-loads its inputs. Ray workers write nothing to the dataset's disk: each sample's files
-come back to the driver (:func:`sim.output.pack_sample`), so the nodes need
+They are forked from a fork server that has imported the modules they run
+on (:data:`PRELOAD`) and holds nothing else (no library state or thread of
+the run's process), so a worker, a replaced one too, starts without
+importing them; :func:`start_fork_server` starts it while the run checks
+and loads its inputs. Ray workers write nothing to the dataset's disk: each
+sample's files come back to the driver (:func:`sim.output.pack_sample`), so the nodes need
 the inputs (the cell and object files, at the same paths and with the same
 contents, which each worker checks) but no shared disk.
 """
@@ -69,8 +69,18 @@ def _watch_parent(parent: int) -> None:
     threading.Thread(target=watch, name="texrel-parent-watch", daemon=True).start()
 
 
-# what a worker runs on: the fork server imports them once for every worker
-PRELOAD = ("sim.generate.executors", "sim.cell", "sim.render", "sim.placement.physics", "colour")
+# what a worker runs on, lazy imports included: the fork server imports them once for all
+PRELOAD = (
+    "sim.generate.executors",
+    "sim.config",
+    "sim.objects",
+    "sim.cell",
+    "sim.render.raycast",
+    "sim.placement.physics",
+    "sim._noise",
+    "pybullet",
+    "colour",
+)
 
 
 def start_fork_server() -> None:

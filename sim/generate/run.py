@@ -108,8 +108,8 @@ def generate(
     from sim.sensor_names import check_sensors
 
     out = Path(out)
-    if executor == "local" and workers > 1:
-        start_fork_server()  # the workers' imports made meanwhile
+    if executor == "local" and isinstance(workers, int) and workers > 1:
+        start_fork_server()  # the workers' imports made while the run is checked and loaded
     check_run(config, workers, executor, shard, recycle)  # the cell first: a bad one fails fast
     cell, objects = load_inputs(config)
     # the sensors in the cell's order, None for all: one choice, one dataset

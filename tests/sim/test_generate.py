@@ -192,6 +192,15 @@ def test_recycled_workers_each_run_at_most_their_share():
     assert sum(per_process.values()) == 11 and max(per_process.values()) <= 3
 
 
+def test_workers_are_forked_from_a_server_that_has_imported_what_they_run_on():
+    # each worker reports its parent: the fork server, not this process, with
+    # open3d (sim.render's, in PRELOAD) mapped before any job ran
+    parents = set(_recycled_pool([(os.getppid, ())] * 2, 2, 1))
+    assert len(parents) == 1 and os.getpid() not in parents
+    (server,) = parents
+    assert "open3d" in Path(f"/proc/{server}/maps").read_text()
+
+
 def test_shards_merge_to_the_files_of_one_run(reference, tmp_path):
     shards = [tmp_path / f"shard{i}" for i in range(3)]
     for i, folder in enumerate(shards):
