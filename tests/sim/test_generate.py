@@ -194,7 +194,7 @@ def test_recycled_workers_each_run_at_most_their_share():
 
 def test_workers_are_forked_from_a_server_that_has_imported_what_they_run_on():
     # each worker reports its parent: the fork server, not this process, with
-    # open3d (sim.render's, in PRELOAD) mapped before any job ran
+    # open3d (the raycaster's, in PRELOAD) mapped before any job ran
     parents = set(_recycled_pool([(os.getppid, ())] * 2, 2, 1))
     assert len(parents) == 1 and os.getpid() not in parents
     (server,) = parents
