@@ -8,9 +8,9 @@ on (:data:`PRELOAD`) and holds nothing else (no library state or thread of
 the run's process), so a worker, a replaced one too, starts without
 importing them; :func:`start_fork_server` starts it while the run checks
 and loads its inputs. Ray workers write nothing to the dataset's disk: each
-sample's files come back to the driver (:func:`sim.output.pack_sample`), so the nodes need
-the inputs (the cell and object files, at the same paths and with the same
-contents, which each worker checks) but no shared disk.
+sample's files come back to the driver (:func:`sim.output.pack_sample`), so
+the nodes need the inputs (the cell and object files, at the same paths and
+with the same contents, which each worker checks) but no shared disk.
 """
 
 from __future__ import annotations
