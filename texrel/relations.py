@@ -185,9 +185,10 @@ def _mean_bin(vi, vj, lo, hi, f, bins):
 
 
 @njit(cache=True)
-def _mean_counts(values, lo, hi, bins):
-    """Unordered pairs i < j per bin of the mean (v_i + v_j) / 2 over [lo, hi]
-    (the top edge in the last bin, means outside not counted).
+def _mean_counts(v, lo, hi, bins):
+    """Unordered pairs i < j per bin of the mean (v_i + v_j) / 2 of the sorted
+    values ``v`` over [lo, hi] (the top edge in the last bin, means outside
+    not counted).
 
     For each edge e, the ordered pairs (self pairs included) with a mean below
     it are those with v_j < 2e - v_i; over the sorted values that bound only
@@ -197,7 +198,7 @@ def _mean_counts(values, lo, hi, bins):
 
     Parameters
     ----------
-    values : (n,) float64
+    v : (n,) float64, ascending
     lo, hi : float
     bins : int
 
@@ -205,7 +206,6 @@ def _mean_counts(values, lo, hi, bins):
     -------
     (bins,) float64
     """
-    v = np.sort(values)
     n, edges, f = len(v), _edges(lo, hi, bins), bins / (hi - lo)
     tie = _TIE * max(abs(lo), abs(hi))
     own = np.empty(n, np.int64)  # the bin of each texlet's pair with itself
@@ -273,10 +273,10 @@ def _hue_ties(line, h, hi, first, limit, f, counts):
 
 
 @njit(cache=True)
-def _hue_mean_counts(hues, bins):
-    """Unordered pairs per bin of the circular mean of two hues (degrees,
-    :func:`_hue_mean`): ``h_i + d / 2`` with d = h_j - h_i wrapped into
-    (-180, 180), and for opposite hues the smaller plus 90.
+def _hue_mean_counts(h, bins):
+    """Unordered pairs per bin of the circular mean of two of the sorted hues
+    ``h`` (degrees, :func:`_hue_mean`): ``h_i + d / 2`` with d = h_j - h_i
+    wrapped into (-180, 180), and for opposite hues the smaller plus 90.
 
     Seen from texlet i, the hues h_j of the arc (h_i - 180, h_i + 180) have
     their means on (h_i - 90, h_i + 90), and the mean crosses the bin edge
@@ -293,14 +293,13 @@ def _hue_mean_counts(hues, bins):
 
     Parameters
     ----------
-    hues : (n,) float64, degrees in [0, 360)
+    h : (n,) float64, degrees in [0, 360), ascending
     bins : int, over [0, 360)
 
     Returns
     -------
     (bins,) float64
     """
-    h = np.sort(np.mod(hues, 360.0))
     n, f, tie = len(h), bins / 360.0, 360.0 * _TIE
     counts = np.zeros(bins)
     if n == 0:
@@ -356,19 +355,29 @@ def _hue_mean_counts(hues, bins):
 
 
 @njit(cache=True)
-def _colour_counts(C, channels, lows, highs, bins, offsets, total):
-    """The 1-D histograms of colour means, one per entry of ``channels`` (rows
-    of ``C``: L, a, b, H, S, V), by :func:`_mean_counts` and
-    :func:`_hue_mean_counts`, concatenated at ``offsets``."""
+def _colour_counts(S, channels, lows, highs, bins, offsets, total):
+    """The 1-D histograms of colour means, one per entry of ``channels`` (of
+    L, a, b, H, S, V; ``S`` holds each one's values sorted, a row each), by
+    :func:`_mean_counts` and :func:`_hue_mean_counts`, concatenated at
+    ``offsets``."""
     out = np.empty(total)
     for t in range(len(channels)):
         c, b, o = channels[t], bins[t], offsets[t]
-        values = np.ascontiguousarray(C[c])
         if c == _H - _L:
-            out[o : o + b] = _hue_mean_counts(values, b)
+            out[o : o + b] = _hue_mean_counts(S[t], b)
         else:
-            out[o : o + b] = _mean_counts(values, lows[t], highs[t], b)
+            out[o : o + b] = _mean_counts(S[t], lows[t], highs[t], b)
     return out
+
+
+def _sorted_channels(colours: np.ndarray, channels: np.ndarray) -> np.ndarray:
+    """(len(channels), n) the ``channels`` of (n, 6) ``colours`` each sorted,
+    hues taken into [0, 360) first (numpy's sort: several times numba's)."""
+    rows = np.ascontiguousarray(colours.T[channels])
+    hue = channels == _H - _L
+    rows[hue] = np.mod(rows[hue], 360.0)
+    rows.sort(axis=1)
+    return rows
 
 
 def _colours(rgb: np.ndarray) -> np.ndarray:
@@ -402,7 +411,8 @@ def relation_histograms(pts, normals, rgb, groups, threads: int | None = None) -
     single, channels, lows, highs, bins, offsets, total = _colour_layout(groups)
     out = {}
     if single:  # needs no pair (module notes)
-        flat = _colour_counts(colours.T, channels, lows, highs, bins, offsets, total)
+        rows = _sorted_channels(colours, channels)
+        flat = _colour_counts(rows, channels, lows, highs, bins, offsets, total)
         out = {h: flat[o : o + b] for h, o, b in zip(single, offsets, bins, strict=True)}
     paired = [h for h in range(len(groups)) if h not in out]
     if paired:
