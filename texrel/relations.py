@@ -370,20 +370,15 @@ def _colour_counts(S, channels, lows, highs, bins, offsets, total):
     return out
 
 
-def _sorted_channels(colours: np.ndarray, channels: np.ndarray) -> np.ndarray:
-    """(len(channels), n) the ``channels`` of (n, 6) ``colours`` each sorted,
-    hues taken into [0, 360) first (numpy's sort: several times numba's)."""
-    rows = np.ascontiguousarray(colours.T[channels])
-    hue = channels == _H - _L
-    rows[hue] = np.mod(rows[hue], 360.0)
-    rows.sort(axis=1)
-    return rows
-
-
 def _colours(rgb: np.ndarray) -> np.ndarray:
+    """(6, n) float64 rows L, a, b, H, S, V of (n, 3) sRGB colours, hues in
+    [0, 360) (:func:`texrel.colour.srgb_to_hsv`)."""
     from texrel.colour import srgb_to_hsv, srgb_to_lab
 
-    return np.hstack([srgb_to_lab(rgb), srgb_to_hsv(rgb)])
+    out = np.empty((6, len(rgb)))
+    out[:3] = srgb_to_lab(rgb).T
+    out[3:] = srgb_to_hsv(rgb).T
+    return out
 
 
 def relation_histograms(pts, normals, rgb, groups, threads: int | None = None) -> list[np.ndarray]:
@@ -411,7 +406,8 @@ def relation_histograms(pts, normals, rgb, groups, threads: int | None = None) -
     single, channels, lows, highs, bins, offsets, total = _colour_layout(groups)
     out = {}
     if single:  # needs no pair (module notes)
-        rows = _sorted_channels(colours, channels)
+        rows = colours[channels]
+        rows.sort(axis=1)  # numpy's sort: several times numba's
         flat = _colour_counts(rows, channels, lows, highs, bins, offsets, total)
         out = {h: flat[o : o + b] for h, o, b in zip(single, offsets, bins, strict=True)}
     paired = [h for h in range(len(groups)) if h not in out]
@@ -472,12 +468,13 @@ def _layout(groups: tuple) -> tuple:
 
 
 def _pairwise(pts, normals, colours, groups, threads):
-    """The pair counts of ``groups`` by the compiled kernel over every pair."""
+    """The pair counts of ``groups`` by the compiled kernel over every pair
+    (``colours``: :func:`_colours`)."""
     import numba
 
     P = np.ascontiguousarray(np.asarray(pts, np.float64).T)
     N = np.ascontiguousarray(np.asarray(normals, np.float64).T)
-    C = np.ascontiguousarray(np.asarray(colours, np.float64).T)
+    C = np.ascontiguousarray(colours, np.float64)
     arrays, total, bins, dims, sizes = _layout(tuple((tuple(rel), int(b)) for rel, b in groups))
     chunks = threads or numba.get_num_threads() * 4
     flat = _histograms(P, N, C, *arrays, total, max(1, min(chunks, P.shape[1])))
@@ -509,9 +506,10 @@ def relation_values(name: str, pts, normals, rgb) -> np.ndarray:
         return 1000.0 * np.minimum(a, b)
     k = RELATIONS.index(name) - _L
     if name == "H":  # from the unit vectors; of opposite hues, 90 past the smaller
-        h = np.radians(colours[:, 3])
+        hue = colours[3]
+        h = np.radians(hue)
         mean = np.degrees(np.arctan2(np.sin(h[i]) + np.sin(h[j]), np.cos(h[i]) + np.cos(h[j])))
-        opposite = np.abs(colours[i, 3] - colours[j, 3]) == 180.0
-        low = np.minimum(colours[i, 3], colours[j, 3])
+        opposite = np.abs(hue[i] - hue[j]) == 180.0
+        low = np.minimum(hue[i], hue[j])
         return np.where(opposite, low + 90.0, mean % 360)
-    return 0.5 * (colours[i, k] + colours[j, k])
+    return 0.5 * (colours[k, i] + colours[k, j])
