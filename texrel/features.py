@@ -16,6 +16,7 @@ be written as a spec.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
@@ -128,18 +129,15 @@ class FeatureSpec:
         -------
         (n, size) float64
         """
-        alike = {}  # histograms of one shape and σ are rebinned, normalised and smoothed at once
-        for k, (h, group) in enumerate(zip(self.histograms, self.groups(bases), strict=True)):
-            alike.setdefault((len(h.relations), group[1], h.bins, h.sigma), []).append((k, group))
         parts = [None] * len(self.histograms)
-        for (d, base, bins, sigma), members in alike.items():
+        for (d, base, bins, sigma), members in _alike(self, tuple(sorted((bases or {}).items()))):
             rows = np.stack([np.asarray(counts[g], np.float64) for _, g in members], axis=1)
             n, m = rows.shape[:2]
             hist = rebin(rows.reshape((n * m,) + (base,) * d), bins, batch=True)
             out = smooth(normalise(hist, batch=True), sigma, batch=True).reshape(n, m, -1)
             for t, (k, _) in enumerate(members):
                 parts[k] = out[:, t]
-        return np.hstack(parts)
+        return np.concatenate(parts, axis=1)
 
     def signature(self, pts, normals, rgb) -> np.ndarray:
         """The object's feature vector.
@@ -160,6 +158,17 @@ class FeatureSpec:
         counts = relation_histograms(pts, normals, rgb, groups)
         rows = {g: c.reshape(1, -1) for g, c in zip(groups, counts, strict=True)}
         return self.from_counts(rows)[0]
+
+
+@lru_cache(maxsize=64)
+def _alike(spec: FeatureSpec, bases: tuple) -> tuple:
+    """The histograms of ``spec`` that :meth:`FeatureSpec.from_counts`
+    rebins, normalises and smooths at once, those of one shape and σ: per
+    (dimensions, bins counted, bins, σ), the (position, group) of each."""
+    alike = {}
+    for k, (h, group) in enumerate(zip(spec.histograms, spec.groups(dict(bases)), strict=True)):
+        alike.setdefault((len(h.relations), group[1], h.bins, h.sigma), []).append((k, group))
+    return tuple((key, tuple(members)) for key, members in alike.items())
 
 
 _COLOUR = tuple(HistogramSpec((c,), 10, 1.0) for c in ("L", "a", "b"))

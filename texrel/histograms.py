@@ -38,9 +38,8 @@ def normalise(hist: np.ndarray, batch: bool = False) -> np.ndarray:
     hist = np.asarray(hist, dtype=np.float64)
     rows = hist.reshape(len(hist), -1) if batch else hist.reshape(1, -1)
     totals = rows.sum(axis=1, keepdims=True)
-    out = np.zeros_like(rows)
-    np.divide(rows, totals, out=out, where=totals > 0)  # an empty row stays 0, a NaN one 0 here
-    out[np.isnan(totals[:, 0])] = np.nan
+    out = np.zeros_like(rows)  # an empty row stays 0; a NaN one is divided, to NaN
+    np.divide(rows, totals, out=out, where=~(totals <= 0))
     return out.reshape(hist.shape)
 
 
@@ -57,7 +56,8 @@ def rebin(counts: np.ndarray, bins: int, batch: bool = False) -> np.ndarray:
 
     Returns
     -------
-    (bins,) * D, or (n,) + (bins,) * D, float64
+    (bins,) * D, or (n,) + (bins,) * D, float64: ``counts`` itself where
+    B = ``bins``.
     """
     counts = np.asarray(counts, dtype=np.float64)
     lead = counts.shape[:1] if batch else ()
@@ -65,6 +65,8 @@ def rebin(counts: np.ndarray, bins: int, batch: bool = False) -> np.ndarray:
     if base % bins:
         raise TexrelError(f"{bins} bins do not divide {base}")
     f = base // bins
+    if f == 1:
+        return counts
     axes = tuple(range(len(lead) + 1, len(lead) + 2 * d, 2))
     return counts.reshape(lead + sum(((bins, f) for _ in range(d)), ())).sum(axis=axes)
 
