@@ -7,8 +7,9 @@ patches, fusion, the signature) are wrapped with timers for the call, and
 what remains of ``describe`` (undistortion, the views and their points) is
 the read stage; the forest's vote is timed after it. Relation throughput:
 pairs per second of the default signature for 500, 1000, 2000 and 4000
-texlets on one core (the default thread), and the exponent of time against
-texlet count (2 for all pairs); the baseline is the pairwise kernel binning
+texlets on one core (the default thread), the median of ``CALLS`` calls on
+one set of random texlets, and the exponent of time against texlet count (2
+for all pairs); the baseline is the pairwise kernel binning
 every histogram of the signature, colour ones included, over every pair
 (the path the sorted colour counting replaced), in the same run. Capture to
 label is also timed whole, without the timers, as a user calls it. Targets:
@@ -33,6 +34,8 @@ from texrel.features import DEFAULT
 from texrel.front_end import Settings, describe
 from texrel.relations import _colours, _pairwise
 from texrel.training import extract_features, train
+
+CALLS = 21  # timed calls per texlet count: the median of 3 moved by up to 1.5x between runs
 
 # stage -> the functions of texrel.front_end that make it up
 STAGES = {
@@ -121,10 +124,12 @@ def main():
         nrm /= np.linalg.norm(nrm, axis=1, keepdims=True)
         rgb = rng.random((n, 3))
         DEFAULT.signature(pts, nrm, rgb)
-        t = median_time(lambda p=pts, q=nrm, c=rgb: DEFAULT.signature(p, q, c), 3)
+        t = median_time(lambda p=pts, q=nrm, c=rgb: DEFAULT.signature(p, q, c), CALLS)
         secs.append(t)
         rates[str(n)] = round(n * (n - 1) / 2 / t)
-        t = median_time(lambda p=pts, q=nrm, c=rgb: _pairwise(p, q, _colours(c), groups, None), 3)
+        t = median_time(
+            lambda p=pts, q=nrm, c=rgb: _pairwise(p, q, _colours(c), groups, None), CALLS
+        )
         paired[str(n)] = round(n * (n - 1) / 2 / t)
     exponent = float(np.polyfit(np.log(sizes), np.log(secs), 1)[0])
     print(
