@@ -9,10 +9,10 @@ the read stage; the forest's vote is timed after it. Relation throughput:
 pairs per second of the default signature for 500, 1000, 2000 and 4000
 texlets on one core (the default thread), the median of ``CALLS`` calls on
 one set of random texlets, and the exponent of time against texlet count (2
-for all pairs); the baseline is the pairwise kernel binning
-every histogram of the signature, colour ones included, over every pair
-(the path the sorted colour counting replaced), in the same run. Capture to
-label is also timed whole, without the timers, as a user calls it. Targets:
+for all pairs); the baseline is the pairwise kernel binning every histogram
+of the signature, colour ones included, over every pair (the path the sorted
+colour counting replaced), in the same run. Capture to label is also timed
+whole, without the timers, as a user calls it. Targets:
 <= 60 ms per 3-view object, capture to label; >= 100 million relation pairs
 per second on one core. A texlet-free pass over the same samples (reading
 them) is the baseline of the per-object time.
