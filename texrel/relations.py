@@ -355,18 +355,18 @@ def _hue_mean_counts(h, bins):
 
 
 @njit(cache=True)
-def _colour_counts(S, channels, lows, highs, bins, offsets, total):
+def _colour_counts(rows, channels, lows, highs, bins, offsets, total):
     """The 1-D histograms of colour means, one per entry of ``channels`` (of
-    L, a, b, H, S, V; ``S`` holds each one's values sorted, a row each), by
+    L, a, b, H, S, V; ``rows`` holds each one's values sorted, a row each), by
     :func:`_mean_counts` and :func:`_hue_mean_counts`, concatenated at
     ``offsets``."""
     out = np.empty(total)
     for t in range(len(channels)):
         c, b, o = channels[t], bins[t], offsets[t]
         if c == _H - _L:
-            out[o : o + b] = _hue_mean_counts(S[t], b)
+            out[o : o + b] = _hue_mean_counts(rows[t], b)
         else:
-            out[o : o + b] = _mean_counts(S[t], lows[t], highs[t], b)
+            out[o : o + b] = _mean_counts(rows[t], lows[t], highs[t], b)
     return out
 
 
